@@ -1,0 +1,1 @@
+"""The paper's experiments: configs, runner, results, statistics, plots and reports."""

@@ -1,0 +1,1 @@
+"""Top-down training across the levels of an abstraction hierarchy."""

@@ -1,0 +1,145 @@
+"""Numba kernels over the CSR layout of :class:`~abshape.mdp.tabular.TabularMDP`.
+
+These are the single definition of the Bellman backups; the solvers and the compiled training
+engine (which evaluates greedy policies exactly during training) both call them. They live at
+module level with ``cache=True`` so that every process reuses the compiled code from disk.
+
+Array names follow the model: ``ptr`` (pair offsets), ``nxt`` (next states), ``prob``, ``rew``,
+``term`` (the transition terminates inside the MDP, so its successor is not bootstrapped).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def q_backup(ptr, nxt, prob, rew, term, gamma, values, out_q):  # type: ignore[no-untyped-def]
+    """Q(s, a) = Σ_k p_k (r_k + γ (1 - term_k) V(s'_k)), written into flat ``out_q[sa]``."""
+    n_pairs = ptr.shape[0] - 1
+    for sa in range(n_pairs):
+        acc = 0.0
+        for k in range(ptr[sa], ptr[sa + 1]):
+            boot = 0.0 if term[k] else values[nxt[k]]
+            acc += prob[k] * (rew[k] + gamma * boot)
+        out_q[sa] = acc
+
+
+@njit(cache=True, nogil=True)
+def vi_sweep_jacobi(ptr, nxt, prob, rew, term, gamma, n_actions, values, new_values):  # type: ignore[no-untyped-def]
+    """One synchronous Bellman optimality backup; returns max |ΔV|."""
+    n_states = values.shape[0]
+    delta = 0.0
+    for s in range(n_states):
+        best = -np.inf
+        for a in range(n_actions):
+            sa = s * n_actions + a
+            acc = 0.0
+            for k in range(ptr[sa], ptr[sa + 1]):
+                boot = 0.0 if term[k] else values[nxt[k]]
+                acc += prob[k] * (rew[k] + gamma * boot)
+            if acc > best:
+                best = acc
+        d = abs(best - values[s])
+        if d > delta:
+            delta = d
+        new_values[s] = best
+    return delta
+
+
+@njit(cache=True, nogil=True)
+def vi_sweep_gauss_seidel(ptr, nxt, prob, rew, term, gamma, n_actions, values, forward):  # type: ignore[no-untyped-def]
+    """One in-place (Gauss-Seidel) Bellman optimality sweep; returns max |ΔV|.
+
+    Alternating ``forward`` between sweeps propagates values both ways along state indices,
+    which on grids cuts the number of sweeps by orders of magnitude.
+    """
+    n_states = values.shape[0]
+    delta = 0.0
+    for i in range(n_states):
+        s = i if forward else n_states - 1 - i
+        best = -np.inf
+        for a in range(n_actions):
+            sa = s * n_actions + a
+            acc = 0.0
+            for k in range(ptr[sa], ptr[sa + 1]):
+                boot = 0.0 if term[k] else values[nxt[k]]
+                acc += prob[k] * (rew[k] + gamma * boot)
+            if acc > best:
+                best = acc
+        d = abs(best - values[s])
+        if d > delta:
+            delta = d
+        values[s] = best
+    return delta
+
+
+@njit(cache=True, nogil=True)
+def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon):  # type: ignore[no-untyped-def]
+    """Exact value and expected length of a stochastic policy over ``horizon`` steps.
+
+    Backward induction on the absorbing chain: with J_H = L_H = 0,
+
+        J_t(s) = Σ_a π(a|s) Σ_k p_k (r_k + γ (1 - term_k) J_{t+1}(s'_k))
+        L_t(s) = 1 + Σ_a π(a|s) Σ_k p_k (1 - term_k) L_{t+1}(s'_k)
+
+    so ``J_0`` is the expected discounted return of an episode truncated at ``horizon`` steps and
+    ``L_0(s) = E[min(τ, horizon)]``, τ the termination time.
+
+    Args:
+        ptr: pair offsets of the model.
+        nxt: next state of each transition.
+        prob: probability of each transition.
+        rew: reward of each transition.
+        term: whether each transition terminates.
+        gamma: discount γ.
+        policy: (S, A) array of action probabilities.
+        horizon: the time limit H (number of steps).
+
+    Returns:
+        (J_0, L_0), each of shape (S,).
+    """
+    n_states, n_actions = policy.shape
+    ret = np.zeros(n_states)
+    length = np.zeros(n_states)
+    new_ret = np.zeros(n_states)
+    new_len = np.zeros(n_states)
+    for _ in range(horizon):
+        for s in range(n_states):
+            j = 0.0
+            ln = 1.0
+            for a in range(n_actions):
+                w = policy[s, a]
+                if w == 0.0:
+                    continue
+                sa = s * n_actions + a
+                for k in range(ptr[sa], ptr[sa + 1]):
+                    pk = w * prob[k]
+                    if term[k]:
+                        j += pk * rew[k]
+                    else:
+                        j += pk * (rew[k] + gamma * ret[nxt[k]])
+                        ln += pk * length[nxt[k]]
+            new_ret[s] = j
+            new_len[s] = ln
+        ret, new_ret = new_ret, ret
+        length, new_len = new_len, length
+    return ret, length
+
+
+@njit(cache=True, nogil=True)
+def greedy_policy_into(q, tol, out):  # type: ignore[no-untyped-def]
+    """Uniform distribution over the actions within ``tol`` of max_a Q(s, a), per state."""
+    n_states, n_actions = q.shape
+    for s in range(n_states):
+        best = -np.inf
+        for a in range(n_actions):
+            if q[s, a] > best:
+                best = q[s, a]
+        count = 0
+        for a in range(n_actions):
+            if q[s, a] >= best - tol:
+                count += 1
+        for a in range(n_actions):
+            out[s, a] = 1.0 / count if q[s, a] >= best - tol else 0.0

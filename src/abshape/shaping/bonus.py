@@ -1,0 +1,66 @@
+"""The shaping bonus F (Eq. 1) and its episode-end variants: the one definition in abshape.
+
+``F(s, s') = γ Φ(s') − Φ(s)``. At the last step of an episode (terminated *or* truncated) the
+potential of the last state is either
+
+- **kept** (``KEPT``, the paper's biased shaping, Def. 1): F = γ Φ(s_n) − Φ(s_{n-1}), so that the
+  shaped return of an episode is G + γ^n Φ(s_n) − Φ(s_0) (Eq. 4);
+- **zeroed** (``ZEROED``, return-invariant, Grzes 2017): Φ(s_n) := 0, so F = −Φ(s_{n-1}) and the
+  shaped return is G − Φ(s_0).
+
+The function is compiled with numba so the training kernels call this very definition; it is an
+ordinary callable from Python too.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from numba import njit
+
+from abshape.core import AbshapeError
+
+KEPT = 0
+ZEROED = 1
+
+EndMode = Literal["kept", "zeroed"]
+_MODES = {"kept": KEPT, "zeroed": ZEROED}
+
+
+@njit(cache=True, nogil=True)
+def shaping_bonus(potential_tm1: float, potential_t: float, gamma: float, episode_end: bool,
+                  end_mode: int) -> float:
+    """F = γ Φ(s_t) − Φ(s_{t-1}) (Eq. 1), with Φ(s_t) := 0 at an episode end in zeroed mode.
+
+    Args:
+        potential_tm1: Φ(s_{t-1}), the potential of the state the action was taken in.
+        potential_t: Φ(s_t), the potential of the state reached.
+        gamma: the level's discount γ.
+        episode_end: whether s_t ends the episode (terminated or truncated).
+        end_mode: ``KEPT`` (0) or ``ZEROED`` (1).
+
+    Example:
+        >>> round(shaping_bonus(0.5, 0.8, 0.9, False, KEPT), 6)
+        0.22
+        >>> shaping_bonus(0.5, 0.8, 0.9, True, ZEROED)
+        -0.5
+    """
+    if episode_end and end_mode == ZEROED:
+        return -potential_tm1
+    return gamma * potential_t - potential_tm1
+
+
+def end_mode_code(mode: str) -> int:
+    """Map ``"kept"``/``"zeroed"`` to the kernel constant.
+
+    Example:
+        >>> end_mode_code("zeroed")
+        1
+    """
+    try:
+        return _MODES[mode]
+    except KeyError:
+        raise AbshapeError(
+            f"unknown potential end mode {mode!r}; use 'kept' (biased, the paper's) or "
+            "'zeroed' (return-invariant)"
+        ) from None
