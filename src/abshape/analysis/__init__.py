@@ -1,1 +1,57 @@
-"""Abstraction quality: δ (Def. 3), ε (Assumption 5), the Theorem 1 bound and the exact value loss."""
+"""Abstraction quality: δ (Def. 3), ε (Assumption 5), the Theorem 1 bound and the exact value loss.
+
+See :mod:`abshape.analysis.quality` for the definitions and the conventions chosen (in particular
+how the biased MDP's episode ends are modelled), and ``docs/analysis.md``.
+"""
+
+from abshape.analysis.figures import abstraction_figure, cell_image
+from abshape.analysis.maps import analyze_map, map_time_limit
+from abshape.analysis.quality import (
+    AbstractionReport,
+    ExitDeviation,
+    ValueApproximation,
+    ValueLoss,
+    abstract_value_approximation,
+    aligned_greedy,
+    analyze,
+    biased_horizon_policies,
+    biased_mdp,
+    exit_deviation,
+    exit_probabilities,
+    goal_mdp_violations,
+    goal_states,
+    greedy_value_loss,
+    nonstationary_values,
+    successor_values,
+    theorem1_bound,
+    truncation_hazard,
+    value_loss,
+)
+from abshape.analysis.report import report_section
+
+__all__ = [
+    "AbstractionReport",
+    "ExitDeviation",
+    "ValueApproximation",
+    "ValueLoss",
+    "abstract_value_approximation",
+    "abstraction_figure",
+    "aligned_greedy",
+    "analyze",
+    "analyze_map",
+    "biased_horizon_policies",
+    "biased_mdp",
+    "cell_image",
+    "exit_deviation",
+    "exit_probabilities",
+    "goal_mdp_violations",
+    "goal_states",
+    "greedy_value_loss",
+    "map_time_limit",
+    "nonstationary_values",
+    "report_section",
+    "successor_values",
+    "theorem1_bound",
+    "truncation_hazard",
+    "value_loss",
+]

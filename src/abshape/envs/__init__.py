@@ -1,1 +1,52 @@
-"""Domains: grid maps, the ground grid env, abstract room MDPs, automaton tasks, the continuous robot."""
+"""Domains: grid maps, the ground grid env, abstract room MDPs, automaton tasks, a continuous robot.
+
+Importing this package registers the Gymnasium ids of :mod:`abshape.envs.registration`.
+"""
+
+from abshape.envs.grid import ACTION_NAMES, MOVES, GridEnv, grid_mdp, grid_successors
+from abshape.envs.maps import (
+    ABSTRACT_TIME_LIMIT,
+    BUILTIN_MAPS,
+    TIME_LIMITS,
+    GridMap,
+    load_map,
+    parse_map,
+    tiled_rooms_map,
+)
+from abshape.envs.registration import register_envs
+from abshape.envs.rooms import (
+    RoomEnv,
+    block_partition,
+    check_goal_blocks,
+    parse_edges,
+    partition_adjacency,
+    partition_mdp,
+    region_mapping,
+    room_mdp,
+)
+
+register_envs()
+
+__all__ = [
+    "ABSTRACT_TIME_LIMIT",
+    "ACTION_NAMES",
+    "BUILTIN_MAPS",
+    "MOVES",
+    "TIME_LIMITS",
+    "GridEnv",
+    "GridMap",
+    "RoomEnv",
+    "block_partition",
+    "check_goal_blocks",
+    "grid_mdp",
+    "grid_successors",
+    "load_map",
+    "parse_edges",
+    "parse_map",
+    "partition_adjacency",
+    "partition_mdp",
+    "region_mapping",
+    "register_envs",
+    "room_mdp",
+    "tiled_rooms_map",
+]

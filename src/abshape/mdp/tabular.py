@@ -341,5 +341,5 @@ def _as_int_array(name: str, values: Sequence[int] | np.ndarray) -> IntArray:
         if as_float is None or not np.all(np.isfinite(as_float)) or \
                 not np.all(as_float == np.round(as_float)):
             raise AbshapeError(f"{name} must hold integers, got dtype {raw.dtype}")
-    return np.ascontiguousarray(raw.astype(np.int64))
+    return np.ascontiguousarray(raw.astype(np.int64, copy=False))
 

@@ -1,0 +1,96 @@
+"""Env steps/s of abshape's Dueling DQN vs Stable-Baselines3's DQN at equal settings.
+
+Both learners: batch 64, one gradient step per env step, hidden layers (64, 64, 64), Adam, the
+same buffer, learning start, target-update interval and ε schedule, one torch thread, on the
+same env (the continuous robot of the interaction task when available, else the corridor).
+SB3's DQN has no dueling head (it does slightly less work per step than ours).
+
+    python benchmarks/bench_dqn.py [--json] [--steps N] [--env robot|corridor] [--threads T]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+def make_env(name: str) -> tuple[gym.Env[Any, Any], int | None, str]:
+    """(env, head_index, description)."""
+    if name == "robot":
+        try:
+            from abshape.experiments.fig6 import make_robot_env
+            env, head_index = make_robot_env()
+            return env, head_index, "office robot (interaction task product), obs Box"
+        except Exception as err:  # pragma: no cover - the robot env is optional here
+            print(f"# robot env unavailable ({err}); using the corridor")
+    from abshape.agents.dqn.testing import CorridorEnv
+    return CorridorEnv(length=20, time_limit=100), 1, "corridor (Box obs, 2 actions)"
+
+
+def bench_ours(name: str, steps: int, learning_starts: int, threads: int) -> float:
+    import torch
+
+    from abshape.agents.dqn import DQNConfig, train_dqn
+    torch.set_num_threads(threads)
+    env, head_index, _ = make_env(name)
+    cfg = DQNConfig(total_steps=steps, batch_size=64, train_freq=1, gradient_steps=1,
+                    hidden=(64, 64, 64), learning_starts=learning_starts, buffer_size=50_000,
+                    target_update_interval=1000, eval_every=0, eval_episodes=1,
+                    num_threads=threads, lr=1e-4)
+    t0 = time.perf_counter()
+    train_dqn(env, cfg, seed=0, head_index=head_index)
+    return steps / (time.perf_counter() - t0)
+
+
+def bench_sb3(name: str, steps: int, learning_starts: int, threads: int) -> float:
+    import torch
+    from stable_baselines3 import DQN
+    torch.set_num_threads(threads)
+    env, _, _ = make_env(name)
+    model = DQN("MlpPolicy", env, learning_rate=1e-4, buffer_size=50_000,
+                learning_starts=learning_starts, batch_size=64, train_freq=1, gradient_steps=1,
+                target_update_interval=1000, exploration_fraction=0.5,
+                policy_kwargs={"net_arch": [64, 64, 64]}, device="cpu", seed=0, verbose=0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--learning-starts", type=int, default=1_000)
+    parser.add_argument("--env", default="robot", choices=["robot", "corridor"])
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    _, _, description = make_env(args.env)
+    ours = bench_ours(args.env, args.steps, args.learning_starts, args.threads)
+    sb3 = bench_sb3(args.env, args.steps, args.learning_starts, args.threads)
+    result = {
+        "ours_steps_per_s": round(ours, 1),
+        "sb3_steps_per_s": round(sb3, 1),
+        "ratio": round(ours / sb3, 3),
+        "env": description,
+        "steps": args.steps,
+        "learning_starts": args.learning_starts,
+        "batch_size": 64,
+        "gradient_steps_per_env_step": 1,
+        "hidden": [64, 64, 64],
+        "torch_threads": args.threads,
+        "numpy": np.__version__,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key}: {value}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,200 @@
+"""Speed of the tabular engine on 8-rooms (γ .98, fail .05, time limit 100), evaluation on.
+
+Compiled: 500k steps per seed, 10 seeds, evaluation every 2000 steps (10 greedy rollouts plus the
+exact evaluation), seeds spread over all cores. Per-core figure = total steps / wall / workers.
+Generic: the Python-driven learner on the Gymnasium env (``gym.make("abshape/Rooms8-v0")``,
+i.e. with Gymnasium's wrappers), with the same evaluation, next to a hand-written
+Gymnasium + numpy active-passive loop (no evaluation) as the reference.
+
+``compile_s`` is the first call in this process (numba's disk cache if warm);
+``compile_cold_s`` compiles all kernels from scratch in a subprocess with an empty cache.
+
+Usage: python benchmarks/bench_tabular.py [--json] [--quick] [--no-cold]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+from abshape.agents import TabularConfig, train_generic, train_tabular
+from abshape.mdp import TabularMDP, value_iteration
+
+ROOMS8 = """\
+#########################
+#gggg#bbbb######ooooo####
+#gggggbbbb#pppppooooo####
+#gggg#bbbb#pppp#ooooo####
+#gggg#bbbb#pppp#ooooo####
+###r#######pppp#o########
+#rrrr#yyyy#pppp#BBBBB#GG#
+#rrrrryyyy#ppppBBBBBBBGG#
+#rrrr#yyyyypppp#BBBBB####
+#rrrr#yyyy######BBBBB####
+#########################"""
+
+
+def _fallback_rooms8(fail: float, gamma: float) -> TabularMDP:
+    """8-rooms from SPEC's map text, in case abshape.envs is not importable."""
+    rows = ROOMS8.splitlines()
+    cells = [(x, y) for y, row in enumerate(rows) for x, ch in enumerate(row) if ch != "#"]
+    index = {c: i for i, c in enumerate(cells)}
+    goal = {i for i, (x, y) in enumerate(cells) if rows[y][x] == "G"}
+    moves = ((-1, 0), (0, -1), (1, 0), (0, 1))
+    trans = []
+    for i, (x, y) in enumerate(cells):
+        for a in range(4):
+            if i in goal:
+                trans.append((i, a, i, 1.0, 0.0, True))
+                continue
+            for e, (dx, dy) in enumerate(moves):
+                p = fail / 4 + (1 - fail if e == a else 0.0)
+                j = index.get((x + dx, y + dy), i)
+                trans.append((i, a, j, p, float(j in goal), j in goal))
+    initial = np.zeros(len(cells))
+    initial[index[(2, 3)]] = 1.0
+    return TabularMDP.from_transitions(len(cells), 4, trans, initial, gamma)
+
+
+def rooms8(fail: float = 0.05, gamma: float = 0.98) -> tuple[TabularMDP, str]:
+    try:
+        from abshape.envs.grid import grid_mdp
+        from abshape.envs.maps import load_map
+    except ImportError:
+        return _fallback_rooms8(fail, gamma), "fallback"
+    return grid_mdp(load_map("rooms8"), fail, gamma), "abshape.envs.grid.grid_mdp"
+
+
+def _cold_compile_s() -> float:
+    code = ("import time, numpy as np\n"
+            "t = time.perf_counter()\n"
+            "from abshape.agents import TabularConfig, train_tabular\n"
+            "from abshape.mdp import TabularMDP\n"
+            "m = TabularMDP.from_transitions(2, 1, [(0, 0, 1, 1.0, 1.0, True), "
+            "(1, 0, 1, 1.0, 0.0, True)], [1, 0], 0.9)\n"
+            "for alg in ('active_passive', 'delayed_q'):\n"
+            "    train_tabular(m, TabularConfig(alg, 10, 5, eval_every=5), [0], workers=1)\n"
+            "print(time.perf_counter() - t)\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                             capture_output=True, text=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def _hand_loop(env: Any, steps: int, phi: np.ndarray, seed: int) -> float:
+    """Reference: the plainest Gymnasium + numpy active-passive loop (no evaluation)."""
+    rng = np.random.default_rng(seed)
+    S, A = env.observation_space.n, env.action_space.n
+    qa, qp = np.zeros((S, A)), np.zeros((S, A))
+    gamma = 0.98
+    obs, _ = env.reset(seed=seed)
+    t0 = time.perf_counter()
+    for t in range(steps):
+        eps = 0.5 * (1 - t / steps)
+        a = int(rng.integers(A)) if rng.random() < eps else int(np.argmax(qa[obs]))
+        nxt, r, term, trunc, _ = env.step(a)
+        alpha = 0.02 + (0.002 - 0.02) * t / steps
+        end = term or trunc
+        f = gamma * phi[nxt] - phi[obs]
+        qa[obs, a] += alpha * (r + f + (0.0 if end else gamma * qa[nxt].max()) - qa[obs, a])
+        qp[obs, a] += alpha * (r + (0.0 if term else gamma * qp[nxt].max()) - qp[obs, a])
+        obs = env.reset()[0] if end else nxt
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--quick", action="store_true", help="50k steps per seed (smoke run)")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocess")
+    args = ap.parse_args()
+
+    steps = 50_000 if args.quick else 500_000
+    n_seeds = 10
+    workers = min(os.cpu_count() or 1, n_seeds)
+    mdp, source = rooms8()
+    phi = value_iteration(mdp).values  # a potential: any fixed array costs the same
+    common: dict[str, Any] = dict(total_steps=steps, time_limit=100, eval_every=2000,
+                                  eval_episodes=10)
+    configs = {
+        "active_passive": TabularConfig("active_passive", alpha_start=0.02, alpha_end=0.002,
+                                        epsilon_start=0.5, epsilon_end=0.0, **common),
+        "q": TabularConfig("q_learning", alpha_start=0.02, alpha_end=0.002, epsilon_start=1.0,
+                           epsilon_end=0.0, **common),
+        "delayed_q": TabularConfig("delayed_q", delayed_epsilon1=0.005, delayed_m=30, **common),
+    }
+    out: dict[str, Any] = {"domain": "rooms8", "model": source, "steps_per_seed": steps,
+                           "seeds": n_seeds, "workers": workers, "eval_every": 2000,
+                           "eval_episodes": 10, "cpu_count": os.cpu_count(),
+                           "python": platform.python_version()}
+
+    t0 = time.perf_counter()
+    for name, cfg in configs.items():
+        train_tabular(mdp, cfg.replace(total_steps=100, eval_every=50), [0],
+                      potential=phi if name == "active_passive" else None, workers=1)
+    out["compile_s"] = round(time.perf_counter() - t0, 3)
+    if not args.no_cold:
+        out["compile_cold_s"] = round(_cold_compile_s(), 3)
+
+    for name, cfg in configs.items():
+        pot = phi if name == "active_passive" else None
+        best = np.inf
+        for _ in range(2):  # best of 2: the machine is shared
+            t = time.perf_counter()
+            runs = train_tabular(mdp, cfg, range(n_seeds), potential=pot, workers=workers)
+            best = min(best, time.perf_counter() - t)
+        total = steps * n_seeds / best
+        out[f"compiled_{name}_steps_per_s"] = round(total / workers)
+        out[f"compiled_{name}_total_steps_per_s"] = round(total)
+        out[f"compiled_{name}_final_exact_length"] = round(
+            float(np.mean([r.exact_length[-1] for r in runs])), 3)
+        t = time.perf_counter()
+        train_tabular(mdp, cfg, [0], potential=pot, workers=1)
+        out[f"compiled_{name}_one_core_steps_per_s"] = round(steps / (time.perf_counter() - t))
+        noeval = cfg.replace(eval_every=steps, eval_episodes=0)
+        t = time.perf_counter()
+        train_tabular(mdp, noeval, [0], potential=pot, workers=1)
+        out[f"compiled_{name}_one_core_no_eval_steps_per_s"] = round(
+            steps / (time.perf_counter() - t))
+
+    import gymnasium as gym
+    try:
+        import abshape.envs  # noqa: F401  (registers the ids)
+        env = gym.make("abshape/Rooms8-v0")
+        out["generic_env"] = "gym.make('abshape/Rooms8-v0')"
+    except Exception as err:  # pragma: no cover - only while envs is missing
+        out["generic_env_error"] = str(err)
+        env = None
+    if env is not None:
+        gsteps = 20_000 if args.quick else 200_000
+        cfg = configs["active_passive"].replace(total_steps=gsteps)
+        run = train_generic(env, cfg, 0, potential=phi, mdp=mdp)
+        out["generic_steps"] = gsteps
+        out["generic_active_passive_steps_per_s"] = round(run.steps_per_s)
+        run = train_generic(env, cfg.replace(eval_every=gsteps, eval_episodes=0), 0,
+                            potential=phi, mdp=mdp)
+        out["generic_active_passive_no_eval_steps_per_s"] = round(run.steps_per_s)
+        out["generic_reference_hand_loop_steps_per_s"] = round(
+            _hand_loop(gym.make("abshape/Rooms8-v0"), gsteps, phi, 0))
+    with contextlib.suppress(OSError):
+        out["load_average"] = [round(x, 2) for x in os.getloadavg()]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:48s} {v}")
+
+
+if __name__ == "__main__":
+    main()

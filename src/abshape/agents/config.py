@@ -1,0 +1,186 @@
+"""The configuration of one tabular learner: a frozen, validated dataclass.
+
+Every field is documented; bad values raise :class:`~abshape.core.AbshapeError` naming the
+field at construction, so nothing bad reaches a kernel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from abshape.core import AbshapeError
+
+Algorithm = Literal["q_learning", "active_passive", "delayed_q"]
+ALGORITHMS: tuple[str, ...] = ("q_learning", "active_passive", "delayed_q")
+
+
+@dataclass(frozen=True)
+class TabularConfig:
+    """Settings of a tabular learner (SPEC §2.2-2.4, §3).
+
+    Attributes:
+        algorithm: ``"q_learning"`` (one table; shaped if a potential is given),
+            ``"active_passive"`` (active table on r + F drives exploration, passive table on r is
+            evaluated) or ``"delayed_q"`` (Strehl et al. 2006).
+        total_steps: environment steps of the run.
+        time_limit: episodes are truncated after this many steps.
+        alpha_start: learning rate α at step 0 (decays linearly over the run).
+        alpha_end: α at the last step.
+        epsilon_start: exploration ε at step 0.
+        epsilon_end: ε at the end of its decay.
+        epsilon_decay_steps: steps over which ε decays, then held at ``epsilon_end``; None: the
+            whole run.
+        end_mode: ``"kept"`` (biased shaping, the paper's) or ``"zeroed"`` (return-invariant)
+            potential at episode ends, terminated and truncated alike.
+        active_bootstrap_on_truncation: whether the active table bootstraps at a time limit
+            (False: the time limit ends the biased episode, the paper's setting).
+        passive_bootstrap_on_truncation: whether the passive table, plain Q-learning and Delayed Q
+            bootstrap at a time limit (True: the original MDP has no time limit).
+        delayed_m: Delayed Q's samples per attempted update, m.
+        delayed_epsilon1: Delayed Q's bonus ε1.
+        delayed_delta: Delayed Q's confidence δ (reported only; m and ε1 are given directly).
+        delayed_mask_terminal: Delayed Q uses 0 for max Q(s') at terminated steps; False is the
+            authors' unmasked variant, where a terminal successor keeps its optimistic value.
+        eval_every: evaluate the greedy policy every this many steps (and at steps 0 and end).
+        eval_episodes: greedy rollouts per evaluation (0: exact evaluation only).
+        q_init: initial value of the Q-learning tables (Delayed Q starts at 1/(1-γ)).
+
+    Example:
+        >>> c = TabularConfig("active_passive", total_steps=1000, time_limit=50)
+        >>> TabularConfig.from_dict(c.to_dict()) == c
+        True
+        >>> TabularConfig("q_learning", 1000, 50, alpha_start=-0.1)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: alpha_start is -0.1; it must be in (0, 1]
+    """
+
+    algorithm: Algorithm
+    total_steps: int
+    time_limit: int
+    alpha_start: float = 0.1
+    alpha_end: float = 0.01
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.0
+    epsilon_decay_steps: int | None = None
+    end_mode: Literal["kept", "zeroed"] = "kept"
+    active_bootstrap_on_truncation: bool = False
+    passive_bootstrap_on_truncation: bool = True
+    delayed_m: int = 30
+    delayed_epsilon1: float = 0.01
+    delayed_delta: float = 0.1
+    delayed_mask_terminal: bool = True
+    eval_every: int = 1000
+    eval_episodes: int = 10
+    q_init: float = 0.0
+
+    def __post_init__(self) -> None:
+        # numpy scalars (from arrays or sweeps) become plain Python numbers, so to_dict is JSON.
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, numbers.Integral) and not isinstance(v, bool | np.bool_):
+                object.__setattr__(self, f.name, int(v))
+            elif isinstance(v, np.floating):
+                object.__setattr__(self, f.name, float(v))
+            elif isinstance(v, np.bool_):
+                object.__setattr__(self, f.name, bool(v))
+        if self.algorithm not in ALGORITHMS:
+            raise AbshapeError(
+                f"algorithm is {self.algorithm!r}; use one of {', '.join(ALGORITHMS)}"
+            )
+        _positive_int("total_steps", self.total_steps)
+        _positive_int("time_limit", self.time_limit)
+        _positive_int("eval_every", self.eval_every)
+        _positive_int("delayed_m", self.delayed_m)
+        if isinstance(self.eval_episodes, bool) or not isinstance(self.eval_episodes, int) \
+                or self.eval_episodes < 0:
+            raise AbshapeError(
+                f"eval_episodes is {self.eval_episodes!r}; it must be an integer >= 0"
+            )
+        if self.epsilon_decay_steps is not None:
+            _positive_int("epsilon_decay_steps", self.epsilon_decay_steps)
+        _rate("alpha_start", self.alpha_start, allow_zero=False)
+        _rate("alpha_end", self.alpha_end, allow_zero=True)
+        _rate("epsilon_start", self.epsilon_start, allow_zero=True)
+        _rate("epsilon_end", self.epsilon_end, allow_zero=True)
+        if self.end_mode not in ("kept", "zeroed"):
+            raise AbshapeError(
+                f"end_mode is {self.end_mode!r}; use 'kept' (biased, the paper's) or 'zeroed' "
+                "(return-invariant)"
+            )
+        for name in ("active_bootstrap_on_truncation", "passive_bootstrap_on_truncation",
+                     "delayed_mask_terminal"):
+            if not isinstance(getattr(self, name), bool):
+                raise AbshapeError(f"{name} is {getattr(self, name)!r}; it must be true or false")
+        _number("delayed_epsilon1", self.delayed_epsilon1)
+        if self.delayed_epsilon1 <= 0:
+            raise AbshapeError(f"delayed_epsilon1 is {self.delayed_epsilon1}; it must be > 0")
+        _number("delayed_delta", self.delayed_delta)
+        if not 0.0 < self.delayed_delta < 1.0:
+            raise AbshapeError(f"delayed_delta is {self.delayed_delta}; it must be in (0, 1)")
+        _number("q_init", self.q_init)
+
+    @property
+    def epsilon_steps(self) -> int:
+        """The steps over which ε decays (``epsilon_decay_steps`` or ``total_steps``)."""
+        return self.total_steps if self.epsilon_decay_steps is None else self.epsilon_decay_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields as a JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TabularConfig:
+        """Build from a dict; unknown keys are errors naming them.
+
+        Example:
+            >>> TabularConfig.from_dict({"algorithm": "q_learning", "total_steps": 10,
+            ...                          "time_limit": 5, "alpah_start": 0.1})
+            Traceback (most recent call last):
+            ...
+            abshape.core.AbshapeError: unknown TabularConfig key(s) alpah_start; known keys: \
+algorithm, total_steps, time_limit, alpha_start, alpha_end, epsilon_start, epsilon_end, \
+epsilon_decay_steps, end_mode, active_bootstrap_on_truncation, passive_bootstrap_on_truncation, \
+delayed_m, delayed_epsilon1, delayed_delta, delayed_mask_terminal, eval_every, eval_episodes, q_init
+        """
+        if not isinstance(d, dict):
+            raise AbshapeError(f"a TabularConfig must come from a dict, got {type(d).__name__}")
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in d if k not in names]
+        if unknown:
+            raise AbshapeError(
+                f"unknown TabularConfig key(s) {', '.join(map(str, unknown))}; "
+                f"known keys: {', '.join(names)}"
+            )
+        missing = [n for n in ("algorithm", "total_steps", "time_limit") if n not in d]
+        if missing:
+            raise AbshapeError(f"TabularConfig needs {', '.join(missing)}")
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> TabularConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _positive_int(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise AbshapeError(f"{name} is {value!r}; it must be an integer >= 1")
+
+
+def _number(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise AbshapeError(f"{name} is {value!r}; it must be a finite number")
+
+
+def _rate(name: str, value: Any, allow_zero: bool) -> None:
+    _number(name, value)
+    lo_ok = value >= 0.0 if allow_zero else value > 0.0
+    if not (lo_ok and value <= 1.0):
+        interval = "[0, 1]" if allow_zero else "(0, 1]"
+        raise AbshapeError(f"{name} is {value!r}; it must be in {interval}")

@@ -1,0 +1,241 @@
+"""The DQN training loop: ε-greedy collection, shaping (Eq. 1), greedy evaluation, checkpoints.
+
+Every episode is reset with a seed derived from (run seed, episode index) and every evaluation
+episode likewise, so a run is a pure function of its seed and can be resumed bit-identically from
+a checkpoint taken at an episode boundary (see :func:`train_dqn`'s ``resume``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from abshape.agents.dqn.agent import DQNAgent, ObsEncoder
+from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.results import DQNRunResult, derive_seed
+from abshape.core import AbshapeError
+from abshape.shaping.bonus import end_mode_code, shaping_bonus
+
+Potential = Callable[[np.ndarray], float]
+Logger = Callable[[str, float, int], None]
+CheckpointSink = Callable[[dict[str, Any], dict[str, Any]], None]
+
+
+def evaluate_greedy(agent: DQNAgent, env: gym.Env[Any, Any], encoder: ObsEncoder,
+                    episodes: int, seed: int, network: int = 0,
+                    max_steps: int = 100_000) -> tuple[float, float, float]:
+    """(success rate, mean raw return, mean length) of greedy episodes of one network.
+
+    The env must end episodes itself (a time limit); ``max_steps`` is only a safety net.
+    """
+    successes = returns = lengths = 0.0
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=derive_seed(seed, ep))
+        total, steps, terminated = 0.0, 0, False
+        while steps < max_steps:
+            feats, head = encoder(obs)
+            obs, reward, terminated, truncated, _ = env.step(agent.act(feats, head, 0.0, network))
+            total += float(reward)
+            steps += 1
+            if terminated or truncated:
+                break
+        successes += float(terminated)
+        returns += total
+        lengths += steps
+    return successes / episodes, returns / episodes, lengths / episodes
+
+
+def _n_heads_of(env: gym.Env[Any, Any], head_index: int | None) -> int:
+    if head_index is None:
+        return 1
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Box)
+    high = float(np.asarray(space.high).ravel()[head_index])
+    if not np.isfinite(high):
+        raise AbshapeError("the automaton-state entry of the observation has no finite upper "
+                           "bound; pass n_heads")
+    return round(high) + 1
+
+
+def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
+              potential: Potential | None = None, eval_env: gym.Env[Any, Any] | None = None,
+              head_index: int | None = None, n_heads: int | None = None,
+              logger: Logger | None = None, checkpoint_every: int = 0,
+              on_checkpoint: CheckpointSink | None = None,
+              resume: tuple[dict[str, Any], dict[str, Any]] | None = None,
+              stop_at: int | None = None,
+              progress: Callable[[int], None] | None = None) -> DQNRunResult:
+    """Train Dueling DQN on ``env`` (optionally shaped by Φ, Eq. 1), evaluating greedily.
+
+    Args:
+        env: the training env (Box observation, Discrete actions; it applies its time limit).
+        config: the run's settings.
+        seed: the run seed.
+        potential: Φ as a function of the raw observation; None trains plain Dueling DQN. The
+            active network learns r + F, F = γ Φ(s') − Φ(s) (kept or zeroed at episode ends).
+        eval_env: the unshaped env for greedy evaluations (default: ``env``, which is reset
+            between evaluations, so prefer a separate instance).
+        head_index: the observation entry holding the automaton state (None: one head).
+        n_heads: number of automaton states (default: the Box's upper bound of that entry + 1).
+        logger: ``logger(tag, value, step)`` for training metrics (e.g.
+            :func:`abshape.agents.dqn.tensorboard_logger`).
+        checkpoint_every: env steps between checkpoints (taken at the next episode end; 0: none).
+        on_checkpoint: receives ``(tensors, meta)``; tensors go to ``torch.save``, meta to JSON.
+        resume: a ``(tensors, meta)`` checkpoint to continue from.
+        stop_at: stop (after a checkpoint) at the first episode end at or after this step,
+            without the final evaluation (for splitting a run; None: run to the end).
+        progress: called with the number of env steps done since the last call.
+
+    Returns:
+        The run's record.
+
+    Example:
+        >>> from abshape.agents.dqn.testing import CorridorEnv
+        >>> cfg = DQNConfig(total_steps=300, learning_starts=100, hidden=(16,), eval_every=0,
+        ...                 eval_episodes=2)
+        >>> run = train_dqn(CorridorEnv(), cfg, seed=0)
+        >>> run.eval_step.tolist(), run.gradient_steps
+        ([300], 50)
+    """
+    cfg = config
+    start_wall = time.perf_counter()
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise AbshapeError(f"the action space is {env.action_space}; DQN needs Discrete actions")
+    space = env.observation_space
+    if not isinstance(space, gym.spaces.Box):
+        raise AbshapeError(f"the observation space is {space}; DQN needs a 1-D Box")
+    encoder = ObsEncoder(space, head_index, cfg.normalize_obs)
+    heads = n_heads if n_heads is not None else _n_heads_of(env, head_index)
+    n_actions = int(env.action_space.n)
+    shaped = potential is not None
+    agent = DQNAgent(cfg, encoder.n_features, n_actions, heads, seed=seed, shaped=shaped)
+    eval_env = env if eval_env is None else eval_env
+    end_mode = end_mode_code(cfg.end_mode)
+    gamma = cfg.gamma
+
+    run = DQNRunResult(seed=int(seed), config=cfg.to_dict(), shaped=shaped)
+    hist: dict[str, list[Any]] = {name: [] for name in DQNRunResult._ARRAYS}
+    step = episode = 0
+    train_time = 0.0
+    if resume is not None:
+        tensors, meta = resume
+        agent.load_state(tensors, meta["agent"])
+        step, episode = int(meta["step"]), int(meta["episode"])
+        hist = {name: list(values) for name, values in meta["history"].items()}
+        train_time = float(meta["train_time"])
+    next_eval = (step // cfg.eval_every + 1) * cfg.eval_every if cfg.eval_every else cfg.total_steps
+    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every if checkpoint_every else -1
+
+    def do_eval(at: int) -> None:
+        index = at // cfg.eval_every if cfg.eval_every else 0
+        eval_seed = derive_seed(seed, 2, index)
+        nan = (float("nan"), float("nan"), float("nan"))
+        active = (evaluate_greedy(agent, eval_env, encoder, cfg.eval_episodes, eval_seed, 0)
+                  if cfg.evaluate == "active" else nan)
+        passive = (evaluate_greedy(agent, eval_env, encoder, cfg.eval_episodes, eval_seed, 1)
+                   if cfg.passive else nan)
+        main = passive if cfg.evaluate == "passive" else active
+        hist["eval_step"].append(at)
+        hist["eval_success"].append(main[0])
+        hist["eval_return"].append(main[1])
+        hist["eval_length"].append(main[2])
+        hist["eval_success_passive"].append(passive[0])
+        hist["eval_return_passive"].append(passive[1])
+        if logger is not None:
+            logger("eval/success", main[0], at)
+            logger("eval/return", main[1], at)
+            if cfg.passive:
+                logger("eval/success_passive", passive[0], at)
+
+    def snapshot() -> tuple[dict[str, Any], dict[str, Any]]:
+        meta = {"step": step, "episode": episode, "train_time": train_time,
+                "agent": agent.state_meta(), "config": cfg.to_dict(), "seed": int(seed),
+                "history": {k: [v.item() if hasattr(v, "item") else v for v in vals]
+                            for k, vals in hist.items()}}
+        return agent.state_tensors(), meta
+
+    if step == 0 and cfg.eval_every:
+        do_eval(0)
+    obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
+    feats, head = encoder(obs)
+    phi = potential(obs) if shaped else 0.0  # type: ignore[misc]
+    ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
+    t0 = time.perf_counter()
+    reported = step
+    while step < cfg.total_steps:
+        action = agent.act(feats, head, cfg.epsilon(step))
+        obs, reward, terminated, truncated, _ = env.step(action)
+        r = float(reward)
+        ended = bool(terminated or truncated)
+        next_feats, next_head = encoder(obs)
+        if shaped:
+            phi_next = float(potential(obs))  # type: ignore[misc]
+            shaped_r = r + shaping_bonus(phi, phi_next, gamma, ended, end_mode)
+            phi = phi_next
+        else:
+            shaped_r = r
+        agent.buffer.add(feats, head, action, shaped_r, r, next_feats, next_head,
+                         bool(terminated), bool(truncated))
+        step += 1
+        ep_len += 1
+        ep_ret += r
+        ep_shaped += shaped_r
+        feats, head = next_feats, next_head
+        if step > cfg.learning_starts and step % cfg.train_freq == 0:
+            for g in range(cfg.gradient_steps):
+                log_now = logger is not None and g == 0 and step % cfg.log_every < cfg.train_freq
+                agent.train_step(compute_loss=log_now)
+                if log_now:
+                    assert logger is not None
+                    logger("train/loss", agent.last_loss, step)
+                    logger("train/epsilon", cfg.epsilon(step), step)
+        if step >= next_eval and cfg.eval_every:
+            train_time += time.perf_counter() - t0
+            do_eval(step)
+            next_eval += cfg.eval_every
+            t0 = time.perf_counter()
+        if ended:
+            hist["episode_end_step"].append(step)
+            hist["episode_length"].append(ep_len)
+            hist["episode_return"].append(ep_ret)
+            hist["episode_shaped_return"].append(ep_shaped)
+            hist["episode_terminated"].append(bool(terminated))
+            if logger is not None:
+                logger("train/episode_return", ep_ret, step)
+            episode += 1
+            ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
+            obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
+            feats, head = encoder(obs)
+            phi = potential(obs) if shaped else 0.0  # type: ignore[misc]
+            stopping = stop_at is not None and step >= stop_at
+            if on_checkpoint is not None and (stopping or (next_ckpt > 0 and step >= next_ckpt)):
+                train_time += time.perf_counter() - t0
+                on_checkpoint(*snapshot())
+                t0 = time.perf_counter()
+                while next_ckpt > 0 and next_ckpt <= step:
+                    next_ckpt += checkpoint_every
+            if stopping:
+                break
+        if progress is not None and step - reported >= 1000:
+            progress(step - reported)
+            reported = step
+    train_time += time.perf_counter() - t0
+    finished = step >= cfg.total_steps
+    if finished and (not cfg.eval_every or not hist["eval_step"]
+                     or hist["eval_step"][-1] != step):
+        do_eval(step)
+    if progress is not None and step > reported:
+        progress(step - reported)
+
+    for name in DQNRunResult._ARRAYS:
+        dtype = (np.int64 if name in ("eval_step", "episode_end_step", "episode_length")
+                 else bool if name == "episode_terminated" else np.float64)
+        setattr(run, name, np.asarray(hist[name], dtype=dtype))
+    run.gradient_steps = agent.gradient_steps
+    run.steps_per_s = step / train_time if train_time > 0 else float("nan")
+    run.wall_s = time.perf_counter() - start_wall
+    return run

@@ -1,0 +1,535 @@
+"""The compiled engine: whole training runs over a :class:`~abshape.mdp.TabularMDP` in numba.
+
+One kernel per family runs a complete training: sampling from the model, the schedules, the
+updates of :mod:`abshape.agents.kernels`, the per-episode log and the periodic evaluation (greedy
+rollouts on the unshaped MDP and an exact evaluation of the greedy policy from the model).
+:func:`train_tabular` runs one kernel per seed, spread over threads (the kernels release the
+GIL), so a 10-seed curve uses both cores.
+
+Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``: stream 0 drives
+training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
+therefore never perturbs training, and a seed gives bit-identical results whatever ``workers``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit
+
+from abshape.agents.config import TabularConfig
+from abshape.agents.kernels import (
+    active_passive_update,
+    cumulative_probs,
+    delayed_q_update,
+    epsilon_greedy,
+    greedy_action,
+    linear_schedule,
+    sample_entry,
+    sample_state,
+    seed_state,
+    shaped_q_update,
+)
+from abshape.agents.results import RunResult
+from abshape.core import AbshapeError, check_finite
+from abshape.mdp.kernels import finite_horizon_evaluation, greedy_policy_into
+from abshape.mdp.tabular import TabularMDP
+from abshape.shaping.bonus import end_mode_code
+
+__all__ = ["ModelArrays", "check_potential", "model_arrays", "train_tabular"]
+
+ModelArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                    np.ndarray, np.ndarray]
+
+
+def model_arrays(mdp: TabularMDP) -> ModelArrays:
+    """``(ptr, cum, next_state, prob, reward, terminated, initial_cum, initial)`` for kernels.
+
+    The entries of each pair are reordered by decreasing probability and ``cum`` holds their
+    running sums, so sampling is a scan that usually stops at the first entry: a predictable
+    branch (unsorted, the scan length is random and mispredictions tripled the step time).
+    The order changes nothing but which uniform number picks which entry.
+    """
+    ptr, nxt, prob, rew, term = mdp.kernel_arrays()
+    pair = np.repeat(np.arange(ptr.shape[0] - 1), np.diff(ptr))
+    order = np.lexsort((-prob, pair))
+    nxt, prob, rew, term = nxt[order], prob[order], rew[order], term[order]
+    cum = cumulative_probs(ptr, prob)
+    init_cum = np.cumsum(mdp.initial)
+    init_cum[-1] = 1.0
+    return ptr, cum, nxt, prob, rew, term, init_cum, np.ascontiguousarray(mdp.initial)
+
+
+# --------------------------------------------------------------------------- evaluation
+@njit(cache=True, nogil=True)
+def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q, time_limit,  # type: ignore[no-untyped-def]
+                    n_episodes, eval_rng, policy, last_policy, last_exact):
+    """Greedy rollouts on the unshaped model and the exact value of the greedy policy.
+
+    Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
+    greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
+    0) and :func:`abshape.mdp.kernels.finite_horizon_evaluation` over ``time_limit`` steps. The
+    exact result is reused when the greedy policy is the same as at the last evaluation
+    (``last_policy``, ``last_exact`` hold it), which is exact and saves most of the cost late
+    in training.
+
+    Returns:
+        (mean length, mean discounted return, success fraction, exact return, exact length);
+        the rollout figures are NaN when ``n_episodes`` is 0.
+    """
+    n_actions = q.shape[1]
+    tot_len = 0.0
+    tot_ret = 0.0
+    successes = 0.0
+    for _ in range(n_episodes):
+        s = sample_state(init_cum, eval_rng)
+        g = 0.0
+        disc = 1.0
+        steps = 0
+        while steps < time_limit:
+            a = greedy_action(q, s, eval_rng)
+            k = sample_entry(ptr, cum, s * n_actions + a, eval_rng)
+            g += disc * rew[k]
+            disc *= gamma
+            steps += 1
+            if term[k]:
+                successes += 1.0
+                break
+            s = nxt[k]
+        tot_len += steps
+        tot_ret += g
+    if n_episodes > 0:
+        mean_len = tot_len / n_episodes
+        mean_ret = tot_ret / n_episodes
+        success = successes / n_episodes
+    else:
+        mean_len = np.nan
+        mean_ret = np.nan
+        success = np.nan
+    greedy_policy_into(q, 0.0, policy)
+    same = True
+    for i in range(policy.shape[0]):
+        for j in range(n_actions):
+            if policy[i, j] != last_policy[i, j]:
+                same = False
+                break
+        if not same:
+            break
+    if not same:
+        ret, length = finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy,
+                                                time_limit)
+        er = 0.0
+        el = 0.0
+        for i in range(initial.shape[0]):
+            er += initial[i] * ret[i]
+            el += initial[i] * length[i]
+        last_exact[0] = er
+        last_exact[1] = el
+        last_policy[:, :] = policy
+    return mean_len, mean_ret, success, last_exact[0], last_exact[1]
+
+
+# --------------------------------------------------------------------------- episode log
+@njit(cache=True, nogil=True)
+def _grown(arr):  # type: ignore[no-untyped-def]
+    out = np.empty(2 * arr.shape[0], dtype=arr.dtype)
+    out[:arr.shape[0]] = arr
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _n_evaluations(total_steps, eval_every):  # type: ignore[no-untyped-def]
+    return total_steps // eval_every + 1 + (1 if total_steps % eval_every != 0 else 0)
+
+
+# --------------------------------------------------------------------------- Q / active-passive
+@njit(cache=True, nogil=True)
+def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states, n_actions,  # type: ignore[no-untyped-def]
+                 potential, two_tables, rng, eval_rng, total_steps, time_limit, alpha_start,
+                 alpha_end, epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour,
+                 boot_passive, eval_every, eval_episodes, q_init):
+    """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
+
+    The behaviour table (the active one, or the only one) learns r + F (F of Eq. 1 from
+    ``potential``, end mode ``end_mode`` at terminated and truncated ends alike) and drives
+    ε-greedy exploration; it bootstraps at a time limit iff ``boot_behaviour``. The passive table
+    learns r from the same transitions with the same α and bootstraps at a time limit iff
+    ``boot_passive``. Terminated steps never bootstrap. The evaluated table is the passive one
+    (for plain Q-learning, the only one).
+
+    Returns:
+        (q_passive, q_active, eval arrays x7, episode arrays x6, n_episodes) where the episode
+        arrays are over-allocated to capacity and valid up to ``n_episodes``.
+    """
+    q_b = np.full((n_states, n_actions), q_init)
+    q_p = np.full((n_states, n_actions), q_init) if two_tables else q_b
+
+    n_eval = _n_evaluations(total_steps, eval_every)
+    ev_step = np.zeros(n_eval, np.int64)
+    ev_episode = np.zeros(n_eval, np.int64)
+    ev_len = np.zeros(n_eval)
+    ev_ret = np.zeros(n_eval)
+    ev_succ = np.zeros(n_eval)
+    ex_ret = np.zeros(n_eval)
+    ex_len = np.zeros(n_eval)
+    policy = np.zeros((n_states, n_actions))
+    last_policy = np.full((n_states, n_actions), -1.0)
+    last_exact = np.zeros(2)
+
+    cap = 1024
+    ep_len = np.zeros(cap, np.int64)
+    ep_ret = np.zeros(cap)
+    ep_shaped = np.zeros(cap)
+    ep_term = np.zeros(cap, np.bool_)
+    ep_start = np.zeros(cap, np.int64)
+    ep_last = np.zeros(cap, np.int64)
+    n_ep = 0
+
+    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
+                          time_limit, eval_episodes, eval_rng, policy, last_policy, last_exact)
+    ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
+    ei = 1
+    next_eval = eval_every
+
+    s = sample_state(init_cum, rng)
+    s0 = s
+    phi_s = potential[s]
+    t_ep = 0
+    g_raw = 0.0
+    g_shaped = 0.0
+    disc = 1.0
+    for t in range(total_steps):
+        alpha = linear_schedule(alpha_start, alpha_end, t, total_steps)
+        eps = linear_schedule(epsilon_start, epsilon_end, t, epsilon_steps)
+        a = epsilon_greedy(q_b, s, eps, rng)
+        k = sample_entry(ptr, cum, s * n_actions + a, rng)
+        s2 = nxt[k]
+        r = rew[k]
+        done = term[k]
+        t_ep += 1
+        trunc = (not done) and t_ep >= time_limit
+        end = done or trunc
+        phi_s2 = potential[s2]
+        disc_b = 0.0 if done or (trunc and not boot_behaviour) else gamma
+        if two_tables:
+            disc_p = 0.0 if done or (trunc and not boot_passive) else gamma
+            f = active_passive_update(q_b, q_p, s, a, r, s2, phi_s, phi_s2, gamma, end,
+                                      end_mode, disc_b, disc_p, alpha)
+        else:
+            f = shaped_q_update(q_b, s, a, r, s2, phi_s, phi_s2, gamma, end, end_mode, disc_b,
+                                alpha)
+        g_raw += disc * r
+        g_shaped += disc * (r + f)
+        disc *= gamma
+        if end:
+            if n_ep == ep_len.shape[0]:
+                ep_len = _grown(ep_len)
+                ep_ret = _grown(ep_ret)
+                ep_shaped = _grown(ep_shaped)
+                ep_term = _grown(ep_term)
+                ep_start = _grown(ep_start)
+                ep_last = _grown(ep_last)
+            ep_len[n_ep] = t_ep
+            ep_ret[n_ep] = g_raw
+            ep_shaped[n_ep] = g_shaped
+            ep_term[n_ep] = done
+            ep_start[n_ep] = s0
+            ep_last[n_ep] = s2
+            n_ep += 1
+            s = sample_state(init_cum, rng)
+            s0 = s
+            phi_s = potential[s]
+            t_ep = 0
+            g_raw = 0.0
+            g_shaped = 0.0
+            disc = 1.0
+        else:
+            s = s2
+            phi_s = phi_s2
+        if t + 1 == next_eval:
+            res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
+                                  time_limit, eval_episodes, eval_rng, policy, last_policy,
+                                  last_exact)
+            ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
+            ev_step[ei] = t + 1
+            ev_episode[ei] = n_ep
+            ei += 1
+            next_eval += eval_every
+    if ei < n_eval:
+        res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
+                              time_limit, eval_episodes, eval_rng, policy, last_policy,
+                              last_exact)
+        ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
+        ev_step[ei] = total_steps
+        ev_episode[ei] = n_ep
+    return (q_p, q_b, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
+            ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last, n_ep)
+
+
+# --------------------------------------------------------------------------- Delayed Q
+@njit(cache=True, nogil=True)
+def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states,  # type: ignore[no-untyped-def]
+                         n_actions, rng, eval_rng, total_steps, time_limit, boot_truncated,
+                         mask_terminal, m, epsilon1, eval_every, eval_episodes):
+    """A whole run of Delayed Q-learning (Strehl et al. 2006; SPEC §2.4).
+
+    Greedy actions (random ties) on Q initialised at 1/(1-γ). A terminated step uses 0 for
+    max Q(s') iff ``mask_terminal``; a truncated step bootstraps iff ``boot_truncated`` (the time
+    limit lies outside the MDP).
+
+    Returns:
+        Like :func:`run_q_kernel` (q_active is the same table), then the counts of attempted and
+        successful updates.
+    """
+    q = np.full((n_states, n_actions), 1.0 / (1.0 - gamma))
+    u = np.zeros((n_states, n_actions))
+    count = np.zeros((n_states, n_actions), np.int64)
+    last_attempt = np.zeros((n_states, n_actions), np.int64)
+    learn = np.ones((n_states, n_actions), np.bool_)
+    t_star = 0
+    attempts = 0
+    successes = 0
+
+    n_eval = _n_evaluations(total_steps, eval_every)
+    ev_step = np.zeros(n_eval, np.int64)
+    ev_episode = np.zeros(n_eval, np.int64)
+    ev_len = np.zeros(n_eval)
+    ev_ret = np.zeros(n_eval)
+    ev_succ = np.zeros(n_eval)
+    ex_ret = np.zeros(n_eval)
+    ex_len = np.zeros(n_eval)
+    policy = np.zeros((n_states, n_actions))
+    last_policy = np.full((n_states, n_actions), -1.0)
+    last_exact = np.zeros(2)
+
+    cap = 1024
+    ep_len = np.zeros(cap, np.int64)
+    ep_ret = np.zeros(cap)
+    ep_term = np.zeros(cap, np.bool_)
+    ep_start = np.zeros(cap, np.int64)
+    ep_last = np.zeros(cap, np.int64)
+    n_ep = 0
+
+    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
+                          time_limit, eval_episodes, eval_rng, policy, last_policy, last_exact)
+    ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
+    ei = 1
+    next_eval = eval_every
+
+    s = sample_state(init_cum, rng)
+    s0 = s
+    t_ep = 0
+    g_raw = 0.0
+    disc = 1.0
+    for t in range(total_steps):
+        a = greedy_action(q, s, rng)
+        k = sample_entry(ptr, cum, s * n_actions + a, rng)
+        s2 = nxt[k]
+        r = rew[k]
+        done = term[k]
+        t_ep += 1
+        trunc = (not done) and t_ep >= time_limit
+        if (done and mask_terminal) or (trunc and not boot_truncated):
+            outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, 0.0,
+                                               s2, t + 1, t_star, m, epsilon1)
+        else:
+            outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, gamma,
+                                               s2, t + 1, t_star, m, epsilon1)
+        if outcome >= 2 and outcome <= 4:
+            attempts += 1
+            if outcome == 2:
+                successes += 1
+        g_raw += disc * r
+        disc *= gamma
+        if done or trunc:
+            if n_ep == ep_len.shape[0]:
+                ep_len = _grown(ep_len)
+                ep_ret = _grown(ep_ret)
+                ep_term = _grown(ep_term)
+                ep_start = _grown(ep_start)
+                ep_last = _grown(ep_last)
+            ep_len[n_ep] = t_ep
+            ep_ret[n_ep] = g_raw
+            ep_term[n_ep] = done
+            ep_start[n_ep] = s0
+            ep_last[n_ep] = s2
+            n_ep += 1
+            s = sample_state(init_cum, rng)
+            s0 = s
+            t_ep = 0
+            g_raw = 0.0
+            disc = 1.0
+        else:
+            s = s2
+        if t + 1 == next_eval:
+            res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
+                                  time_limit, eval_episodes, eval_rng, policy, last_policy,
+                                  last_exact)
+            ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
+            ev_step[ei] = t + 1
+            ev_episode[ei] = n_ep
+            ei += 1
+            next_eval += eval_every
+    if ei < n_eval:
+        res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
+                              time_limit, eval_episodes, eval_rng, policy, last_policy,
+                              last_exact)
+        ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
+        ev_step[ei] = total_steps
+        ev_episode[ei] = n_ep
+    return (q, q, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
+            ep_len, ep_ret, ep_ret, ep_term, ep_start, ep_last, n_ep, attempts, successes)
+
+
+# --------------------------------------------------------------------------- Python front
+def check_potential(potential: np.ndarray | Sequence[float] | None, n_states: int) -> np.ndarray:
+    """Validate Φ over the states: shape (S,), finite; None gives zeros.
+
+    Raises:
+        AbshapeError: for a wrong shape or NaN/inf entries.
+
+    Example:
+        >>> check_potential(None, 3).tolist()
+        [0.0, 0.0, 0.0]
+        >>> check_potential([0.0, 1.0], 3)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: potential has shape (2,), expected (3,): one value per state
+    """
+    if potential is None:
+        return np.zeros(n_states)
+    try:
+        phi = np.ascontiguousarray(np.asarray(potential, dtype=np.float64))
+    except (TypeError, ValueError) as err:
+        raise AbshapeError(f"potential must be an array of numbers: {err}") from err
+    if phi.shape != (n_states,):
+        raise AbshapeError(
+            f"potential has shape {phi.shape}, expected ({n_states},): one value per state"
+        )
+    check_finite("potential", phi)
+    return phi
+
+
+def _check_seeds(seeds: Iterable[int] | int) -> list[int]:
+    if isinstance(seeds, int | np.integer):
+        raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. range({int(seeds)})")
+    out = []
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0:
+            raise AbshapeError(f"seed {s!r} is not a non-negative integer")
+        out.append(int(s))
+    if not out:
+        raise AbshapeError("seeds is empty; give at least one seed")
+    return out
+
+
+def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> None:
+    if not isinstance(mdp, TabularMDP):
+        raise AbshapeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
+    if not isinstance(config, TabularConfig):
+        raise AbshapeError(
+            f"config must be a TabularConfig, got {type(config).__name__}; "
+            "use TabularConfig.from_dict for dicts"
+        )
+    if config.algorithm == "delayed_q":
+        if phi_given:
+            raise AbshapeError("delayed_q does not use a potential; pass potential=None")
+        if not mdp.gamma < 1.0:
+            raise AbshapeError(
+                f"delayed_q needs gamma < 1 (Q starts at 1/(1-gamma)); the MDP has {mdp.gamma}"
+            )
+        if mdp.nnz and (mdp.reward.min() < 0.0 or mdp.reward.max() > 1.0):
+            raise AbshapeError(
+                "delayed_q assumes rewards in [0, 1] (its optimistic start 1/(1-gamma)); "
+                f"the MDP's rewards span [{mdp.reward.min()}, {mdp.reward.max()}]"
+            )
+
+
+def _run_one(arrays: ModelArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
+             phi: np.ndarray) -> RunResult:
+    ptr, cum, nxt, prob, rew, term, init_cum, initial = arrays
+    rng = seed_state(seed, 0)
+    eval_rng = seed_state(seed, 1)
+    S, A = mdp.n_states, mdp.n_actions
+    t0 = time.perf_counter()
+    if config.algorithm == "delayed_q":
+        out = run_delayed_q_kernel(
+            ptr, cum, nxt, prob, rew, term, init_cum, initial, mdp.gamma, S, A, rng, eval_rng,
+            config.total_steps, config.time_limit, config.passive_bootstrap_on_truncation,
+            config.delayed_mask_terminal, config.delayed_m, config.delayed_epsilon1,
+            config.eval_every, config.eval_episodes)
+    else:
+        two = config.algorithm == "active_passive"
+        boot_b = (config.active_bootstrap_on_truncation if two
+                  else config.passive_bootstrap_on_truncation)
+        out = run_q_kernel(
+            ptr, cum, nxt, prob, rew, term, init_cum, initial, mdp.gamma, S, A, phi, two, rng,
+            eval_rng, config.total_steps, config.time_limit, config.alpha_start,
+            config.alpha_end, config.epsilon_start, config.epsilon_end, config.epsilon_steps,
+            end_mode_code(config.end_mode), boot_b, config.passive_bootstrap_on_truncation,
+            config.eval_every, config.eval_episodes, config.q_init)
+    wall = time.perf_counter() - t0
+    (q_p, q_b, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
+     ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last, n_ep) = out[:16]
+    n = int(n_ep)
+    return RunResult(
+        seed=seed, config=config, algorithm=config.algorithm, q_passive=q_p,
+        q_active=q_b if config.algorithm == "active_passive" else None,
+        eval_step=ev_step, eval_episode=ev_episode, eval_length=ev_len, eval_return=ev_ret,
+        eval_success=ev_succ, exact_return=ex_ret, exact_length=ex_len,
+        episode_length=ep_len[:n].copy(), episode_return=ep_ret[:n].copy(),
+        episode_shaped_return=ep_shaped[:n].copy(), episode_terminated=ep_term[:n].copy(),
+        steps_per_s=config.total_steps / wall if wall > 0 else float("inf"), wall_s=wall,
+        episode_start_state=ep_start[:n].copy(), episode_last_state=ep_last[:n].copy(),
+    )
+
+
+def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
+                  potential: np.ndarray | Sequence[float] | None = None,
+                  workers: int | None = None) -> list[RunResult]:
+    """Train one learner on a tabular model, one compiled run per seed, seeds spread on threads.
+
+    Args:
+        mdp: the model to learn in (sampled by the kernel; γ is the model's).
+        config: the learner (``config.algorithm``).
+        seeds: one run per seed (non-negative integers).
+        potential: Φ over the MDP's states, shape (S,) (None: zeros). Active-passive's active
+            table learns r + F (Eq. 1); plain Q-learning with a potential is a single shaped
+            table; Delayed Q takes none.
+        workers: threads (default: all cores, at most ``len(seeds)``). Results do not depend on
+            it: each seed's run is bit-identical whatever ``workers``.
+
+    Returns:
+        One :class:`RunResult` per seed, in the order of ``seeds``.
+
+    Raises:
+        AbshapeError: for a bad model, potential, seed list or worker count, before training.
+
+    Example:
+        A two-state chain: the passive table learns Q(0, 0) = 1, whatever the potential.
+
+        >>> m = TabularMDP.from_transitions(
+        ...     2, 1, [(0, 0, 1, 1.0, 1.0, True), (1, 0, 1, 1.0, 0.0, True)], initial=[1, 0],
+        ...     gamma=0.9)
+        >>> cfg = TabularConfig("active_passive", total_steps=200, time_limit=5, alpha_end=0.1)
+        >>> [run] = train_tabular(m, cfg, seeds=[0], potential=[5.0, 0.0])
+        >>> round(float(run.q_passive[0, 0]), 6), run.n_episodes, float(run.exact_length[-1])
+        (1.0, 200, 1.0)
+    """
+    _check_model(mdp, config, potential is not None)
+    seed_list = _check_seeds(seeds)
+    phi = check_potential(potential, mdp.n_states)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise AbshapeError(f"workers is {workers!r}; it must be an integer >= 1")
+    workers = min(int(workers), len(seed_list))
+    arrays = model_arrays(mdp)
+    if workers == 1:
+        return [_run_one(arrays, mdp, config, s, phi) for s in seed_list]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(lambda s: _run_one(arrays, mdp, config, s, phi), seed_list))

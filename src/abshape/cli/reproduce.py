@@ -1,0 +1,126 @@
+"""``abshape reproduce``: the paper's tabular figures (and fig6 when the deep part is installed).
+
+Examples::
+
+    abshape reproduce all                        # every figure, 10 runs, into results/
+    abshape reproduce fig3b --runs 3 --out /tmp/r
+    abshape reproduce --config my_fig7.json      # an edited copy of a built-in config
+    abshape reproduce all --backend ray --workers 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import json
+import sys
+from typing import Any
+
+from abshape.core import AbshapeError
+
+TABULAR = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation")
+DEEP = {"fig6": "run_fig6", "fig6-grid": "run_fig6_grid"}
+CHOICES = (*TABULAR, *DEEP, "all")
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``reproduce`` command."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's figures: sweep, statistics, plots, report",
+        description="Train every curve of a figure for N seeds (resuming finished runs), then "
+        "write OUT/FIG/summary.json, plots and OUT/report.md/.html.",
+    )
+    p.add_argument("figure", nargs="?", choices=CHOICES, metavar="FIG",
+                   help=f"one of {', '.join(CHOICES)} ('all' = the tabular figures)")
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="an experiment config JSON file (copy one from "
+                   "abshape/experiments/configs/); repeatable")
+    p.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="seeds per curve (default: the config's, 10)")
+    p.add_argument("--out", default="results", metavar="DIR", help="output folder (results)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="parallel runs (default: all cores)")
+    p.add_argument("--pool", choices=("thread", "process"), default=None,
+                   help="local backend: threads (default; the kernels release the GIL) or "
+                   "processes")
+    p.add_argument("--address", default=None,
+                   help="ray backend: cluster address (default: start a local Ray)")
+    p.add_argument("--on-change", choices=("error", "rerun"), default="error",
+                   help="what to do with run files made by a different config (default: error)")
+    p.add_argument("--no-report", action="store_true", help="skip report.md/report.html")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as JSON on stdout; no progress bar")
+    p.set_defaults(func=handle)
+
+
+def _deep(name: str) -> Any:
+    try:
+        module = importlib.import_module("abshape.experiments.fig6")
+    except ImportError as err:
+        raise AbshapeError(
+            f"{name} needs the deep part (abshape.experiments.fig6 and torch: "
+            f"pip install 'abshape[deep]'): {err}"
+        ) from err
+    fn = getattr(module, DEEP[name], None)
+    if fn is None:
+        raise AbshapeError(f"abshape.experiments.fig6 has no {DEEP[name]}(); cannot run {name}")
+    return fn
+
+
+def _call_deep(name: str, args: argparse.Namespace) -> Any:
+    fn = _deep(name)
+    offered = {"out": args.out, "runs": args.runs, "workers": args.workers,
+               "progress": not args.json, "on_change": args.on_change}
+    params = inspect.signature(fn).parameters
+    kwargs = {k: v for k, v in offered.items() if k in params and v is not None}
+    return fn(**kwargs)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run the command."""
+    from abshape.experiments.backends import DEFAULT_POOL
+    from abshape.experiments.config import load_config
+    from abshape.experiments.reproduce import reproduce
+
+    if args.runs is not None and args.runs < 1:
+        raise AbshapeError(f"--runs is {args.runs}; give at least 1")
+    if args.workers is not None and args.workers < 1:
+        raise AbshapeError(f"--workers is {args.workers}; give at least 1")
+    if args.figure is None and not args.config:
+        raise AbshapeError("name a figure (" + ", ".join(CHOICES) + ") or give --config FILE")
+    if args.figure in DEEP:
+        if args.config:
+            raise AbshapeError(f"--config applies to the tabular figures, not {args.figure}")
+        result = _call_deep(args.figure, args)
+        if args.json:
+            print(json.dumps(result, indent=2, default=str))
+        else:
+            print(f"{args.figure}: done; results under {args.out}")
+        return 0
+    names = list(TABULAR) if args.figure == "all" else [args.figure] if args.figure else []
+    configs = [load_config(n) for n in names] + [load_config(p) for p in args.config]
+    seen: set[str] = set()
+    for c in configs:
+        if c.name in seen:
+            raise AbshapeError(f"two configs are named {c.name!r}; give each a distinct name")
+        seen.add(c.name)
+    command = "abshape " + " ".join(sys.argv[1:]) if sys.argv[1:] else "abshape reproduce"
+    result = reproduce(configs, args.out, runs=args.runs, backend=args.backend,
+                       workers=args.workers, pool=args.pool or DEFAULT_POOL,
+                       address=args.address, progress=not args.json,
+                       on_change=args.on_change, command=command, report=not args.no_report)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    t = result["timing"]
+    print(f"trained {t['runs_trained']} runs ({t['runs_skipped']} already done) in "
+          f"{t['train_wall_s']:.1f} s; total {t['total_wall_s']:.1f} s")
+    for name, fig in result["figures"].items():
+        for v in fig["verdicts"]:
+            print(f"  {name}: {v['verdict']}: {v['text']}")
+    if "report" in result:
+        print(f"report: {result['report']['markdown']} and {result['report']['html']}")
+    return 0

@@ -1,0 +1,65 @@
+"""Gymnasium ids of the built-in domains, registered on import of :mod:`abshape.envs`.
+
+Ground grids carry the paper's time limits (:data:`abshape.envs.maps.TIME_LIMITS`); abstract room
+levels carry 30 steps [ref]. ``...AbstractB`` and ``...AbstractC`` are the modelling-error variants
+M2(b) (extra edge p-G) and M2(c) (p-G and b-p) of Fig. 7.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from abshape.envs.maps import ABSTRACT_TIME_LIMIT, TIME_LIMITS
+
+ENV_SPECS: dict[str, dict[str, Any]] = {
+    "abshape/Rooms4-v0": {
+        "entry_point": "abshape.envs.grid:GridEnv",
+        "kwargs": {"grid": "rooms4", "fail_prob": 0.05},
+        "max_episode_steps": TIME_LIMITS["rooms4"],
+    },
+    "abshape/Rooms8-v0": {
+        "entry_point": "abshape.envs.grid:GridEnv",
+        "kwargs": {"grid": "rooms8", "fail_prob": 0.05},
+        "max_episode_steps": TIME_LIMITS["rooms8"],
+    },
+    "abshape/Rooms4Abstract-v0": {
+        "entry_point": "abshape.envs.rooms:RoomEnv",
+        "kwargs": {"grid": "rooms4", "fail_prob": 0.1},
+        "max_episode_steps": ABSTRACT_TIME_LIMIT,
+    },
+    "abshape/Rooms8Abstract-v0": {
+        "entry_point": "abshape.envs.rooms:RoomEnv",
+        "kwargs": {"grid": "rooms8", "fail_prob": 0.1},
+        "max_episode_steps": ABSTRACT_TIME_LIMIT,
+    },
+    "abshape/Rooms8AbstractB-v0": {
+        "entry_point": "abshape.envs.rooms:RoomEnv",
+        "kwargs": {"grid": "rooms8", "fail_prob": 0.1, "extra_edges": "p-G"},
+        "max_episode_steps": ABSTRACT_TIME_LIMIT,
+    },
+    "abshape/Rooms8AbstractC-v0": {
+        "entry_point": "abshape.envs.rooms:RoomEnv",
+        "kwargs": {"grid": "rooms8", "fail_prob": 0.1, "extra_edges": "p-G,b-p"},
+        "max_episode_steps": ABSTRACT_TIME_LIMIT,
+    },
+}
+"""The registered ids and their :func:`gymnasium.register` arguments."""
+
+
+def register_envs() -> tuple[str, ...]:
+    """Register every id of :data:`ENV_SPECS` that is not registered yet; returns all ids.
+
+    Idempotent, so importing :mod:`abshape.envs` twice (or the Gymnasium plugin hook) is
+    harmless.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> "abshape/Rooms8-v0" in register_envs() and "abshape/Rooms8-v0" in gym.registry
+        True
+    """
+    for env_id, spec in ENV_SPECS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, **spec)
+    return tuple(ENV_SPECS)

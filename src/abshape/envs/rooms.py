@@ -1,0 +1,358 @@
+"""Abstract room MDPs (SPEC §1.3, M2 in the paper) and, generally, MDPs over partitions of cells.
+
+A partition of a map's cells into blocks (regions, or smaller tiles inside regions) defines an
+abstract "go to block j" MDP: states are blocks, there is one action per block; if the current
+block and j are connected (some two 4-neighbouring cells lie in them) or joined by an extra edge,
+the action reaches j with probability 1 - ``fail_prob`` and stays otherwise; any other action
+stays. Entering a goal block gives reward 1 and terminates; goal blocks are terminating
+self-loops with reward 0 (a Goal MDP, Def. 2). The mapping φ sends each cell to its block; goal
+blocks must be exactly the blocks of goal cells (Assumption 4, Eq. 9-11).
+
+Extra edges model the paper's modelling errors (Fig. 7): M2(b) adds ``p-G`` and M2(c) adds
+``p-G,b-p`` to the 8-rooms abstraction, transitions impossible in the grid. Edges are undirected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from abshape.core import AbshapeError, BoolArray, IntArray
+from abshape.envs.grid import check_fail_prob
+from abshape.envs.maps import GridMap, load_map
+from abshape.envs.render import grid_ansi, grid_rgb
+from abshape.mdp import TabularMDP
+from abshape.shaping import GoalConsistency, TabularMapping, goal_consistency
+
+MAX_BLOCKS = 4096
+"""Most blocks :func:`partition_mdp` accepts: its model has one action per block (B² pairs)."""
+
+EdgeSpec = str | Sequence[str] | Sequence[tuple[str, str]]
+
+
+def parse_edges(spec: EdgeSpec) -> tuple[tuple[str, str], ...]:
+    """Parse extra abstract edges: ``"p-G,b-p"``, ``["p-G", "b-p"]`` or ``[("p", "G")]``.
+
+    Each edge joins two region characters (``a-b``, exactly three characters, so ``-`` may itself
+    be a region). Whitespace around edges is ignored; an empty spec gives no edges.
+
+    Raises:
+        AbshapeError: for a malformed edge, naming it.
+
+    Example:
+        >>> parse_edges("p-G, b-p")
+        (('p', 'G'), ('b', 'p'))
+        >>> parse_edges("")
+        ()
+    """
+    items: list[Any]
+    if isinstance(spec, str):
+        items = [s for s in (part.strip() for part in spec.split(",")) if s]
+    else:
+        items = list(spec)
+    out: list[tuple[str, str]] = []
+    for item in items:
+        if isinstance(item, str):
+            edge = item.strip()
+            if len(edge) != 3 or edge[1] != "-":
+                raise AbshapeError(
+                    f"extra edge {item!r} is not of the form 'a-b' (two region characters "
+                    "joined by '-'); write e.g. 'p-G,b-p'"
+                )
+            a, b = edge[0], edge[2]
+        elif isinstance(item, tuple | list) and len(item) == 2 and all(
+                isinstance(c, str) and len(c) == 1 for c in item):
+            a, b = item[0], item[1]
+        else:
+            raise AbshapeError(
+                f"extra edge {item!r} is neither 'a-b' nor a pair of region characters"
+            )
+        if a == b:
+            raise AbshapeError(f"extra edge {a}-{b} joins a region to itself; drop it")
+        out.append((a, b))
+    return tuple(out)
+
+
+def region_mapping(grid: GridMap | str) -> TabularMapping:
+    """φ from cells to regions (cell index -> region index).
+
+    Example:
+        >>> region_mapping("rooms4").phi[:5].tolist()   # the first cells lie in 'g' then 'y'
+        [0, 0, 0, 0, 1]
+    """
+    grid = load_map(grid)
+    return TabularMapping(grid.cell_region, grid.n_regions, require_surjective=True)
+
+
+def _check_labels(grid: GridMap, labels: Sequence[int] | np.ndarray) -> tuple[IntArray, int]:
+    lab = np.asarray(labels)
+    if lab.shape != (grid.n_cells,):
+        raise AbshapeError(
+            f"labels has shape {lab.shape}, expected ({grid.n_cells},): one block per cell of "
+            f"map {grid.name!r}"
+        )
+    if lab.size and not np.issubdtype(lab.dtype, np.integer):
+        raise AbshapeError(f"labels must hold integer block indices, got dtype {lab.dtype}")
+    lab = lab.astype(np.int64)
+    if lab.min() < 0:
+        raise AbshapeError(f"labels[{int(np.argmin(lab))}] is {lab.min()}; blocks are >= 0")
+    n_blocks = int(lab.max()) + 1
+    missing = np.setdiff1d(np.arange(n_blocks), lab)
+    if missing.size:
+        raise AbshapeError(
+            f"block {int(missing[0])} has no cells; number the blocks 0..B-1 without gaps"
+        )
+    return lab, n_blocks
+
+
+def partition_adjacency(grid: GridMap, labels: Sequence[int] | np.ndarray,
+                        extra_edges: Sequence[tuple[int, int]] = ()) -> BoolArray:
+    """(B, B) symmetric connectivity of a partition: derived edges plus ``extra_edges``.
+
+    Example:
+        >>> adj = partition_adjacency(load_map("rooms4"), load_map("rooms4").cell_region)
+        >>> adj.astype(int).tolist()        # regions g y r b
+        [[0, 1, 1, 0], [1, 0, 0, 1], [1, 0, 0, 1], [0, 1, 1, 0]]
+    """
+    lab, n_blocks = _check_labels(grid, labels)
+    adj = np.zeros((n_blocks, n_blocks), dtype=bool)
+    for i, j in grid.label_edges(lab):
+        adj[i, j] = adj[j, i] = True
+    for edge in extra_edges:
+        i, j = (int(v) for v in edge)
+        if not (0 <= i < n_blocks and 0 <= j < n_blocks) or i == j:
+            raise AbshapeError(
+                f"extra edge {edge!r} must join two different blocks in [0, {n_blocks})"
+            )
+        adj[i, j] = adj[j, i] = True
+    return adj
+
+
+def check_goal_blocks(grid: GridMap, labels: Sequence[int] | np.ndarray) -> GoalConsistency:
+    """Assumption 4 (Eq. 9-11) for a partition, with goal blocks = blocks holding goal cells.
+
+    ``.ok`` is True iff every block is all goal cells or has none.
+    """
+    lab, n_blocks = _check_labels(grid, labels)
+    goal_blocks = np.zeros(n_blocks, dtype=bool)
+    goal_blocks[lab[grid.is_goal_cell]] = True
+    return goal_consistency(TabularMapping(lab, n_blocks), grid.is_goal_cell, goal_blocks)
+
+
+def partition_mdp(
+    grid: GridMap | str,
+    labels: Sequence[int] | np.ndarray,
+    fail_prob: float = 0.1,
+    gamma: float = 0.9,
+    extra_edges: Sequence[tuple[int, int]] = (),
+    state_names: Sequence[str] | None = None,
+    allow_goal_mismatch: bool = False,
+) -> TabularMDP:
+    """The "go to block j" MDP over a partition of the cells (module docstring).
+
+    Args:
+        grid: the map (its goal cells define the goal blocks).
+        labels: block index per cell, shape (n_cells,), blocks numbered 0..B-1.
+        fail_prob: probability that a move between connected blocks stays instead (paper: 0.1).
+        gamma: discount γ (paper: 0.9).
+        extra_edges: additional undirected edges as pairs of block indices.
+        state_names: optional names of the blocks.
+        allow_goal_mismatch: accept a partition that breaks Assumption 4 (a block mixing goal
+            and non-goal cells); such a block counts as a goal. Off by default.
+
+    Raises:
+        AbshapeError: for a map without goals, bad labels or edges, more than
+            :data:`MAX_BLOCKS` blocks, or a partition breaking Assumption 4.
+
+    Example:
+        Three regions in a row, a-b-c, goal c: V*(b) = 0.9 + 0.1 γ V*(b) and
+        V*(a) = 0.9 γ V*(b) + 0.1 γ V*(a).
+
+        >>> from abshape.mdp import value_iteration
+        >>> m = GridMap("row", ("#####", "#abc#", "#####"), (1, 1), ("c",))
+        >>> v = value_iteration(partition_mdp(m, m.cell_region)).values
+        >>> vb = 0.9 / (1 - 0.09)
+        >>> bool(np.allclose(v, [0.81 * vb / 0.91, vb, 0.0]))
+        True
+    """
+    grid = load_map(grid)
+    if not grid.goal_regions:
+        raise AbshapeError(
+            f"map {grid.name!r} has no goal regions, so its abstract MDP has no reward; add a "
+            "'goal: R' header line, or take the goal from a task automaton"
+        )
+    f = check_fail_prob(fail_prob)
+    lab, B = _check_labels(grid, labels)
+    if B > MAX_BLOCKS:
+        raise AbshapeError(
+            f"the partition has {B} blocks; partition_mdp has one action per block and accepts "
+            f"at most {MAX_BLOCKS}: use larger blocks"
+        )
+    consistency = check_goal_blocks(grid, lab)
+    if not consistency.ok and not allow_goal_mismatch:
+        raise AbshapeError(
+            consistency.message(state_names) + "; make goal blocks hold only goal cells, or "
+            "pass allow_goal_mismatch=True"
+        )
+    goal = np.zeros(B, dtype=bool)
+    goal[lab[grid.is_goal_cell]] = True
+    adj = partition_adjacency(grid, lab, extra_edges)
+    adj[goal] = False  # goal blocks only self-loop
+    # Per pair (i, j): slot 0 = reach j (prob 1 - f if connected), slot 1 = stay.
+    move_p = np.where(adj, 1.0 - f, 0.0)
+    stay_p = 1.0 - move_p
+    i_idx = np.broadcast_to(np.arange(B)[:, None], (B, B))
+    j_idx = np.broadcast_to(np.arange(B)[None, :], (B, B))
+    nxt = np.stack([j_idx, i_idx], axis=-1)
+    prob = np.stack([move_p, stay_p], axis=-1)
+    keep = prob > 0.0
+    counts = keep.reshape(B * B, 2).sum(axis=1)
+    ptr = np.zeros(B * B + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    next_state = nxt[keep]
+    from_goal = np.broadcast_to(goal[:, None, None], keep.shape)[keep]
+    enters = goal[next_state] & ~from_goal
+    initial = np.zeros(B)
+    initial[lab[grid.start_cell]] = 1.0
+    action_names = None if state_names is None else [f"go {n}" for n in state_names]
+    return TabularMDP(B, B, ptr, next_state, prob[keep], enters.astype(np.float64),
+                      enters | from_goal, initial, gamma, state_names=state_names,
+                      action_names=action_names)
+
+
+def _region_edge_indices(grid: GridMap, extra_edges: EdgeSpec) -> tuple[tuple[int, int], ...]:
+    return tuple((grid.region_index(a), grid.region_index(b)) for a, b in parse_edges(extra_edges))
+
+
+def room_mdp(grid: GridMap | str, fail_prob: float = 0.1, gamma: float = 0.9,
+             extra_edges: EdgeSpec = ()) -> TabularMDP:
+    """The abstract room MDP M2: :func:`partition_mdp` over the map's regions.
+
+    States are regions (named by their characters, in :attr:`GridMap.regions` order), action j
+    is "go j". ``extra_edges`` takes region characters (``"p-G,b-p"``, see :func:`parse_edges`).
+
+    Example:
+        >>> from abshape.mdp import value_iteration
+        >>> m = room_mdp("rooms8")
+        >>> m.state_names, m.action_names[:2]
+        (('g', 'b', 'o', 'p', 'r', 'y', 'B', 'G'), ('go g', 'go b'))
+        >>> v = value_iteration(m).values
+        >>> round(float(v[m.state_names.index("B")]), 6)   # one step from G: 0.9 / (1 - 0.1 γ)
+        0.989011
+    """
+    grid = load_map(grid)
+    return partition_mdp(grid, grid.cell_region, fail_prob, gamma,
+                         _region_edge_indices(grid, extra_edges), state_names=grid.regions)
+
+
+def block_partition(grid: GridMap | str, block: int = 2) -> tuple[IntArray, TabularMapping]:
+    """Split every region into ``block`` x ``block`` tiles: a middle level between cells and rooms.
+
+    A block is the set of cells in the same tile *and* the same region, so blocks nest inside
+    regions (rooms -> blocks -> cells). Blocks are numbered by first appearance in row-major cell
+    order. A block may be disconnected inside its tile where walls cut it diagonally; the
+    partition MDP then still treats it as one state.
+
+    Returns:
+        ``(labels, phi_blocks)``: the block of each cell (feed it to :func:`partition_mdp` and to
+        :class:`TabularMapping`), and φ from blocks to regions.
+
+    Example:
+        5x5 tiles cut rooms4's g into 3 blocks (its room and two door cells), y into 2, and
+        leave r and b whole:
+
+        >>> labels, up = block_partition("rooms4", 5)
+        >>> int(labels.max()) + 1, np.bincount(up.phi).tolist()    # regions g y r b
+        (7, [3, 2, 1, 1])
+    """
+    grid = load_map(grid)
+    if int(block) != block or block < 1:
+        raise AbshapeError(f"block is {block!r}; it must be a positive integer")
+    b = int(block)
+    xs, ys = grid.cells[:, 0] // b, grid.cells[:, 1] // b
+    tiles_x = (grid.width + b - 1) // b
+    key = (grid.cell_region * ((grid.height + b - 1) // b) + ys) * tiles_x + xs
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    # Renumber so that blocks appear in row-major cell order.
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    labels = rank[inverse.ravel()].astype(np.int64)
+    block_region = np.empty(order.size, dtype=np.int64)
+    block_region[labels] = grid.cell_region
+    return labels, TabularMapping(block_region, grid.n_regions, require_surjective=True)
+
+
+class RoomEnv(gym.Env[int, int]):
+    """Gymnasium simulator of the room MDP M2; :meth:`to_mdp` is its exact model.
+
+    Observations and actions are region indices (``Discrete(n_regions)``). Action j moves to
+    region j with probability 1 - ``fail_prob`` if it is connected to the current one, else
+    the agent stays. Randomness comes from ``self.np_random`` only. No internal time limit
+    (registered ids use 30 steps).
+
+    Example:
+        >>> env = RoomEnv("rooms8")
+        >>> obs, info = env.reset(seed=0)
+        >>> info["region"], int(env.action_space.n)
+        ('g', 8)
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}  # noqa: RUF012
+
+    def __init__(self, grid: GridMap | str = "rooms8", fail_prob: float = 0.1,
+                 extra_edges: EdgeSpec = (), render_mode: str | None = None) -> None:
+        self.grid = load_map(grid)
+        self.fail_prob = check_fail_prob(fail_prob)
+        self.extra_edges = parse_edges(extra_edges)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise AbshapeError(f"render_mode is {render_mode!r}; use None, 'ansi' or 'rgb_array'")
+        self.render_mode = render_mode
+        self.to_mdp()  # validates goals, edges and Assumption 4 up front
+        self._adj = partition_adjacency(self.grid, self.grid.cell_region,
+                                        _region_edge_indices(self.grid, self.extra_edges))
+        self._goal = self.grid.is_goal_region
+        n = self.grid.n_regions
+        self.observation_space = spaces.Discrete(n)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(n)  # type: ignore[assignment]
+        self._start = int(self.grid.cell_region[self.grid.start_cell])
+        self._region = self._start
+
+    def to_mdp(self, gamma: float = 0.9) -> TabularMDP:
+        """The exact model with the same dynamics (:func:`room_mdp`)."""
+        return room_mdp(self.grid, self.fail_prob, gamma, self.extra_edges)
+
+    def _info(self) -> dict[str, Any]:
+        return {"region": self.grid.regions[self._region]}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[int, dict[str, Any]]:
+        """Start in the region of the map's start cell."""
+        super().reset(seed=seed)
+        self._region = self._start
+        return self._region, self._info()
+
+    def step(self, action: int) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Try to go to region ``action``; reward 1 and ``terminated`` on entering a goal."""
+        j = int(action)
+        if not 0 <= j < self.grid.n_regions:
+            raise AbshapeError(f"action {action!r} is not a region index in [0, "
+                               f"{self.grid.n_regions})")
+        if self._goal[self._region]:
+            return self._region, 0.0, True, False, self._info()
+        if self._adj[self._region, j] and self.np_random.random() < 1.0 - self.fail_prob:
+            self._region = j
+        terminated = bool(self._goal[self._region])
+        return self._region, 1.0 if terminated else 0.0, terminated, False, self._info()
+
+    def render(self) -> str | np.ndarray | None:
+        """The map with the current region marked (``*`` in text, brighter in RGB)."""
+        if self.render_mode == "ansi":
+            return grid_ansi(self.grid, highlight_region=self._region)
+        if self.render_mode == "rgb_array":
+            return grid_rgb(self.grid, highlight_region=self._region)
+        return None

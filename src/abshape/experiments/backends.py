@@ -1,0 +1,89 @@
+"""Where runs execute: a local pool (threads or processes) or Ray.
+
+A backend takes tasks and yields ``(task, arrays)`` as each finishes, in completion order; the
+runner writes every result to disk as soon as it arrives. Each backend calls the same worker
+function (:func:`~abshape.experiments.tasks.execute_spec`), and every run depends only on its own
+spec and seed, so results are identical whatever the backend, the worker count or the order.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import (
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    as_completed,
+)
+
+import numpy as np
+
+from abshape.core import AbshapeError
+from abshape.experiments.tasks import RunTask, execute_spec, run_arrays
+
+BACKENDS = ("local", "ray")
+POOLS = ("thread", "process")
+DEFAULT_POOL = "thread"
+"""Threads: the engine's kernels release the GIL, and threads share the compiled code and the
+cached models, where each process would first re-import numba and reload the kernels."""
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_task_arrays(spec: str) -> dict[str, np.ndarray]:
+    """Worker entry point: train one run, return its file's arrays."""
+    run, potential = execute_spec(spec)
+    return run_arrays(run, potential)
+
+
+def _executor(pool: str, workers: int) -> Executor:
+    if pool == "thread":
+        return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="abshape-run")
+    if pool == "process":
+        # forkserver: children start clean (no inherited threads or locks), cheaper than spawn.
+        return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver"))
+    raise AbshapeError(f"pool is {pool!r}; use one of {POOLS}")
+
+
+def run_local(tasks: Sequence[RunTask], workers: int | None = None, pool: str = DEFAULT_POOL,
+              ) -> Iterator[tuple[RunTask, dict[str, np.ndarray]]]:
+    """Run ``tasks`` on a local pool of ``workers`` (default: all cores)."""
+    if not tasks:
+        return
+    n = min(workers or default_workers(), len(tasks))
+    if n < 1:
+        raise AbshapeError(f"workers is {workers}; give at least 1")
+    ex = _executor(pool, n)
+    futures: dict[Future[dict[str, np.ndarray]], RunTask] = {}
+    try:
+        for t in tasks:
+            futures[ex.submit(run_task_arrays, t.spec)] = t
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+    finally:
+        # On Ctrl-C or an error, drop the queue; running threads finish their current run.
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
+def run_tasks(tasks: Sequence[RunTask], backend: str = "local", workers: int | None = None,
+              pool: str = DEFAULT_POOL, address: str | None = None,
+              ) -> Iterator[tuple[RunTask, dict[str, np.ndarray]]]:
+    """Dispatch to a backend (``"local"`` or ``"ray"``)."""
+    if workers is not None and workers < 1:
+        raise AbshapeError(f"workers is {workers}; give at least 1")
+    if backend == "local":
+        return run_local(tasks, workers, pool)
+    if backend == "ray":
+        from abshape.experiments.ray_backend import run_ray
+
+        return run_ray(tasks, workers, address)
+    raise AbshapeError(f"backend is {backend!r}; use one of {BACKENDS}")

@@ -1,0 +1,494 @@
+"""Experiment configs: typed, frozen, validated; one JSON file per figure.
+
+A config names a map, the ground level (failure probability, γ, time limit), the abstract level
+(its MDP settings and its learner), the abstractions (the room MDP with optional extra edges,
+Fig. 7's modelling errors), the curves (a learner, optionally shaped from one abstraction) and the
+paper's claims to check. The built-in configs live in ``abshape/experiments/configs/*.json``;
+copy one, edit it and pass it with ``abshape reproduce --config FILE``.
+
+The learner of each curve is ``defaults`` updated by the curve's ``agent`` dict, then validated by
+:class:`~abshape.agents.config.TabularConfig`; the time limit comes from the level, never from the
+learner dict, so a level has a single time limit.
+
+Every unknown key and every bad value is an :class:`~abshape.core.AbshapeError` naming it, with
+the path of the key (``curves.shaped.agent.alpha_start``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from abshape.core import AbshapeError
+
+if TYPE_CHECKING:
+    from abshape.agents.config import TabularConfig
+
+CLAIM_CHECKS = (
+    "all_converge",
+    "never_converges",
+    "converges_within",
+    "faster",
+    "ordered",
+    "flat_before_goal",
+    "varies_before_goal",
+)
+"""Kinds of claim a config can state; :mod:`abshape.experiments.verdicts` evaluates them."""
+
+PLOTS = ("length", "returns_before_goal")
+POTENTIAL_SOURCES = ("passive", "exact")
+FIGURES = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation")
+"""The built-in experiment configs, in report order."""
+
+
+def _check_keys(where: str, d: Mapping[str, Any], required: Sequence[str],
+                optional: Sequence[str]) -> None:
+    if not isinstance(d, Mapping):
+        raise AbshapeError(f"{where} must be a JSON object, got {type(d).__name__}")
+    allowed = set(required) | set(optional)
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise AbshapeError(
+            f"{where}: unknown key {unknown[0]!r}; allowed keys are {', '.join(sorted(allowed))}"
+        )
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise AbshapeError(f"{where}: missing key {missing[0]!r}")
+
+
+def _number(where: str, value: Any, lo: float, hi: float, lo_open: bool = False,
+            hi_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise AbshapeError(f"{where} is {value!r}; it must be a number")
+    v = float(value)
+    bad_lo = v <= lo if lo_open else v < lo
+    bad_hi = v >= hi if hi_open else v > hi
+    if bad_lo or bad_hi or v != v:
+        lb = "(" if lo_open else "["
+        hb = ")" if hi_open else "]"
+        raise AbshapeError(f"{where} is {value!r}; it must lie in {lb}{lo}, {hi}{hb}")
+    return v
+
+
+def _int(where: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise AbshapeError(f"{where} is {value!r}; it must be an integer")
+    if value < lo:
+        raise AbshapeError(f"{where} is {value}; it must be >= {lo}")
+    return int(value)
+
+
+def _name(where: str, value: Any) -> str:
+    if not isinstance(value, str) or not value or not all(c.isalnum() or c in "_-" for c in value):
+        raise AbshapeError(
+            f"{where} is {value!r}; use a non-empty name of letters, digits, '_' and '-'"
+        )
+    return value
+
+
+@dataclass(frozen=True)
+class LevelSpec:
+    """The MDP settings of one level.
+
+    Attributes:
+        fail_prob: probability that an action fails (ground: uniform random action; abstract:
+            stay in place).
+        gamma: the level's discount γ.
+        time_limit: episodes are truncated after this many steps.
+    """
+
+    fail_prob: float
+    gamma: float
+    time_limit: int
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str) -> LevelSpec:
+        """Validate and build from a JSON object."""
+        _check_keys(where, d, ("fail_prob", "gamma", "time_limit"), ())
+        return cls(
+            fail_prob=_number(f"{where}.fail_prob", d["fail_prob"], 0.0, 1.0, hi_open=True),
+            gamma=_number(f"{where}.gamma", d["gamma"], 0.0, 1.0, lo_open=True, hi_open=True),
+            time_limit=_int(f"{where}.time_limit", d["time_limit"], 1),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {"fail_prob": self.fail_prob, "gamma": self.gamma, "time_limit": self.time_limit}
+
+
+@dataclass(frozen=True)
+class CurveSpec:
+    """One curve of a figure: a learner on the ground level, optionally shaped.
+
+    Attributes:
+        name: the curve's key in summaries (``shaped``, ``q_learning``...).
+        label: legend text.
+        agent: the learner's overrides of the config's ``defaults``.
+        abstraction: name of the abstraction that shapes it, or None (no shaping).
+        potential_source: ``"passive"`` (the abstract passive table: the paper) or ``"exact"``.
+        color: optional matplotlib colour.
+        linestyle: optional matplotlib line style.
+    """
+
+    name: str
+    label: str
+    agent: Mapping[str, Any]
+    abstraction: str | None = None
+    potential_source: str = "passive"
+    color: str | None = None
+    linestyle: str | None = None
+
+    @classmethod
+    def from_dict(cls, name: str, d: Mapping[str, Any], where: str) -> CurveSpec:
+        """Validate and build from a JSON object (learner fields are checked later)."""
+        _check_keys(where, d, ("label", "agent"),
+                    ("abstraction", "potential_source", "color", "linestyle"))
+        if not isinstance(d["label"], str):
+            raise AbshapeError(f"{where}.label must be a string")
+        agent = d["agent"]
+        if not isinstance(agent, Mapping):
+            raise AbshapeError(f"{where}.agent must be a JSON object")
+        if "time_limit" in agent:
+            raise AbshapeError(
+                f"{where}.agent.time_limit: the time limit belongs to the level; set "
+                "ground.time_limit instead"
+            )
+        source = d.get("potential_source", "passive")
+        if source not in POTENTIAL_SOURCES:
+            raise AbshapeError(
+                f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}"
+            )
+        abstraction = d.get("abstraction")
+        if abstraction is not None and not isinstance(abstraction, str):
+            raise AbshapeError(f"{where}.abstraction must be an abstraction name or null")
+        for key in ("color", "linestyle"):
+            if d.get(key) is not None and not isinstance(d[key], str):
+                raise AbshapeError(f"{where}.{key} must be a string")
+        return cls(name=_name(f"{where} (curve name)", name), label=d["label"],
+                   agent=dict(agent), abstraction=abstraction, potential_source=source,
+                   color=d.get("color"), linestyle=d.get("linestyle"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (without the name, which is its key)."""
+        out: dict[str, Any] = {"label": self.label, "agent": dict(self.agent)}
+        if self.abstraction is not None:
+            out["abstraction"] = self.abstraction
+        if self.potential_source != "passive":
+            out["potential_source"] = self.potential_source
+        if self.color is not None:
+            out["color"] = self.color
+        if self.linestyle is not None:
+            out["linestyle"] = self.linestyle
+        return out
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """A claim of the paper and the check that decides it on the measured runs.
+
+    Attributes:
+        text: the claim, as the paper states it.
+        check: one of :data:`CLAIM_CHECKS`.
+        curves: the curves the check reads (order matters for ``faster`` and ``ordered``:
+            first = expected fastest).
+        episodes: the bound of ``converges_within``.
+    """
+
+    text: str
+    check: str
+    curves: tuple[str, ...]
+    episodes: int | None = None
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str) -> ClaimSpec:
+        """Validate and build from a JSON object."""
+        _check_keys(where, d, ("text", "check", "curves"), ("episodes",))
+        if d["check"] not in CLAIM_CHECKS:
+            raise AbshapeError(f"{where}.check is {d['check']!r}; use one of {CLAIM_CHECKS}")
+        curves = d["curves"]
+        if not isinstance(curves, list) or not curves or not all(isinstance(c, str)
+                                                                 for c in curves):
+            raise AbshapeError(f"{where}.curves must be a non-empty list of curve names")
+        need_two = d["check"] in ("faster", "ordered")
+        if need_two and len(curves) < 2:
+            raise AbshapeError(f"{where}: check {d['check']!r} needs at least two curves")
+        episodes = None
+        if d["check"] == "converges_within":
+            if "episodes" not in d:
+                raise AbshapeError(f"{where}: check 'converges_within' needs 'episodes'")
+            episodes = _int(f"{where}.episodes", d["episodes"], 1)
+        elif "episodes" in d:
+            raise AbshapeError(f"{where}.episodes is only used by check 'converges_within'")
+        return cls(text=str(d["text"]), check=d["check"], curves=tuple(curves),
+                   episodes=episodes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        out: dict[str, Any] = {"text": self.text, "check": self.check, "curves": list(self.curves)}
+        if self.episodes is not None:
+            out["episodes"] = self.episodes
+        return out
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One figure: a map, two levels, abstractions, curves, claims.
+
+    Attributes:
+        name: the figure's name (``fig3b``); also its output folder.
+        title: a one-line title for plots and the report.
+        map: a built-in map name or a path to a map file (relative to the config file).
+        runs: number of seeds per curve (the paper: 10).
+        seed: run i uses seed ``seed + i``, the same for every curve (paired comparisons).
+        ground: the ground level's MDP settings.
+        abstract: the abstract level's MDP settings.
+        abstract_agent: the abstract level's learner (without time limit).
+        abstractions: name -> extra edges (``"p-G"``) added to the derived room connectivity.
+        defaults: learner fields shared by every curve.
+        curves: the curves, in legend order.
+        claims: the paper's claims checked in the report.
+        plot: ``"length"`` (episode length curves) or ``"returns_before_goal"`` (Fig. 4b).
+        eval_tolerance: relative tolerance of "at the optimum" (0.05: within 5%).
+        description: free text for the report (what the figure shows, caveats).
+        source: where the config was read from (not part of the content).
+    """
+
+    name: str
+    title: str
+    map: str
+    runs: int
+    seed: int
+    ground: LevelSpec
+    abstract: LevelSpec
+    abstract_agent: Mapping[str, Any]
+    abstractions: Mapping[str, tuple[str, ...]]
+    defaults: Mapping[str, Any]
+    curves: tuple[CurveSpec, ...]
+    claims: tuple[ClaimSpec, ...] = ()
+    plot: str = "length"
+    eval_tolerance: float = 0.05
+    description: str = ""
+    source: str | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        names = [c.name for c in self.curves]
+        if not names:
+            raise AbshapeError(f"{self.name}: give at least one curve")
+        if len(set(names)) != len(names):
+            raise AbshapeError(f"{self.name}: curve names repeat: {names}")
+        for c in self.curves:
+            if c.abstraction is not None and c.abstraction not in self.abstractions:
+                raise AbshapeError(
+                    f"{self.name}: curves.{c.name}.abstraction is {c.abstraction!r}; defined "
+                    f"abstractions: {sorted(self.abstractions) or 'none'}"
+                )
+        for i, claim in enumerate(self.claims):
+            for cname in claim.curves:
+                if cname not in names:
+                    raise AbshapeError(
+                        f"{self.name}: claims[{i}] names curve {cname!r}; curves are {names}"
+                    )
+        if self.plot not in PLOTS:
+            raise AbshapeError(f"{self.name}: plot is {self.plot!r}; use one of {PLOTS}")
+        # Validate every learner now, so a bad value fails at load time, not mid-sweep.
+        self.abstract_config()
+        for c in self.curves:
+            self.curve_config(c.name)
+
+    @property
+    def curve_names(self) -> tuple[str, ...]:
+        """The curve names in order."""
+        return tuple(c.name for c in self.curves)
+
+    def curve(self, name: str) -> CurveSpec:
+        """The curve called ``name``."""
+        for c in self.curves:
+            if c.name == name:
+                return c
+        raise AbshapeError(f"{self.name} has no curve {name!r}; curves: {list(self.curve_names)}")
+
+    def abstract_config(self) -> TabularConfig:
+        """The abstract level's validated learner config."""
+        return _tabular_config(
+            {**self.abstract_agent, "time_limit": self.abstract.time_limit},
+            f"{self.name}: abstract_agent",
+        )
+
+    def curve_config(self, name: str) -> TabularConfig:
+        """The validated learner config of curve ``name`` (defaults + overrides + time limit)."""
+        c = self.curve(name)
+        merged = {**self.defaults, **c.agent, "time_limit": self.ground.time_limit}
+        return _tabular_config(merged, f"{self.name}: curves.{name}.agent (over defaults)")
+
+    def with_runs(self, runs: int) -> ExperimentConfig:
+        """A copy with another number of runs."""
+        return from_dict({**self.to_dict(), "runs": _int("runs", runs, 1)}, self.source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (round-trips through :func:`from_dict`)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "title": self.title,
+            "description": self.description,
+            "map": self.map,
+            "runs": self.runs,
+            "seed": self.seed,
+            "ground": self.ground.to_dict(),
+            "abstract": self.abstract.to_dict(),
+            "abstract_agent": dict(self.abstract_agent),
+            "abstractions": {k: list(v) for k, v in self.abstractions.items()},
+            "defaults": dict(self.defaults),
+            "curves": {c.name: c.to_dict() for c in self.curves},
+            "claims": [c.to_dict() for c in self.claims],
+            "plot": self.plot,
+            "eval_tolerance": self.eval_tolerance,
+        }
+        return out
+
+    def content_hash(self) -> str:
+        """SHA-256 of the canonical JSON (``source`` excluded)."""
+        return config_hash(self.to_dict())
+
+
+def config_hash(obj: Any) -> str:
+    """SHA-256 hex digest of the canonical JSON of ``obj`` (sorted keys, no spaces).
+
+    Example:
+        >>> config_hash({"b": 1, "a": [1, 2]}) == config_hash({"a": [1, 2], "b": 1})
+        True
+    """
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _tabular_config(d: Mapping[str, Any], where: str) -> TabularConfig:
+    from abshape.agents.config import TabularConfig
+
+    try:
+        return TabularConfig.from_dict(dict(d))
+    except AbshapeError as err:
+        raise AbshapeError(f"{where}: {err}") from err
+    except (TypeError, ValueError) as err:
+        raise AbshapeError(f"{where}: {err}") from err
+
+
+_TOP_REQUIRED = ("name", "title", "map", "runs", "seed", "ground", "abstract", "abstract_agent",
+                 "abstractions", "defaults", "curves")
+_TOP_OPTIONAL = ("claims", "plot", "eval_tolerance", "description")
+
+
+def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConfig:
+    """Validate a JSON object and build the :class:`ExperimentConfig`.
+
+    Raises:
+        AbshapeError: naming the first unknown key or bad value (with its path).
+    """
+    where = source or "config"
+    _check_keys(where, d, _TOP_REQUIRED, _TOP_OPTIONAL)
+    name = _name(f"{where}: name", d["name"])
+    if not isinstance(d["map"], str) or not d["map"]:
+        raise AbshapeError(f"{name}: map must be a built-in map name or a map file path")
+    abstractions_raw = d["abstractions"]
+    if not isinstance(abstractions_raw, Mapping):
+        raise AbshapeError(f"{name}: abstractions must map names to lists of extra edges")
+    abstractions: dict[str, tuple[str, ...]] = {}
+    for key, edges in abstractions_raw.items():
+        _name(f"{name}: abstractions key", key)
+        if not isinstance(edges, list) or not all(isinstance(e, str) for e in edges):
+            raise AbshapeError(
+                f"{name}: abstractions.{key} must be a list of edges like \"p-G\" (may be empty)"
+            )
+        for e in edges:
+            parts = e.split("-")
+            if len(parts) != 2 or not all(len(p) == 1 for p in parts):
+                raise AbshapeError(
+                    f"{name}: abstractions.{key} edge {e!r} must be two region characters "
+                    "joined by '-', e.g. \"p-G\""
+                )
+        abstractions[key] = tuple(edges)
+    curves_raw = d["curves"]
+    if not isinstance(curves_raw, Mapping) or not curves_raw:
+        raise AbshapeError(f"{name}: curves must be a non-empty object of curve name -> curve")
+    curves = tuple(CurveSpec.from_dict(k, v, f"{name}: curves.{k}") for k, v in curves_raw.items())
+    claims_raw = d.get("claims", [])
+    if not isinstance(claims_raw, list):
+        raise AbshapeError(f"{name}: claims must be a list")
+    claims = tuple(ClaimSpec.from_dict(c, f"{name}: claims[{i}]") for i, c in enumerate(claims_raw))
+    for key in ("abstract_agent", "defaults"):
+        if not isinstance(d[key], Mapping):
+            raise AbshapeError(f"{name}: {key} must be a JSON object of learner fields")
+        if "time_limit" in d[key]:
+            raise AbshapeError(
+                f"{name}: {key}.time_limit: the time limit belongs to the level; set "
+                f"{'abstract' if key == 'abstract_agent' else 'ground'}.time_limit instead"
+            )
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        raise AbshapeError(f"{name}: description must be a string")
+    return ExperimentConfig(
+        name=name,
+        title=str(d["title"]),
+        map=d["map"],
+        runs=_int(f"{name}: runs", d["runs"], 1),
+        seed=_int(f"{name}: seed", d["seed"], 0),
+        ground=LevelSpec.from_dict(d["ground"], f"{name}: ground"),
+        abstract=LevelSpec.from_dict(d["abstract"], f"{name}: abstract"),
+        abstract_agent=dict(d["abstract_agent"]),
+        abstractions=abstractions,
+        defaults=dict(d["defaults"]),
+        curves=curves,
+        claims=claims,
+        plot=d.get("plot", "length"),
+        eval_tolerance=_number(f"{name}: eval_tolerance", d.get("eval_tolerance", 0.05), 0.0,
+                               1.0, lo_open=True, hi_open=True),
+        description=description,
+        source=source,
+    )
+
+
+def builtin_names() -> tuple[str, ...]:
+    """Names of the built-in configs, in report order.
+
+    Example:
+        >>> builtin_names()[:2]
+        ('fig3a', 'fig3b')
+    """
+    return FIGURES
+
+
+def builtin_path(name: str) -> Path:
+    """The packaged JSON file of a built-in config."""
+    if name not in FIGURES:
+        raise AbshapeError(f"no built-in experiment {name!r}; choose one of {', '.join(FIGURES)}")
+    return Path(str(resources.files("abshape.experiments") / "configs" / f"{name}.json"))
+
+
+def load_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig:
+    """A built-in config by name (``"fig3b"``) or a JSON config file by path.
+
+    A relative map path inside a config file is resolved against the file's directory.
+
+    Raises:
+        AbshapeError: for an unknown name, unreadable file, bad JSON or an invalid config.
+    """
+    text_name = os.fspath(name_or_path)
+    path = builtin_path(text_name) if text_name in FIGURES else Path(text_name)
+    if not path.is_file():
+        raise AbshapeError(
+            f"{text_name} is neither a built-in experiment ({', '.join(FIGURES)}) nor a file"
+        )
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise AbshapeError(f"{path}: invalid JSON at line {err.lineno}: {err.msg}") from err
+    if isinstance(data, dict) and isinstance(data.get("map"), str):
+        m = data["map"]
+        if ("/" in m or m.endswith(".txt")) and not os.path.isabs(m):
+            data["map"] = str((path.parent / m).resolve())
+    return from_dict(data, str(path))

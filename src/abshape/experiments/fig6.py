@@ -1,0 +1,491 @@
+"""Figure 6: the interaction task in continuous space, Dueling DQN with and without shaping.
+
+The hierarchy (SPEC §1.5, §2.5, §3): the room level (the room MDP with interact, times the task)
+is learnt by tabular Q-learning; its passive values shape the grid level (the grid with
+interact, times the task), learnt by active-passive Q-learning; the grid level's passive values
+shape the continuous robot, learnt by Dueling DQN with Φ(obs) = V_grid(φ0(obs)),
+V_grid = max_a Q_passive,grid (Eq. 3). The baseline is the same Dueling DQN without shaping.
+
+``fig6-grid`` is the same task one level up, tabular and fast: Q-learning, Delayed Q and
+active-passive Q-learning shaped by the room level ("shaped").
+
+Per-run files (``OUT/FIG/runs/*.npz``) are written atomically through
+:func:`abshape.experiments.results.save_run`; a rerun skips the runs already on disk whose
+settings match (``on_change="rerun"`` retrains the others, ``"error"`` refuses). The summary is
+``OUT/FIG/summary.json``; the plot ``OUT/FIG/fig6.png`` and ``.svg``.
+
+torch is imported only through :mod:`abshape.agents.dqn`, inside the functions that train.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from abshape.agents.config import TabularConfig
+from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.results import DQNRunResult
+from abshape.agents.engine import train_tabular
+from abshape.agents.results import RunResult
+from abshape.core import AbshapeError
+from abshape.envs.office import (
+    OFFICE_TIME_LIMITS,
+    grid_to_rooms_mapping,
+    make_office_env,
+    office_product,
+    office_task,
+)
+from abshape.experiments.results import (
+    META_KEY,
+    atomic_write_json,
+    load_arrays,
+    load_run_meta,
+    save_run,
+)
+from abshape.experiments.stats import curve_mean_std
+from abshape.hierarchy import Level, train_hierarchy
+
+ROOMS_CONFIG = TabularConfig(
+    "q_learning", total_steps=10_000, time_limit=OFFICE_TIME_LIMITS["rooms"], alpha_start=0.1,
+    alpha_end=0.01, epsilon_start=1.0, epsilon_end=0.0, eval_every=1000, eval_episodes=10)
+"""The room level [ref: 10k steps; SPEC §3 abstract levels: Q-learning, α .1→.01, ε 1→0]."""
+
+GRID_CONFIG = TabularConfig(
+    "active_passive", total_steps=130_000, time_limit=OFFICE_TIME_LIMITS["grid"],
+    alpha_start=0.1, alpha_end=0.05, epsilon_start=1.0, epsilon_end=0.1,
+    epsilon_decay_steps=100_000, eval_every=2000, eval_episodes=10)
+"""The grid level, shaped by the room level [ref office2-1sh: 130k steps, α .1→.05,
+ε 1→.1 over 100k, γ .98, time limit 70]."""
+
+VARIANTS = ("dqn", "dqn_shaped")
+GRID_VARIANTS = ("q_learning", "delayed_q", "shaped")
+ROBOT_HEAD_INDEX = 5
+"""The automaton state's entry in the robot product's observation."""
+
+
+def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
+                    **changes: Any) -> DQNConfig:
+    """The Dueling DQN of Fig. 6 (SPEC §2.5; reference: 3 x 64 ReLU, batch 64, γ .99).
+
+    Example:
+        >>> cfg = fig6_dqn_config(10_000)
+        >>> cfg.total_steps, cfg.hidden, cfg.train_freq, cfg.passive
+        (10000, (64, 64, 64), 4, True)
+    """
+    base: dict[str, Any] = {
+        "total_steps": int(steps), "gamma": 0.99, "hidden": (64, 64, 64), "lr": 5e-4,
+        "batch_size": 64, "buffer_size": 100_000,
+        "learning_starts": min(5_000, max(1, steps // 20)), "train_freq": 4,
+        "target_update_interval": 500, "epsilon_start": 1.0, "epsilon_end": 0.05,
+        "epsilon_decay_fraction": 0.5, "passive": passive,
+        "eval_every": max(1, steps // 20), "eval_episodes": 10}
+    base.update(changes)
+    return DQNConfig(**base)
+
+
+def make_robot_env(time_limit: int = OFFICE_TIME_LIMITS["robot"],
+                   seed_check: bool = False) -> tuple[gym.Env[Any, Any], int]:
+    """The continuous robot times the office task, with its time limit: (env, head index)."""
+    env = gym.wrappers.TimeLimit(make_office_env("robot"), max_episode_steps=int(time_limit))
+    return env, ROBOT_HEAD_INDEX
+
+
+def robot_potential(v_grid: np.ndarray) -> Callable[[np.ndarray], float]:
+    """Φ(obs) = V_grid(φ0(obs)) for robot-product observations (Eq. 3)."""
+    from abshape.envs.robot import robot_grid_mapping
+
+    phi = robot_grid_mapping(n_q=office_task().n_states)
+    values = np.asarray(v_grid, dtype=np.float64)
+    if values.shape != (phi.n_abstract,):
+        raise AbshapeError(f"V_grid has shape {values.shape}; the grid product has "
+                           f"{phi.n_abstract} states")
+    table = values.tolist()
+    return lambda obs: table[phi(obs)]
+
+
+def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CONFIG,
+                      rooms_config: TabularConfig = ROOMS_CONFIG,
+                      workers: int | None = None) -> tuple[list[RunResult], list[RunResult]]:
+    """Rooms then grid (shaped by the rooms' passive values): (rooms runs, grid runs)."""
+    rooms = office_product("rooms")
+    grid = office_product("grid")
+    levels = [Level("rooms", rooms, rooms_config),
+              Level("grid", grid, grid_config, mapping=grid_to_rooms_mapping())]
+    result = train_hierarchy(levels, seeds, workers=workers)
+    return list(result.runs[0]), list(result.runs[1])
+
+
+def _hash(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _existing(path: Path, key: str, on_change: str) -> bool:
+    """Whether a finished run with settings hash ``key`` is on disk (see module docstring)."""
+    if not path.exists():
+        return False
+    try:
+        meta = load_run_meta(path)
+    except AbshapeError:
+        return False
+    if meta.get("settings_hash") == key:
+        return True
+    if on_change == "rerun":
+        return False
+    raise AbshapeError(f"{path} was made with other settings; delete it or pass "
+                       "on_change='rerun' (--on-change rerun)")
+
+
+def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
+    """One DQN run (a process-pool task): returns the run's arrays."""
+    import torch
+
+    from abshape.agents.dqn import train_dqn
+
+    torch.set_num_threads(1)
+    cfg = DQNConfig.from_dict(spec["config"])
+    env, head = make_robot_env(spec["time_limit"])
+    eval_env, _ = make_robot_env(spec["time_limit"])
+    potential = None if spec["v_grid"] is None else robot_potential(np.asarray(spec["v_grid"]))
+    run = train_dqn(env, cfg, seed=spec["seed"], potential=potential, eval_env=eval_env,
+                    head_index=head, n_heads=office_task().n_states)
+    return run.to_arrays()
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    # spawn: no fork of a process that already holds torch/numba threads.
+    return ProcessPoolExecutor(max_workers=workers,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
+def _progress_bar(total: int, enabled: bool, desc: str) -> Any:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="run")
+
+
+# ------------------------------------------------------------------------------- summaries
+def _dqn_curve_summary(runs: list[DQNRunResult], passive: bool = False) -> dict[str, Any]:
+    success = "eval_success_passive" if passive else "eval_success"
+    ret = "eval_return_passive" if passive else "eval_return"
+    steps = runs[0].eval_step
+    succ = np.stack([getattr(r, success) for r in runs])
+    rets = np.stack([getattr(r, ret) for r in runs])
+    m, s = curve_mean_std(succ)
+    rm, rs = curve_mean_std(rets)
+    # Cumulative raw training reward (the paper's y-axis) at each evaluation step.
+    cum = np.stack([np.array([r.episode_return[r.episode_end_step <= x].sum() for x in steps])
+                    for r in runs])
+    cm, cs = curve_mean_std(cum)
+    to80: list[int | None] = []
+    for r in runs:
+        hit = np.flatnonzero(getattr(r, success) >= 0.8)
+        to80.append(int(r.eval_step[hit[0]]) if hit.size else None)
+    train_rate = [r.training_success_rate() for r in runs]
+    finals = [float(getattr(r, success)[-1]) for r in runs]
+    return {
+        "runs": len(runs),
+        "seeds": [r.seed for r in runs],
+        "final_success_rate": float(np.mean(finals)),
+        "final_success_rate_per_run": finals,
+        "steps_to_80pct_success": to80,
+        "training_success_rate": float(np.mean(train_rate)),
+        "training_success_rate_per_run": train_rate,
+        "final_cumulative_reward": cum[:, -1].tolist(),
+        "curves": {"eval_step": steps.tolist(), "success_mean": m.tolist(),
+                   "success_std": s.tolist(), "return_mean": rm.tolist(),
+                   "return_std": rs.tolist(), "cumulative_reward_mean": cm.tolist(),
+                   "cumulative_reward_std": cs.tolist()},
+        "steps_per_s": [r.steps_per_s for r in runs],
+        "wall_s": [r.wall_s for r in runs],
+    }
+
+
+def _median_steps(values: list[int | None], never: float) -> float:
+    return float(np.median([never if v is None else v for v in values]))
+
+
+def fig6_verdict(summary: dict[str, Any], total_steps: int) -> dict[str, Any]:
+    """Does shaping speed up Dueling DQN (the paper's claim for Fig. 6)?
+
+    Compares the median steps to 80% greedy success (never reaching it counts as beyond the
+    budget) and the reward collected during training.
+    """
+    never = 2.0 * total_steps
+    base, ours = summary["dqn"], summary["dqn_shaped"]
+    t_base = _median_steps(base["steps_to_80pct_success"], never)
+    t_ours = _median_steps(ours["steps_to_80pct_success"], never)
+    c_base = float(np.mean(base["final_cumulative_reward"]))
+    c_ours = float(np.mean(ours["final_cumulative_reward"]))
+    faster = t_ours < t_base or (t_ours == t_base and c_ours > c_base)
+    holds = bool(faster and c_ours >= c_base)
+
+    def fmt(t: float) -> str:
+        return "never" if t >= never else f"{t:.0f}"
+
+    text = (f"median steps to 80% greedy success: shaped {fmt(t_ours)} vs plain {fmt(t_base)}; "
+            f"mean cumulative training reward: shaped {c_ours:.1f} vs plain {c_base:.1f}; "
+            f"final greedy success: shaped {ours['final_success_rate']:.2f} vs plain "
+            f"{base['final_success_rate']:.2f}")
+    return {"claim": "6: shaping speeds up Dueling DQN", "holds": holds,
+            "verdict": "holds" if holds else "does not hold", "text": text}
+
+
+def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
+               title: str) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from abshape.experiments.plots import save_figure
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    labels = {"dqn": "Dueling DQN", "dqn_shaped": "Dueling DQN + shaping (ours)",
+              "dqn_shaped_passive": "ours, passive network", "q_learning": "Q-learning",
+              "delayed_q": "Delayed Q", "shaped": "ours (active-passive, shaped)"}
+    for name in curves:
+        if name not in summary:
+            continue
+        c = summary[name]["curves"]
+        x = np.asarray(c["eval_step"], dtype=float)
+        for ax, key in ((axes[0], "cumulative_reward"), (axes[1], "success")):
+            m = np.asarray(c[f"{key}_mean"], dtype=float)
+            s = np.asarray(c[f"{key}_std"], dtype=float)
+            line = "--" if name.endswith("passive") else "-"
+            ax.plot(x, m, line, label=labels.get(name, name))
+            ax.fill_between(x, m - s, m + s, alpha=0.2)
+    axes[0].set_ylabel("cumulative training reward")
+    axes[1].set_ylabel("greedy evaluation success rate")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[1].set_ylim(-0.05, 1.05)
+    axes[1].legend(fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    return [str(p) for p in save_figure(fig, fig_dir / fig_dir.name)]
+
+
+# ------------------------------------------------------------------------------- fig6
+def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int = 200_000,
+             workers: int = 2, progress: bool = True, on_change: str = "error",
+             passive: bool = True, grid_config: TabularConfig = GRID_CONFIG,
+             rooms_config: TabularConfig = ROOMS_CONFIG,
+             out_dir: str | os.PathLike[str] | None = None,
+             dqn_changes: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
+
+    Args:
+        out: the results folder; writes ``OUT/fig6/`` (``out_dir`` is an alias).
+        runs: seeds per curve (seeds 0..runs-1).
+        steps: env steps per DQN run (the default budget: 200k).
+        workers: parallel DQN runs (processes, one torch thread each).
+        progress: show a progress bar.
+        on_change: ``"error"`` or ``"rerun"`` for run files made with other settings.
+        passive: also train the passive network in the shaped runs (measured, reported as
+            ``dqn_shaped_passive``; the active network is what ``dqn_shaped`` evaluates).
+        grid_config: the grid level's learner.
+        rooms_config: the room level's learner.
+        out_dir: alias of ``out``.
+        dqn_changes: DQNConfig fields to change (e.g. ``{"passive_cql_alpha": 1.0}``).
+
+    Returns:
+        The summary dict (also ``OUT/fig6/summary.json``).
+    """
+    t_start = time.perf_counter()
+    out_path = Path(out_dir if out_dir is not None else out)
+    if runs < 1 or steps < 1 or workers < 1:
+        raise AbshapeError(f"runs, steps and workers must be >= 1 (got {runs}, {steps}, "
+                           f"{workers})")
+    if on_change not in ("error", "rerun"):
+        raise AbshapeError(f"on_change is {on_change!r}; use 'error' or 'rerun'")
+    fig_dir = out_path / "fig6"
+    seeds = list(range(runs))
+    changes = dict(dqn_changes or {})
+    configs = {"dqn": fig6_dqn_config(steps, passive=False, **changes),
+               "dqn_shaped": fig6_dqn_config(steps, passive=passive, **changes)}
+
+    t0 = time.perf_counter()
+    rooms_runs, grid_runs = train_grid_levels(seeds, grid_config, rooms_config, workers=workers)
+    tabular_s = time.perf_counter() - t0
+    v_grid = [run.q_passive.max(axis=1) for run in grid_runs]
+    time_limit = OFFICE_TIME_LIMITS["robot"]
+
+    tasks: list[tuple[Path, dict[str, Any], dict[str, Any]]] = []
+    for variant in VARIANTS:
+        for i, seed in enumerate(seeds):
+            spec = {"config": configs[variant].to_dict(), "seed": seed,
+                    "time_limit": time_limit,
+                    "v_grid": None if variant == "dqn" else v_grid[i].tolist()}
+            key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
+                         "grid": grid_config.to_dict()})
+            meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
+            path = fig_dir / "runs" / f"{variant}_seed{seed}.npz"
+            if not _existing(path, key, on_change):
+                tasks.append((path, spec, meta))
+
+    t0 = time.perf_counter()
+    bar = _progress_bar(len(tasks), progress, "fig6")
+    if tasks:
+        with _pool(min(workers, len(tasks))) as pool:
+            futures: list[tuple[Future[dict[str, np.ndarray]], Path, dict[str, Any]]] = [
+                (pool.submit(_run_dqn_task, spec), path, meta) for path, spec, meta in tasks]
+            for fut, path, meta in futures:
+                save_run(path, fut.result(), meta)
+                if bar is not None:
+                    bar.update(1)
+    if bar is not None:
+        bar.close()
+    dqn_s = time.perf_counter() - t0
+
+    loaded: dict[str, list[DQNRunResult]] = {v: [] for v in VARIANTS}
+    for variant in VARIANTS:
+        for seed in seeds:
+            arrays = load_arrays(fig_dir / "runs" / f"{variant}_seed{seed}.npz")
+            arrays.pop(META_KEY, None)
+            loaded[variant].append(DQNRunResult.from_arrays(arrays))
+    summary: dict[str, Any] = {v: _dqn_curve_summary(loaded[v]) for v in VARIANTS}
+    if all(r.config.get("passive") for r in loaded["dqn_shaped"]):
+        summary["dqn_shaped_passive"] = _dqn_curve_summary(loaded["dqn_shaped"], passive=True)
+    summary["grid_level"] = {
+        "final_eval_success": [float(r.eval_success[-1]) for r in grid_runs],
+        "final_exact_return": [float(r.exact_return[-1]) for r in grid_runs],
+        "rooms_final_exact_return": [float(r.exact_return[-1]) for r in rooms_runs],
+    }
+    summary["verdict"] = fig6_verdict(summary, steps)
+    summary["settings"] = {"runs": runs, "steps": steps, "workers": workers,
+                           "dqn": configs["dqn"].to_dict(),
+                           "dqn_shaped": configs["dqn_shaped"].to_dict(),
+                           "grid": grid_config.to_dict(), "rooms": rooms_config.to_dict(),
+                           "robot_time_limit": time_limit, "evaluated_network": "active"}
+    summary["timing"] = {"tabular_s": tabular_s, "dqn_s": dqn_s, "runs_trained": len(tasks),
+                         "total_wall_s": time.perf_counter() - t_start}
+    summary["plot"] = _plot_fig6(summary, fig_dir, ("dqn", "dqn_shaped", "dqn_shaped_passive"),
+                                 f"Fig. 6: interaction task, continuous robot ({runs} runs)")
+    atomic_write_json(fig_dir / "summary.json", summary)
+    return summary
+
+
+# ------------------------------------------------------------------------------- fig6-grid
+def _tabular_curve_summary(runs: list[RunResult]) -> dict[str, Any]:
+    steps = runs[0].eval_step
+    succ = np.stack([r.eval_success for r in runs])
+    exact = np.stack([r.exact_return for r in runs])
+    m, s = curve_mean_std(succ)
+    em, es = curve_mean_std(exact)
+    # Goal reward 1: the cumulative training reward at step x is the number of successful
+    # training episodes that ended by x.
+    ends = [np.cumsum(r.episode_length) for r in runs]
+    cum_reward = np.stack([
+        np.array([r.episode_terminated[e <= x].sum() for x in steps], dtype=float)
+        for r, e in zip(runs, ends, strict=True)])
+    cm, cs = curve_mean_std(cum_reward)
+    to80: list[int | None] = []
+    for r in runs:
+        hit = np.flatnonzero(r.eval_success >= 0.8)
+        to80.append(int(r.eval_step[hit[0]]) if hit.size else None)
+    train_rate = [float(np.mean(r.episode_terminated)) if r.n_episodes else float("nan")
+                  for r in runs]
+    finals = [float(r.eval_success[-1]) for r in runs]
+    return {
+        "runs": len(runs),
+        "final_success_rate": float(np.mean(finals)),
+        "final_success_rate_per_run": finals,
+        "final_exact_return": [float(r.exact_return[-1]) for r in runs],
+        "steps_to_80pct_success": to80,
+        "training_success_rate": float(np.mean(train_rate)),
+        "training_success_rate_per_run": train_rate,
+        "final_cumulative_reward": cum_reward[:, -1].tolist(),
+        "curves": {"eval_step": steps.tolist(), "success_mean": m.tolist(),
+                   "success_std": s.tolist(), "exact_return_mean": em.tolist(),
+                   "exact_return_std": es.tolist(), "cumulative_reward_mean": cm.tolist(),
+                   "cumulative_reward_std": cs.tolist()},
+        "wall_s": [r.wall_s for r in runs],
+    }
+
+
+def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
+                  steps: int = GRID_CONFIG.total_steps, workers: int | None = None,
+                  progress: bool = True, on_change: str = "error",
+                  out_dir: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """The interaction task at the grid level: Q-learning, Delayed Q and ours (shaped).
+
+    All three use :data:`GRID_CONFIG`'s schedule (``steps`` env steps); "shaped" is
+    active-passive Q-learning with Φ from the room level's passive values (Eq. 3), the two
+    baselines are unshaped. Writes ``OUT/fig6-grid/summary.json`` (keys ``q_learning``,
+    ``delayed_q``, ``shaped``), per-run files and a plot.
+    """
+    t_start = time.perf_counter()
+    out_path = Path(out_dir if out_dir is not None else out)
+    if runs < 1 or steps < 1:
+        raise AbshapeError(f"runs and steps must be >= 1 (got {runs}, {steps})")
+    if on_change not in ("error", "rerun"):
+        raise AbshapeError(f"on_change is {on_change!r}; use 'error' or 'rerun'")
+    fig_dir = out_path / "fig6-grid"
+    seeds = list(range(runs))
+    shaped_cfg = GRID_CONFIG.replace(total_steps=int(steps),
+                                     epsilon_decay_steps=min(GRID_CONFIG.epsilon_steps,
+                                                             int(steps)))
+    configs = {"shaped": shaped_cfg,
+               "q_learning": shaped_cfg.replace(algorithm="q_learning"),
+               "delayed_q": shaped_cfg.replace(algorithm="delayed_q")}
+    results: dict[str, list[RunResult]] = {}
+    paths = {v: [fig_dir / "runs" / f"{v}_seed{s}.npz" for s in seeds] for v in GRID_VARIANTS}
+    keys = {v: _hash({"config": configs[v].to_dict(), "rooms": ROOMS_CONFIG.to_dict()})
+            for v in GRID_VARIANTS}
+    todo = {v: [i for i, s in enumerate(seeds) if not _existing(paths[v][i], keys[v], on_change)]
+            for v in GRID_VARIANTS}
+    if todo["shaped"]:
+        picked = [seeds[i] for i in todo["shaped"]]
+        _, grid_runs = train_grid_levels(picked, shaped_cfg, ROOMS_CONFIG, workers=workers)
+        for i, run in zip(todo["shaped"], grid_runs, strict=True):
+            save_run(paths["shaped"][i], run, {"figure": "fig6-grid", "curve": "shaped",
+                                               "seed": seeds[i],
+                                               "settings_hash": keys["shaped"]})
+    grid = office_product("grid")
+    for v in ("q_learning", "delayed_q"):
+        if todo[v]:
+            # Same seed derivation as the hierarchy's grid level, so seed i is comparable.
+            from abshape.hierarchy.core import derive_seed
+            picked = [derive_seed(seeds[i], 1) for i in todo[v]]
+            for i, run in zip(todo[v], train_tabular(grid, configs[v], picked, workers=workers),
+                              strict=True):
+                save_run(paths[v][i], run, {"figure": "fig6-grid", "curve": v, "seed": seeds[i],
+                                            "settings_hash": keys[v]})
+    from abshape.experiments.results import load_run
+    for v in GRID_VARIANTS:
+        results[v] = [load_run(p) for p in paths[v]]
+    summary: dict[str, Any] = {v: _tabular_curve_summary(results[v]) for v in GRID_VARIANTS}
+    never = 2.0 * steps
+    med = {v: _median_steps(summary[v]["steps_to_80pct_success"], never) for v in GRID_VARIANTS}
+    holds = med["shaped"] <= min(med["q_learning"], med["delayed_q"]) and \
+        summary["shaped"]["final_success_rate"] >= max(summary["q_learning"]["final_success_rate"],
+                                                       summary["delayed_q"]["final_success_rate"])
+
+    def fmt(t: float) -> str:
+        return "never" if t >= never else f"{t:.0f}"
+
+    summary["verdict"] = {
+        "claim": "fig6-grid: shaping from the room level speeds up learning at the grid level",
+        "holds": bool(holds), "verdict": "holds" if holds else "does not hold",
+        "text": "median steps to 80% greedy success: " + ", ".join(
+            f"{v} {fmt(med[v])}" for v in GRID_VARIANTS) + "; final greedy success: " +
+        ", ".join(f"{v} {summary[v]['final_success_rate']:.2f}" for v in GRID_VARIANTS)}
+    summary["settings"] = {"runs": runs, "steps": steps,
+                           **{v: configs[v].to_dict() for v in GRID_VARIANTS},
+                           "rooms": ROOMS_CONFIG.to_dict()}
+    summary["timing"] = {"total_wall_s": time.perf_counter() - t_start}
+    summary["plot"] = _plot_fig6(summary, fig_dir, GRID_VARIANTS,
+                                 f"Interaction task, grid level ({runs} runs)")
+    atomic_write_json(fig_dir / "summary.json", summary)
+    return summary

@@ -1,0 +1,138 @@
+"""``reproduce``: sweep, summarise, plot and report, in one call.
+
+Example::
+
+    from abshape.experiments.config import load_config
+    reproduce([load_config("fig3a")], "results", runs=10)
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from abshape.core import AbshapeError
+from abshape.experiments.backends import DEFAULT_POOL, default_workers
+from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.plots import plot_figure
+from abshape.experiments.report import write_report
+from abshape.experiments.results import atomic_write_json
+from abshape.experiments.runner import run_sweep
+from abshape.experiments.summary import summarize_figure
+
+
+def analysis_section(configs: Sequence[ExperimentConfig], summaries: dict[str, dict[str, Any]],
+                     ) -> str | None:
+    """Theorem 1's quantities of Fig. 7's abstractions beside its measured slowdown.
+
+    Uses :func:`abshape.analysis.analyze_map` and :func:`abshape.analysis.report_section`; None
+    when there is no Fig. 7 in the sweep or the analysis package lacks them.
+    """
+    try:
+        from abshape.analysis import analyze_map, report_section
+    except ImportError:
+        return None
+    fig7 = next((c for c in configs if c.name == "fig7"), None)
+    if fig7 is None or "fig7" not in summaries:
+        return None
+    summary = summaries["fig7"]
+    base = None
+    reports: dict[str, Any] = {}
+    measured: dict[str, dict[str, Any]] = {}
+    for c in fig7.curves:
+        if c.abstraction is None:
+            continue
+        edges = list(fig7.abstractions[c.abstraction])
+        label = f"{c.abstraction}" + (f" (+{', '.join(edges)})" if edges else "")
+        reports[label] = analyze_map(
+            fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
+            fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
+            abstract_fail_prob=fig7.abstract.fail_prob, time_limit=fig7.ground.time_limit,
+            end_mode=fig7.curve_config(c.name).end_mode)
+        s = summary[c.name]
+        iqm = s["episodes_to_optimum_iqm"]["iqm"]
+        if base is None:
+            base = iqm
+        measured[label] = {
+            "runs at optimum": f"{s['n_reached']}/{s['runs']}",
+            "IQM episodes to optimum": iqm,
+            "slowdown vs first": (None if iqm is None or not base else iqm / base),
+        }
+    if not reports:
+        return None
+    text: str = report_section(reports, measured,
+                               title="Fig. 7: abstraction quality beside the measured slowdown")
+    return text
+
+
+def _summarize_and_plot(config: ExperimentConfig, out: Path, runs: int | None,
+                        ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Path]]:
+    summary, analysis = summarize_figure(config, out, runs)
+    return summary, analysis, plot_figure(config, summary, out / config.name)
+
+
+def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
+              backend: str = "local", workers: int | None = None, pool: str = DEFAULT_POOL,
+              address: str | None = None, progress: bool = True, on_change: str = "error",
+              command: str = "abshape reproduce", report: bool = True) -> dict[str, Any]:
+    """Train what is missing, then write every summary, plot and the report.
+
+    Returns:
+        A JSON-ready dict: timing, per-figure summary paths and verdicts, report paths.
+    """
+    if not configs:
+        raise AbshapeError("nothing to reproduce: give at least one experiment")
+    out = Path(out)
+    t0 = time.perf_counter()
+    stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress, on_change)
+    t_train = time.perf_counter()
+    summaries: dict[str, dict[str, Any]] = {}
+    figures: dict[str, Any] = {}
+    n_proc = min(len(configs), workers or default_workers())
+    if n_proc > 1:
+        # Drawing dominates this phase (matplotlib is single-threaded): one process per figure.
+        with ProcessPoolExecutor(n_proc, mp_context=mp.get_context("forkserver")) as ex:
+            done = list(ex.map(_summarize_and_plot, configs, [out] * len(configs),
+                               [runs] * len(configs)))
+    else:
+        done = [_summarize_and_plot(c, out, runs) for c in configs]
+    for c, (summary, analysis, plots) in zip(configs, done, strict=True):
+        summaries[c.name] = summary
+        figures[c.name] = {
+            "summary": str(out / c.name / "summary.json"),
+            "plots": {k: str(v) for k, v in plots.items()},
+            "verdicts": [{"text": cl["text"], "verdict": cl["verdict"]}
+                         for cl in analysis["claims"]],
+            "episodes_to_optimum_iqm": {k: v["episodes_to_optimum_iqm"]["iqm"]
+                                        for k, v in summary.items()},
+        }
+    timing = {
+        "command": command,
+        "backend": backend,
+        "workers": workers or default_workers(),
+        "pool": pool if backend == "local" else None,
+        "runs_trained": stats.trained,
+        "runs_skipped": stats.skipped,
+        "env_steps_trained": stats.steps,
+        "train_wall_s": stats.wall_s,
+        "summaries_plots_s": 0.0,
+        "total_wall_s": 0.0,
+    }
+    extra = []
+    if report:
+        section = analysis_section(configs, summaries)
+        if section:
+            extra.append(section)
+    timing["summaries_plots_s"] = time.perf_counter() - t_train
+    timing["total_wall_s"] = time.perf_counter() - t0
+    result: dict[str, Any] = {"out": str(out), "timing": timing, "figures": figures}
+    if report:
+        md, html_path = write_report(configs, out, timing, extra)
+        timing["total_wall_s"] = time.perf_counter() - t0
+        result["report"] = {"markdown": str(md), "html": str(html_path)}
+    atomic_write_json(out / "timing.json", timing)
+    return result

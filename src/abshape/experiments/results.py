@@ -1,0 +1,225 @@
+"""Results on disk: one NPZ file per run, every write atomic.
+
+A file is written to a temporary name in the same directory, flushed to disk, then moved over
+its final name with :func:`os.replace` (atomic on POSIX). A sweep killed at any moment (Ctrl-C,
+SIGKILL, power loss after the flush) thus leaves either no file or a complete one under the final
+name; stray temporaries start with ``.`` and end with ``.tmp`` and are never read as runs.
+
+Everything a user loads is plain data: NPZ read with ``allow_pickle=False``, JSON, text. Run
+metadata that is not an array (the experiment's config hash, the figure, the curve) travels as a
+JSON string in a 0-d unicode array named :data:`META_KEY`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
+
+from abshape.core import AbshapeError
+
+if TYPE_CHECKING:
+    from abshape.agents.results import RunResult
+
+META_KEY = "experiment_meta"
+"""Name of the array that holds an experiment's metadata (JSON) inside a run file."""
+
+TMP_SUFFIX = ".tmp"
+
+
+@contextlib.contextmanager
+def _atomic_file(path: str | os.PathLike[str], mode: str) -> Iterator[IO[Any]]:
+    """Yield a temporary file next to ``path``; on success move it over ``path`` atomically."""
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=final.parent, prefix=f".{final.name}.", suffix=TMP_SUFFIX)
+    try:
+        with os.fdopen(fd, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    # The rename itself is durable only once the directory entry is on disk.
+    with contextlib.suppress(OSError):
+        dir_fd = os.open(final.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically, creating parent directories.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> atomic_write_text(d / "a" / "note.txt", "hello")
+        >>> (d / "a" / "note.txt").read_text(), sorted(p.name for p in (d / "a").iterdir())
+        ('hello', ['note.txt'])
+    """
+    with _atomic_file(path, "w") as handle:
+        handle.write(text)
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``path`` atomically.
+
+    NaN and infinities are refused (they are not JSON); use ``None`` for "missing".
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> p = pathlib.Path(tempfile.mkdtemp()) / "s.json"
+        >>> atomic_write_json(p, {"runs": 2, "episodes_to_optimum": [3, None]})
+        >>> json.loads(p.read_text())["episodes_to_optimum"]
+        [3, None]
+    """
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=_json_default)
+    except ValueError as err:
+        raise AbshapeError(
+            f"cannot write {os.fspath(path)}: {err}; replace NaN/inf by None before saving"
+        ) from err
+    atomic_write_text(path, text + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    """Numpy scalars and arrays as plain JSON values."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) -> None:
+    """Write a dict of arrays as an uncompressed NPZ file, atomically.
+
+    Object arrays are refused: every array must load with ``allow_pickle=False``.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> p = pathlib.Path(tempfile.mkdtemp()) / "x.npz"
+        >>> save_arrays(p, {"a": np.arange(3)})
+        >>> load_arrays(p)["a"].tolist()
+        [0, 1, 2]
+    """
+    clean: dict[str, np.ndarray] = {}
+    for key, value in arrays.items():
+        arr = np.asarray(value)
+        if arr.dtype == object:
+            raise AbshapeError(
+                f"array {key!r} has dtype object, which needs pickle to load; store numbers, "
+                "booleans or strings (JSON text for structured metadata)"
+            )
+        clean[key] = arr
+    with _atomic_file(path, "wb") as handle:
+        np.savez(handle, **clean)  # type: ignore[arg-type]
+
+
+def load_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read every array of an NPZ file (``allow_pickle=False``).
+
+    Raises:
+        AbshapeError: if the file is missing or is not a readable NPZ file.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except FileNotFoundError as err:
+        raise AbshapeError(f"no run file at {os.fspath(path)}") from err
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise AbshapeError(
+            f"{os.fspath(path)} is not a readable NPZ run file ({err}); delete it to retrain"
+        ) from err
+
+
+def save_run(path: str | os.PathLike[str], run: Any, meta: Mapping[str, Any] | None = None) -> None:
+    """Save one run atomically as NPZ: ``run.to_arrays()`` plus optional JSON metadata.
+
+    Args:
+        path: the file to write (parents are created).
+        run: a :class:`~abshape.agents.results.RunResult`, anything with ``to_arrays()``, or a
+            mapping of arrays.
+        meta: JSON-serialisable metadata (config hash, figure, curve), read back by
+            :func:`load_run_meta`.
+    """
+    arrays = dict(run.to_arrays()) if hasattr(run, "to_arrays") else dict(run)
+    if META_KEY in arrays:
+        raise AbshapeError(f"the run already holds an array named {META_KEY!r}; rename it")
+    if meta is not None:
+        arrays[META_KEY] = np.array(json.dumps(dict(meta), sort_keys=True, default=_json_default))
+    save_arrays(path, arrays)
+
+
+def load_run(path: str | os.PathLike[str]) -> RunResult:
+    """Load a run saved by :func:`save_run` as a :class:`~abshape.agents.results.RunResult`."""
+    from abshape.agents.results import RunResult
+
+    arrays = load_arrays(path)
+    arrays.pop(META_KEY, None)
+    return RunResult.from_arrays(arrays)
+
+
+def load_run_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The metadata dict stored by :func:`save_run` (empty if none was given)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if META_KEY not in data.files:
+                return {}
+            text = str(data[META_KEY][()])
+    except FileNotFoundError as err:
+        raise AbshapeError(f"no run file at {os.fspath(path)}") from err
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise AbshapeError(
+            f"{os.fspath(path)} is not a readable NPZ run file ({err}); delete it to retrain"
+        ) from err
+    return meta_from_arrays(text, path)
+
+
+def meta_from_arrays(arrays_or_text: Mapping[str, np.ndarray] | str,
+                     path: str | os.PathLike[str] = "run file") -> dict[str, Any]:
+    """The metadata dict of a run's arrays (as loaded by :func:`load_arrays`), or of its text."""
+    if isinstance(arrays_or_text, str):
+        text = arrays_or_text
+    else:
+        if META_KEY not in arrays_or_text:
+            return {}
+        text = str(arrays_or_text[META_KEY][()])
+    meta = json.loads(text)
+    if not isinstance(meta, dict):
+        raise AbshapeError(f"{os.fspath(path)}: {META_KEY} is not a JSON object")
+    return meta
+
+
+def is_temporary(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a leftover temporary of an interrupted atomic write."""
+    name = Path(path).name
+    return name.startswith(".") and name.endswith(TMP_SUFFIX)
+
+
+def remove_temporaries(directory: str | os.PathLike[str]) -> int:
+    """Delete leftover temporaries under ``directory`` (recursively); returns how many."""
+    root = Path(directory)
+    if not root.exists():
+        return 0
+    count = 0
+    for p in root.rglob(f".*{TMP_SUFFIX}"):
+        if p.is_file():
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+                count += 1
+    return count

@@ -1,0 +1,152 @@
+"""Run sweeps with resume: every finished run is one file, written atomically.
+
+Layout of an output folder::
+
+    OUT/FIG/config.json               the resolved config of the last sweep
+    OUT/FIG/runs/CURVE/seed-0003.npz  one run (RunResult arrays + potential + metadata)
+    OUT/FIG/summary.json              per-curve metrics (see abshape.experiments.summary)
+    OUT/FIG/analysis.json             claims, verdicts, comparisons
+    OUT/FIG/FIG_episodes.png|svg, FIG_steps.png|svg
+    OUT/report.md, OUT/report.html
+
+Resume: a run whose file exists and records the same task key (the SHA-256 of its full spec) is
+skipped. A file with another key was made by a different config: by default that is an error
+naming the file (``on_change="error"``), because mixing runs of two configs in one summary would
+be silent corruption; ``on_change="rerun"`` retrains and overwrites those runs instead.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from abshape.core import AbshapeError
+from abshape.experiments.backends import DEFAULT_POOL, run_tasks
+from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.results import (
+    atomic_write_json,
+    load_run_meta,
+    remove_temporaries,
+    save_run,
+)
+from abshape.experiments.tasks import RunTask, make_tasks
+
+ON_CHANGE = ("error", "rerun")
+
+
+@dataclass
+class SweepStats:
+    """What a sweep did.
+
+    Attributes:
+        tasks: runs in the sweep.
+        skipped: runs already on disk with the same key.
+        trained: runs trained now.
+        steps: env steps trained now (all levels).
+        wall_s: wall-clock seconds of the training part.
+        per_figure: figure -> number of runs.
+    """
+
+    tasks: int = 0
+    skipped: int = 0
+    trained: int = 0
+    steps: int = 0
+    wall_s: float = 0.0
+    per_figure: dict[str, int] = field(default_factory=dict)
+
+
+def run_path(out: Path, task: RunTask) -> Path:
+    """Where a task's run file lives."""
+    return out / task.figure / task.relpath()
+
+
+def _finished(path: Path, task: RunTask, on_change: str) -> bool:
+    if not path.exists():
+        return False
+    try:
+        meta = load_run_meta(path)
+    except AbshapeError:
+        # Only complete files ever get the final name; an unreadable one was damaged afterwards.
+        if on_change == "rerun":
+            return False
+        raise
+    if meta.get("key") == task.key:
+        return True
+    if on_change == "rerun":
+        return False
+    raise AbshapeError(
+        f"{path} was trained with a different config (key {str(meta.get('key'))[:12]}..., the "
+        f"current config gives {task.key[:12]}...); use a fresh --out, delete the old runs, or "
+        "pass --on-change rerun to retrain the changed runs"
+    )
+
+
+def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
+              backend: str = "local", workers: int | None = None, pool: str = DEFAULT_POOL,
+              address: str | None = None, progress: bool = True, on_change: str = "error",
+              ) -> SweepStats:
+    """Train every missing run of ``configs`` into ``out``, longest runs first.
+
+    All figures share one pool, so both cores stay busy to the end of the whole sweep.
+
+    Args:
+        configs: the experiments.
+        out: the output folder.
+        runs: seeds per curve (default: each config's ``runs``).
+        backend: ``"local"`` or ``"ray"``.
+        workers: parallel runs (default: all cores).
+        pool: ``"thread"`` or ``"process"`` for the local backend.
+        address: Ray cluster address (ray backend).
+        progress: show a tqdm bar on stderr.
+        on_change: ``"error"`` or ``"rerun"`` for run files made by another config.
+
+    Returns:
+        The :class:`SweepStats`.
+    """
+    if on_change not in ON_CHANGE:
+        raise AbshapeError(f"on_change is {on_change!r}; use one of {ON_CHANGE}")
+    out = Path(out)
+    stats = SweepStats()
+    pending: list[RunTask] = []
+    for config in configs:
+        tasks = make_tasks(config, runs)
+        fig_dir = out / config.name
+        remove_temporaries(fig_dir)
+        atomic_write_json(fig_dir / "config.json", {**config.to_dict(), "runs": len(tasks)
+                                                    // len(config.curves)})
+        stats.per_figure[config.name] = len(tasks)
+        for t in tasks:
+            stats.tasks += 1
+            if _finished(run_path(out, t), t, on_change):
+                stats.skipped += 1
+            else:
+                pending.append(t)
+    pending.sort(key=lambda t: -t.total_steps)
+    total_steps = sum(t.total_steps for t in pending)
+    bar: Any = None
+    if progress and pending:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_steps, unit="step", unit_scale=True, file=sys.stderr,
+                   desc="reproduce", dynamic_ncols=True, smoothing=0.1)
+        bar.set_postfix_str(f"runs {stats.skipped}/{stats.tasks}")
+    start = time.perf_counter()
+    try:
+        for task, arrays in run_tasks(pending, backend, workers, pool, address):
+            meta = {"key": task.key, "figure": task.figure, "curve": task.curve,
+                    "index": task.index, "seed": task.seed, "spec": task.spec}
+            save_run(run_path(out, task), arrays, meta=meta)
+            stats.trained += 1
+            stats.steps += task.total_steps
+            if bar is not None:
+                bar.update(task.total_steps)
+                bar.set_postfix_str(f"runs {stats.skipped + stats.trained}/{stats.tasks}")
+    finally:
+        stats.wall_s = time.perf_counter() - start
+        if bar is not None:
+            bar.close()
+    return stats

@@ -1,0 +1,187 @@
+"""Sweep tasks: one (figure, curve, seed) run, described by self-contained JSON.
+
+A task's ``spec`` holds everything its result depends on: the map text itself (not a path, so a
+Ray worker on another machine needs no files), both levels' MDP settings, the extra edges of the
+abstraction, both learners (full :class:`~abshape.agents.config.TabularConfig` dicts) and the
+seed. Its SHA-256 is the task's ``key``, which the run file records: a sweep resumed into the same
+folder recognises a finished run by its file *and* its key, so an edited config is never silently
+mixed with old runs.
+
+:func:`execute_spec` is the single worker function that every backend calls (the local pool and
+Ray alike), so backends cannot differ in what they compute.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from abshape.core import AbshapeError, FloatArray
+from abshape.experiments.config import ExperimentConfig, config_hash
+
+if TYPE_CHECKING:
+    from abshape.agents.results import RunResult
+    from abshape.envs.maps import GridMap
+    from abshape.mdp import TabularMDP
+
+SPEC_VERSION = 1
+"""Bumped whenever the meaning of a spec changes, so that old run files are not resumed."""
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run of one curve.
+
+    Attributes:
+        figure: the experiment's name.
+        curve: the curve's name.
+        index: the run's index (0-based); the file is ``runs/CURVE/seed-INDEX.npz``.
+        seed: the run's seed.
+        spec: canonical JSON of everything the run depends on.
+        key: SHA-256 of ``spec``.
+        total_steps: env steps of the run's levels (for progress reporting).
+    """
+
+    figure: str
+    curve: str
+    index: int
+    seed: int
+    spec: str
+    key: str
+    total_steps: int
+
+    def relpath(self) -> Path:
+        """The run file relative to the figure's folder."""
+        return run_relpath(self.curve, self.index)
+
+
+def run_relpath(curve: str, index: int) -> Path:
+    """``runs/CURVE/seed-0003.npz``.
+
+    Example:
+        >>> str(run_relpath("shaped", 3))
+        'runs/shaped/seed-0003.npz'
+    """
+    return Path("runs") / curve / f"seed-{index:04d}.npz"
+
+
+def make_spec(config: ExperimentConfig, curve: str, seed: int) -> dict[str, Any]:
+    """The self-contained description of one run of ``curve`` with ``seed``."""
+    from abshape.envs.maps import load_map
+
+    c = config.curve(curve)
+    grid = load_map(config.map)
+    spec: dict[str, Any] = {
+        "version": SPEC_VERSION,
+        "map": {"name": grid.name, "text": grid.to_text()},
+        "ground": config.ground.to_dict(),
+        "agent": config.curve_config(curve).to_dict(),
+        "seed": int(seed),
+        "shaping": None,
+    }
+    if c.abstraction is not None:
+        spec["shaping"] = {
+            "abstract": config.abstract.to_dict(),
+            "extra_edges": list(config.abstractions[c.abstraction]),
+            "agent": config.abstract_config().to_dict(),
+            "potential_source": c.potential_source,
+        }
+    return spec
+
+
+def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTask]:
+    """Every run of every curve of ``config`` (``runs`` overrides ``config.runs``)."""
+    n = config.runs if runs is None else int(runs)
+    if n < 1:
+        raise AbshapeError(f"runs is {n}; give at least 1")
+    tasks = []
+    for c in config.curves:
+        for i in range(n):
+            seed = config.seed + i
+            spec = make_spec(config, c.name, seed)
+            text = json.dumps(spec, sort_keys=True, separators=(",", ":"))
+            steps = int(spec["agent"]["total_steps"])
+            if spec["shaping"] is not None:
+                steps += int(spec["shaping"]["agent"]["total_steps"])
+            tasks.append(RunTask(config.name, c.name, i, seed, text, config_hash(spec), steps))
+    return tasks
+
+
+@lru_cache(maxsize=16)
+def _grid(text: str, name: str) -> GridMap:
+    from abshape.envs.maps import parse_map
+
+    return parse_map(text, name)
+
+
+@lru_cache(maxsize=32)
+def _ground_mdp(text: str, name: str, fail_prob: float, gamma: float) -> TabularMDP:
+    from abshape.envs.grid import grid_mdp
+
+    return grid_mdp(_grid(text, name), fail_prob=fail_prob, gamma=gamma)
+
+
+@lru_cache(maxsize=32)
+def _abstract_mdp(text: str, name: str, fail_prob: float, gamma: float,
+                  extra_edges: tuple[str, ...]) -> TabularMDP:
+    from abshape.envs.rooms import parse_edges, room_mdp
+
+    edges = parse_edges(list(extra_edges)) if extra_edges else ()
+    return room_mdp(_grid(text, name), fail_prob=fail_prob, gamma=gamma, extra_edges=edges)
+
+
+def ground_model(spec: dict[str, Any]) -> TabularMDP:
+    """The ground MDP of a spec (cached per process)."""
+    g = spec["ground"]
+    return _ground_mdp(spec["map"]["text"], spec["map"]["name"], float(g["fail_prob"]),
+                       float(g["gamma"]))
+
+
+def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
+    """Train one run from its spec: the abstract level if shaped, then the ground level.
+
+    Returns:
+        The ground level's :class:`~abshape.agents.results.RunResult` and the potential Φ over
+        ground states that shaped it (None when unshaped).
+    """
+    from abshape.agents.config import TabularConfig
+    from abshape.hierarchy import Level, train_hierarchy
+
+    spec = json.loads(spec_json)
+    if spec.get("version") != SPEC_VERSION:
+        raise AbshapeError(f"task spec version {spec.get('version')}, expected {SPEC_VERSION}")
+    ground = ground_model(spec)
+    agent = TabularConfig.from_dict(spec["agent"])
+    seed = int(spec["seed"])
+    shaping = spec["shaping"]
+    if shaping is None:
+        result = train_hierarchy([Level("ground", ground, agent)], [seed], workers=1)
+        return result.ground[0], None
+    from abshape.envs.rooms import region_mapping
+
+    a = shaping["abstract"]
+    abstract = _abstract_mdp(spec["map"]["text"], spec["map"]["name"], float(a["fail_prob"]),
+                             float(a["gamma"]), tuple(shaping["extra_edges"]))
+    mapping = region_mapping(_grid(spec["map"]["text"], spec["map"]["name"]))
+    levels = [
+        Level("rooms", abstract, TabularConfig.from_dict(shaping["agent"])),
+        Level("grid", ground, agent, mapping=mapping,
+              potential_source=shaping["potential_source"]),
+    ]
+    result = train_hierarchy(levels, [seed], workers=1)
+    potential = result.potentials[1]
+    pot = None if potential is None else np.asarray(potential[0], dtype=np.float64)
+    return result.ground[0], pot
+
+
+def run_arrays(run: RunResult, potential: FloatArray | None) -> dict[str, np.ndarray]:
+    """The arrays of a run file: the run's own arrays plus the potential that shaped it."""
+    arrays = dict(run.to_arrays())
+    if potential is not None:
+        arrays["potential"] = np.asarray(potential, dtype=np.float64)
+    return arrays

@@ -1,0 +1,69 @@
+"""Theorem 1 on random Goal MDPs: the exact value loss never exceeds the bound (Eq. 17)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from abshape.analysis import analyze
+from abshape.mdp import TabularMDP
+from abshape.shaping import TabularMapping
+
+
+def random_goal_mdp(rng: np.random.Generator, goals: np.ndarray, n_actions: int, gamma: float,
+                    dead_end_p: float) -> TabularMDP:
+    """A Goal MDP (Def. 2): reward 1 exactly on entering a goal, which terminates; goals are
+    terminating zero-reward self-loops (Eq. 8); some transitions may terminate in dead ends."""
+    n = goals.size
+    rows = []
+    for s in range(n):
+        for a in range(n_actions):
+            if goals[s]:
+                rows.append((s, a, s, 1.0, 0.0, True))
+                continue
+            k = int(rng.integers(1, min(3, n) + 1))
+            succ = rng.choice(n, size=k, replace=False)
+            p = rng.dirichlet(np.ones(k))
+            for s2, pk in zip(succ, p, strict=True):
+                dead = (not goals[s2]) and rng.random() < dead_end_p
+                rows.append((s, a, int(s2), float(pk), float(goals[s2]), bool(goals[s2] or dead)))
+    initial = np.zeros(n)
+    initial[int(np.flatnonzero(~goals)[0]) if (~goals).any() else 0] = 1.0
+    return TabularMDP.from_transitions(n, n_actions, rows, initial, gamma)
+
+
+@st.composite
+def abstraction_cases(draw: st.DrawFn) -> tuple:
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n_goal_blocks = draw(st.integers(1, 2))
+    n_other_blocks = draw(st.integers(1, 3))
+    n_blocks = n_goal_blocks + n_other_blocks
+    # Each block gets at least one ground state; goal blocks hold exactly the goals (Eq. 9-11).
+    extra = draw(st.integers(0, 4))
+    phi = np.concatenate([np.arange(n_blocks), rng.integers(0, n_blocks, size=extra)])
+    rng.shuffle(phi)
+    abstract_goals = np.arange(n_blocks) < n_goal_blocks
+    goals = abstract_goals[phi]
+    gamma = draw(st.sampled_from([0.5, 0.8, 0.9, 0.95]))
+    ground = random_goal_mdp(rng, goals, draw(st.integers(1, 3)), gamma,
+                             draw(st.sampled_from([0.0, 0.2])))
+    abstract = random_goal_mdp(rng, abstract_goals, draw(st.integers(1, 3)),
+                               draw(st.sampled_from([0.5, 0.9])), 0.0)
+    time_limit = draw(st.sampled_from([None, 1, 2, 5, 20]))
+    return ground, abstract, TabularMapping(phi, n_blocks), time_limit, goals, abstract_goals
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(abstraction_cases(), st.sampled_from(["kept", "zeroed"]))
+def test_value_loss_never_exceeds_the_theorem1_bound(case: tuple, end_mode: str) -> None:
+    ground, abstract, phi, time_limit, goals, abstract_goals = case
+    # Goal masks are explicit: a random goal may be unreachable, so not detectable by Def. 2.
+    r = analyze(ground, abstract, phi, time_limit=time_limit, end_mode=end_mode,
+                ground_goals=goals, abstract_goals=abstract_goals)
+    assert r.goal_consistent
+    assert 0.0 <= r.epsilon <= 1.0 and r.delta >= 0.0
+    assert r.value_loss <= r.bound + 1e-9, r.to_dict()
+    if r.policies_differ == 0:
+        assert r.value_loss == 0.0 and r.epsilon == 0.0

@@ -1,0 +1,59 @@
+"""The ``abshape reproduce`` command."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+from conftest import tiny_dict
+
+from abshape.cli import main
+
+
+def test_config_file_json_output(tmp_path, capsys):
+    d = tiny_dict("fig3a", runs=2)
+    d["name"] = "mine"
+    cfg = tmp_path / "mine.json"
+    cfg.write_text(json.dumps(d))
+    assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path / "o"), "--json"]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    assert result["timing"]["runs_trained"] == 8
+    assert captured.err == ""  # no progress bar with --json
+    summary = json.loads((tmp_path / "o" / "mine" / "summary.json").read_text())
+    assert set(summary) == {"q_learning", "delayed_q", "delayed_q_unmasked", "shaped"}
+    # rerun: everything resumed
+    assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path / "o"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["timing"]["runs_skipped"] == 8
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce"], "name a figure"),
+    (["reproduce", "fig3a", "--runs", "0"], "--runs is 0"),
+    (["reproduce", "fig3a", "--workers", "0"], "--workers is 0"),
+    (["reproduce", "--config", "/nonexistent.json"], "neither a built-in"),
+])
+def test_bad_input_exits_2(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_config_value_exits_2(tmp_path, capsys):
+    d = tiny_dict("fig3a")
+    d["curves"]["shaped"]["agent"]["epsilon_strat"] = 0.5
+    cfg = tmp_path / "bad.json"
+    cfg.write_text(json.dumps(d))
+    assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path)]) == 2
+    assert "epsilon_strat" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(importlib.util.find_spec("abshape.experiments.fig6") is not None,
+                    reason="the deep part is present")
+def test_fig6_without_the_deep_part(capsys, tmp_path):
+    assert main(["reproduce", "fig6", "--out", str(tmp_path)]) == 2
+    assert "deep" in capsys.readouterr().err

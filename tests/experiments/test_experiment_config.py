@@ -1,0 +1,138 @@
+"""Experiment configs: the SPEC §3 settings, the curve-name contract, validation errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from abshape.core import AbshapeError
+from abshape.experiments.config import (
+    FIGURES,
+    builtin_path,
+    config_hash,
+    from_dict,
+    load_config,
+)
+
+CURVES = {
+    "fig3a": {"q_learning", "delayed_q", "shaped", "delayed_q_unmasked"},
+    "fig3b": {"q_learning", "delayed_q", "shaped", "delayed_q_unmasked"},
+    "fig4a": {"shaped", "shaped_return_invariant"},
+    "fig4b": {"shaped", "shaped_return_invariant"},
+    "fig7": {"shaped_m2", "shaped_m2b", "shaped_m2c"},
+}
+
+
+def raw(name: str) -> dict:
+    return json.loads(Path(builtin_path(name)).read_text())
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_builtins_load_and_round_trip(name):
+    c = load_config(name)
+    assert c.name == name and c.runs == 10
+    again = from_dict(c.to_dict())
+    assert again == c and again.content_hash() == c.content_hash()
+
+
+@pytest.mark.parametrize("name", sorted(CURVES))
+def test_curve_names_are_the_public_contract(name):
+    assert set(load_config(name).curve_names) == CURVES[name]
+
+
+def test_spec_section3_settings():
+    # Values copied from SPEC.md §3 and the paper's appendix, not from the configs.
+    for name, steps, gamma, alpha, eps1, T, every, ab_steps in [
+        ("fig3a", 50_000, 0.95, 0.1, 0.01, 50, 1000, 10_000),
+        ("fig3b", 500_000, 0.98, 0.02, 0.005, 100, 2000, 50_000),
+    ]:
+        c = load_config(name)
+        assert c.ground.gamma == gamma and c.ground.fail_prob == 0.05
+        assert c.ground.time_limit == T
+        q = c.curve_config("q_learning")
+        assert (q.total_steps, q.alpha_start, q.alpha_end) == (steps, alpha, alpha / 10)
+        assert (q.epsilon_start, q.epsilon_end) == (1.0, 0.0)
+        assert (q.eval_every, q.eval_episodes, q.time_limit) == (every, 10, T)
+        s = c.curve_config("shaped")
+        assert s.algorithm == "active_passive" and (s.epsilon_start, s.epsilon_end) == (0.5, 0.0)
+        assert s.end_mode == "kept" and not s.active_bootstrap_on_truncation
+        d = c.curve_config("delayed_q")
+        assert (d.delayed_m, d.delayed_epsilon1, d.delayed_delta) == (30, eps1, 0.1)
+        assert d.delayed_mask_terminal and not c.curve_config("delayed_q_unmasked") \
+            .delayed_mask_terminal
+        a = c.abstract_config()
+        assert (a.algorithm, a.total_steps, a.time_limit) == ("q_learning", ab_steps, 30)
+        assert (a.alpha_start, a.alpha_end, a.epsilon_start, a.epsilon_end) == (0.1, 0.01, 1, 0)
+        assert (c.abstract.gamma, c.abstract.fail_prob) == (0.9, 0.1)
+    for name in ("fig4a", "fig4b", "fig7", "truncation"):
+        c = load_config(name)
+        for curve in c.curve_names:
+            cfg = c.curve_config(curve)
+            assert (cfg.total_steps, cfg.epsilon_start, cfg.epsilon_end) == (500_000, 0.9, 0.1)
+            assert (cfg.alpha_start, cfg.alpha_end, cfg.eval_every) == (0.02, 0.002, 2000)
+    c4 = load_config("fig4a")
+    assert c4.curve_config("shaped_return_invariant").end_mode == "zeroed"
+    c7 = load_config("fig7")
+    assert c7.abstractions == {"m2": (), "m2b": ("p-G",), "m2c": ("p-G", "b-p")}
+    tr = load_config("truncation")
+    assert tr.curve_config("shaped_bootstrap").active_bootstrap_on_truncation
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d.update(colour="red"), "unknown key 'colour'"),
+    (lambda d: d["ground"].update(gamma=1.5), "ground.gamma"),
+    (lambda d: d["ground"].pop("time_limit"), "missing key 'time_limit'"),
+    (lambda d: d["curves"]["shaped"]["agent"].update(alpha_strat=0.1), "alpha_strat"),
+    (lambda d: d["curves"]["shaped"]["agent"].update(alpha_start=-1.0), "alpha_start"),
+    (lambda d: d["curves"]["shaped"]["agent"].update(time_limit=7),
+     "time_limit: the time limit belongs"),
+    (lambda d: d["curves"]["shaped"].update(abstraction="m9"), "'m9'"),
+    (lambda d: d["curves"]["shaped"].update(potential_source="oracle"), "oracle"),
+    (lambda d: d["claims"][0].update(curves=["nope"]), "'nope'"),
+    (lambda d: d["claims"][0].update(check="vibes"), "vibes"),
+    (lambda d: d.update(runs=0), "runs"),
+    (lambda d: d["abstractions"].update(m3=["pG"]), "'pG'"),
+    (lambda d: d.update(plot="bars"), "bars"),
+])
+def test_bad_configs_name_the_problem(edit, message):
+    d = raw("fig3b")
+    edit(d)
+    with pytest.raises(AbshapeError, match=message.replace("(", r"\(")):
+        from_dict(d)
+
+
+def test_configs_are_frozen():
+    c = load_config("fig3a")
+    with pytest.raises(AttributeError):
+        c.runs = 3  # type: ignore[misc]
+
+
+def test_config_file_with_relative_map(tmp_path):
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "line.txt").write_text(
+        "start: 1 1\ngoal: b\n\n#######\n#aaabb#\n#######\n")
+    d = raw("fig3a")
+    d["name"] = "mine"
+    d["map"] = "maps/line.txt"
+    (tmp_path / "mine.json").write_text(json.dumps(d))
+    c = load_config(tmp_path / "mine.json")
+    assert Path(c.map) == (tmp_path / "maps" / "line.txt").resolve()
+
+
+def test_bad_files():
+    with pytest.raises(AbshapeError, match="neither a built-in"):
+        load_config("fig99")
+
+
+def test_bad_json(tmp_path):
+    p = tmp_path / "x.json"
+    p.write_text("{ nope")
+    with pytest.raises(AbshapeError, match="invalid JSON"):
+        load_config(p)
+
+
+def test_hash_ignores_key_order_but_not_values():
+    assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
+    assert config_hash({"a": 1}) != config_hash({"a": 2})

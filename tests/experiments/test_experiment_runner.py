@@ -1,0 +1,133 @@
+"""Sweeps: one file per run, resume, changed configs, backends agree, SIGKILL mid-sweep."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import tiny, tiny_dict
+
+from abshape.core import AbshapeError
+from abshape.experiments.results import load_arrays, load_run, load_run_meta
+from abshape.experiments.runner import run_sweep
+from abshape.experiments.summary import summarize_figure
+from abshape.experiments.tasks import make_tasks
+
+
+def run_files(out: Path) -> list[Path]:
+    return sorted(out.rglob("seed-*.npz"))
+
+
+def arrays_equal(a: dict, b: dict) -> bool:
+    skip = {"meta"}  # holds wall time and speed
+    if set(a) != set(b):
+        return False
+    return all(np.array_equal(a[k], b[k]) for k in a if k not in skip and k != "experiment_meta")
+
+
+def test_sweep_writes_one_file_per_run_and_resumes(tmp_path):
+    c = tiny("fig3a")
+    s1 = run_sweep([c], tmp_path, progress=False)
+    assert (s1.trained, s1.skipped) == (8, 0)
+    files = run_files(tmp_path)
+    assert len(files) == 8
+    assert {f.parent.name for f in files} == set(c.curve_names)
+    keys = {t.key for t in make_tasks(c)}
+    assert {load_run_meta(f)["key"] for f in files} == keys
+    before = {f: f.stat().st_mtime_ns for f in files}
+    summary1, _ = summarize_figure(c, tmp_path)
+    s2 = run_sweep([c], tmp_path, progress=False)
+    assert (s2.trained, s2.skipped) == (0, 8)
+    assert {f: f.stat().st_mtime_ns for f in run_files(tmp_path)} == before
+    summary2, _ = summarize_figure(c, tmp_path)
+    assert summary1 == summary2
+    # More runs later: only the new seeds train.
+    s3 = run_sweep([c], tmp_path, runs=3, progress=False)
+    assert (s3.trained, s3.skipped) == (4, 8)
+
+
+def test_changed_config_is_an_error_or_rerun(tmp_path):
+    run_sweep([tiny("fig3a", runs=1)], tmp_path, progress=False)
+    changed = tiny_dict("fig3a", runs=1)
+    changed["defaults"]["alpha_start"] = 0.2
+    from abshape.experiments.config import from_dict
+
+    c2 = from_dict(changed)
+    with pytest.raises(AbshapeError, match="different config"):
+        run_sweep([c2], tmp_path, progress=False)
+    s = run_sweep([c2], tmp_path, progress=False, on_change="rerun")
+    # delayed Q ignores alpha but its config dict changed too: every run is retrained.
+    assert s.trained == 4
+    assert load_run(run_files(tmp_path)[0]).config.alpha_start == 0.2
+
+
+def test_thread_and_process_pools_and_worker_counts_agree(tmp_path):
+    c = tiny("fig4a")
+    run_sweep([c], tmp_path / "t1", workers=1, progress=False)
+    run_sweep([c], tmp_path / "t2", workers=2, pool="thread", progress=False)
+    run_sweep([c], tmp_path / "p2", workers=2, pool="process", progress=False)
+    for f in run_files(tmp_path / "t1"):
+        rel = f.relative_to(tmp_path / "t1")
+        a = load_arrays(f)
+        assert arrays_equal(a, load_arrays(tmp_path / "t2" / rel))
+        assert arrays_equal(a, load_arrays(tmp_path / "p2" / rel))
+
+
+def _sweep_cmd(cfg: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "abshape.cli", "reproduce", "--config", str(cfg), "--out",
+            str(out), "--workers", "1", "--json", "--no-report"]
+
+
+def test_sigkill_midway_then_resume_equals_uninterrupted(tmp_path):
+    # Runs long enough (8-rooms, 200k steps each) that the sweep can be killed between files.
+    d = tiny_dict("fig4a", steps=200_000, abstract_steps=5000, eval_every=2000, runs=8)
+    d["name"] = "killme"
+    cfg = tmp_path / "killme.json"
+    cfg.write_text(json.dumps(d))
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(_sweep_cmd(cfg, out), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if run_files(out):
+                break
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    n_done = len(run_files(out))
+    assert 1 <= n_done < 16, f"{n_done} files: the kill did not land mid-sweep"
+    for f in run_files(out):  # every file under a final name is complete
+        load_run(f)
+    assert not (out / "killme" / "summary.json").exists()
+    subprocess.run(_sweep_cmd(cfg, out), env=env, check=True, capture_output=True)
+    full = tmp_path / "full"
+    subprocess.run(_sweep_cmd(cfg, full), env=env, check=True, capture_output=True)
+    assert json.loads((out / "killme" / "summary.json").read_text()) == \
+        json.loads((full / "killme" / "summary.json").read_text())
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_ray_equals_local(tmp_path):
+    pytest.importorskip("ray")
+    c = tiny("fig7", runs=2)
+    run_sweep([c], tmp_path / "local", workers=2, progress=False)
+    run_sweep([c], tmp_path / "ray", backend="ray", workers=2, progress=False)
+    local = run_files(tmp_path / "local")
+    assert len(local) == 6
+    for f in local:
+        g = tmp_path / "ray" / f.relative_to(tmp_path / "local")
+        assert arrays_equal(load_arrays(f), load_arrays(g))
+    assert summarize_figure(c, tmp_path / "local")[0] == summarize_figure(c, tmp_path / "ray")[0]
+
+
+test_ray_equals_local = pytest.mark.ray(test_ray_equals_local)

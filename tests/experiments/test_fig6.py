@@ -1,0 +1,101 @@
+"""Figure 6 (continuous robot, Dueling DQN) and fig6-grid (tabular) experiments."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from abshape.agents.dqn.results import DQNRunResult
+from abshape.core import AbshapeError
+from abshape.experiments import fig6
+
+
+def _run(seed: int, success: list[float], ends: list[int], rets: list[float]) -> DQNRunResult:
+    return DQNRunResult(
+        seed=seed, config={}, shaped=True,
+        eval_step=np.array([0, 100, 200, 300]), eval_success=np.array(success),
+        eval_return=np.array(success), eval_length=np.zeros(4),
+        eval_success_passive=np.full(4, np.nan), eval_return_passive=np.full(4, np.nan),
+        episode_end_step=np.array(ends), episode_length=np.diff([0, *ends]),
+        episode_return=np.array(rets), episode_shaped_return=np.array(rets),
+        episode_terminated=np.array(rets) > 0)
+
+
+def test_dqn_summary_on_hand_made_runs() -> None:
+    a = _run(0, [0.0, 0.5, 0.8, 1.0], [50, 150, 250, 300], [0.0, 1.0, 1.0, 1.0])
+    b = _run(1, [0.0, 0.0, 0.1, 0.2], [120, 300], [0.0, 0.0])
+    s = fig6._dqn_curve_summary([a, b])
+    assert s["steps_to_80pct_success"] == [200, None]
+    assert s["final_success_rate"] == pytest.approx(0.6)
+    assert s["training_success_rate"] == pytest.approx((3 / 4 + 0) / 2)
+    # cumulative reward at steps 0, 100, 200, 300: run a 0, 0, 1, 3; run b 0 throughout
+    assert s["curves"]["cumulative_reward_mean"] == pytest.approx([0, 0, 0.5, 1.5])
+    assert s["final_cumulative_reward"] == [3.0, 0.0]
+
+
+def test_verdict_counts_never_as_beyond_the_budget() -> None:
+    summary = {"dqn": {"steps_to_80pct_success": [None, None, 150_000],
+                       "final_cumulative_reward": [0.0, 0.0, 20.0], "final_success_rate": 0.3},
+               "dqn_shaped": {"steps_to_80pct_success": [60_000, 80_000, None],
+                              "final_cumulative_reward": [300.0, 250.0, 10.0],
+                              "final_success_rate": 0.7}}
+    v = fig6.fig6_verdict(summary, total_steps=200_000)
+    assert v["holds"] and "shaped 80000 vs plain never" in v["text"]
+    swapped = {"dqn": summary["dqn_shaped"], "dqn_shaped": summary["dqn"]}
+    assert not fig6.fig6_verdict(swapped, total_steps=200_000)["holds"]
+
+
+def test_robot_potential_reads_the_grid_value_of_the_start_cell() -> None:
+    from abshape.envs.office import office_product
+    env, head = fig6.make_robot_env()
+    grid = office_product("grid")
+    values = np.arange(grid.n_states, dtype=float)
+    potential = fig6.robot_potential(values)
+    obs, info = env.reset(seed=0)
+    # The start cell with the automaton in its initial state 0: index cell * 10 + 0.
+    assert potential(obs) == info["cell_index"] * 10
+    assert obs[head] == 0
+    with pytest.raises(AbshapeError, match="shape"):
+        fig6.robot_potential(values[:-1])
+
+
+def test_fig6_grid_writes_summary_and_resumes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    s = fig6.run_fig6_grid(tmp_path, runs=2, steps=6000, workers=2, progress=False)
+    on_disk = json.loads((tmp_path / "fig6-grid" / "summary.json").read_text())
+    for key in ("q_learning", "delayed_q", "shaped"):
+        for field in ("final_success_rate", "steps_to_80pct_success", "training_success_rate"):
+            assert field in on_disk[key]
+        assert len(on_disk[key]["steps_to_80pct_success"]) == 2
+        assert len(list((tmp_path / "fig6-grid" / "runs").glob(f"{key}_seed*.npz"))) == 2
+    assert (tmp_path / "fig6-grid" / "fig6-grid.png").exists()
+    assert (tmp_path / "fig6-grid" / "fig6-grid.svg").exists()
+    assert on_disk["verdict"]["verdict"] in ("holds", "does not hold")
+    # A rerun reuses the run files: identical results.
+    mtimes = {p: p.stat().st_mtime_ns for p in (tmp_path / "fig6-grid" / "runs").iterdir()}
+    again = fig6.run_fig6_grid(tmp_path, runs=2, steps=6000, workers=2, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+    assert again["shaped"]["final_exact_return"] == s["shaped"]["final_exact_return"]
+    # Other settings over the same files: refused unless asked to rerun.
+    with pytest.raises(AbshapeError, match="other settings"):
+        fig6.run_fig6_grid(tmp_path, runs=2, steps=5000, workers=2, progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.deep
+def test_fig6_at_a_reduced_budget(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("torch")
+    s = fig6.run_fig6(tmp_path, runs=2, steps=4000, workers=2, progress=False)
+    on_disk = json.loads((tmp_path / "fig6" / "summary.json").read_text())
+    for key in ("dqn", "dqn_shaped", "dqn_shaped_passive"):
+        for field in ("final_success_rate", "steps_to_80pct_success", "training_success_rate"):
+            assert field in on_disk[key]
+        assert len(on_disk[key]["steps_to_80pct_success"]) == 2
+        assert on_disk[key]["curves"]["eval_step"][-1] == 4000
+    assert (tmp_path / "fig6" / "fig6.png").exists() and (tmp_path / "fig6" / "fig6.svg").exists()
+    assert s["timing"]["runs_trained"] == 4
+    again = fig6.run_fig6(tmp_path, runs=2, steps=4000, workers=2, progress=False)
+    assert again["timing"]["runs_trained"] == 0
+    key = "final_cumulative_reward"
+    assert again["dqn_shaped"][key] == s["dqn_shaped"][key]
