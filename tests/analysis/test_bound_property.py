@@ -67,3 +67,11 @@ def test_value_loss_never_exceeds_the_theorem1_bound(case: tuple, end_mode: str)
     assert r.value_loss <= r.bound + 1e-9, r.to_dict()
     if r.policies_differ == 0:
         assert r.value_loss == 0.0 and r.epsilon == 0.0
+    # Without truncation the shaped return is G + γ^n Φ(s_n) − Φ(s_0) with Φ(s_n) = 0 at goals
+    # (and at every end when zeroed): potential-based shaping, so ρ^{b*} = ρ* (Ng et al. 1999).
+    # Dead ends keep Φ(s_n) ≠ 0 in kept mode, so they are excluded there.
+    src = np.repeat(np.arange(ground.n_states), np.diff(ground.ptr).reshape(
+        ground.n_states, ground.n_actions).sum(axis=1))
+    dead_ends = bool((ground.terminated & ~goals[ground.next_state] & ~goals[src]).any())
+    if time_limit is None and (end_mode == "zeroed" or not dead_ends):
+        assert r.policies_differ == 0 and r.value_loss == 0.0

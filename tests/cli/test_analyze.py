@@ -47,3 +47,36 @@ def test_bad_input_exits_2(argv: list[str], message: str,
                            capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_saved_runs_get_their_greedy_losses(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+
+    from abshape.agents.config import TabularConfig
+    from abshape.agents.engine import train_tabular
+    from abshape.agents.results import RunResult
+    from abshape.envs import grid_mdp
+    from abshape.experiments.results import save_run
+    from abshape.mdp import policy_evaluation, value_iteration
+
+    mdp = grid_mdp("rooms4", 0.05, 0.95)
+    config = TabularConfig(algorithm="active_passive", total_steps=2000, time_limit=50)
+    run = train_tabular(mdp, config, seeds=[0], workers=1)[0]
+    # Replace the tables by ones whose greedy policies are known: Q* (loss 0) and all zeros
+    # (every action tied: the uniform random walk).
+    arrays = run.to_arrays()
+    sol = value_iteration(mdp, tol=1e-12)
+    arrays["q_passive"] = sol.q_values
+    arrays["q_active"] = np.zeros_like(sol.q_values)
+    path = tmp_path / "run.npz"
+    save_run(path, RunResult.from_arrays(arrays))
+    assert main(["analyze", "rooms4", "--run", str(path), "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)["runs"]
+    assert row["passive_loss"] == pytest.approx(0.0, abs=1e-9)
+    uniform = np.full((mdp.n_states, mdp.n_actions), 0.25)
+    gaps = sol.values - policy_evaluation(mdp, uniform)
+    assert row["active_loss"] == pytest.approx(float(np.abs(gaps).max()))
+    assert row["active_start_gap"] == pytest.approx(float(gaps[mdp.start_state()]))
+    assert main(["analyze", "rooms8", "--run", str(path)]) == 2
+    assert main(["analyze", "rooms4", "--run", str(tmp_path / "missing.npz")]) == 2

@@ -89,7 +89,7 @@ def test_overlapping_guards_with_the_same_target_are_fine():
 def test_incompleteness_is_an_error_suggesting_else():
     with pytest.raises(AbshapeError, match=r"not complete.*'q'.*\{\}.*else"):
         _two_state([("q", "a", "ok"), ("ok", "true", "ok")])
-    with pytest.raises(AbshapeError, match="not complete.*'ok'"):
+    with pytest.raises(AbshapeError, match=r"not complete.*'ok'"):
         _two_state([("q", "a", "ok"), ("q", "else", "q")])
 
 
@@ -145,7 +145,7 @@ def test_json_round_trip_and_file_loading(office, tmp_path):
     assert np.array_equal(load_task(path).table, office.table)
     data = json.loads(office.to_json())
     data["colour"] = "red"
-    with pytest.raises(AbshapeError, match="unknown key.*'colour'"):
+    with pytest.raises(AbshapeError, match=r"unknown key.*'colour'"):
         DFA.from_dict(data)
     del data["colour"]
     data["transitions"][0] = {"from": "W1", "to": "W2"}
@@ -155,7 +155,7 @@ def test_json_round_trip_and_file_loading(office, tmp_path):
         DFA.from_json("{")
     bad = tmp_path / "task.yaml"
     bad.write_text("x")
-    with pytest.raises(AbshapeError, match="use .json or .toml"):
+    with pytest.raises(AbshapeError, match=r"use \.json or \.toml"):
         load_task(bad)
     with pytest.raises(AbshapeError, match="neither a built-in task"):
         load_task("no-such-task")

@@ -113,7 +113,8 @@ def test_mona_output_parsing_refuses_anything_unexpected():
         GOOD_OUTPUT.replace("State 1: 1 -> state 2\n", ""),                      # incomplete
         GOOD_OUTPUT.replace("State 1: 1 -> state 2", "State 1: X -> state 2"),    # nondeterministic
         GOOD_OUTPUT.replace("free variables: A", "free variables: B"),            # unknown atom
-        GOOD_OUTPUT.replace("State 0: X -> state 1", "State 0: 0 -> state 1\nState 0: 1 -> state 2"),
+        GOOD_OUTPUT.replace("State 0: X -> state 1",
+                            "State 0: 0 -> state 1\nState 0: 1 -> state 2"),
         GOOD_OUTPUT.replace("Initial state: 0\n", ""),
         GOOD_OUTPUT.replace("State 1: 0 -> state 1", "State 1: 0 => state 1"),
         GOOD_OUTPUT.replace("State 2: X -> state 2", "State 2: X -> state 7"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 from abshape.core import AbshapeError
 from abshape.envs.automata import DFA
@@ -186,7 +187,7 @@ def test_scripted_grid_episode_with_both_doors_closed():
     task = office_task()
     plan = [LEFT] * 11 + [UP] + [RIGHT] * 11
     for i, a in enumerate(plan):
-        obs, r, term, trunc, info = env.step(a)
+        obs, r, term, _trunc, info = env.step(a)
         if i == 11:
             assert task.state_names[info["q"]] == "W2"
         assert (r, term) == ((1.0, True) if i == len(plan) - 1 else (0.0, False)), i
@@ -228,7 +229,8 @@ def test_grid_to_rooms_mapping():
 
 def test_level_models_shapes_and_names():
     grid_level = office_grid_level()
-    assert grid_level.mdp.n_actions == 5 and grid_level.mdp.action_names[GRID_INTERACT] == "interact"
+    assert grid_level.mdp.n_actions == 5
+    assert grid_level.mdp.action_names[GRID_INTERACT] == "interact"
     # Each (cell, a) has 5 outcomes (by executed action); only interact emits bip.
     assert grid_level.interacted.sum() == grid_level.mdp.n_states * 5
     rooms = office_room_level()
@@ -250,6 +252,12 @@ def test_single_exposure_check():
     watching = DFA.from_dict(data)
     with pytest.raises(AbshapeError, match="consults the door of room 1 again"):
         check_single_exposure(watching, OfficeLayout(load_map("office"), watching))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("level", ["rooms", "grid"])
+def test_check_env(level):
+    check_env(make_office_env(level))
 
 
 def test_registered_ids_and_time_limits():

@@ -630,6 +630,38 @@ def greedy_value_loss(mdp: TabularMDP, q_values: FloatArray, values: FloatArray 
     return value_loss(mdp, greedy_policy(q, tie_tol), values)
 
 
+def learned_policy_check(mdp: TabularMDP, q_tables: dict[str, np.ndarray | None],
+                         values: FloatArray | None = None) -> dict[str, float | None]:
+    """Losses on M of the greedy policies of learned tables (the empirical check of Def. 4).
+
+    For each named table (e.g. ``{"active": run.q_active, "passive": run.q_passive}``) gives
+    ``<name>_loss`` (max over states, see :func:`greedy_value_loss`) and ``<name>_start_gap``
+    (V* − V^ρ at the start state, None without a single start); None tables give None.
+
+    Example:
+        >>> m = TabularMDP.from_transitions(2, 2, [
+        ...     (0, 0, 1, 1.0, 1.0, True), (0, 1, 0, 1.0, 0.0, False),
+        ...     (1, 0, 1, 1.0, 0.0, True), (1, 1, 1, 1.0, 0.0, True)], initial=[1, 0], gamma=0.5)
+        >>> check = learned_policy_check(m, {"active": np.array([[0.0, 1.0], [0.0, 0.0]]),
+        ...                                  "passive": None})
+        >>> check["active_loss"], check["active_start_gap"], check["passive_loss"]
+        (1.0, 1.0, None)
+    """
+    if values is None:
+        values = policy_evaluation(mdp, value_iteration(mdp, tol=VI_TOL).policy)
+    v = values
+    start = int(np.argmax(mdp.initial)) if np.count_nonzero(mdp.initial) == 1 else None
+    out: dict[str, float | None] = {}
+    for name, q in q_tables.items():
+        if q is None:
+            out[f"{name}_loss"] = out[f"{name}_start_gap"] = None
+            continue
+        vl = greedy_value_loss(mdp, q, v)
+        out[f"{name}_loss"] = vl.loss
+        out[f"{name}_start_gap"] = None if start is None else float(vl.gaps[start])
+    return out
+
+
 # ---------------------------------------------------------------------------------- report
 @dataclass(frozen=True)
 class AbstractionReport:

@@ -16,6 +16,7 @@ from abshape.core import AbshapeError
 # Each module defines ``register(subparsers)``, which adds its commands with ``func=`` defaults.
 COMMAND_MODULES = (
     "abshape.cli.domains",
+    "abshape.cli.train",
     "abshape.cli.analyze",
     "abshape.cli.reproduce",
 )

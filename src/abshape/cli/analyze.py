@@ -12,11 +12,11 @@ import json
 import math
 import os
 import re
-from typing import Literal
+from typing import Any, Literal
 
-from abshape.analysis import abstraction_figure, analyze_map
+from abshape.analysis import abstraction_figure, analyze_map, learned_policy_check
 from abshape.core import AbshapeError
-from abshape.envs import load_map
+from abshape.envs import GridMap, grid_mdp, load_map
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="potential at episode ends in the biased MDP (default kept, the paper's)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--png", metavar="DIR", help="write the heatmaps into this directory")
+    p.add_argument("--run", metavar="FILE", nargs="+", default=[],
+                   help="saved training runs (NPZ) on this map: also report the value loss of "
+                        "their greedy active and passive tables (use the run's --gamma)")
     p.set_defaults(func=cmd_analyze)
 
 
@@ -63,6 +66,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                          abstract_fail_prob=args.abstract_fail_prob,
                          time_limit=time_limit,
                          end_mode=args.end_mode)
+    runs = [_run_check(path, grid, args) for path in args.run]
     written = None
     if args.png:
         os.makedirs(args.png, exist_ok=True)
@@ -78,12 +82,39 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         d = report.to_dict()
         if written:
             d["png"] = written
+        if runs:
+            d["runs"] = runs
         print(json.dumps(d, allow_nan=False))
     else:
         print(report.to_markdown(), end="")
         if math.isfinite(report.bound) and report.bound >= 1.0:
             print("\nThe bound is at least 1, the largest possible loss in a Goal MDP: "
                   "vacuous here.")
+        if runs:
+            print("\n| run | seed | active loss | active start gap | passive loss | "
+                  "passive start gap |\n|---|---|---|---|---|---|")
+            for row in runs:
+                cells = [row["active_loss"], row["active_start_gap"], row["passive_loss"],
+                         row["passive_start_gap"]]
+                text = " | ".join("-" if c is None else f"{c:.4g}" for c in cells)
+                print(f"| {row['path']} | {row['seed']} | {text} |")
         if written:
             print(f"\nheatmaps: {written}")
     return 0
+
+
+def _run_check(path: str, grid: GridMap, args: argparse.Namespace) -> dict[str, Any]:
+    """Greedy-policy losses of one saved run's tables on the ground MDP (Def. 4)."""
+    from abshape.experiments.results import load_run
+
+    if not os.path.isfile(path):
+        raise AbshapeError(f"run file {path!r} does not exist")
+    run = load_run(path)
+    ground = grid_mdp(grid, args.fail_prob, args.gamma)
+    if run.q_passive.shape != (ground.n_states, ground.n_actions):
+        raise AbshapeError(
+            f"run {path!r} has Q tables of shape {run.q_passive.shape}, but map {grid.name!r} "
+            f"has ({ground.n_states}, {ground.n_actions}) states and actions"
+        )
+    check = learned_policy_check(ground, {"active": run.q_active, "passive": run.q_passive})
+    return {"path": path, "seed": int(run.seed), "algorithm": str(run.algorithm), **check}

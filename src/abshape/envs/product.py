@@ -225,8 +225,9 @@ class TaskProductEnv(gym.Wrapper[Any, Any, Any, Any]):
         self.n_q = dfa.n_states
         self.level_reward = bool(level_reward)
         self.info_fluents = bool(info_fluents)
-        self._table = dfa.table
-        self._accepting = dfa.accepting
+        # Python lists: a step looks up two scalars, faster than numpy indexing.
+        self._table: list[list[int]] = dfa.table.tolist()
+        self._accepting: list[bool] = dfa.accepting.tolist()
         self._q = dfa.initial
         inner = env.observation_space
         if isinstance(inner, spaces.Discrete):
@@ -258,14 +259,13 @@ class TaskProductEnv(gym.Wrapper[Any, Any, Any, Any]):
     def _observe(self, obs: Any) -> Any:
         if self._mode == "discrete":
             return int(obs) * self.n_q + self._q
-        buf = self._buf
+        buf = self._buf.copy()
         buf[:self._dim] = obs
         if self._mode == "index":
             buf[self._dim] = self._q
         else:
-            buf[self._dim:] = 0.0
             buf[self._dim + self._q] = 1.0
-        return buf.copy()
+        return buf
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         """Reset the env, draw the hidden variables, and start the automaton in q0."""
@@ -280,9 +280,9 @@ class TaskProductEnv(gym.Wrapper[Any, Any, Any, Any]):
         obs, reward, terminated, truncated, info = self.env.step(action)
         letter = self.labeller(obs, action, info)
         q = self._q
-        q2 = int(self._table[q, letter])
+        q2 = self._table[q][letter]
         self._q = q2
-        accepted = bool(self._accepting[q2]) and not bool(self._accepting[q])
+        accepted = self._accepting[q2] and not self._accepting[q]
         r = 1.0 if accepted else 0.0
         if self.level_reward:
             r += float(reward)

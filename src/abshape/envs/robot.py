@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, IntArray
 from abshape.envs.grid import check_fail_prob
 from abshape.envs.maps import GridMap, load_map
 from abshape.envs.render import grid_rgb
@@ -207,6 +207,23 @@ class RobotEnv(gym.Env[np.ndarray, int]):
         return img
 
 
+def _nearest_free_cell(grid: GridMap, x: float, y: float) -> int:
+    best = (math.inf, -1)
+    for cx in (math.floor(x), math.floor(x) + 1):
+        for cy in (math.floor(y), math.floor(y) + 1):
+            if 0 <= cx < grid.width and 0 <= cy < grid.height and grid.cell_index[cy, cx] >= 0:
+                best = min(best, ((cx - x) ** 2 + (cy - y) ** 2, int(grid.cell_index[cy, cx])))
+    if best[1] < 0:
+        raise AbshapeError(f"position ({x}, {y}) is not near any free cell")
+    return best[1]
+
+
+def _check_automaton_obs(automaton_obs: str) -> bool:
+    if automaton_obs not in ("index", "onehot"):
+        raise AbshapeError(f"automaton_obs is {automaton_obs!r}; use 'index' or 'onehot'")
+    return automaton_obs == "onehot"
+
+
 def robot_grid_mapping(grid: GridMap | str = "office", n_q: int = 10, normalize: bool = True,
                        automaton_obs: str = "index") -> FunctionMapping:
     """φ0: a robot-product observation -> the grid-level product state ``cell * n_q + q``.
@@ -215,7 +232,7 @@ def robot_grid_mapping(grid: GridMap | str = "office", n_q: int = 10, normalize:
     is recomputed from the float32 (and, with ``normalize``, rescaled) x and y, so it can differ
     from the env's exact ``info["cell_index"]`` only within ~1e-5 map units of a cell boundary;
     a position that then rounds onto a wall is given the nearest free cell of the four around
-    it.
+    it. :func:`robot_grid_states` is the same map on a batch of observations.
 
     Args:
         grid: the map (as the env's).
@@ -231,27 +248,51 @@ def robot_grid_mapping(grid: GridMap | str = "office", n_q: int = 10, normalize:
         True
     """
     g = load_map(grid)
-    if automaton_obs not in ("index", "onehot"):
-        raise AbshapeError(f"automaton_obs is {automaton_obs!r}; use 'index' or 'onehot'")
+    onehot = _check_automaton_obs(automaton_obs)
     W, H = g.width, g.height
-    cells = g.cell_index
-    onehot = automaton_obs == "onehot"
+    cells = g.cell_index.tolist()
+    hx, hy = ((W - 1) / 2.0, (H - 1) / 2.0) if normalize else (1.0, 1.0)
+    ox = 1.0 if normalize else 0.0
 
     def fn(obs: Any) -> int:
-        x, y = float(obs[0]), float(obs[1])
-        if normalize:
-            x, y = (x + 1.0) * (W - 1) / 2.0, (y + 1.0) * (H - 1) / 2.0
-        cell = pose_cell(g, x, y)
+        v = obs.tolist() if isinstance(obs, np.ndarray) else list(obs)
+        x, y = (v[0] + ox) * hx, (v[1] + ox) * hy
+        cx, cy = math.floor(x + 0.5), math.floor(y + 0.5)
+        cell = cells[cy][cx] if 0 <= cx < W and 0 <= cy < H else -1
         if cell < 0:
-            best = (math.inf, -1)
-            for cx in (math.floor(x), math.floor(x) + 1):
-                for cy in (math.floor(y), math.floor(y) + 1):
-                    if 0 <= cx < W and 0 <= cy < H and cells[cy, cx] >= 0:
-                        best = min(best, ((cx - x) ** 2 + (cy - y) ** 2, int(cells[cy, cx])))
-            cell = best[1]
-            if cell < 0:
-                raise AbshapeError(f"observation {obs!r} is not near any free cell")
-        q = int(np.argmax(obs[5:5 + n_q])) if onehot else round(float(obs[5]))
-        return cell * n_q + q
+            cell = _nearest_free_cell(g, x, y)
+        if onehot:
+            block = v[5:5 + n_q]
+            q = block.index(max(block))
+        else:
+            q = round(v[5])
+        return int(cell * n_q + q)
 
     return FunctionMapping(fn, g.n_cells * n_q)
+
+
+def robot_grid_states(obs: np.ndarray, grid: GridMap | str = "office", n_q: int = 10,
+                      normalize: bool = True, automaton_obs: str = "index") -> IntArray:
+    """:func:`robot_grid_mapping` on a batch of observations, shape (N, D) -> (N,).
+
+    Example:
+        >>> obs = np.array([[0.6, 0.2, -1, 1, 0, 0], [0.6, 0.2, -1, 1, 0, 9]], dtype=np.float32)
+        >>> robot_grid_states(obs).tolist() == [robot_grid_mapping()(o) for o in obs]
+        True
+    """
+    g = load_map(grid)
+    onehot = _check_automaton_obs(automaton_obs)
+    arr = np.asarray(obs, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] < (5 + n_q if onehot else 6):
+        raise AbshapeError(f"observations have shape {arr.shape}; expected (N, 6) with q at "
+                           f"column 5, or (N, {5 + n_q}) with a one-hot q")
+    x, y = arr[:, 0], arr[:, 1]
+    if normalize:
+        x, y = (x + 1.0) * (g.width - 1) / 2.0, (y + 1.0) * (g.height - 1) / 2.0
+    cx = np.clip(np.floor(x + 0.5).astype(np.int64), 0, g.width - 1)
+    cy = np.clip(np.floor(y + 0.5).astype(np.int64), 0, g.height - 1)
+    cell = g.cell_index[cy, cx].copy()
+    for i in np.flatnonzero(cell < 0):
+        cell[i] = _nearest_free_cell(g, float(x[i]), float(y[i]))
+    q = np.argmax(arr[:, 5:5 + n_q], axis=1) if onehot else np.rint(arr[:, 5]).astype(np.int64)
+    return np.asarray(cell * n_q + q, dtype=np.int64)

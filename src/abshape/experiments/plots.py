@@ -34,7 +34,9 @@ def _style(config: ExperimentConfig, name: str, i: int) -> dict[str, Any]:
 def length_figure(config: ExperimentConfig, summary: dict[str, Any], x: str = "episodes",
                   ) -> Figure:
     """Episode length against training episodes (``x="episodes"``) or env steps."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True, constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    # A fixed layout: constrained_layout costs more than the drawing itself.
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.12, top=0.86, wspace=0.06)
     optimal = None
     for i, name in enumerate(config.curve_names):
         s = summary[name]
@@ -72,8 +74,8 @@ def length_figure(config: ExperimentConfig, summary: dict[str, Any], x: str = "e
 def returns_before_goal_figure(config: ExperimentConfig, summary: dict[str, Any]) -> Figure:
     """Fig. 4b: shaped (discounted) training return of each episode before the first goal."""
     names = list(config.curve_names)
-    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.99, bottom=0.12, top=0.86, wspace=0.22)
     for i, name in enumerate(names):
         ax = axes[0, i]
         s = summary[name]

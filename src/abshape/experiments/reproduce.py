@@ -8,9 +8,7 @@ Example::
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -92,14 +90,9 @@ def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     t_train = time.perf_counter()
     summaries: dict[str, dict[str, Any]] = {}
     figures: dict[str, Any] = {}
-    n_proc = min(len(configs), workers or default_workers())
-    if n_proc > 1:
-        # Drawing dominates this phase (matplotlib is single-threaded): one process per figure.
-        with ProcessPoolExecutor(n_proc, mp_context=mp.get_context("forkserver")) as ex:
-            done = list(ex.map(_summarize_and_plot, configs, [out] * len(configs),
-                               [runs] * len(configs)))
-    else:
-        done = [_summarize_and_plot(c, out, runs) for c in configs]
+    # Serial: measured faster than a process per figure (each would re-import numba and
+    # matplotlib before drawing).
+    done = [_summarize_and_plot(c, out, runs) for c in configs]
     for c, (summary, analysis, plots) in zip(configs, done, strict=True):
         summaries[c.name] = summary
         figures[c.name] = {

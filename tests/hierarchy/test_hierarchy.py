@@ -1,0 +1,117 @@
+"""Top-down training across levels: chaining, per-seed potentials, and a 3-level grid."""
+
+import numpy as np
+import pytest
+
+from abshape.agents.config import TabularConfig
+from abshape.core import AbshapeError
+from abshape.envs.grid import grid_mdp
+from abshape.envs.maps import load_map
+from abshape.envs.rooms import block_partition, partition_mdp, region_mapping, room_mdp
+from abshape.hierarchy import Level, derive_seed, train_hierarchy
+from abshape.mdp import finite_horizon_evaluation, greedy_policy, value_iteration
+from abshape.shaping import TabularMapping
+
+GRID = load_map("rooms4")
+
+
+def _abstract_cfg(steps: int = 5000) -> TabularConfig:
+    return TabularConfig("q_learning", total_steps=steps, time_limit=30, eval_every=steps)
+
+
+def _ground_cfg(steps: int) -> TabularConfig:
+    return TabularConfig("active_passive", total_steps=steps, time_limit=50, alpha_start=0.1,
+                         alpha_end=0.01, epsilon_start=0.5, epsilon_end=0.0, eval_every=steps)
+
+
+def two_levels(ground_steps: int = 20_000, source: str = "passive") -> list[Level]:
+    return [
+        Level("rooms", room_mdp(GRID, 0.1, 0.9), _abstract_cfg()),
+        Level("grid", grid_mdp(GRID, 0.05, 0.95), _ground_cfg(ground_steps),
+              mapping=region_mapping(GRID), potential_source=source),  # type: ignore[arg-type]
+    ]
+
+
+def test_potentials_are_passive_values_of_the_same_seed_above():
+    res = train_hierarchy(two_levels(2000), seeds=[3, 4], workers=2)
+    phi = region_mapping(GRID).phi
+    for i, run_above in enumerate(res.runs[0]):
+        expected = run_above.q_passive.max(axis=1)[phi]  # Φ = V_{i+1} ∘ φ (Eq. 3)
+        np.testing.assert_array_equal(res.potentials[1][i], expected)
+    assert res.potentials[0] is None
+    assert [r.seed for r in res.runs[1]] == [derive_seed(3, 1), derive_seed(4, 1)]
+
+
+def test_exact_potential_source_uses_value_iteration_above():
+    res = train_hierarchy(two_levels(1000, source="exact"), seeds=[0])
+    v = value_iteration(room_mdp(GRID, 0.1, 0.9)).values
+    np.testing.assert_allclose(res.potentials[1][0], v[region_mapping(GRID).phi])
+
+
+def test_same_seeds_same_results_whatever_the_workers():
+    a = train_hierarchy(two_levels(3000), seeds=[1, 2], workers=1)
+    b = train_hierarchy(two_levels(3000), seeds=[1, 2], workers=2)
+    for ra, rb in zip(a.ground, b.ground, strict=True):
+        np.testing.assert_array_equal(ra.q_passive, rb.q_passive)
+        np.testing.assert_array_equal(ra.q_active, rb.q_active)
+
+
+def test_three_level_grid_rooms_blocks_cells():
+    """Rooms → 2x2 blocks (inside rooms) → cells, trained top-down.
+
+    The middle level must reach its own optimum; the ground's greedy passive policy must reach
+    the goal nearly optimally. Not exactly: within this budget the passive table follows the
+    route the block potential prefers, one cell longer than the optimum (11.6 vs 12.7 expected
+    steps); the rooms-only hierarchy reaches the optimum (see the two-level test).
+    """
+    labels, blocks_to_rooms = block_partition(GRID, block=2)
+    n_blocks = blocks_to_rooms.n_ground
+    ground = grid_mdp(GRID, 0.05, 0.95)
+    blocks = partition_mdp(GRID, labels, 0.1, 0.9)
+    levels = [
+        Level("rooms", room_mdp(GRID, 0.1, 0.9), _abstract_cfg()),
+        Level("blocks", blocks,
+              TabularConfig("active_passive", total_steps=20_000, time_limit=40,
+                            epsilon_start=0.5, eval_every=20_000),
+              mapping=blocks_to_rooms),
+        Level("cells", ground, _ground_cfg(50_000), mapping=TabularMapping(labels, n_blocks)),
+    ]
+    res = train_hierarchy(levels, seeds=[0, 1, 2])
+    assert len(res.runs) == 3 and res.potentials[2].shape == (3, ground.n_states)
+    for i, run_blocks in enumerate(res.runs[1]):
+        np.testing.assert_array_equal(res.potentials[2][i],
+                                      run_blocks.q_passive.max(axis=1)[labels])
+    for level, runs, limit, tol in ((blocks, res.runs[1], 40, 1.05),
+                                    (ground, res.ground, 50, 1.10)):
+        opt = value_iteration(level)
+        _, opt_len = finite_horizon_evaluation(level, greedy_policy(opt.q_values, 1e-9), limit)
+        start = level.start_state()
+        for run in runs:
+            _, length = finite_horizon_evaluation(level, greedy_policy(run.q_passive), limit)
+            assert length[start] <= tol * opt_len[start]
+            assert run.exact_length[-1] == pytest.approx(length[start])
+
+
+def test_two_level_rooms4_reaches_the_optimum():
+    ground = grid_mdp(GRID, 0.05, 0.95)
+    res = train_hierarchy(two_levels(50_000), seeds=[0, 1, 2])
+    opt = value_iteration(ground)
+    _, opt_len = finite_horizon_evaluation(ground, greedy_policy(opt.q_values, 1e-9), 50)
+    for run in res.ground:
+        assert run.exact_length[-1] <= 1.05 * opt_len[ground.start_state()]
+
+
+def test_bad_chains_are_rejected_before_training():
+    lv = two_levels(100)
+    with pytest.raises(AbshapeError, match="needs a mapping"):
+        train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config)], seeds=[0])
+    with pytest.raises(AbshapeError, match="has no level above"):
+        train_hierarchy([lv[1]], seeds=[0])
+    wrong = TabularMapping(np.zeros(lv[1].mdp.n_states, dtype=int), 2)
+    with pytest.raises(AbshapeError, match="targets 2 states"):
+        train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config, wrong)], seeds=[0])
+    short = TabularMapping([0, 1], 4)
+    with pytest.raises(AbshapeError, match="defined on 2 states"):
+        train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config, short)], seeds=[0])
+    with pytest.raises(AbshapeError, match="seed"):
+        train_hierarchy(lv, seeds=[])
