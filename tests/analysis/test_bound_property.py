@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -75,3 +76,43 @@ def test_value_loss_never_exceeds_the_theorem1_bound(case: tuple, end_mode: str)
     dead_ends = bool((ground.terminated & ~goals[ground.next_state] & ~goals[src]).any())
     if time_limit is None and (end_mode == "zeroed" or not dead_ends):
         assert r.policies_differ == 0 and r.value_loss == 0.0
+
+
+def dense_exit_deviation(mdp: TabularMDP, phi: np.ndarray, pol_1: np.ndarray,
+                         pol_2: np.ndarray, steps: int = 200) -> float:
+    """ε by brute force on dense full-space matrices, for a fixed number of steps."""
+    S, A = mdp.n_states, mdp.n_actions
+    sa = np.repeat(np.arange(S * A), np.diff(mdp.ptr))
+    src, act = sa // A, sa % A
+    chains = []
+    for pol in (pol_1, pol_2):
+        w = (act == pol[src]) * mdp.prob
+        full = np.zeros((S, S))
+        np.add.at(full, (src, mdp.next_state), w)
+        cont = np.zeros((S, S))
+        np.add.at(cont, (src, mdp.next_state), w * ~mdp.terminated)
+        chains.append((full, cont))
+    best = 0.0
+    for s in range(S):
+        inside = phi == phi[s]
+        xs = [np.eye(S)[s], np.eye(S)[s]]
+        for _ in range(steps):
+            ps = [x @ full for x, (full, _) in zip(xs, chains, strict=True)]
+            for b in set(phi.tolist()) - {int(phi[s])}:
+                d = abs(ps[0][phi == b].sum() - ps[1][phi == b].sum())
+                best = max(best, float(d))
+            xs = [(x @ cont) * inside for x, (_, cont) in zip(xs, chains, strict=True)]
+    return best
+
+
+@settings(max_examples=20, deadline=None)
+@given(abstraction_cases(), st.integers(0, 2**32 - 1))
+def test_exit_deviation_matches_brute_force(case: tuple, seed: int) -> None:
+    from abshape.analysis import exit_deviation
+
+    ground, _, phi, *_ = case
+    rng = np.random.default_rng(seed)
+    pol_1 = rng.integers(0, ground.n_actions, size=ground.n_states)
+    pol_2 = rng.integers(0, ground.n_actions, size=ground.n_states)
+    got = exit_deviation(ground, phi, pol_1, pol_2).epsilon
+    assert got == pytest.approx(dense_exit_deviation(ground, phi.phi, pol_1, pol_2), abs=1e-9)

@@ -217,3 +217,48 @@ def test_env_matches_the_tabular_product_statistically():
     sigma = np.sqrt(P * (1 - P) / np.maximum(n, 1))
     assert seen.sum() == 6   # (0, q0), (0, q1), (1, q1): the reachable non-final states
     assert (np.abs(p_hat - P)[seen] <= 5 * sigma[seen] + 1e-12).all()
+
+
+def test_product_with_any_grid_level_visit_g_then_b():
+    # rooms4 (goal region y ends the level's episode, reward 0 in the product): the task
+    # "visit g, then b". With fail_prob 0, V* = γ^(L - 1), L the shortest path through a g cell
+    # to a b cell avoiding y, by breadth-first search on the map.
+    from collections import deque
+
+    from abshape.envs.grid import GridEnv, grid_mdp
+    from abshape.envs.maps import load_map
+    from abshape.envs.product import StateLabeller, state_labelling
+
+    grid = load_map("rooms4")
+    dfa = DFA(["q0", "q1", "ok"], ["g", "b"], "q0",
+              [("q0", "g", "q1"), ("q0", "!g", "q0"), ("q1", "b", "ok"), ("q1", "!b", "q1"),
+               ("ok", "true", "ok")], ["ok"])
+    bit = {"g": 1, "b": 2}
+    letter_of_cell = np.array([bit.get(grid.regions[r], 0) for r in grid.cell_region])
+    level = grid_mdp(grid, fail_prob=0.0, gamma=0.95)
+    m = product_mdp(level, dfa, state_labelling(level, letter_of_cell))
+    v = value_iteration(m).values
+
+    def bfs(sources):
+        dist = np.full(grid.n_cells, np.inf)
+        queue = deque(sources)
+        for s in sources:
+            dist[s] = 0
+        while queue:
+            c = queue.popleft()
+            for nb in grid.neighbours[c]:
+                if nb >= 0 and not grid.is_goal_cell[nb] and dist[nb] == np.inf:
+                    dist[nb] = dist[c] + 1
+                    queue.append(nb)
+        return dist
+
+    region = np.array([grid.regions[r] for r in grid.cell_region])
+    to_b = bfs(list(np.flatnonzero(region == "b")))
+    from_start = bfs([grid.start_cell])
+    length = min(from_start[c] + to_b[c] for c in np.flatnonzero(region == "g"))
+    assert np.isfinite(length) and length > 0
+    assert v[m.start_state()] == pytest.approx(0.95 ** (length - 1), abs=1e-9)
+    # The same product as an env: obs = cell * 3 + q, q reaching 'ok' terminates with reward 1.
+    env = TaskProductEnv(GridEnv(grid, fail_prob=0.0), dfa, StateLabeller(letter_of_cell))
+    obs, _ = env.reset(seed=0)
+    assert obs == m.start_state()

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from abshape.core import AbshapeError
 from abshape.envs.maps import load_map
 from abshape.envs.office import make_office_env, office_task, register_task_envs
-from abshape.envs.robot import RobotEnv, pose_cell, robot_grid_mapping
+from abshape.envs.robot import RobotEnv, pose_cell, robot_grid_mapping, robot_grid_states
 
 TURN_L, TURN_R, ACC, DEC, INTERACT, NOOP = range(6)
 GRID = load_map("office")
@@ -143,12 +143,17 @@ def test_phi0_agrees_with_the_env_along_a_trajectory():
     phi = robot_grid_mapping()
     obs, info = env.reset(seed=4)
     rng = np.random.default_rng(4)
+    seen, want = [], []
     # Accelerate mostly, so the robot covers ground.
     for a in rng.choice(6, size=3000, p=[0.2, 0.2, 0.3, 0.1, 0.1, 0.1]):
         obs, _r, term, _trunc, info = env.step(int(a))
         assert phi(obs) == info["cell_index"] * 10 + info["q"]
+        seen.append(obs)
+        want.append(info["cell_index"] * 10 + info["q"])
         if term:
             obs, info = env.reset()
+    assert len(set(want)) > 20
+    assert robot_grid_states(np.array(seen)).tolist() == want
 
 
 def test_task_fluents_and_interaction_on_the_robot():

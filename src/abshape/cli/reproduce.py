@@ -15,6 +15,7 @@ import importlib
 import inspect
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from abshape.core import AbshapeError
@@ -95,6 +96,14 @@ def handle(args: argparse.Namespace) -> int:
         if args.config:
             raise AbshapeError(f"--config applies to the tabular figures, not {args.figure}")
         result = _call_deep(args.figure, args)
+        if not args.no_report:
+            from abshape.experiments.report import write_report
+
+            present = [load_config(n) for n in TABULAR
+                       if (Path(args.out) / n / "summary.json").exists()]
+            timing_path = Path(args.out) / "timing.json"
+            timing = json.loads(timing_path.read_text()) if timing_path.exists() else None
+            write_report(present, args.out, timing)
         if args.json:
             print(json.dumps(result, indent=2, default=str))
         else:

@@ -128,6 +128,7 @@ def parse_mona_output(text: str, atoms: Sequence[str], propositions: Sequence[st
     table = np.full((n_mona, n_letters), -1, dtype=np.int64)
     seen_rows = False
     in_transitions = False
+    cubes: dict[tuple[int, int], list[str]] = {}
     for line in text.splitlines():
         if line.startswith("Transitions:"):
             in_transitions = True
@@ -146,9 +147,12 @@ def parse_mona_output(text: str, atoms: Sequence[str], propositions: Sequence[st
             raise fail(f"transition line {line!r} does not fit {len(free)} variables and "
                        f"{n_mona} states")
         holds = np.ones(n_letters, dtype=bool)
-        for b, ch in zip(bits, pattern, strict=True):
+        literals = []
+        for v, b, ch in zip(free, bits, pattern, strict=True):
             if ch != "X":
                 holds &= b == int(ch)
+                literals.append(upper[v] if ch == "1" else f"!{upper[v]}")
+        cubes.setdefault((src, dst), []).append(" & ".join(literals) or "true")
         if ((table[src, holds] >= 0) & (table[src, holds] != dst)).any():
             raise fail(f"state {src} is not deterministic")
         table[src, holds] = dst
@@ -166,29 +170,14 @@ def parse_mona_output(text: str, atoms: Sequence[str], propositions: Sequence[st
             if t not in keep:
                 keep.append(t)
     names = [f"m{s}" for s in keep]
-    transitions = []
-    for s in keep:
-        for t in np.unique(table[s]).tolist():
-            cubes = _guard_for(table[s] == t, props)
-            transitions.append((f"m{s}", cubes, f"m{t}"))
+    # One guard per MONA line (a cube over the atoms); the DFA re-checks them all.
+    transitions = [(f"m{s}", cube, f"m{t}") for (s, t), lines in cubes.items() if s in keep
+                   for cube in lines]
     acc_names = [f"m{s}" for s in keep if s in accepting]
     dfa = DFA(names, props, f"m{start}", transitions, acc_names, name=name)
     dead = [n for n, d in zip(dfa.state_names, dfa.is_dead, strict=True) if d]
     return DFA(names, props, f"m{start}", transitions, acc_names, rejecting=dead, name=name,
                description=f"compiled from LTLf by MONA: {name}")
-
-
-def _guard_for(mask: np.ndarray, props: Sequence[str]) -> str:
-    """A guard (a disjunction of full minterms, simplified to 'true'/'false') holding on mask."""
-    if mask.all():
-        return "true"
-    if not mask.any():
-        return "false"
-    terms = []
-    for letter in np.flatnonzero(mask).tolist():
-        lits = [p if letter >> i & 1 else f"!{p}" for i, p in enumerate(props)]
-        terms.append("(" + " & ".join(lits) + ")" if lits else "true")
-    return " | ".join(terms)
 
 
 def ltlf_to_dfa(formula: str, propositions: Sequence[str] | None = None, name: str | None = None,

@@ -292,3 +292,41 @@ class TaskProductEnv(gym.Wrapper[Any, Any, Any, Any]):
             info["fluents"] = self.dfa.fluents(letter)
         return self._observe(obs), r, bool(terminated) or accepted, bool(truncated), info
 
+
+
+def state_labelling(level: TabularMDP, letter_of_state: np.ndarray) -> np.ndarray:
+    """The deterministic labelling "each step emits the letter of the state it reaches".
+
+    Args:
+        level: the level's model.
+        letter_of_state: letter (bit mask) per level state, shape (n_states,).
+
+    Returns:
+        The per-entry letters for :func:`product_mdp`.
+
+    Example:
+        >>> level = TabularMDP.from_transitions(2, 1, [(0, 0, 1, 1.0, 0.0, False),
+        ...                                            (1, 0, 0, 1.0, 0.0, False)], [1, 0])
+        >>> state_labelling(level, np.array([0, 1])).tolist()
+        [1, 0]
+    """
+    letters = np.asarray(letter_of_state)
+    if letters.shape != (level.n_states,) or not np.issubdtype(letters.dtype, np.integer):
+        raise AbshapeError(f"letter_of_state must be an int array of shape ({level.n_states},), "
+                           f"got {letters.dtype} {letters.shape}")
+    return np.ascontiguousarray(letters[level.next_state].astype(np.int64))
+
+
+class StateLabeller(Labeller):
+    """Emit the letter of the state reached: ``letter_of_state[index]``.
+
+    The index is ``info[key]`` when a key is given, else the (Discrete) observation.
+    """
+
+    def __init__(self, letter_of_state: np.ndarray, key: str | None = None) -> None:
+        self.letter_of_state: list[int] = np.asarray(letter_of_state, dtype=np.int64).tolist()
+        self.key = key
+
+    def __call__(self, obs: Any, action: int, info: dict[str, Any]) -> int:
+        """The letter of the state reached."""
+        return self.letter_of_state[int(info[self.key] if self.key else obs)]

@@ -134,6 +134,8 @@ def run_metrics(run: Any, optimal_length: float, tol: float = 0.05) -> dict[str,
         "final_expected_return": float(run.exact_return[-1]),
         "auc_expected_length": area_under_curve(run.eval_step, run.exact_length),
         "training_episodes": len(run.episode_length),
+        "goal_episodes": int(np.count_nonzero(run.episode_terminated)),
+        "final_gap": float(run.exact_length[-1] / optimal_length - 1.0),
         "first_goal_episode": k,
         "returns_before_first_goal": [float(x) for x in before],
     }

@@ -212,6 +212,82 @@ def figure_notes(config: ExperimentConfig, summary: dict[str, Any]) -> list[str]
     return notes
 
 
+DEEP_FIGURES = ("fig6", "fig6-grid")
+"""Figures written by :mod:`abshape.experiments.fig6` (their own summary format)."""
+
+
+def deep_sections(out: Path) -> list[tuple[str, dict[str, Any], list[str]]]:
+    """(name, verdict dict, markdown lines) for each fig6 result present under ``out``."""
+    found = []
+    for name in DEEP_FIGURES:
+        path = out / name / "summary.json"
+        if not path.exists():
+            continue
+        summary = json.loads(path.read_text())
+        verdict = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else {}
+        lines = [f"## {name} (written by `abshape reproduce {name}`)", ""]
+        if verdict:
+            lines += [f"**Claim**: {verdict.get('claim', '')}", "",
+                      f"**Measured**: {verdict.get('text', '')}", "",
+                      f"**Verdict**: {verdict.get('verdict', '')}", ""]
+        plots = summary.get("plot") or []
+        for p in plots if isinstance(plots, list) else [plots]:
+            pp = Path(str(p))
+            if pp.suffix == ".png" and pp.exists():
+                try:
+                    rel = pp.resolve().relative_to(out.resolve()).as_posix()
+                except ValueError:
+                    continue
+                lines += [f"![{name}]({rel})", ""]
+        lines += [f"Details: `{name}/summary.json`.", ""]
+        found.append((name, verdict, lines))
+    return found
+
+
+def analysis_section(configs: Sequence[ExperimentConfig], summaries: dict[str, dict[str, Any]],
+                     ) -> str | None:
+    """Theorem 1's quantities of Fig. 7's abstractions beside its measured slowdown.
+
+    Uses :func:`abshape.analysis.analyze_map` and :func:`abshape.analysis.report_section`; None
+    when there is no Fig. 7 in the sweep or the analysis package lacks them.
+    """
+    try:
+        from abshape.analysis import analyze_map, report_section
+    except ImportError:
+        return None
+    fig7 = next((c for c in configs if c.name == "fig7"), None)
+    if fig7 is None or "fig7" not in summaries:
+        return None
+    summary = summaries["fig7"]
+    base = None
+    reports: dict[str, Any] = {}
+    measured: dict[str, dict[str, Any]] = {}
+    for c in fig7.curves:
+        if c.abstraction is None:
+            continue
+        edges = list(fig7.abstractions[c.abstraction])
+        label = f"{c.abstraction}" + (f" (+{', '.join(edges)})" if edges else "")
+        reports[label] = analyze_map(
+            fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
+            fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
+            abstract_fail_prob=fig7.abstract.fail_prob, time_limit=fig7.ground.time_limit,
+            end_mode=fig7.curve_config(c.name).end_mode)
+        s = summary[c.name]
+        iqm = s["episodes_to_optimum_iqm"]["iqm"]
+        if base is None:
+            base = iqm
+        measured[label] = {
+            "runs at optimum": f"{s['n_reached']}/{s['runs']}",
+            "IQM episodes to optimum": iqm,
+            "slowdown vs first": (None if iqm is None or not base else iqm / base),
+        }
+    if not reports:
+        return None
+    text: str = report_section(reports, measured,
+                               title="Fig. 7: abstraction quality beside the measured slowdown")
+    return text
+
+
 def _load(fig_dir: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
     s, a = fig_dir / "summary.json", fig_dir / "analysis.json"
     if not (s.exists() and a.exists()):
@@ -244,9 +320,18 @@ def render_markdown(configs: Sequence[ExperimentConfig], out: Path,
         for cl in a["claims"]:
             lines.append(f"| {c.name} | {cl['text']} | {cl['measured']} | "
                          f"{VERDICT_MARK[cl['verdict']]} |")
+    deep = deep_sections(out)
+    for name, verdict, _ in deep:
+        lines.append(f"| {name} | {verdict.get('claim', '')} | {verdict.get('text', '')} | "
+                     f"{verdict.get('verdict', '')} |")
     lines += ["", DEFINITIONS]
     for c, s, a in loaded:
         lines += figure_section(c, s, a, out)
+    section = analysis_section(configs, {c.name: s for c, s, _ in loaded})
+    if section:
+        lines += [section, ""]
+    for _, _, section_lines in deep:
+        lines += section_lines
     for sec in extra_sections:
         lines += [sec, ""]
     return "\n".join(lines).rstrip() + "\n"

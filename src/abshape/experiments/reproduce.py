@@ -23,50 +23,6 @@ from abshape.experiments.runner import run_sweep
 from abshape.experiments.summary import summarize_figure
 
 
-def analysis_section(configs: Sequence[ExperimentConfig], summaries: dict[str, dict[str, Any]],
-                     ) -> str | None:
-    """Theorem 1's quantities of Fig. 7's abstractions beside its measured slowdown.
-
-    Uses :func:`abshape.analysis.analyze_map` and :func:`abshape.analysis.report_section`; None
-    when there is no Fig. 7 in the sweep or the analysis package lacks them.
-    """
-    try:
-        from abshape.analysis import analyze_map, report_section
-    except ImportError:
-        return None
-    fig7 = next((c for c in configs if c.name == "fig7"), None)
-    if fig7 is None or "fig7" not in summaries:
-        return None
-    summary = summaries["fig7"]
-    base = None
-    reports: dict[str, Any] = {}
-    measured: dict[str, dict[str, Any]] = {}
-    for c in fig7.curves:
-        if c.abstraction is None:
-            continue
-        edges = list(fig7.abstractions[c.abstraction])
-        label = f"{c.abstraction}" + (f" (+{', '.join(edges)})" if edges else "")
-        reports[label] = analyze_map(
-            fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
-            fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
-            abstract_fail_prob=fig7.abstract.fail_prob, time_limit=fig7.ground.time_limit,
-            end_mode=fig7.curve_config(c.name).end_mode)
-        s = summary[c.name]
-        iqm = s["episodes_to_optimum_iqm"]["iqm"]
-        if base is None:
-            base = iqm
-        measured[label] = {
-            "runs at optimum": f"{s['n_reached']}/{s['runs']}",
-            "IQM episodes to optimum": iqm,
-            "slowdown vs first": (None if iqm is None or not base else iqm / base),
-        }
-    if not reports:
-        return None
-    text: str = report_section(reports, measured,
-                               title="Fig. 7: abstraction quality beside the measured slowdown")
-    return text
-
-
 def _summarize_and_plot(config: ExperimentConfig, out: Path, runs: int | None,
                         ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Path]]:
     summary, analysis = summarize_figure(config, out, runs)
@@ -115,16 +71,11 @@ def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
         "summaries_plots_s": 0.0,
         "total_wall_s": 0.0,
     }
-    extra = []
-    if report:
-        section = analysis_section(configs, summaries)
-        if section:
-            extra.append(section)
     timing["summaries_plots_s"] = time.perf_counter() - t_train
     timing["total_wall_s"] = time.perf_counter() - t0
     result: dict[str, Any] = {"out": str(out), "timing": timing, "figures": figures}
     if report:
-        md, html_path = write_report(configs, out, timing, extra)
+        md, html_path = write_report(configs, out, timing)
         timing["total_wall_s"] = time.perf_counter() - t0
         result["report"] = {"markdown": str(md), "html": str(html_path)}
     atomic_write_json(out / "timing.json", timing)

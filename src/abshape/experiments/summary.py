@@ -151,6 +151,8 @@ def summarize_figure(config: ExperimentConfig, out: str | Path, runs: int | None
             "auc_expected_length_mean_std": stats.mean_std([m["auc_expected_length"]
                                                             for m in per_run]),
             "training_episodes": [m["training_episodes"] for m in per_run],
+            "goal_episodes": [m["goal_episodes"] for m in per_run],
+            "final_relative_gap": [m["final_gap"] for m in per_run],
             "first_goal_episode": [m["first_goal_episode"] for m in per_run],
             "returns_before_first_goal_range": [
                 (max(m["returns_before_first_goal"]) - min(m["returns_before_first_goal"]))

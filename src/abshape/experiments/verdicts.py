@@ -34,7 +34,9 @@ INCONCLUSIVE = "inconclusive"
 
 def _reach(summary: dict[str, Any], c: str) -> str:
     s = summary[c]
-    return f"{c}: {s['n_reached']}/{s['runs']} runs reach the optimum"
+    gap = max(s["final_relative_gap"])
+    return (f"{c}: {s['n_reached']}/{s['runs']} runs reach the optimum (worst final E[length] "
+            f"{100 * gap:+.1f}% from it)")
 
 
 def _iqm_text(summary: dict[str, Any], c: str) -> str:

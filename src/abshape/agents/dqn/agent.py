@@ -88,11 +88,18 @@ class ObsEncoder:
         self.scale = np.where(bounded, 2.0 / np.where(bounded, high - low, 1.0), 1.0)
         self.scale = self.scale.astype(np.float32)
         self.n_features = len(keep)
+        # Fast path (e.g. an env that normalises itself): features are a slice, no arithmetic.
+        self._identity = bool(np.all(self.center == 0) and np.all(self.scale == 1))
+        contiguous = keep == list(range(keep[0], keep[0] + len(keep))) if keep else False
+        self._slice = slice(keep[0], keep[0] + len(keep)) if contiguous else None
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, int]:
         """Encode one observation."""
         x = np.asarray(obs)
-        feats = (x[self.feature_index].astype(np.float32) - self.center) * self.scale
+        if self._identity and self._slice is not None:
+            feats = np.array(x[self._slice], dtype=np.float32)
+        else:
+            feats = (x[self.feature_index].astype(np.float32) - self.center) * self.scale
         head = 0 if self.head_index is None else round(float(x[self.head_index]))
         return feats, head
 
@@ -288,7 +295,8 @@ class DQNAgent:
     def act(self, feats: np.ndarray, head: int, epsilon: float, network: int = 0) -> int:
         """ε-greedy action of network ``network`` (ties: the first maximum)."""
         if epsilon > 0.0 and self.rng.random() < epsilon:
-            return int(self.rng.integers(self.n_actions))
+            # random() * n rather than integers(n): the same uniform draw at a tenth of the cost
+            return min(int(self.rng.random() * self.n_actions), self.n_actions - 1)
         return int(np.argmax(self.online.q_single(feats, head, network)))
 
     # -- learning ----------------------------------------------------------------------------

@@ -166,8 +166,11 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
     t0 = time.perf_counter()
     reported = step
+    eps_start, eps_steps = cfg.epsilon_start, cfg.epsilon_decay_steps
+    eps_delta = cfg.epsilon_end - cfg.epsilon_start
     while step < cfg.total_steps:
-        action = agent.act(feats, head, cfg.epsilon(step))
+        eps = eps_start + min(1.0, step / eps_steps) * eps_delta
+        action = agent.act(feats, head, eps)
         obs, reward, terminated, truncated, _ = env.step(action)
         r = float(reward)
         ended = bool(terminated or truncated)
