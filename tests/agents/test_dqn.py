@@ -161,3 +161,31 @@ def test_resume_from_a_checkpoint_is_bit_identical(tmp_path) -> None:  # type: i
                  "episode_end_step", "episode_return", "episode_shaped_return"):
         np.testing.assert_array_equal(getattr(resumed, name), getattr(full, name), err_msg=name)
     assert resumed.gradient_steps == full.gradient_steps
+
+
+def test_logger_receives_training_and_evaluation_metrics() -> None:
+    seen: dict[str, list[tuple[float, int]]] = {}
+
+    def logger(tag: str, value: float, step: int) -> None:
+        seen.setdefault(tag, []).append((value, step))
+
+    cfg = DQNConfig(total_steps=400, learning_starts=100, hidden=(8,), eval_every=200,
+                    eval_episodes=1, log_every=100)
+    train_dqn(CorridorEnv(), cfg, seed=0, head_index=1, logger=logger)
+    assert [s for _, s in seen["eval/success"]] == [0, 200, 400]
+    assert [s for _, s in seen["train/loss"]] == [200, 300, 400]
+    assert all(np.isfinite(v) for v, _ in seen["train/loss"])
+
+
+def test_tensorboard_logger_needs_tensorboard_or_says_so(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from abshape.agents.dqn import tensorboard_logger
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        with pytest.raises(AbshapeError, match="abshape\\[tb\\]"):
+            tensorboard_logger(tmp_path)
+        return
+    log = tensorboard_logger(tmp_path)
+    log("x", 1.0, 0)
+    log.writer.flush()  # type: ignore[attr-defined]
+    assert any(tmp_path.iterdir())

@@ -21,8 +21,8 @@ from abshape.envs.office import (
     office_product,
     office_room_level,
     office_task,
-    register_task_envs,
 )
+from abshape.envs.registration import register_envs
 from abshape.mdp import expected_steps, finite_horizon_evaluation, value_iteration
 from abshape.shaping import goal_consistency
 
@@ -261,8 +261,10 @@ def test_check_env(level):
 
 
 def test_registered_ids_and_time_limits():
-    ids = register_task_envs()
-    for env_id, level in zip(ids, ("rooms", "grid", "robot"), strict=True):
+    ids = register_envs()
+    office_ids = ("abshape/OfficeRooms-v0", "abshape/OfficeGrid-v0", "abshape/OfficeRobot-v0")
+    assert set(office_ids) <= set(ids)
+    for env_id, level in zip(office_ids, ("rooms", "grid", "robot"), strict=True):
         env = gym.make(env_id)
         assert env.spec.max_episode_steps == OFFICE_TIME_LIMITS[level]
         obs, info = env.reset(seed=3)

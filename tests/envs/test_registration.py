@@ -15,7 +15,8 @@ from abshape.envs.registration import ENV_SPECS, register_envs
 IDS = sorted(ENV_SPECS)
 LIMITS = {"abshape/Rooms4-v0": 50, "abshape/Rooms8-v0": 100, "abshape/Rooms4Abstract-v0": 30,
           "abshape/Rooms8Abstract-v0": 30, "abshape/Rooms8AbstractB-v0": 30,
-          "abshape/Rooms8AbstractC-v0": 30}
+          "abshape/Rooms8AbstractC-v0": 30, "abshape/OfficeRooms-v0": 30,
+          "abshape/OfficeGrid-v0": 70, "abshape/OfficeRobot-v0": 200}
 
 
 def test_ids_and_limits():
@@ -28,7 +29,7 @@ def test_ids_and_limits():
 @pytest.mark.parametrize("env_id", IDS)
 def test_check_env(env_id):
     """Gymnasium's checker on the raw env (as it recommends), with its warnings as errors."""
-    for mode in (None, "ansi", "rgb_array"):
+    for mode in (None, *gym.spec(env_id).make().metadata["render_modes"]):
         env = gym.make(env_id, render_mode=mode)
         with warnings.catch_warnings():
             warnings.simplefilter("error")
@@ -41,12 +42,12 @@ def test_same_seed_same_rollout(env_id):
         env = gym.make(env_id)
         env.action_space.seed(seed)
         obs, _ = env.reset(seed=seed)
-        out = [("reset", obs)]
+        out = [("reset", np.asarray(obs).tolist())]
         for _ in range(400):
             obs, r, term, trunc, _ = env.step(env.action_space.sample())
-            out.append((obs, r, term, trunc))
+            out.append((np.asarray(obs).tolist(), r, term, trunc))
             if term or trunc:
-                out.append(("reset", env.reset()[0]))
+                out.append(("reset", np.asarray(env.reset()[0]).tolist()))
         return out
 
     a, b = rollout(42), rollout(42)
@@ -71,7 +72,11 @@ def test_time_limit_truncates(env_id):
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_render_modes(env_id):
-    for mode, kind in (("ansi", str), ("rgb_array", np.ndarray)):
+    kinds = {"ansi": str, "rgb_array": np.ndarray}
+    modes = gym.spec(env_id).make().metadata["render_modes"]
+    assert modes and set(modes) <= set(kinds)
+    for mode in modes:
+        kind = kinds[mode]
         env = gym.make(env_id, render_mode=mode)
         env.reset(seed=0)
         assert isinstance(env.render(), kind)

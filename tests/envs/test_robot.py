@@ -11,7 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 from abshape.core import AbshapeError
 from abshape.envs.maps import load_map
-from abshape.envs.office import make_office_env, office_task, register_task_envs
+from abshape.envs.office import make_office_env, office_task
+from abshape.envs.registration import register_envs
 from abshape.envs.robot import RobotEnv, pose_cell, robot_grid_mapping, robot_grid_states
 
 TURN_L, TURN_R, ACC, DEC, INTERACT, NOOP = range(6)
@@ -33,7 +34,7 @@ def test_check_env(normalize):
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_check_env_on_the_registered_task_id():
-    register_task_envs()
+    register_envs()
     env = gym.make("abshape/OfficeRobot-v0")
     check_env(env)
     obs, _ = env.reset(seed=0)

@@ -32,7 +32,7 @@ def own_iqm(values):
 @pytest.fixture(scope="module")
 def produced(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep")
-    configs = [tiny("fig3a", steps=6000, runs=4), tiny("fig4b", steps=20_000, eval_every=1000,
+    configs = [tiny("fig3a", steps=6000, runs=4), tiny("fig4b", steps=10_000, eval_every=1000,
                                                        runs=3)]
     result = reproduce(configs, out, progress=False)
     return out, configs, result

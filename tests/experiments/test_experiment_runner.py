@@ -110,10 +110,13 @@ def test_sigkill_midway_then_resume_equals_uninterrupted(tmp_path):
         load_run(f)
     assert not (out / "killme" / "summary.json").exists()
     subprocess.run(_sweep_cmd(cfg, out), env=env, check=True, capture_output=True)
+    from abshape.experiments.config import from_dict
+
     full = tmp_path / "full"
-    subprocess.run(_sweep_cmd(cfg, full), env=env, check=True, capture_output=True)
+    run_sweep([from_dict(d)], full, workers=2, progress=False)
+    uninterrupted, _ = summarize_figure(from_dict(d), full)
     assert json.loads((out / "killme" / "summary.json").read_text()) == \
-        json.loads((full / "killme" / "summary.json").read_text())
+        json.loads(json.dumps(uninterrupted))
     assert not list(out.rglob("*.tmp"))
 
 

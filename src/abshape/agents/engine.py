@@ -66,21 +66,64 @@ def model_arrays(mdp: TabularMDP) -> ModelArrays:
 
 # --------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
+def policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_prob, c_rew,  # type: ignore[no-untyped-def]
+                      c_term):
+    """The Markov chain of a stochastic policy as a one-action model, in the given buffers.
+
+    State s's single "action" holds, per distinct (s', reward, terminated), the summed weight
+    Σ_a π(a|s) p_k of the model's entries, so :func:`finite_horizon_evaluation` on this chain
+    with the all-ones policy computes the policy's values with fewer operations: tied actions
+    (every unvisited state early in training) share their successors, and zero-weight actions
+    cost nothing. ``slot`` is an int scratch array of length S filled with -1 (left so).
+    """
+    n_states, n_actions = policy.shape
+    c = 0
+    c_ptr[0] = 0
+    for s in range(n_states):
+        first = c
+        for a in range(n_actions):
+            w = policy[s, a]
+            if w == 0.0:
+                continue
+            sa = s * n_actions + a
+            for k in range(ptr[sa], ptr[sa + 1]):
+                s2 = nxt[k]
+                i = slot[s2]
+                if i >= first and c_rew[i] == rew[k] and c_term[i] == term[k]:
+                    c_prob[i] += w * prob[k]
+                else:
+                    slot[s2] = c
+                    c_nxt[c] = s2
+                    c_prob[c] = w * prob[k]
+                    c_rew[c] = rew[k]
+                    c_term[c] = term[k]
+                    c += 1
+        for i in range(first, c):
+            slot[c_nxt[i]] = -1
+        c_ptr[s + 1] = c
+
+
+@njit(cache=True, nogil=True)
 def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q, time_limit,  # type: ignore[no-untyped-def]
-                    n_episodes, eval_rng, policy, last_policy, last_exact):
+                    n_episodes, eval_rng, scratch):
     """Greedy rollouts on the unshaped model and the exact value of the greedy policy.
 
     Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
     greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
-    0) and :func:`abshape.mdp.kernels.finite_horizon_evaluation` over ``time_limit`` steps. The
-    exact result is reused when the greedy policy is the same as at the last evaluation
-    (``last_policy``, ``last_exact`` hold it), which is exact and saves most of the cost late
-    in training.
+    0) and :func:`abshape.mdp.kernels.finite_horizon_evaluation` over ``time_limit`` steps, on
+    the policy's chain (:func:`policy_chain_into`). The exact result is reused when the greedy
+    policy equals the last evaluated one (exact, and free late in training).
+
+    Array names as in :func:`model_arrays`: ``ptr, cum, nxt, prob, rew, term`` the model (entries
+    sorted, ``cum`` their running sums), ``init_cum`` and ``initial`` its start distribution;
+    ``q`` the evaluated table, ``n_episodes`` the rollouts, ``scratch`` the buffers of
+    :func:`eval_scratch` (policy, last policy, last result, chain).
 
     Returns:
         (mean length, mean discounted return, success fraction, exact return, exact length);
         the rollout figures are NaN when ``n_episodes`` is 0.
     """
+    policy, last_policy, last_exact, ones, slot, c_ptr, c_nxt, c_prob, c_rew, c_term = scratch
     n_actions = q.shape[1]
     tot_len = 0.0
     tot_ret = 0.0
@@ -120,8 +163,10 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         if not same:
             break
     if not same:
-        ret, length = finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy,
-                                                time_limit)
+        policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_prob, c_rew,
+                          c_term)
+        ret, length = finite_horizon_evaluation(c_ptr, c_nxt, c_prob, c_rew, c_term, gamma,
+                                                ones, time_limit)
         er = 0.0
         el = 0.0
         for i in range(initial.shape[0]):
@@ -131,6 +176,15 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         last_exact[1] = el
         last_policy[:, :] = policy
     return mean_len, mean_ret, success, last_exact[0], last_exact[1]
+
+
+@njit(cache=True, nogil=True)
+def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
+    """Buffers for :func:`evaluate_greedy`, allocated once per run."""
+    return (np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0), np.zeros(2),
+            np.ones((n_states, 1)), np.full(n_states, -1, np.int64),
+            np.zeros(n_states + 1, np.int64),
+            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(nnz), np.zeros(nnz, np.bool_))
 
 
 # --------------------------------------------------------------------------- episode log
@@ -176,9 +230,7 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     ev_succ = np.zeros(n_eval)
     ex_ret = np.zeros(n_eval)
     ex_len = np.zeros(n_eval)
-    policy = np.zeros((n_states, n_actions))
-    last_policy = np.full((n_states, n_actions), -1.0)
-    last_exact = np.zeros(2)
+    scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
 
     cap = 1024
     ep_len = np.zeros(cap, np.int64)
@@ -190,7 +242,7 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     n_ep = 0
 
     res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                          time_limit, eval_episodes, eval_rng, policy, last_policy, last_exact)
+                          time_limit, eval_episodes, eval_rng, scratch)
     ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
     ei = 1
     next_eval = eval_every
@@ -252,8 +304,7 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
             phi_s = phi_s2
         if t + 1 == next_eval:
             res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                                  time_limit, eval_episodes, eval_rng, policy, last_policy,
-                                  last_exact)
+                                  time_limit, eval_episodes, eval_rng, scratch)
             ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
             ev_step[ei] = t + 1
             ev_episode[ei] = n_ep
@@ -261,8 +312,7 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
             next_eval += eval_every
     if ei < n_eval:
         res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                              time_limit, eval_episodes, eval_rng, policy, last_policy,
-                              last_exact)
+                              time_limit, eval_episodes, eval_rng, scratch)
         ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
         ev_step[ei] = total_steps
         ev_episode[ei] = n_ep
@@ -302,9 +352,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     ev_succ = np.zeros(n_eval)
     ex_ret = np.zeros(n_eval)
     ex_len = np.zeros(n_eval)
-    policy = np.zeros((n_states, n_actions))
-    last_policy = np.full((n_states, n_actions), -1.0)
-    last_exact = np.zeros(2)
+    scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
 
     cap = 1024
     ep_len = np.zeros(cap, np.int64)
@@ -315,7 +363,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     n_ep = 0
 
     res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                          time_limit, eval_episodes, eval_rng, policy, last_policy, last_exact)
+                          time_limit, eval_episodes, eval_rng, scratch)
     ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
     ei = 1
     next_eval = eval_every
@@ -367,8 +415,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
             s = s2
         if t + 1 == next_eval:
             res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                                  time_limit, eval_episodes, eval_rng, policy, last_policy,
-                                  last_exact)
+                                  time_limit, eval_episodes, eval_rng, scratch)
             ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
             ev_step[ei] = t + 1
             ev_episode[ei] = n_ep
@@ -376,8 +423,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
             next_eval += eval_every
     if ei < n_eval:
         res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                              time_limit, eval_episodes, eval_rng, policy, last_policy,
-                              last_exact)
+                              time_limit, eval_episodes, eval_rng, scratch)
         ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
         ev_step[ei] = total_steps
         ev_episode[ei] = n_ep

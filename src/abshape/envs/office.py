@@ -595,29 +595,3 @@ def make_office_robot_env(**kwargs: Any) -> TaskProductEnv:
     """Entry point of ``abshape/OfficeRobot-v0``."""
     return make_office_env("robot", **kwargs)
 
-
-TASK_ENV_SPECS: dict[str, dict[str, Any]] = {
-    "abshape/OfficeRooms-v0": {"entry_point": "abshape.envs.office:make_office_rooms_env",
-                               "max_episode_steps": OFFICE_TIME_LIMITS["rooms"]},
-    "abshape/OfficeGrid-v0": {"entry_point": "abshape.envs.office:make_office_grid_env",
-                              "max_episode_steps": OFFICE_TIME_LIMITS["grid"]},
-    "abshape/OfficeRobot-v0": {"entry_point": "abshape.envs.office:make_office_robot_env",
-                               "max_episode_steps": OFFICE_TIME_LIMITS["robot"]},
-}
-"""The interaction-task ids and their :func:`gymnasium.register` arguments."""
-
-
-def register_task_envs() -> tuple[str, ...]:
-    """Register the interaction-task ids (idempotent); returns them.
-
-    Example:
-        >>> import gymnasium as gym
-        >>> ids = register_task_envs()
-        >>> "abshape/OfficeGrid-v0" in ids and "abshape/OfficeGrid-v0" in gym.registry
-        True
-    """
-    for env_id, spec in TASK_ENV_SPECS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, **spec)
-    return tuple(TASK_ENV_SPECS)
-

@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium as gym
 
 from abshape.envs.maps import ABSTRACT_TIME_LIMIT, TIME_LIMITS
+from abshape.envs.office import OFFICE_TIME_LIMITS
 
 ENV_SPECS: dict[str, dict[str, Any]] = {
     "abshape/Rooms4-v0": {
@@ -44,6 +45,13 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
         "kwargs": {"grid": "rooms8", "fail_prob": 0.1, "extra_edges": "p-G,b-p"},
         "max_episode_steps": ABSTRACT_TIME_LIMIT,
     },
+    # The interaction task (Fig. 5) at its three levels: room MDP, grid, continuous robot.
+    "abshape/OfficeRooms-v0": {"entry_point": "abshape.envs.office:make_office_rooms_env",
+                               "max_episode_steps": OFFICE_TIME_LIMITS["rooms"]},
+    "abshape/OfficeGrid-v0": {"entry_point": "abshape.envs.office:make_office_grid_env",
+                              "max_episode_steps": OFFICE_TIME_LIMITS["grid"]},
+    "abshape/OfficeRobot-v0": {"entry_point": "abshape.envs.office:make_office_robot_env",
+                               "max_episode_steps": OFFICE_TIME_LIMITS["robot"]},
 }
 """The registered ids and their :func:`gymnasium.register` arguments."""
 

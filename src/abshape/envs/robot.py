@@ -4,9 +4,10 @@ State (x, y, θ, v) on a grid map; cell centres are at integer coordinates and t
 (x, y) is (round(x), round(y)), rounding halves up (``floor(u + 0.5)``). Actions [ref]:
 turn left (θ += 40°), turn right (θ -= 40°), accelerate (v += 0.2), decelerate (v -= 0.2),
 interact, no-op; v is clipped to [0, 0.6]; then x += v cos θ, y -= v sin θ (y grows downward,
-so θ = 90° points up the map). Entering a wall cell leaves (x, y) unchanged and sets v = 0.
-With probability ``fail_prob`` (3%) a uniformly random action is executed instead. The
-episode starts at the map's start cell centre, θ = 0 (facing +x), v = 0.
+so θ = 90° points up the map). Entering a wall cell leaves (x, y) unchanged and sets v = 0
+(only the cell reached is tested, so a diagonal step may clip a wall corner). With
+probability ``fail_prob`` (3%) a uniformly random action is executed instead. The episode
+starts at the map's start cell centre, θ = 0 (facing +x), v = 0.
 
 θ only ever changes by ±40°, so it is kept as a heading index k (θ = 40° k, k mod 9) and v as
 a speed level (v = 0.2 l, l in 0..3): both exact, so runs are bit-reproducible.

@@ -93,8 +93,8 @@ def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
     return DQNConfig(**base)
 
 
-def make_robot_env(time_limit: int = OFFICE_TIME_LIMITS["robot"],
-                   seed_check: bool = False) -> tuple[gym.Env[Any, Any], int]:
+def make_robot_env(time_limit: int = OFFICE_TIME_LIMITS["robot"]
+                   ) -> tuple[gym.Env[Any, Any], int]:
     """The continuous robot times the office task, with its time limit: (env, head index)."""
     env = gym.wrappers.TimeLimit(make_office_env("robot"), max_episode_steps=int(time_limit))
     return env, ROBOT_HEAD_INDEX

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -176,20 +177,16 @@ def figure_notes(config: ExperimentConfig, summary: dict[str, Any]) -> list[str]
     """Data-driven notes on a figure (Delayed Q masking, Fig. 4b's constant, truncation)."""
     notes: list[str] = []
     if "delayed_q" in summary and "delayed_q_unmasked" in summary:
-        m, u = summary["delayed_q"], summary["delayed_q_unmasked"]
-        notes.append(
-            "- **Delayed Q, masked vs unmasked.** `delayed_q` is Strehl et al.'s algorithm on a "
-            "Goal MDP: the goal is terminal, so its transitions back up 0 and the optimistic "
-            "initial value 1/(1-γ) only drives exploration. The authors' code never masks "
-            "terminal states: the goal keeps its optimistic value 1/(1-γ) and bootstraps from it "
-            "(`delayed_q_unmasked`), so every action that enters the goal looks worth about "
-            "1 + γ/(1-γ) and the greedy policy is drawn to it. Measured: masked "
-            f"{m['n_reached']}/{m['runs']} runs at the optimum (final E[length] "
-            f"{_mean_std(m['final_expected_length_mean_std'], 1)}, first goal at training "
-            f"episodes {m['first_goal_episode']}); unmasked {u['n_reached']}/{u['runs']} "
-            f"(final E[length] {_mean_std(u['final_expected_length_mean_std'], 1)}). The "
-            "paper's Delayed Q curve corresponds to the unmasked variant; the claim rows above "
-            "use the masked (Strehl) one, as the issue fixes.")
+        notes.append(delayed_q_note(summary["delayed_q"], summary["delayed_q_unmasked"]))
+    for name, s in summary.items():
+        gaps = s["final_relative_gap"]
+        if 0 < s["n_reached"] < s["runs"] and max(gaps) < 0.25:
+            notes.append(
+                f"- `{name}`: {s['runs'] - s['n_reached']} of {s['runs']} runs end outside the "
+                f"5% band, at {', '.join(f'{100 * g:+.1f}%' for g in gaps if g > 0.05)} from "
+                "the optimum: their final greedy policies take a slightly longer route, so the "
+                "verdict counts them as not converged (the 5% band is this report's, the paper "
+                "gives no criterion).")
     if config.plot == "returns_before_goal":
         for name, s in summary.items():
             if s["end_mode"] == "zeroed":
@@ -286,6 +283,41 @@ def analysis_section(configs: Sequence[ExperimentConfig], summaries: dict[str, d
     text: str = report_section(reports, measured,
                                title="Fig. 7: abstraction quality beside the measured slowdown")
     return text
+
+
+def delayed_q_note(masked: dict[str, Any], unmasked: dict[str, Any]) -> str:
+    """The masked/unmasked Delayed Q paragraph, with a budget estimate from the config."""
+    gamma = float(masked["gamma"])
+    m = int(masked["agent"]["delayed_m"])
+    pairs = int(masked["n_states"]) * int(masked["n_actions"])
+    budget = int(masked["agent"]["total_steps"])
+    # Optimistic values fall by about a factor γ per round of m visits to every pair (one
+    # synchronous backup), from 1/(1-γ) down to the goal reward 1 before the greedy policy stops
+    # preferring unexplored optimism over the goal.
+    rounds = math.log(1.0 / (1.0 - gamma)) / math.log(1.0 / gamma)
+    need = rounds * m * pairs
+    goals_m = sum(masked["goal_episodes"]) / max(1, masked["runs"])
+    goals_u = sum(unmasked["goal_episodes"]) / max(1, unmasked["runs"])
+    return (
+        "- **Delayed Q, masked vs unmasked.** `delayed_q` is Strehl et al.'s algorithm on a Goal "
+        "MDP: the goal is terminal, so entering it backs up r = 1 and nothing more, while every "
+        "untried pair keeps its optimistic 1/(1-γ) = "
+        f"{1 / (1 - gamma):.0f}. The greedy policy therefore prefers any optimistic pair to the "
+        "goal until the optimism has been driven below 1; each attempted update needs m = "
+        f"{m} visits of a pair and lowers its value by about a factor γ, so this takes roughly "
+        f"ln(1/(1-γ))/ln(1/γ) ≈ {rounds:.0f} rounds of m visits to all {pairs} pairs ≈ "
+        f"{need / 1e6:.2f}M steps, against a budget of {budget / 1e6:.2f}M (a rough estimate, "
+        "not a bound). Measured: "
+        f"{masked['n_reached']}/{masked['runs']} runs at the optimum, final E[length] "
+        f"{_mean_std(masked['final_expected_length_mean_std'], 1)}, {goals_m:.0f} training "
+        "episodes per run reached the goal. The authors' code never masks terminal states: the "
+        "goal's actions keep 1/(1-γ), so a pair entering the goal backs up 1 + γ/(1-γ) = 1/(1-γ), "
+        "the optimistic maximum, and stays there while the optimism of every other pair decays: "
+        "the greedy policy is drawn to the goal "
+        f"(`delayed_q_unmasked`): {unmasked['n_reached']}/{unmasked['runs']} runs at the "
+        f"optimum, final E[length] {_mean_std(unmasked['final_expected_length_mean_std'], 1)}, "
+        f"{goals_u:.0f} goal episodes per run. The paper's Delayed Q curve matches the "
+        "unmasked variant; the verdict table gives both.")
 
 
 def _load(fig_dir: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
