@@ -159,14 +159,18 @@ def main() -> None:
         out[f"compiled_{name}_total_steps_per_s"] = round(total)
         out[f"compiled_{name}_final_exact_length"] = round(
             float(np.mean([r.exact_length[-1] for r in runs])), 3)
-        t = time.perf_counter()
-        train_tabular(mdp, cfg, [0], potential=pot, workers=1)
-        out[f"compiled_{name}_one_core_steps_per_s"] = round(steps / (time.perf_counter() - t))
+        # one seed in this thread: wall and thread CPU time (the latter is robust to other
+        # processes on the machine, though not to a busy SMT sibling)
         noeval = cfg.replace(eval_every=steps, eval_episodes=0)
-        t = time.perf_counter()
-        train_tabular(mdp, noeval, [0], potential=pot, workers=1)
-        out[f"compiled_{name}_one_core_no_eval_steps_per_s"] = round(
-            steps / (time.perf_counter() - t))
+        for tag, c in (("", cfg), ("_no_eval", noeval)):
+            wall = cpu = np.inf
+            for _ in range(2):
+                t, tc = time.perf_counter(), time.thread_time()
+                train_tabular(mdp, c, [0], potential=pot, workers=1)
+                wall = min(wall, time.perf_counter() - t)
+                cpu = min(cpu, time.thread_time() - tc)
+            out[f"compiled_{name}_one_core{tag}_steps_per_s"] = round(steps / wall)
+            out[f"compiled_{name}_one_core{tag}_cpu_steps_per_s"] = round(steps / cpu)
 
     import gymnasium as gym
     try:
@@ -179,14 +183,18 @@ def main() -> None:
     if env is not None:
         gsteps = 20_000 if args.quick else 200_000
         cfg = configs["active_passive"].replace(total_steps=gsteps)
-        run = train_generic(env, cfg, 0, potential=phi, mdp=mdp)
         out["generic_steps"] = gsteps
-        out["generic_active_passive_steps_per_s"] = round(run.steps_per_s)
-        run = train_generic(env, cfg.replace(eval_every=gsteps, eval_episodes=0), 0,
-                            potential=phi, mdp=mdp)
-        out["generic_active_passive_no_eval_steps_per_s"] = round(run.steps_per_s)
+        for tag, c in (("", cfg), ("_no_eval", cfg.replace(eval_every=gsteps, eval_episodes=0))):
+            tc = time.thread_time()
+            run = train_generic(env, c, 0, potential=phi, mdp=mdp)
+            out[f"generic_active_passive{tag}_steps_per_s"] = round(run.steps_per_s)
+            out[f"generic_active_passive{tag}_cpu_steps_per_s"] = round(
+                gsteps / (time.thread_time() - tc))
+        tc = time.thread_time()
         out["generic_reference_hand_loop_steps_per_s"] = round(
             _hand_loop(gym.make("abshape/Rooms8-v0"), gsteps, phi, 0))
+        out["generic_reference_hand_loop_cpu_steps_per_s"] = round(
+            gsteps / (time.thread_time() - tc))
     with contextlib.suppress(OSError):
         out["load_average"] = [round(x, 2) for x in os.getloadavg()]
     if args.json:

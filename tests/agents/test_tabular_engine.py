@@ -218,3 +218,30 @@ def test_delayed_q_rejects_potential_and_bad_rewards() -> None:
         train_tabular(big, _cfg("delayed_q"), [0])
     with pytest.raises(AbshapeError, match="TabularConfig"):
         train_tabular(mdp, {"algorithm": "q_learning"}, [0])  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_delayed_q_on_rooms8_matches_the_c_measurement() -> None:
+    """SPEC §2.4: a C version of Strehl's rule on 8-rooms (m 30, ε1 .005, γ .98) reached the
+    goal about 42 times in 500k steps; the unmasked variant instead converges."""
+    from abshape.envs.grid import grid_mdp
+    from abshape.envs.maps import load_map
+    mdp = grid_mdp(load_map("rooms8"), 0.05, 0.98)
+    cfg = TabularConfig("delayed_q", 500_000, 100, delayed_m=30, delayed_epsilon1=0.005,
+                        eval_every=250_000, eval_episodes=0)
+    goals = [int(r.episode_terminated.sum()) for r in train_tabular(mdp, cfg, [0, 1, 2])]
+    assert all(20 <= g <= 90 for g in goals), goals
+    unmasked = train_tabular(mdp, cfg.replace(delayed_mask_terminal=False), [0])
+    assert unmasked[0].exact_length[-1] < 40
+
+
+def test_alpha_schedule_closed_form() -> None:
+    """One state, reward 1, time limit 1, no bootstrap: Q_{t+1} = Q_t + α_t (1 − Q_t), so
+    1 − Q_N = Π_t (1 − α_t) with α_t linear from α_start to α_end over the run."""
+    mdp = TabularMDP.from_transitions(1, 1, [(0, 0, 0, 1.0, 1.0, False)], [1.0], gamma=0.9)
+    n = 50
+    cfg = TabularConfig("q_learning", total_steps=n, time_limit=1, alpha_start=0.3,
+                        alpha_end=0.05, passive_bootstrap_on_truncation=False, eval_every=n)
+    [run] = train_tabular(mdp, cfg, [0])
+    alphas = 0.3 + (0.05 - 0.3) * np.arange(n) / n
+    assert run.q_passive[0, 0] == pytest.approx(1.0 - np.prod(1.0 - alphas), abs=1e-12)

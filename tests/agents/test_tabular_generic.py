@@ -111,3 +111,19 @@ def test_generic_on_a_gymnasium_env_and_bad_inputs() -> None:
     box = gym.make("CartPole-v1")
     with pytest.raises(AbshapeError, match="obs_index"):
         train_generic(box, cfg, 0, gamma=0.9)
+
+
+def test_epsilon_decays_then_holds() -> None:
+    cfg = TabularConfig("q_learning", total_steps=1000, time_limit=10, epsilon_start=1.0,
+                        epsilon_end=0.0, epsilon_decay_steps=100)
+    learner = make_learner(cfg, 1, 4, 0.9, seed=0)
+    learner.q_passive[0] = [0.0, 1.0, 0.0, 0.0]
+    early = np.bincount([learner.act(0) for _ in range(4000)], minlength=4)
+    assert np.all(np.abs(early / 4000 - 0.25) < 0.03)  # ε = 1: uniform
+    learner.steps = 50  # ε = 0.5: 1/8 on each other action
+    mid = np.bincount([learner.act(0) for _ in range(8000)], minlength=4) / 8000
+    assert abs(mid[1] - 0.625) < 0.03
+    learner.steps = 100
+    assert {learner.act(0) for _ in range(500)} == {1}
+    learner.steps = 900
+    assert {learner.act(0) for _ in range(500)} == {1}

@@ -18,6 +18,8 @@ from abshape.agents.kernels import (
     epsilon_greedy,
     greedy_action,
     linear_schedule,
+    linear_slope,
+    linear_value,
     q_update,
     rng_below,
     rng_uniform,
@@ -91,6 +93,12 @@ def test_linear_schedule() -> None:
     assert linear_schedule(1.0, 0.0, 1, 4) == 0.75
     assert linear_schedule(1.0, 0.0, 4, 4) == 0.0
     assert linear_schedule(0.5, 0.1, 100, 4) == 0.1
+    slope = linear_slope(0.02, 0.002, 10)
+    assert linear_value(0.02, slope, 0.002, 5, 10) == pytest.approx(0.011)
+    assert linear_value(0.02, slope, 0.002, 10, 10) == 0.002
+    # the interpreted source (the generic path) and the compiled one agree bit for bit
+    assert linear_value.py_func(0.02, slope, 0.002, 7, 10) == linear_value(0.02, slope, 0.002,
+                                                                           7, 10)
 
 
 def test_sampling_matches_probabilities() -> None:

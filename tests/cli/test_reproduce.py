@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-from conftest import tiny_dict
+from exp_helpers import tiny_dict
 
 from abshape.cli import main
 
@@ -57,3 +57,38 @@ def test_bad_config_value_exits_2(tmp_path, capsys):
 def test_fig6_without_the_deep_part(capsys, tmp_path):
     assert main(["reproduce", "fig6", "--out", str(tmp_path)]) == 2
     assert "deep" in capsys.readouterr().err
+
+
+def test_progress_bar_on_stderr(tmp_path, capsys):
+    d = tiny_dict("fig4a", runs=1)
+    d["name"] = "bar"
+    cfg = tmp_path / "bar.json"
+    cfg.write_text(json.dumps(d))
+    assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path / "o"),
+                 "--no-report"]) == 0
+    captured = capsys.readouterr()
+    assert "runs 2/2" in captured.err and "step/s" in captured.err
+    assert "trained 2 runs" in captured.out
+
+
+def test_fig6_dispatch_passes_only_accepted_arguments(tmp_path, capsys, monkeypatch):
+    import types
+
+    calls = {}
+
+    def run_fig6(out="results", runs=5, progress=True):
+        calls.update(out=out, runs=runs, progress=progress)
+        return {"ok": True}
+
+    fake = types.ModuleType("abshape.experiments.fig6")
+    fake.run_fig6 = run_fig6
+    monkeypatch.setitem(sys.modules, "abshape.experiments.fig6", fake)
+    assert main(["reproduce", "fig6", "--out", str(tmp_path), "--runs", "2", "--workers", "3",
+                 "--json"]) == 0
+    assert calls == {"out": str(tmp_path), "runs": 2, "progress": False}
+    assert json.loads(capsys.readouterr().out) == {"ok": True}
+
+
+def test_unknown_figure(capsys):
+    assert main(["reproduce", "fig9"]) == 2
+    assert "unknown figure 'fig9'" in capsys.readouterr().err

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import tiny
+from exp_helpers import tiny
 
 from abshape.experiments.reproduce import reproduce
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import tiny, tiny_dict
+from exp_helpers import tiny, tiny_dict
 
 from abshape.core import AbshapeError
 from abshape.experiments.results import load_arrays, load_run, load_run_meta
@@ -134,3 +134,13 @@ def test_ray_equals_local(tmp_path):
 
 
 test_ray_equals_local = pytest.mark.ray(test_ray_equals_local)
+
+
+def test_second_sweep_into_the_same_folder_fails_fast(tmp_path):
+    from abshape.experiments.reproduce import reproduce
+    from abshape.experiments.runner import out_lock
+
+    with out_lock(tmp_path), pytest.raises(AbshapeError, match="another abshape sweep"):
+        reproduce([tiny("fig3a", runs=1)], tmp_path, progress=False)
+    reproduce([tiny("fig3a", runs=1)], tmp_path, progress=False, report=False)
+    assert len(run_files(tmp_path)) == 4

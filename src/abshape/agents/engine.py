@@ -9,6 +9,11 @@ GIL), so a 10-seed curve uses both cores.
 Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``: stream 0 drives
 training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
 therefore never perturbs training, and a seed gives bit-identical results whatever ``workers``.
+
+Caveat for developers: numba's disk cache keys a kernel on its own source file only. These
+kernels inline functions of :mod:`abshape.agents.kernels`, :mod:`abshape.mdp.kernels` and
+:mod:`abshape.shaping.bonus`; after editing one of those, delete the ``*.nbi``/``*.nbc`` files
+in ``src/abshape/agents/__pycache__`` or the old inlined code keeps running.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ from abshape.agents.kernels import (
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
-    linear_schedule,
+    linear_slope,
+    linear_value,
     sample_entry,
     sample_state,
     seed_state,
@@ -254,9 +260,11 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     g_raw = 0.0
     g_shaped = 0.0
     disc = 1.0
+    alpha_slope = linear_slope(alpha_start, alpha_end, total_steps)
+    epsilon_slope = linear_slope(epsilon_start, epsilon_end, epsilon_steps)
     for t in range(total_steps):
-        alpha = linear_schedule(alpha_start, alpha_end, t, total_steps)
-        eps = linear_schedule(epsilon_start, epsilon_end, t, epsilon_steps)
+        alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, total_steps)
+        eps = linear_value(epsilon_start, epsilon_slope, epsilon_end, t, epsilon_steps)
         a = epsilon_greedy(q_b, s, eps, rng)
         k = sample_entry(ptr, cum, s * n_actions + a, rng)
         s2 = nxt[k]

@@ -33,7 +33,8 @@ from abshape.agents.kernels import (
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
-    linear_schedule,
+    linear_slope,
+    linear_value,
     seed_state,
     shaped_q_update,
 )
@@ -57,7 +58,7 @@ ObsIndex = Callable[[Any], int]
 
 # The schedule is evaluated by the interpreter from the same source as the kernels' (numba's
 # ``py_func``): a dispatch into numba would cost more than the arithmetic.
-_schedule = linear_schedule.py_func
+_schedule = linear_value.py_func
 
 
 class Learner(Protocol):
@@ -126,8 +127,12 @@ class QLearner:
         self._boot_b = (config.active_bootstrap_on_truncation if self.two_tables
                         else config.passive_bootstrap_on_truncation)
         self._boot_p = config.passive_bootstrap_on_truncation
-        self._alpha = (config.alpha_start, config.alpha_end, config.total_steps)
-        self._eps = (config.epsilon_start, config.epsilon_end, config.epsilon_steps)
+        self._alpha = (config.alpha_start,
+                       linear_slope(config.alpha_start, config.alpha_end, config.total_steps),
+                       config.alpha_end, config.total_steps)
+        self._eps = (config.epsilon_start,
+                     linear_slope(config.epsilon_start, config.epsilon_end, config.epsilon_steps),
+                     config.epsilon_end, config.epsilon_steps)
         self._phi_list: list[float] | None = None
         self._phi_fn: PotentialFn | None = None
         if potential is None or isinstance(potential, np.ndarray | list | tuple):
@@ -148,10 +153,10 @@ class QLearner:
         """ε-greedy on the active table when exploring, else greedy on the passive one."""
         s = obs if self._index is None else self._index(obs)
         if explore:
-            e0, e1, n = self._eps
-            return epsilon_greedy(self.q_active, s, _schedule(e0, e1, self.steps, n),  # type: ignore[no-any-return]
-                                  self.rng)
-        return greedy_action(self.q_passive, s, self.eval_rng)  # type: ignore[no-any-return]
+            e0, de, e1, n = self._eps
+            eps = _schedule(e0, de, e1, self.steps, n)
+            return epsilon_greedy(self.q_active, s, eps, self.rng)
+        return greedy_action(self.q_passive, s, self.eval_rng)
 
     def update(self, transition: Transition) -> None:
         """One step of the rule; sets ``last_bonus`` to the F applied."""
@@ -160,8 +165,8 @@ class QLearner:
             s, s2 = obs, next_obs
         else:
             s, s2 = self._index(obs), self._index(next_obs)
-        a0, a1, n = self._alpha
-        alpha = _schedule(a0, a1, self.steps, n)
+        a0, da, a1, n = self._alpha
+        alpha = _schedule(a0, da, a1, self.steps, n)
         if self._phi_list is not None:
             phi_s = self._phi_list[s]
             phi_s2 = self._phi_list[s2]

@@ -99,6 +99,29 @@ def rng_below(state, n):  # type: ignore[no-untyped-def]
 
 # --------------------------------------------------------------------------- schedules
 @njit(cache=True, nogil=True)
+def linear_slope(start, end, duration):  # type: ignore[no-untyped-def]
+    """The per-step change of :func:`linear_value`, computed once per run."""
+    return (end - start) / duration
+
+
+@njit(cache=True, nogil=True)
+def linear_value(start, slope, end, step, duration):  # type: ignore[no-untyped-def]
+    """``start + slope * step`` until ``step`` reaches ``duration``, then ``end``.
+
+    With ``slope = linear_slope(start, end, duration)`` this is the linear α and ε schedule
+    (SPEC §2.3): start at step 0, end from step ``duration`` on. The slope is a separate
+    argument so a step costs a multiply, not a division.
+
+    Example:
+        >>> linear_value(1.0, linear_slope(1.0, 0.0, 10), 0.0, 5, 10)
+        0.5
+    """
+    if step >= duration:
+        return end
+    return start + slope * step
+
+
+@njit(cache=True, nogil=True)
 def linear_schedule(start, end, step, duration):  # type: ignore[no-untyped-def]
     """Linear interpolation from ``start`` (step 0) to ``end`` (step ``duration``), then held.
 
@@ -106,9 +129,7 @@ def linear_schedule(start, end, step, duration):  # type: ignore[no-untyped-def]
         >>> linear_schedule(1.0, 0.0, 5, 10), linear_schedule(1.0, 0.0, 20, 10)
         (0.5, 0.0)
     """
-    if step >= duration:
-        return end
-    return start + (end - start) * (step / duration)
+    return linear_value(start, linear_slope(start, end, duration), end, step, duration)
 
 
 # --------------------------------------------------------------------------- action selection
@@ -141,7 +162,7 @@ def greedy_action(q, s, state):  # type: ignore[no-untyped-def]
     return choice
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def epsilon_greedy(q, s, epsilon, state):  # type: ignore[no-untyped-def]
     """With probability ε a uniform action, else :func:`greedy_action`.
 
@@ -266,7 +287,7 @@ DELAYED_RESUME = 5
 """LEARN(s, a) was switched back on because some Q changed after t(s, a)."""
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def delayed_q_update(q, u, count, last_attempt, learn, s, a, reward, discount, next_s, now,  # type: ignore[no-untyped-def]
                      t_star, m, epsilon1):
     """One step of Delayed Q-learning (Strehl et al. 2006, SPEC §2.4).

@@ -33,8 +33,9 @@ def register(subparsers: Any) -> None:
         description="Train every curve of a figure for N seeds (resuming finished runs), then "
         "write OUT/FIG/summary.json, plots and OUT/report.md/.html.",
     )
-    p.add_argument("figure", nargs="?", choices=CHOICES, metavar="FIG",
-                   help=f"one of {', '.join(CHOICES)} ('all' = the tabular figures)")
+    # No argparse choices: with nargs="*" Python 3.11 rejects an empty list against them.
+    p.add_argument("figures", nargs="*", metavar="FIG",
+                   help=f"one or more of {', '.join(CHOICES)} ('all' = the tabular figures)")
     p.add_argument("--config", action="append", default=[], metavar="FILE",
                    help="an experiment config JSON file (copy one from "
                    "abshape/experiments/configs/); repeatable")
@@ -90,11 +91,16 @@ def handle(args: argparse.Namespace) -> int:
         raise AbshapeError(f"--runs is {args.runs}; give at least 1")
     if args.workers is not None and args.workers < 1:
         raise AbshapeError(f"--workers is {args.workers}; give at least 1")
-    if args.figure is None and not args.config:
+    if not args.figures and not args.config:
         raise AbshapeError("name a figure (" + ", ".join(CHOICES) + ") or give --config FILE")
-    if args.figure in DEEP:
-        if args.config:
-            raise AbshapeError(f"--config applies to the tabular figures, not {args.figure}")
+    for f in args.figures:
+        if f not in CHOICES:
+            raise AbshapeError(f"unknown figure {f!r}; choose from {', '.join(CHOICES)}")
+    deep = [f for f in args.figures if f in DEEP]
+    if deep and (len(deep) != len(args.figures) or len(deep) > 1 or args.config):
+        raise AbshapeError(f"run {deep[0]} on its own (no other figure, no --config)")
+    if deep:
+        args.figure = deep[0]
         result = _call_deep(args.figure, args)
         if not args.no_report:
             from abshape.experiments.report import write_report
@@ -109,7 +115,11 @@ def handle(args: argparse.Namespace) -> int:
         else:
             print(f"{args.figure}: done; results under {args.out}")
         return 0
-    names = list(TABULAR) if args.figure == "all" else [args.figure] if args.figure else []
+    names: list[str] = []
+    for f in args.figures:
+        for n in TABULAR if f == "all" else (f,):
+            if n not in names:
+                names.append(n)
     configs = [load_config(n) for n in names] + [load_config(p) for p in args.config]
     seen: set[str] = set()
     for c in configs:

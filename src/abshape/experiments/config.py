@@ -388,6 +388,14 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
 
     Raises:
         AbshapeError: naming the first unknown key or bad value (with its path).
+
+    Example:
+        >>> d = load_config("fig3a").to_dict()
+        >>> d["ground"]["gamma"] = 1.5
+        >>> from_dict(d)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: fig3a: ground.gamma is 1.5; it must lie in (0.0, 1.0)
     """
     where = source or "config"
     _check_keys(where, d, _TOP_REQUIRED, _TOP_OPTIONAL)
@@ -476,6 +484,11 @@ def load_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig:
 
     Raises:
         AbshapeError: for an unknown name, unreadable file, bad JSON or an invalid config.
+
+    Example:
+        >>> c = load_config("fig7")
+        >>> c.curve_names, c.abstractions["m2c"], c.curve_config("shaped_m2").total_steps
+        (('shaped_m2', 'shaped_m2b', 'shaped_m2c'), ('p-G', 'b-p'), 500000)
     """
     text_name = os.fspath(name_or_path)
     path = builtin_path(text_name) if text_name in FIGURES else Path(text_name)

@@ -83,19 +83,15 @@ def returns_before_goal_figure(config: ExperimentConfig, summary: dict[str, Any]
         series = [np.asarray(ys, dtype=np.float64)
                   for ys in (s.get("returns_before_first_goal") or [])]
         for r, ys in enumerate(series):
-            ax.plot(np.arange(ys.size), ys, color=st["color"], alpha=0.9 if r == 0 else 0.12,
-                    linewidth=0.8, label="run 0" if r == 0 else None)
-        if series:
-            n = max(ys.size for ys in series)
-            mat = np.full((len(series), n), np.nan)
-            for r, ys in enumerate(series):
-                mat[r, :ys.size] = ys
-            with np.errstate(invalid="ignore"):
-                count = np.sum(~np.isnan(mat), axis=0)
-                mean = np.where(count > 0, np.nansum(mat, axis=0) / np.maximum(count, 1),
-                                np.nan)
+            ax.plot(np.arange(ys.size), ys, color=st["color"], alpha=0.9 if r == 0 else 0.3,
+                    linewidth=0.8, label="run 0 (other runs faint)" if r == 0 else None)
+        n = min((ys.size for ys in series), default=0)
+        if n > 0:
+            # Only while every run is still before its first goal: the set of runs averaged
+            # must not change along the x axis.
+            mean = np.mean(np.stack([ys[:n] for ys in series]), axis=0)
             ax.plot(np.arange(n), mean, color="black", linewidth=1.4,
-                    label="mean over the runs not yet at the goal")
+                    label=f"mean of the {len(series)} runs")
         ax.set_title(st["label"], fontsize=10)
         ax.set_xlabel("training episode (before the first goal)")
         ax.grid(alpha=0.3)

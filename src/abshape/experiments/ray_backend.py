@@ -49,6 +49,7 @@ def run_ray(tasks: Sequence[RunTask], workers: int | None = None, address: str |
         else:
             ray.init(num_cpus=workers, **kwargs)
         started_here = True
+    pending: dict[Any, RunTask] = {}
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_remote_run)
         pending = {remote.remote(t.spec): t for t in tasks}
@@ -58,7 +59,8 @@ def run_ray(tasks: Sequence[RunTask], workers: int | None = None, address: str |
                 task = pending.pop(ref)
                 yield task, ray.get(ref)
     finally:
-        for ref in list(locals().get("pending", {})):
+        # Ctrl-C or an error: do not leave the cluster busy with runs nobody will save.
+        for ref in pending:
             ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()

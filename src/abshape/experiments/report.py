@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from abshape.experiments import stats
 from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.results import atomic_write_text
 
@@ -114,6 +115,10 @@ def comparisons_table(analysis: dict[str, Any]) -> list[str]:
 DEFINITIONS = """\
 ## Definitions
 
+- **Runs**: run *i* of every curve uses seed `seed + i` (`seed` is 0 in the built-in configs;
+  the abstract level of a shaped run gets a
+  seed derived from it), so curves are compared on the same seeds; the per-run files are
+  `FIG/runs/CURVE/seed-000i.npz`.
 - **Evaluation**: every `eval_every` env steps (and at the end) the evaluated table (the passive
   one for our method, the only one otherwise) is run greedily (ties broken at random) for 10
   episodes on the *unshaped* ground MDP with its time limit: the left panels (the paper's
@@ -194,18 +199,12 @@ def figure_notes(config: ExperimentConfig, summary: dict[str, Any]) -> list[str]
                     f"- In `{name}` (zeroed potential) every episode that misses the goal has "
                     "shaped return G + 0 − Φ(s₀) = −Φ(s₀) by Eq. 4: a constant per run (the "
                     "start potential, learnt by that run's abstract level), not exactly 0 as "
-                    "the paper's text says, but flat as its plot shows; the span column of the "
-                    "claim is the max − min of these returns within each run.")
+                    "the paper's text says, but constant, which is the point of the claim; the "
+                    "span in the claim row is the max − min of these returns within each run.")
         notes.append("- Fig. 4 is trained with ε 0.9 → 0.1 as the appendix states; the figure "
                      "caption says 1 → 0.")
-    if config.name == "truncation":
-        notes.append(
-            "- With bootstrapping at truncation the active learner's targets are those of the "
-            "original MDP plus a potential-based term that telescopes, so shaping amounts to "
-            "initialising the table with Φ (Wiewiora 2003) and the biased MDP's optimum equals "
-            "the original one. Without it (the default) a truncated episode ends on the "
-            "kept potential γΦ(s_T), which rewards *being* in high-potential rooms at the time "
-            "limit; compare the two rows above to see how much of the speed-up each keeps.")
+    if "shaped" in summary and "shaped_bootstrap" in summary:
+        notes.append(truncation_note(summary["shaped"], summary["shaped_bootstrap"]))
     return notes
 
 
@@ -283,6 +282,37 @@ def analysis_section(configs: Sequence[ExperimentConfig], summaries: dict[str, d
     text: str = report_section(reports, measured,
                                title="Fig. 7: abstraction quality beside the measured slowdown")
     return text
+
+
+def truncation_note(kept: dict[str, Any], boot: dict[str, Any]) -> str:
+    """What the truncation experiment says, decided by the probability of improvement."""
+    p = stats.probability_of_improvement_ci(kept["episodes_to_optimum"],
+                                            boot["episodes_to_optimum"])
+    measured = (f"P(`shaped` faster than `shaped_bootstrap`) = {p['p']:.2f} "
+                f"[{p['ci_low']:.2f}, {p['ci_high']:.2f}]; IQM episodes to optimum "
+                f"{fmt_iqm(kept['episodes_to_optimum_iqm'])} vs "
+                f"{fmt_iqm(boot['episodes_to_optimum_iqm'])}.")
+    if p["ci_low"] > 0.5:
+        verdict = ("Ending the biased episode at the time limit is faster: part of the speed-up "
+                   "comes from the bias the kept potential adds at truncation.")
+    elif p["ci_high"] < 0.5:
+        verdict = ("Bootstrapping at truncation is faster: the bias at the time limit costs "
+                   "speed here.")
+    else:
+        verdict = ("No detectable difference: the speed-up survives bootstrapping at "
+                   "truncation, where shaping amounts to a Q-table initialisation with Φ, so on "
+                   "this task it comes from the potential itself rather than from the biased "
+                   "treatment of the time limit. Fig. 4a's gap between kept and zeroed "
+                   "potentials then comes from the zeroed variant's end-of-episode term "
+                   "−Φ(s_{n-1}), which cancels the potential gained along a truncated episode "
+                   "(every episode that misses the goal gets the same shaped return −Φ(s₀), "
+                   "Fig. 4b): ending a truncated episode near the goal earns nothing.")
+    return (
+        "- **Where the biased shaping's effect comes from.** With bootstrapping at truncation "
+        "the active learner's target telescopes into the original MDP's plus Φ, so shaping "
+        "amounts to initialising the table with Φ (Wiewiora 2003) and the biased MDP's optimum "
+        "equals the original one. Without it (the default) a truncated episode ends on the kept "
+        "potential γΦ(s_T) with no bootstrap. Measured: " + measured + " " + verdict)
 
 
 def delayed_q_note(masked: dict[str, Any], unmasked: dict[str, Any]) -> str:
@@ -388,7 +418,14 @@ def _cells(line: str) -> list[str]:
 
 
 def markdown_to_html(md: str, base: Path, title: str = "abshape report") -> str:
-    """Convert the report's markdown subset to a standalone HTML page, PNGs inlined (base64)."""
+    r"""Convert the report's markdown subset to a standalone HTML page, PNGs inlined (base64).
+
+    Example:
+        >>> md = "# T\n\n| a | b |\n|---|---|\n| **1** | `x` |\n"
+        >>> page = markdown_to_html(md, Path("."))
+        >>> "<h1>T</h1>" in page, "<td><strong>1</strong></td><td><code>x</code></td>" in page
+        (True, True)
+    """
     body: list[str] = []
     lines = md.splitlines()
     i = 0

@@ -19,7 +19,7 @@ from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.plots import plot_figure
 from abshape.experiments.report import write_report
 from abshape.experiments.results import atomic_write_json
-from abshape.experiments.runner import run_sweep
+from abshape.experiments.runner import out_lock, run_sweep
 from abshape.experiments.summary import summarize_figure
 
 
@@ -41,6 +41,14 @@ def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     if not configs:
         raise AbshapeError("nothing to reproduce: give at least one experiment")
     out = Path(out)
+    with out_lock(out):
+        return _reproduce(configs, out, runs, backend, workers, pool, address, progress,
+                          on_change, command, report)
+
+
+def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None, backend: str,
+               workers: int | None, pool: str, address: str | None, progress: bool,
+               on_change: str, command: str, report: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
     stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress, on_change)
     t_train = time.perf_counter()

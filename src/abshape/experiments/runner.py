@@ -17,9 +17,11 @@ be silent corruption; ``on_change="rerun"`` retrains and overwrites those runs i
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +59,27 @@ class SweepStats:
     steps: int = 0
     wall_s: float = 0.0
     per_figure: dict[str, int] = field(default_factory=dict)
+
+
+@contextlib.contextmanager
+def out_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``OUT/.lock`` (released by the OS even on SIGKILL).
+
+    Two sweeps writing into one folder would delete each other's temporaries; the second one
+    fails fast instead.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".lock", "a") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as err:
+            raise AbshapeError(
+                f"another abshape sweep is writing into {out}; wait for it or use another --out"
+            ) from err
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def run_path(out: Path, task: RunTask) -> Path:

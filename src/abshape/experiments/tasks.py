@@ -95,7 +95,16 @@ def make_spec(config: ExperimentConfig, curve: str, seed: int) -> dict[str, Any]
 
 
 def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTask]:
-    """Every run of every curve of ``config`` (``runs`` overrides ``config.runs``)."""
+    """Every run of every curve of ``config`` (``runs`` overrides ``config.runs``).
+
+    Example:
+        >>> from abshape.experiments.config import load_config
+        >>> tasks = make_tasks(load_config("fig4a"), runs=2)
+        >>> [(t.curve[:8], t.index, t.seed) for t in tasks]
+        [('shaped', 0, 0), ('shaped', 1, 1), ('shaped_r', 0, 0), ('shaped_r', 1, 1)]
+        >>> tasks[0].total_steps, tasks[0].key == make_tasks(load_config("fig4a"), 2)[0].key
+        (550000, True)
+    """
     n = config.runs if runs is None else int(runs)
     if n < 1:
         raise AbshapeError(f"runs is {n}; give at least 1")

@@ -117,7 +117,13 @@ def evaluate_claims(config: ExperimentConfig, summary: dict[str, Any]) -> list[d
 
 
 def comparisons(summary: dict[str, Any], seed: int = 0) -> list[dict[str, Any]]:
-    """Probability of improvement (episodes-to-optimum) for every ordered pair of curves."""
+    """Probability of improvement (episodes-to-optimum) for every ordered pair of curves.
+
+    Example:
+        >>> s = {"a": {"episodes_to_optimum": [1, 2]}, "b": {"episodes_to_optimum": [3, None]}}
+        >>> comparisons(s)[0]["p_a_faster"]
+        1.0
+    """
     names = list(summary)
     rows = []
     for i, a in enumerate(names):

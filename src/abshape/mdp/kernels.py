@@ -26,24 +26,28 @@ def q_backup(ptr, nxt, prob, rew, term, gamma, values, out_q):  # type: ignore[n
         out_q[sa] = acc
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _best_q(ptr, nxt, prob, rew, term, gamma, n_actions, values, s):  # type: ignore[no-untyped-def]
+    """max_a Q(s, a) under ``values`` (the Bellman optimality backup of one state)."""
+    best = -np.inf
+    for a in range(n_actions):
+        sa = s * n_actions + a
+        acc = 0.0
+        for k in range(ptr[sa], ptr[sa + 1]):
+            boot = 0.0 if term[k] else values[nxt[k]]
+            acc += prob[k] * (rew[k] + gamma * boot)
+        if acc > best:
+            best = acc
+    return best
+
+
 @njit(cache=True, nogil=True)
 def vi_sweep_jacobi(ptr, nxt, prob, rew, term, gamma, n_actions, values, new_values):  # type: ignore[no-untyped-def]
     """One synchronous Bellman optimality backup; returns max |ΔV|."""
-    n_states = values.shape[0]
     delta = 0.0
-    for s in range(n_states):
-        best = -np.inf
-        for a in range(n_actions):
-            sa = s * n_actions + a
-            acc = 0.0
-            for k in range(ptr[sa], ptr[sa + 1]):
-                boot = 0.0 if term[k] else values[nxt[k]]
-                acc += prob[k] * (rew[k] + gamma * boot)
-            if acc > best:
-                best = acc
-        d = abs(best - values[s])
-        if d > delta:
-            delta = d
+    for s in range(values.shape[0]):
+        best = _best_q(ptr, nxt, prob, rew, term, gamma, n_actions, values, s)
+        delta = max(delta, abs(best - values[s]))
         new_values[s] = best
     return delta
 
@@ -59,18 +63,8 @@ def vi_sweep_gauss_seidel(ptr, nxt, prob, rew, term, gamma, n_actions, values, f
     delta = 0.0
     for i in range(n_states):
         s = i if forward else n_states - 1 - i
-        best = -np.inf
-        for a in range(n_actions):
-            sa = s * n_actions + a
-            acc = 0.0
-            for k in range(ptr[sa], ptr[sa + 1]):
-                boot = 0.0 if term[k] else values[nxt[k]]
-                acc += prob[k] * (rew[k] + gamma * boot)
-            if acc > best:
-                best = acc
-        d = abs(best - values[s])
-        if d > delta:
-            delta = d
+        best = _best_q(ptr, nxt, prob, rew, term, gamma, n_actions, values, s)
+        delta = max(delta, abs(best - values[s]))
         values[s] = best
     return delta
 

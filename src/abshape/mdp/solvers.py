@@ -235,26 +235,27 @@ def expected_steps(
     exit_mass = 1.0 - np.asarray(P.sum(axis=1)).ravel()
     can_terminate = exit_mass > 1e-12
     reverse = P.T.tocsr()
-    frontier = np.flatnonzero(can_terminate)
-    while frontier.size:
-        preds = np.unique(reverse[frontier].indices)
-        new = preds[~can_terminate[preds]]
-        can_terminate[new] = True
-        frontier = new
-    # A state that can reach a non-terminating state never terminates with probability 1.
-    doomed = ~can_terminate
-    frontier = np.flatnonzero(doomed)
-    while frontier.size:
-        preds = np.unique(reverse[frontier].indices)
-        new = preds[~doomed[preds]]
-        doomed[new] = True
-        frontier = new
+    can_terminate = _backward_closure(reverse, can_terminate)
+    # A state that can reach one that cannot terminate does not terminate with probability 1.
+    doomed = _backward_closure(reverse, ~can_terminate)
     steps = np.full(S, np.inf)
     ok = np.flatnonzero(~doomed)
     if ok.size:
         sub = P[ok][:, ok].tocsc()
         steps[ok] = spla.spsolve(sp.identity(ok.size, format="csc") - sub, np.ones(ok.size))
     return steps
+
+
+def _backward_closure(reverse: sp.csr_matrix, mask: np.ndarray) -> np.ndarray:
+    """``mask`` grown by every state that can reach it (``reverse`` is P transposed)."""
+    mask = mask.copy()
+    frontier = np.flatnonzero(mask)
+    while frontier.size:
+        preds = np.unique(reverse[frontier].indices)
+        new = preds[~mask[preds]]
+        mask[new] = True
+        frontier = new
+    return mask
 
 
 def finite_horizon_evaluation(

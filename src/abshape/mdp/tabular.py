@@ -136,7 +136,8 @@ class TabularMDP:
         if (self.prob < 0).any():
             k = int(np.argmax(self.prob < 0))
             raise AbshapeError(f"prob[{k}] = {self.prob[k]} is negative; probabilities are >= 0")
-        sums = np.add.reduceat(self.prob, self.ptr[:-1]) if nnz else np.zeros(0)
+        with np.errstate(over="ignore"):  # huge entries sum to inf, which fails below
+            sums = np.add.reduceat(self.prob, self.ptr[:-1]) if nnz else np.zeros(0)
         off = np.abs(sums - 1.0) > PROB_TOL
         if off.any():
             sa = int(np.argmax(off))
@@ -151,7 +152,8 @@ class TabularMDP:
         if (self.initial < 0).any():
             s = int(np.argmax(self.initial < 0))
             raise AbshapeError(f"initial[{s}] = {self.initial[s]} is negative")
-        total = float(self.initial.sum())
+        with np.errstate(over="ignore"):
+            total = float(self.initial.sum())
         if total <= 0.0:
             raise AbshapeError("the initial distribution is empty; give at least one start state")
         if abs(total - 1.0) > PROB_TOL:

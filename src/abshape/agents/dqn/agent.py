@@ -60,7 +60,8 @@ class ObsEncoder:
 
     The head is the automaton state, read from entry ``head_index`` of the observation (None: a
     single head). Every other entry is a feature; bounded ones are mapped affinely from the Box's
-    [low, high] to [-1, 1] (SPEC §2.5), unbounded ones are passed through.
+    [low, high] to [-1, 1] (SPEC §2.5), unbounded ones are passed through. With
+    ``onehot_heads=n`` the head is also appended to the features as a one-hot block of n.
 
     Example:
         >>> low, high = np.array([0, -1, 0], np.float32), np.array([10, 1, 9], np.float32)
@@ -72,7 +73,7 @@ class ObsEncoder:
     """
 
     def __init__(self, space: gym.spaces.Box, head_index: int | None = None,
-                 normalize: bool = True) -> None:
+                 normalize: bool = True, onehot_heads: int = 0) -> None:
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise AbshapeError(f"the observation space is {space}; DQN needs a 1-D Box")
         dim = space.shape[0]
@@ -87,7 +88,9 @@ class ObsEncoder:
         self.center = np.where(bounded, (low + high) / 2, 0.0).astype(np.float32)
         self.scale = np.where(bounded, 2.0 / np.where(bounded, high - low, 1.0), 1.0)
         self.scale = self.scale.astype(np.float32)
-        self.n_features = len(keep)
+        self.onehot_heads = int(onehot_heads) if self.head_index is not None else 0
+        self.n_features = len(keep) + self.onehot_heads
+        self._n_plain = len(keep)
         # Fast path (e.g. an env that normalises itself): features are a slice, no arithmetic.
         self._identity = bool(np.all(self.center == 0) and np.all(self.scale == 1))
         contiguous = keep == list(range(keep[0], keep[0] + len(keep))) if keep else False
@@ -101,6 +104,11 @@ class ObsEncoder:
         else:
             feats = (x[self.feature_index].astype(np.float32) - self.center) * self.scale
         head = 0 if self.head_index is None else round(float(x[self.head_index]))
+        if self.onehot_heads:
+            out = np.zeros(self.n_features, dtype=np.float32)
+            out[:self._n_plain] = feats
+            out[self._n_plain + head] = 1.0
+            return out, head
         return feats, head
 
 
@@ -108,8 +116,10 @@ class ReplayBuffer:
     """A ring buffer of transitions in one preallocated float32 tensor (one gather per batch).
 
     Row layout: ``s (d) | s' (d) | head | head' | action | shaped reward | raw reward |
-    terminated | truncated``. Rows are written through a numpy view of the same memory (no
-    per-step torch dispatch) and sampled with a seeded ``torch.Generator``.
+    terminated | truncated | 1 - terminated | 1 - (terminated or truncated)``; the last two are
+    the bootstrap masks of a learner that does / does not bootstrap at truncation (SPEC §2.2).
+    Rows are written through a numpy view of the same memory (no per-step torch dispatch) and
+    sampled with a seeded ``torch.Generator``.
 
     Example:
         >>> buf = ReplayBuffer(capacity=4, n_features=2)
@@ -127,7 +137,8 @@ class ReplayBuffer:
         self.col_head, self.col_head_next, self.col_action = 2 * d, 2 * d + 1, 2 * d + 2
         self.col_shaped, self.col_raw = 2 * d + 3, 2 * d + 4
         self.col_terminated, self.col_truncated = 2 * d + 5, 2 * d + 6
-        self.width = 2 * d + 7
+        self.col_continue_boot, self.col_continue_noboot = 2 * d + 7, 2 * d + 8
+        self.width = 2 * d + 9
         self.data = torch.zeros(self.capacity, self.width)
         self._np = self.data.numpy()
         self.pos = 0
@@ -144,7 +155,8 @@ class ReplayBuffer:
         d = self.n_features
         row[:d] = feats
         row[d:2 * d] = next_feats
-        row[2 * d:] = (head, next_head, action, shaped_reward, raw_reward, terminated, truncated)
+        row[2 * d:] = (head, next_head, action, shaped_reward, raw_reward, terminated, truncated,
+                       not terminated, not (terminated or truncated))
         self.pos = (self.pos + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -180,8 +192,8 @@ class FusedAdam:
         >>> w = torch.zeros(3)
         >>> opt = FusedAdam([w], lr=0.1)
         >>> opt.step([torch.tensor([1.0, -2.0, 0.0])])
-        >>> w.tolist()   # the first Adam step moves each coordinate by lr * sign(g)
-        [-0.10000000149011612, 0.10000000149011612, 0.0]
+        >>> [round(v, 6) for v in w.tolist()]   # a first Adam step moves by lr * sign(g)
+        [-0.1, 0.1, 0.0]
     """
 
     def __init__(self, params: list[torch.Tensor], lr: float, betas: tuple[float, float] = (
@@ -263,6 +275,7 @@ class DQNAgent:
             pick = (lambda t: t.detach()[0]) if self._flat else (lambda t: t.detach())
             return [pick(w) for w in net.weights()], [pick(b) for b in net.biases()]
         self._w, self._b = views(self.online)
+        self._w_t = [w.mT for w in self._w]  # transposed views, in sync with the in-place updates
         self._tw, self._tb = views(self.target)
         self.optimizer = FusedAdam(self._w + self._b, lr=cfg.lr, eps=cfg.adam_eps)
         self.buffer = ReplayBuffer(cfg.buffer_size, n_features)
@@ -273,17 +286,20 @@ class DQNAgent:
         buf = self.buffer
         # Network 0 reads the shaped reward when shaped; a passive network always reads raw r.
         reward_cols = [buf.col_shaped if self.shaped else buf.col_raw] + [buf.col_raw] * (k - 1)
-        self._reward_cols = torch.tensor(reward_cols)
         boot0 = (cfg.active_bootstrap_on_truncation if self.shaped
                  else cfg.passive_bootstrap_on_truncation)
         boots = [boot0] + [cfg.passive_bootstrap_on_truncation] * (k - 1)
+        # Terminated never bootstraps; truncated does per learner (SPEC §2.2).
+        cont_cols = [buf.col_continue_boot if b else buf.col_continue_noboot for b in boots]
+        self._reward_cols = torch.tensor(reward_cols + cont_cols)
         prefix = () if self._flat else (k,)
-        self._no_boot_trunc = torch.tensor([0.0 if b else 1.0 for b in boots]).view(
-            *prefix, 1, 1)
         alphas = [0.0] + [cfg.passive_cql_alpha] * (k - 1)
-        self._cql = torch.tensor(alphas).view(*prefix, 1, 1) / cfg.batch_size
+        # The 1/N of the batch mean is folded into the backward aggregation matrix.
+        self._cql = torch.tensor(alphas).view(*prefix, 1, 1)
+        self._aggregate_t = (self.online.aggregate.t() / cfg.batch_size).contiguous()
         self._use_cql = any(a > 0 for a in alphas)
-        self._offsets = torch.arange(2 * cfg.batch_size, dtype=torch.float32) * n_heads
+        self._offsets = (torch.arange(2 * cfg.batch_size, dtype=torch.float32)
+                         * n_heads).view(2, cfg.batch_size)
         self._shift = cfg.batch_size * n_heads
         self._threshold_backward = torch.ops.aten.threshold_backward
 
@@ -333,7 +349,7 @@ class DQNAgent:
         mm = torch.mm if flat else torch.bmm
         rows = buf.sample(n, self.generator)
         # Flat block indices i * n_heads + head_i of the rows [s; s'] (exact in float32).
-        heads = (rows[:, buf.col_head:buf.col_head + 2].t().reshape(-1) + self._offsets).long()
+        heads = (self._offsets + rows[:, buf.col_head:buf.col_head + 2].t()).reshape(-1).long()
         actions = rows[:, buf.col_action:buf.col_action + 1].long()           # (N, 1)
         x = torch.cat([rows[:, :d], rows[:, d:2 * d]])
         if not flat:
@@ -346,23 +362,24 @@ class DQNAgent:
         q_next_target = self._forward(self._tw, self._tb, x[..., n:, :],
                                       heads[n:] - self._shift)
 
-        reward = rows.index_select(1, self._reward_cols)                       # (N, K)
-        if not flat:
-            reward = reward.t().unsqueeze(2)                                   # (K, N, 1)
-        terminated = rows[:, buf.col_terminated:buf.col_terminated + 1]
-        truncated = rows[:, buf.col_truncated:buf.col_truncated + 1]
-        # Terminated never bootstraps; truncated does per learner (SPEC §2.2).
-        discount = (1.0 - terminated - self._no_boot_trunc * truncated).mul_(cfg.gamma)
+        # Per network: its reward column, then its bootstrap mask (1 - done).
+        picked = rows.index_select(1, self._reward_cols)                      # (N, 2K)
+        if flat:
+            reward, discount = picked[:, :1], picked[:, 1:].mul(cfg.gamma)
+        else:
+            picked = picked.t().unsqueeze(2)                                  # (2K, N, 1)
+            reward, discount = picked[:k], picked[k:].mul(cfg.gamma)
         target_y, _ = double_q_targets(q_next, q_next_target, reward, discount, cfg.double_q)
         delta = q_now.gather(-1, actions) - target_y
-        # d/dQ of the mean Huber loss: clamp(δ, ±κ) / N (one mean per network).
-        g_sa = delta.clamp(-cfg.huber_delta, cfg.huber_delta).div_(n)
+        # d/dQ of the mean Huber loss: clamp(δ, ±κ) / N (one mean per network; the 1/N is in
+        # _aggregate_t).
+        g_sa = delta.clamp(-cfg.huber_delta, cfg.huber_delta)
         g_q = torch.zeros_like(q_now).scatter_(-1, actions, g_sa)
         if self._use_cql:
             # CQL(H): α (logsumexp_a Q(s,a) − Q(s,a_data)); its gradient is α (softmax − onehot).
             g_q.add_(torch.softmax(q_now, -1).mul_(self._cql))
             g_q.scatter_add_(-1, actions, -self._cql.expand_as(g_sa))
-        g_block = g_q @ net.aggregate.t()
+        g_block = g_q @ self._aggregate_t
         g_out = torch.zeros(*g_block.shape[:-2], n * net.n_heads, net.block)
         g_h = g_out.index_copy_(-2, heads[:n], g_block).view(*g_block.shape[:-2], n, -1)
 
@@ -373,7 +390,7 @@ class DQNAgent:
             grads[layer] = mm(inp.mT, g_h)
             grads[n_layers + layer] = g_h.sum(-2, keepdim=True)
             if layer > 0:
-                g_h = self._threshold_backward(mm(g_h, self._w[layer].mT), inp, 0.0)
+                g_h = self._threshold_backward(mm(g_h, self._w_t[layer]), inp, 0.0)
         if cfg.max_grad_norm is not None:
             norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
             torch._foreach_mul_(grads, (cfg.max_grad_norm / (norm + 1e-6)).clamp_(max=1.0))

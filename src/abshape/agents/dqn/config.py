@@ -40,6 +40,8 @@ class DQNConfig:
         epsilon_decay_fraction: fraction of ``total_steps`` over which ε decays linearly.
         double_q: double-DQN targets (the online net picks a', the target net values it).
         dueling: the dueling aggregation Q = V + A − mean A; False gives a plain Q head.
+        head_in_input: also feed the automaton state, one-hot, to the first layer (the paper
+            passes it to the final layer only, which is the default ``False``).
         normalize_obs: map each bounded feature of the observation to [-1, 1] (SPEC §2.5:
             with raw map units nothing was learned).
         passive: also train a passive network on raw rewards from the same samples
@@ -79,6 +81,7 @@ class DQNConfig:
     double_q: bool = True
     dueling: bool = True
     normalize_obs: bool = True
+    head_in_input: bool = False
     passive: bool = False
     passive_cql_alpha: float = 0.0
     evaluate: str = "active"

@@ -108,8 +108,9 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     space = env.observation_space
     if not isinstance(space, gym.spaces.Box):
         raise AbshapeError(f"the observation space is {space}; DQN needs a 1-D Box")
-    encoder = ObsEncoder(space, head_index, cfg.normalize_obs)
     heads = n_heads if n_heads is not None else _n_heads_of(env, head_index)
+    encoder = ObsEncoder(space, head_index, cfg.normalize_obs,
+                         onehot_heads=heads if cfg.head_in_input else 0)
     n_actions = int(env.action_space.n)
     shaped = potential is not None
     agent = DQNAgent(cfg, encoder.n_features, n_actions, heads, seed=seed, shaped=shaped)

@@ -6,8 +6,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from abshape.experiments.config import ExperimentConfig, builtin_path, from_dict
 
 
@@ -23,8 +21,3 @@ def tiny_dict(name: str, steps: int = 4000, abstract_steps: int = 1000, eval_eve
 
 def tiny(name: str, **kw: Any) -> ExperimentConfig:
     return from_dict(tiny_dict(name, **kw))
-
-
-@pytest.fixture
-def tiny_config():
-    return tiny
