@@ -33,3 +33,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
+	find src -name "*.nb[ic]" -delete  # numba caches (they miss edits of inlined callees)

@@ -79,7 +79,9 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
         L_t(s) = 1 + Σ_a π(a|s) Σ_k p_k (1 - term_k) L_{t+1}(s'_k)
 
     so ``J_0`` is the expected discounted return of an episode truncated at ``horizon`` steps and
-    ``L_0(s) = E[min(τ, horizon)]``, τ the termination time.
+    ``L_0(s) = E[min(τ, horizon)]``, τ the termination time. The policy's chain (r_π and the
+    non-terminating entries weighted by π(a|s) p_k) is built once, so each of the ``horizon``
+    backward steps is two branch-free multiply-adds per entry.
 
     Args:
         ptr: pair offsets of the model.
@@ -95,6 +97,31 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
         (J_0, L_0), each of shape (S,).
     """
     n_states, n_actions = policy.shape
+    count = 0
+    for s in range(n_states):
+        for a in range(n_actions):
+            if policy[s, a] != 0.0:
+                sa = s * n_actions + a
+                count += ptr[sa + 1] - ptr[sa]
+    row = np.zeros(n_states + 1, np.int64)
+    weight = np.empty(count)
+    succ = np.empty(count, np.int64)
+    r_pi = np.zeros(n_states)
+    c = 0
+    for s in range(n_states):
+        for a in range(n_actions):
+            w = policy[s, a]
+            if w == 0.0:
+                continue
+            sa = s * n_actions + a
+            for k in range(ptr[sa], ptr[sa + 1]):
+                pk = w * prob[k]
+                r_pi[s] += pk * rew[k]
+                if not term[k]:
+                    weight[c] = pk
+                    succ[c] = nxt[k]
+                    c += 1
+        row[s + 1] = c
     ret = np.zeros(n_states)
     length = np.zeros(n_states)
     new_ret = np.zeros(n_states)
@@ -102,21 +129,12 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
     for _ in range(horizon):
         for s in range(n_states):
             j = 0.0
-            ln = 1.0
-            for a in range(n_actions):
-                w = policy[s, a]
-                if w == 0.0:
-                    continue
-                sa = s * n_actions + a
-                for k in range(ptr[sa], ptr[sa + 1]):
-                    pk = w * prob[k]
-                    if term[k]:
-                        j += pk * rew[k]
-                    else:
-                        j += pk * (rew[k] + gamma * ret[nxt[k]])
-                        ln += pk * length[nxt[k]]
-            new_ret[s] = j
-            new_len[s] = ln
+            ln = 0.0
+            for i in range(row[s], row[s + 1]):
+                j += weight[i] * ret[succ[i]]
+                ln += weight[i] * length[succ[i]]
+            new_ret[s] = r_pi[s] + gamma * j
+            new_len[s] = 1.0 + ln
         ret, new_ret = new_ret, ret
         length, new_len = new_len, length
     return ret, length
