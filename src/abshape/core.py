@@ -71,3 +71,17 @@ def check_finite(name: str, values: np.ndarray) -> None:
         raise AbshapeError(
             f"{name}[{where}] is {values[tuple(idx)]}; every entry must be a finite number"
         )
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one).
+
+    Example:
+        >>> available_cores() >= 1
+        True
+    """
+    import os
+
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)

@@ -18,7 +18,6 @@ in ``src/abshape/agents/__pycache__`` or the old inlined code keeps running.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -41,7 +40,7 @@ from abshape.agents.kernels import (
     shaped_q_update,
 )
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, check_finite
+from abshape.core import AbshapeError, available_cores, check_finite
 from abshape.mdp.kernels import finite_horizon_evaluation, greedy_policy_into
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
@@ -578,7 +577,7 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
     seed_list = _check_seeds(seeds)
     phi = check_potential(potential, mdp.n_states)
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = available_cores()
     if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
         raise AbshapeError(f"workers is {workers!r}; it must be an integer >= 1")
     workers = min(int(workers), len(seed_list))

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, available_cores
 
 PRESETS: dict[str, tuple[str, str]] = {
     "rooms8-shaped": ("fig3b", "shaped"),
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     time_limit = config.ground.time_limit
     optimal = optimal_expected_length(ground, time_limit)
 
-    workers = args.workers or min(len(seeds), _cores())
+    workers = args.workers or min(len(seeds), available_cores())
     progress = None
     if not args.json:
         from tqdm import tqdm
@@ -163,8 +163,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"  runs saved in {args.out}")
     return 0
 
-
-def _cores() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -12,7 +13,7 @@ import numpy as np
 from abshape.agents.config import TabularConfig
 from abshape.agents.engine import train_tabular
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, FloatArray
+from abshape.core import AbshapeError, FloatArray, available_cores
 from abshape.mdp import TabularMDP, value_iteration
 from abshape.shaping import TabularMapping
 
@@ -87,7 +88,7 @@ def validate_levels(levels: Sequence[Level]) -> None:
             f"level {levels[0].name!r} is the most abstract one: it has no level above, so its "
             "mapping must be None"
         )
-    for above, level in zip(levels, levels[1:], strict=False):
+    for above, level in pairwise(levels):
         phi = level.mapping
         if phi is None:
             raise AbshapeError(
@@ -164,13 +165,8 @@ def train_hierarchy(
             return train_tabular(level.mdp, level.config, [level_seeds[i]],
                                  potential=pots[i], workers=1)[0]
 
-        n_threads = max(1, min(len(seeds), workers or _cpu_count()))
+        n_threads = max(1, min(len(seeds), workers or available_cores()))
         with ThreadPoolExecutor(n_threads) as pool:
             runs.append(tuple(pool.map(one, range(len(seeds)))))
     return HierarchyResult(tuple(levels), seeds, tuple(runs), tuple(potentials))
 
-
-def _cpu_count() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
