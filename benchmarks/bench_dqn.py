@@ -6,6 +6,7 @@ same env (the continuous robot of the interaction task when available, else the 
 SB3's DQN has no dueling head (it does slightly less work per step than ours).
 
     python benchmarks/bench_dqn.py [--json] [--steps N] [--env robot|corridor] [--threads T]
+                                   [--repeats R]
 """
 
 from __future__ import annotations
@@ -68,14 +69,23 @@ def main() -> None:
     parser.add_argument("--learning-starts", type=int, default=1_000)
     parser.add_argument("--env", default="robot", choices=["robot", "corridor"])
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="alternate ours/SB3 this many times; report the best of each "
+                        "(the machine is shared: the best run is the least disturbed)")
     args = parser.parse_args()
     _, _, description = make_env(args.env)
-    ours = bench_ours(args.env, args.steps, args.learning_starts, args.threads)
-    sb3 = bench_sb3(args.env, args.steps, args.learning_starts, args.threads)
+    ours_all, sb3_all = [], []
+    for _ in range(args.repeats):
+        ours_all.append(bench_ours(args.env, args.steps, args.learning_starts, args.threads))
+        sb3_all.append(bench_sb3(args.env, args.steps, args.learning_starts, args.threads))
+    ours, sb3 = max(ours_all), max(sb3_all)
     result = {
         "ours_steps_per_s": round(ours, 1),
         "sb3_steps_per_s": round(sb3, 1),
         "ratio": round(ours / sb3, 3),
+        "ratio_per_repeat": [round(o / b, 3) for o, b in zip(ours_all, sb3_all, strict=True)],
+        "ours_all": [round(v, 1) for v in ours_all],
+        "sb3_all": [round(v, 1) for v in sb3_all],
         "env": description,
         "steps": args.steps,
         "learning_starts": args.learning_starts,

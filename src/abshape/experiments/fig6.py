@@ -260,6 +260,8 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
         c = summary[name]["curves"]
         x = np.asarray(c["eval_step"], dtype=float)
         for ax, key in ((axes[0], "cumulative_reward"), (axes[1], "success")):
+            if key == "cumulative_reward" and name.endswith("passive"):
+                continue  # the passive network learns from the active one's episodes
             m = np.asarray(c[f"{key}_mean"], dtype=float)
             s = np.asarray(c[f"{key}_std"], dtype=float)
             line = "--" if name.endswith("passive") else "-"
@@ -267,8 +269,11 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
             ax.fill_between(x, m - s, m + s, alpha=0.2)
     axes[0].set_ylabel("cumulative training reward")
     axes[1].set_ylabel("greedy evaluation success rate")
+    from matplotlib.ticker import FuncFormatter
+
     for ax in axes:
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k"))
         ax.grid(alpha=0.3)
     axes[1].set_ylim(-0.05, 1.05)
     axes[1].legend(fontsize=8)
