@@ -41,7 +41,7 @@ from abshape.agents.kernels import (
 )
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, available_cores, check_finite
-from abshape.mdp.kernels import finite_horizon_evaluation, greedy_policy_into
+from abshape.mdp.kernels import chain_horizon_into, greedy_policy_into
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
@@ -71,21 +71,41 @@ def model_arrays(mdp: TabularMDP) -> ModelArrays:
 
 # --------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
-def policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_prob, c_rew,  # type: ignore[no-untyped-def]
-                      c_term):
-    """The Markov chain of a stochastic policy as a one-action model, in the given buffers.
+def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach, slot, c_nxt,  # type: ignore[no-untyped-def]
+                         c_prob, c_rew, c_term, row, succ, weight, r_pi):
+    """The chain of a stochastic policy on the states reachable from the start, renumbered.
 
-    State s's single "action" holds, per distinct (s', reward, terminated), the summed weight
-    Σ_a π(a|s) p_k of the model's entries, so :func:`finite_horizon_evaluation` on this chain
-    with the all-ones policy computes the policy's values with fewer operations: tied actions
-    (every unvisited state early in training) share their successors, and zero-weight actions
-    cost nothing. ``slot`` is an int scratch array of length S filled with -1 (left so).
+    Breadth-first from the support of ``initial`` (in state order) along the policy's
+    non-terminating transitions: reachable state ``reach[i]`` becomes chain state i, its
+    successors ``succ[row[i]:row[i + 1]]`` (chain numbers) with weights ``weight``, and
+    ``r_pi[i]`` its expected reward, the input of
+    :func:`abshape.mdp.kernels.chain_horizon_into`. Only these states influence the values at
+    the start, so evaluating this chain gives the start's values of the whole model exactly.
+
+    Per state, entries with the same (s', reward, terminated) are merged first (summed weight
+    Σ_a π(a|s) p_k): tied actions, every unvisited state early in training, share their
+    successors, and zero-weight actions cost nothing.
+
+    ``local`` (S, filled with -1) and ``slot`` (S, -1) are scratch, left as found; ``c_*`` hold
+    one state's merged entries.
+
+    Returns:
+        (number of reachable states n, number of them in the initial support).
     """
     n_states, n_actions = policy.shape
-    c = 0
-    c_ptr[0] = 0
+    n = 0
     for s in range(n_states):
-        first = c
+        if initial[s] > 0.0:
+            local[s] = n
+            reach[n] = s
+            n += 1
+    n_init = n
+    c_all = 0
+    row[0] = 0
+    i = 0
+    while i < n:
+        s = reach[i]
+        c = 0
         for a in range(n_actions):
             w = policy[s, a]
             if w == 0.0:
@@ -93,9 +113,9 @@ def policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_p
             sa = s * n_actions + a
             for k in range(ptr[sa], ptr[sa + 1]):
                 s2 = nxt[k]
-                i = slot[s2]
-                if i >= first and c_rew[i] == rew[k] and c_term[i] == term[k]:
-                    c_prob[i] += w * prob[k]
+                j = slot[s2]
+                if j >= 0 and c_rew[j] == rew[k] and c_term[j] == term[k]:
+                    c_prob[j] += w * prob[k]
                 else:
                     slot[s2] = c
                     c_nxt[c] = s2
@@ -103,9 +123,56 @@ def policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_p
                     c_rew[c] = rew[k]
                     c_term[c] = term[k]
                     c += 1
-        for i in range(first, c):
-            slot[c_nxt[i]] = -1
-        c_ptr[s + 1] = c
+        acc = 0.0
+        for j in range(c):
+            s2 = c_nxt[j]
+            slot[s2] = -1
+            pk = c_prob[j]
+            acc += pk * c_rew[j]
+            if not c_term[j]:
+                if local[s2] < 0:
+                    local[s2] = n
+                    reach[n] = s2
+                    n += 1
+                weight[c_all] = pk
+                succ[c_all] = local[s2]
+                c_all += 1
+        r_pi[i] = acc
+        i += 1
+        row[i] = c_all
+    for i in range(n):
+        local[reach[i]] = -1
+    return n, n_init
+
+
+@njit(cache=True, nogil=True)
+def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
+    """Pad the first ``n`` rows of a chain in place to one length D (weight 0, own successor).
+
+    A fixed trip count keeps the inner loop of :func:`abshape.mdp.kernels.chain_horizon_into`
+    predictable (grids: D = 4 against 3.8 entries per state on average); the added zero terms
+    leave every sum bit-identical. Skipped where padding would more than double the entries or
+    overflow the buffers.
+    """
+    nnz = row[n]
+    deg = 0
+    for s in range(n):
+        deg = max(deg, row[s + 1] - row[s])
+    if deg * n == nnz or deg * n > 2 * nnz or deg * n > succ.shape[0]:
+        return
+    end = nnz
+    for s in range(n - 1, -1, -1):
+        start = row[s]
+        dst = s * deg
+        length = end - start
+        for i in range(length - 1, -1, -1):  # dst >= start: copy from the top down
+            succ[dst + i] = succ[start + i]
+            weight[dst + i] = weight[start + i]
+        for i in range(length, deg):
+            succ[dst + i] = s
+            weight[dst + i] = 0.0
+        row[s + 1] = dst + deg
+        end = start
 
 
 @njit(cache=True, nogil=True)
@@ -115,20 +182,23 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
 
     Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
     greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
-    0) and :func:`abshape.mdp.kernels.finite_horizon_evaluation` over ``time_limit`` steps, on
-    the policy's chain (:func:`policy_chain_into`). The exact result is reused when the greedy
-    policy equals the last evaluated one (exact, and free late in training).
+    0) and :func:`abshape.mdp.kernels.chain_horizon_into` over ``time_limit`` steps, on the
+    policy's chain restricted to the states reachable from the start
+    (:func:`reachable_chain_into`). The exact result is reused when the greedy policy is
+    unchanged on the states the last evaluation reached (the reachable set, and so the
+    result, is then the same: exact, and nearly free late in training).
 
     Array names as in :func:`model_arrays`: ``ptr, cum, nxt, prob, rew, term`` the model (entries
     sorted, ``cum`` their running sums), ``init_cum`` and ``initial`` its start distribution;
     ``q`` the evaluated table, ``n_episodes`` the rollouts, ``scratch`` the buffers of
-    :func:`eval_scratch` (policy, last policy, last result, chain).
+    :func:`eval_scratch`.
 
     Returns:
         (mean length, mean discounted return, success fraction, exact return, exact length);
         the rollout figures are NaN when ``n_episodes`` is 0.
     """
-    policy, last_policy, last_exact, ones, slot, c_ptr, c_nxt, c_prob, c_rew, c_term = scratch
+    (policy, last_policy, last_exact, n_last, last_reach, local, reach, slot, c_nxt, c_prob,
+     c_rew, c_term, row, succ, weight, r_pi, b1, b2) = scratch
     n_actions = q.shape[1]
     tot_len = 0.0
     tot_ret = 0.0
@@ -159,27 +229,36 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         mean_ret = np.nan
         success = np.nan
     greedy_policy_into(q, 0.0, policy)
-    same = True
-    for i in range(policy.shape[0]):
-        for j in range(n_actions):
-            if policy[i, j] != last_policy[i, j]:
-                same = False
+    same = n_last[0] >= 0
+    if same:
+        for i in range(n_last[0]):
+            s = last_reach[i]
+            for j in range(n_actions):
+                if policy[s, j] != last_policy[s, j]:
+                    same = False
+                    break
+            if not same:
                 break
-        if not same:
-            break
     if not same:
-        policy_chain_into(ptr, nxt, prob, rew, term, policy, slot, c_ptr, c_nxt, c_prob, c_rew,
-                          c_term)
-        ret, length = finite_horizon_evaluation(c_ptr, c_nxt, c_prob, c_rew, c_term, gamma,
-                                                ones, time_limit)
+        n, n_init = reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach,
+                                         slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
+                                         r_pi)
+        pad_rows(row, succ, weight, n)
+        out = chain_horizon_into(row, succ, weight, r_pi, n, gamma, time_limit, b1, b2)
         er = 0.0
         el = 0.0
-        for i in range(initial.shape[0]):
-            er += initial[i] * ret[i]
-            el += initial[i] * length[i]
+        for i in range(n_init):
+            w = initial[reach[i]]
+            er += w * out[i, 0]
+            el += w * out[i, 1]
         last_exact[0] = er
         last_exact[1] = el
-        last_policy[:, :] = policy
+        n_last[0] = n
+        for i in range(n):
+            s = reach[i]
+            last_reach[i] = s
+            for j in range(n_actions):
+                last_policy[s, j] = policy[s, j]
     return mean_len, mean_ret, success, last_exact[0], last_exact[1]
 
 
@@ -187,9 +266,12 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
 def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
     """Buffers for :func:`evaluate_greedy`, allocated once per run."""
     return (np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0), np.zeros(2),
-            np.ones((n_states, 1)), np.full(n_states, -1, np.int64),
-            np.zeros(n_states + 1, np.int64),
-            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(nnz), np.zeros(nnz, np.bool_))
+            np.full(1, -1, np.int64), np.zeros(n_states, np.int64),
+            np.full(n_states, -1, np.int64), np.zeros(n_states, np.int64),
+            np.full(n_states, -1, np.int64),
+            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(nnz), np.zeros(nnz, np.bool_),
+            np.zeros(n_states + 1, np.int64), np.zeros(nnz, np.int64), np.zeros(nnz),
+            np.zeros(n_states), np.zeros((n_states, 2)), np.zeros((n_states, 2)))
 
 
 # --------------------------------------------------------------------------- episode log

@@ -29,14 +29,14 @@ from abshape.agents.kernels import (
     DELAYED_FAIL,
     DELAYED_FAIL_STOP,
     DELAYED_SUCCESS,
-    active_passive_update,
+    active_passive_step,
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
     linear_slope,
     linear_value,
     seed_state,
-    shaped_q_update,
+    shaped_q_step,
 )
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, Transition
@@ -133,6 +133,11 @@ class QLearner:
         self._eps = (config.epsilon_start,
                      linear_slope(config.epsilon_start, config.epsilon_end, config.epsilon_steps),
                      config.epsilon_end, config.epsilon_steps)
+        # The ε-greedy action for the successor of the last update, drawn in the same numba
+        # call (one dispatch per step, not two): (state, action) for act at ``steps``.
+        self._pending_s: Any = None
+        self._pending_a = -1
+        self._pending_step = -1
         self._phi_list: list[float] | None = None
         self._phi_fn: PotentialFn | None = None
         if potential is None or isinstance(potential, np.ndarray | list | tuple):
@@ -153,6 +158,11 @@ class QLearner:
         """ε-greedy on the active table when exploring, else greedy on the passive one."""
         s = obs if self._index is None else self._index(obs)
         if explore:
+            if self._pending_step == self.steps and self._pending_s == s:
+                # drawn by the last update, from this table and generator state: the same
+                # draw as below, made one call earlier
+                self._pending_step = -1
+                return self._pending_a
             e0, de, e1, n = self._eps
             eps = _schedule(e0, de, e1, self.steps, n)
             return epsilon_greedy(self.q_active, s, eps, self.rng)
@@ -174,17 +184,24 @@ class QLearner:
             phi_s = self._phi_of(obs)
             phi_s2 = self._phi_of(next_obs)
         gamma = self.gamma
+        end = terminated or truncated
         disc_b = 0.0 if terminated or (truncated and not self._boot_b) else gamma
+        self.steps += 1
+        e0, de, e1, n = self._eps
+        eps = _schedule(e0, de, e1, self.steps, n)
         if self.two_tables:
             disc_p = 0.0 if terminated or (truncated and not self._boot_p) else gamma
-            self.last_bonus = active_passive_update(
-                self.q_active, self.q_passive, s, a, r, s2, phi_s, phi_s2, gamma,
-                terminated or truncated, self._end_mode, disc_b, disc_p, alpha)
+            self.last_bonus, next_a = active_passive_step(
+                self.q_active, self.q_passive, s, a, r, s2, phi_s, phi_s2, gamma, end,
+                self._end_mode, disc_b, disc_p, alpha, eps, self.rng)
         else:
-            self.last_bonus = shaped_q_update(
-                self.q_active, s, a, r, s2, phi_s, phi_s2, gamma, terminated or truncated,
-                self._end_mode, disc_b, alpha)
-        self.steps += 1
+            self.last_bonus, next_a = shaped_q_step(
+                self.q_active, s, a, r, s2, phi_s, phi_s2, gamma, end, self._end_mode, disc_b,
+                alpha, eps, self.rng)
+        if not end:
+            self._pending_s = s2
+            self._pending_a = next_a
+            self._pending_step = self.steps
 
 
 class DelayedQLearner:

@@ -272,6 +272,54 @@ def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_
     return f
 
 
+@njit(cache=True, nogil=True)
+def shaped_q_step(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,  # type: ignore[no-untyped-def]
+                  discount, alpha, epsilon, state):
+    """:func:`shaped_q_update`, then the next ε-greedy action from ``next_s`` in the same call.
+
+    For Python drivers (:mod:`abshape.agents.generic`): one dispatch into numba per step
+    instead of two. The action is what :func:`epsilon_greedy` would draw right after the
+    update (same table, same generator state); none (-1, nothing drawn) if ``episode_end``.
+
+    Returns:
+        ``(F, next action or -1)``.
+
+    Example:
+        >>> q = np.zeros((2, 2)); q[1, 1] = 1.0
+        >>> shaped_q_step(q, 0, 0, 0.0, 1, 0.0, 0.0, 0.9, False, 0, 0.9, 0.5, 0.0, seed_state(0))
+        (0.0, 1)
+    """
+    f = shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,
+                        discount, alpha)
+    if episode_end:
+        return f, -1
+    return f, epsilon_greedy(q, next_s, epsilon, state)
+
+
+@njit(cache=True, nogil=True)
+def active_passive_step(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,  # type: ignore[no-untyped-def]
+                        episode_end, end_mode, active_discount, passive_discount, alpha,
+                        epsilon, state):
+    """:func:`active_passive_update`, then the next ε-greedy action (on the active table).
+
+    Like :func:`shaped_q_step`: one numba dispatch per step for Python drivers.
+
+    Returns:
+        ``(F, next action or -1)``.
+
+    Example:
+        >>> qa, qp = np.zeros((2, 2)), np.zeros((2, 2))
+        >>> active_passive_step(qa, qp, 0, 0, 1.0, 1, 0.0, 0.0, 0.9, True, 0, 0.0, 0.0, 1.0, 0.0,
+        ...                     seed_state(0))
+        (0.0, -1)
+    """
+    f = active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,
+                              episode_end, end_mode, active_discount, passive_discount, alpha)
+    if episode_end:
+        return f, -1
+    return f, epsilon_greedy(q_active, next_s, epsilon, state)
+
+
 # Outcomes of delayed_q_update, for logs and tests.
 DELAYED_IDLE = 0
 """LEARN(s, a) is false and stays false: nothing happens."""

@@ -188,38 +188,81 @@ class GridEnv(gym.Env[int, int]):
         self._neighbours = self.grid.neighbours
         self._goal = self.grid.is_goal_cell
         self._cell = self.grid.start_cell
+        # The hot path works on Python objects only (a numpy scalar op costs ~100 ns): the cell
+        # reached by each move (itself at a wall), goal flags, and each cell's info values.
+        nb = self._neighbours
+        cells = np.arange(self.grid.n_cells)[:, None]
+        self._next: list[list[int]] = np.where(nb >= 0, nb, cells).tolist()
+        self._goal_list: list[bool] = self._goal.tolist()
+        self._info_cell: list[tuple[int, int]] = [(int(x), int(y))
+                                                  for x, y in self.grid.cells.tolist()]
+        self._info_region: list[str] = [self.grid.regions[r]
+                                        for r in self.grid.cell_region.tolist()]
+        # Uniforms from self.np_random drawn in blocks: one Generator call per step cost more
+        # than the rest of the step. Cleared whenever the generator is reseeded.
+        self._uniforms: list[float] = []
+        self._uniforms_from: object = None
 
     def to_mdp(self, gamma: float = 0.95) -> TabularMDP:
         """The exact model with the same dynamics (:func:`grid_mdp`)."""
         return grid_mdp(self.grid, self.fail_prob, gamma)
 
     def _info(self) -> dict[str, Any]:
-        x, y = self.grid.cells[self._cell]
-        return {"cell": (int(x), int(y)),
-                "region": self.grid.regions[self.grid.cell_region[self._cell]]}
+        c = self._cell
+        return {"cell": self._info_cell[c], "region": self._info_region[c]}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[int, dict[str, Any]]:
         """Start an episode at the map's start cell."""
         super().reset(seed=seed)
+        if seed is not None:
+            self._uniforms = []
         self._cell = self.grid.start_cell
         return self._cell, self._info()
 
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's generator (Gymnasium's); setting it drops the uniforms drawn ahead."""
+        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined, no-any-return]
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        gym.Env.np_random.fset(self, value)  # type: ignore[attr-defined]
+        self._uniforms = []
+
+    def _uniform(self) -> float:
+        """The next uniform in [0, 1) of ``self.np_random`` (drawn 256 at a time)."""
+        rng = self.np_random
+        if not self._uniforms or self._uniforms_from is not rng:
+            # reversed so that pop() hands them out in the generator's order
+            self._uniforms = rng.random(256).tolist()[::-1]
+            self._uniforms_from = rng
+        return self._uniforms.pop()
+
     def step(self, action: int) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Execute one move; reward 1 and ``terminated`` on entering a goal cell."""
-        a = int(action)
+        """Execute one move; reward 1 and ``terminated`` on entering a goal cell.
+
+        One uniform u from ``self.np_random`` per step: the move fails iff u < fail_prob, and a
+        failed move is then ``int(4 u / fail_prob)``, uniform over the 4 because u given
+        u < fail_prob is uniform on [0, fail_prob).
+        """
+        a = action if type(action) is int else int(action)
         if not 0 <= a < 4:
             raise AbshapeError(f"action {action!r} is not one of 0..3 (left, up, right, down)")
-        if self._goal[self._cell]:
+        cell = self._cell
+        if self._goal_list[cell]:
             # Stepping past the end follows the model: a terminating self-loop with reward 0.
-            return self._cell, 0.0, True, False, self._info()
-        if self.np_random.random() < self.fail_prob:
-            a = int(self.np_random.integers(4))
-        nb = int(self._neighbours[self._cell, a])
-        if nb >= 0:
-            self._cell = nb
-        terminated = bool(self._goal[self._cell])
-        return self._cell, 1.0 if terminated else 0.0, terminated, False, self._info()
+            return cell, 0.0, True, False, {"cell": self._info_cell[cell],
+                                            "region": self._info_region[cell]}
+        u = self._uniforms.pop() if self._uniforms else self._uniform()
+        if u < self.fail_prob:
+            a = min(int(4.0 * u / self.fail_prob), 3)  # min: u / p may round up to 1.0
+        cell = self._next[cell][a]
+        self._cell = cell
+        info = {"cell": self._info_cell[cell], "region": self._info_region[cell]}
+        if self._goal_list[cell]:
+            return cell, 1.0, True, False, info
+        return cell, 0.0, False, False, info
 
     def render(self) -> str | np.ndarray | None:
         """The map with the agent: a string (``"ansi"``) or an RGB array (``"rgb_array"``)."""
