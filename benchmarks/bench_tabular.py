@@ -3,8 +3,13 @@
 Compiled: 500k steps per seed, 10 seeds, evaluation every 2000 steps (10 greedy rollouts plus the
 exact evaluation), seeds spread over all cores. Per-core figure = total steps / wall / workers.
 Generic: the Python-driven learner on the Gymnasium env (``gym.make("abshape/Rooms8-v0")``,
-i.e. with Gymnasium's wrappers), with the same evaluation, next to a hand-written
-Gymnasium + numpy active-passive loop (no evaluation) as the reference.
+i.e. with Gymnasium's wrappers; ``_raw_env``: the bare GridEnv), with the same evaluation, next
+to a hand-written Gymnasium + numpy active-passive loop (no evaluation) as the reference.
+
+Rates: ``*_steps_per_s`` from wall time; ``*_cpu_steps_per_s`` from CPU time (thread time for
+one-thread runs, process time over all threads for the multi-seed runs), robust to the other
+processes on a shared machine (not to a busy SMT sibling). Multi-seed per-core figure = total
+steps / wall / workers.
 
 ``compile_s`` is the first call in this process (numba's disk cache if warm);
 ``compile_cold_s`` compiles all kernels from scratch in a subprocess with an empty cache.
@@ -149,14 +154,17 @@ def main() -> None:
 
     for name, cfg in configs.items():
         pot = phi if name == "active_passive" else None
-        best = np.inf
-        for _ in range(2):  # best of 2: the machine is shared
-            t = time.perf_counter()
+        best = best_cpu = np.inf
+        for _ in range(3):  # best of 3: the machine is shared
+            t, tc = time.perf_counter(), time.process_time()
             runs = train_tabular(mdp, cfg, range(n_seeds), potential=pot, workers=workers)
             best = min(best, time.perf_counter() - t)
+            best_cpu = min(best_cpu, time.process_time() - tc)
         total = steps * n_seeds / best
         out[f"compiled_{name}_steps_per_s"] = round(total / workers)
         out[f"compiled_{name}_total_steps_per_s"] = round(total)
+        # process CPU time over all threads: the per-core rate robust to other processes
+        out[f"compiled_{name}_cpu_steps_per_s"] = round(steps * n_seeds / best_cpu)
         out[f"compiled_{name}_final_exact_length"] = round(
             float(np.mean([r.exact_length[-1] for r in runs])), 3)
         # one seed in this thread: wall and thread CPU time (the latter is robust to other
@@ -164,7 +172,7 @@ def main() -> None:
         noeval = cfg.replace(eval_every=steps, eval_episodes=0)
         for tag, c in (("", cfg), ("_no_eval", noeval)):
             wall = cpu = np.inf
-            for _ in range(2):
+            for _ in range(3):
                 t, tc = time.perf_counter(), time.thread_time()
                 train_tabular(mdp, c, [0], potential=pot, workers=1)
                 wall = min(wall, time.perf_counter() - t)
@@ -181,15 +189,28 @@ def main() -> None:
         out["generic_env_error"] = str(err)
         env = None
     if env is not None:
+        from abshape.envs.grid import GridEnv
+
         gsteps = 20_000 if args.quick else 200_000
         cfg = configs["active_passive"].replace(total_steps=gsteps)
         out["generic_steps"] = gsteps
-        for tag, c in (("", cfg), ("_no_eval", cfg.replace(eval_every=gsteps, eval_episodes=0))):
-            tc = time.thread_time()
-            run = train_generic(env, c, 0, potential=phi, mdp=mdp)
-            out[f"generic_active_passive{tag}_steps_per_s"] = round(run.steps_per_s)
-            out[f"generic_active_passive{tag}_cpu_steps_per_s"] = round(
-                gsteps / (time.thread_time() - tc))
+        train_generic(env, cfg.replace(total_steps=3000), 0, potential=phi, mdp=mdp)  # compile
+        # gym.make's env (TimeLimit, OrderEnforcing, PassiveEnvChecker around GridEnv), and the
+        # bare GridEnv (the loop applies the time limit itself: the same episodes)
+        envs = (("", env), ("_raw_env", GridEnv("rooms8", 0.05)))
+        for env_tag, e in envs:
+            for tag, c in (("", cfg),
+                           ("_no_eval", cfg.replace(eval_every=gsteps, eval_episodes=0))):
+                if env_tag and tag:
+                    continue
+                wall = cpu = np.inf
+                for _ in range(3):
+                    tc = time.thread_time()
+                    run = train_generic(e, c, 0, potential=phi, mdp=mdp)
+                    wall = min(wall, run.wall_s)
+                    cpu = min(cpu, time.thread_time() - tc)
+                out[f"generic_active_passive{env_tag}{tag}_steps_per_s"] = round(gsteps / wall)
+                out[f"generic_active_passive{env_tag}{tag}_cpu_steps_per_s"] = round(gsteps / cpu)
         tc = time.thread_time()
         out["generic_reference_hand_loop_steps_per_s"] = round(
             _hand_loop(gym.make("abshape/Rooms8-v0"), gsteps, phi, 0))

@@ -45,7 +45,8 @@ from abshape.mdp.kernels import chain_horizon_into, greedy_policy_into
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
-__all__ = ["ModelArrays", "check_potential", "model_arrays", "train_tabular"]
+__all__ = ["ModelArrays", "check_potential", "eval_scratch", "exact_greedy_value",
+           "model_arrays", "train_tabular"]
 
 ModelArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                     np.ndarray, np.ndarray]
@@ -72,7 +73,7 @@ def model_arrays(mdp: TabularMDP) -> ModelArrays:
 # --------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
 def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach, slot, c_nxt,  # type: ignore[no-untyped-def]
-                         c_prob, c_rew, c_term, row, succ, weight, r_pi):
+                         c_prob, c_rew, c_term, row, succ, weight, r_pi, level_end):
     """The chain of a stochastic policy on the states reachable from the start, renumbered.
 
     Breadth-first from the support of ``initial`` (in state order) along the policy's
@@ -89,8 +90,13 @@ def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reac
     ``local`` (S, filled with -1) and ``slot`` (S, -1) are scratch, left as found; ``c_*`` hold
     one state's merged entries.
 
+    ``level_end[d]`` receives the number of states at distance <= d from the start (BFS
+    order: distances never decrease along ``reach``), for the pruned backward induction of
+    :func:`abshape.mdp.kernels.chain_horizon_into`.
+
     Returns:
-        (number of reachable states n, number of them in the initial support).
+        (number of reachable states n, number of them in the initial support, number of
+        distance levels).
     """
     n_states, n_actions = policy.shape
     n = 0
@@ -103,7 +109,13 @@ def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reac
     c_all = 0
     row[0] = 0
     i = 0
+    n_levels = 0
+    level_stop = n  # states 0..level_stop-1 are at distance <= n_levels
     while i < n:
+        if i == level_stop:
+            level_end[n_levels] = level_stop
+            n_levels += 1
+            level_stop = n
         s = reach[i]
         c = 0
         for a in range(n_actions):
@@ -140,9 +152,11 @@ def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reac
         r_pi[i] = acc
         i += 1
         row[i] = c_all
+    level_end[n_levels] = n
+    n_levels += 1
     for i in range(n):
         local[reach[i]] = -1
-    return n, n_init
+    return n, n_init, n_levels
 
 
 @njit(cache=True, nogil=True)
@@ -176,17 +190,66 @@ def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
+def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit, scratch):  # type: ignore[no-untyped-def]
+    """Expected discounted return and E[min(τ, T)] from the start of the greedy policy of ``q``.
+
+    The greedy policy is uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`,
+    tol 0), evaluated by :func:`abshape.mdp.kernels.chain_horizon_into` over ``time_limit``
+    steps on its chain restricted to the states reachable from the start
+    (:func:`reachable_chain_into`). The result is reused when the greedy policy is unchanged on
+    the states the last evaluation reached (the reachable set, and so the result, is then the
+    same: exact, and nearly free late in training). ``scratch``: :func:`eval_scratch`, one per
+    run (it remembers the last evaluation).
+
+    Returns:
+        (expected return, expected length).
+    """
+    (policy, last_policy, last_exact, n_last, last_reach, local, reach, slot, c_nxt, c_prob,
+     c_rew, c_term, row, succ, weight, r_pi, b1, b2, level_end) = scratch
+    n_actions = q.shape[1]
+    greedy_policy_into(q, 0.0, policy)
+    same = n_last[0] >= 0
+    if same:
+        for i in range(n_last[0]):
+            s = last_reach[i]
+            for j in range(n_actions):
+                if policy[s, j] != last_policy[s, j]:
+                    same = False
+                    break
+            if not same:
+                break
+    if not same:
+        n, n_init, n_levels = reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial,
+                                                   local, reach, slot, c_nxt, c_prob, c_rew,
+                                                   c_term, row, succ, weight, r_pi, level_end)
+        pad_rows(row, succ, weight, n)
+        out = chain_horizon_into(row, succ, weight, r_pi, n, gamma, time_limit, b1, b2,
+                                 level_end[:n_levels])
+        er = 0.0
+        el = 0.0
+        for i in range(n_init):
+            w = initial[reach[i]]
+            er += w * out[i, 0]
+            el += w * out[i, 1]
+        last_exact[0] = er
+        last_exact[1] = el
+        n_last[0] = n
+        for i in range(n):
+            s = reach[i]
+            last_reach[i] = s
+            for j in range(n_actions):
+                last_policy[s, j] = policy[s, j]
+    return last_exact[0], last_exact[1]
+
+
+@njit(cache=True, nogil=True)
 def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q, time_limit,  # type: ignore[no-untyped-def]
                     n_episodes, eval_rng, scratch):
     """Greedy rollouts on the unshaped model and the exact value of the greedy policy.
 
     Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
     greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
-    0) and :func:`abshape.mdp.kernels.chain_horizon_into` over ``time_limit`` steps, on the
-    policy's chain restricted to the states reachable from the start
-    (:func:`reachable_chain_into`). The exact result is reused when the greedy policy is
-    unchanged on the states the last evaluation reached (the reachable set, and so the
-    result, is then the same: exact, and nearly free late in training).
+    0) from the start, by :func:`exact_greedy_value`.
 
     Array names as in :func:`model_arrays`: ``ptr, cum, nxt, prob, rew, term`` the model (entries
     sorted, ``cum`` their running sums), ``init_cum`` and ``initial`` its start distribution;
@@ -197,8 +260,6 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         (mean length, mean discounted return, success fraction, exact return, exact length);
         the rollout figures are NaN when ``n_episodes`` is 0.
     """
-    (policy, last_policy, last_exact, n_last, last_reach, local, reach, slot, c_nxt, c_prob,
-     c_rew, c_term, row, succ, weight, r_pi, b1, b2) = scratch
     n_actions = q.shape[1]
     tot_len = 0.0
     tot_ret = 0.0
@@ -228,38 +289,9 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         mean_len = np.nan
         mean_ret = np.nan
         success = np.nan
-    greedy_policy_into(q, 0.0, policy)
-    same = n_last[0] >= 0
-    if same:
-        for i in range(n_last[0]):
-            s = last_reach[i]
-            for j in range(n_actions):
-                if policy[s, j] != last_policy[s, j]:
-                    same = False
-                    break
-            if not same:
-                break
-    if not same:
-        n, n_init = reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach,
-                                         slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
-                                         r_pi)
-        pad_rows(row, succ, weight, n)
-        out = chain_horizon_into(row, succ, weight, r_pi, n, gamma, time_limit, b1, b2)
-        er = 0.0
-        el = 0.0
-        for i in range(n_init):
-            w = initial[reach[i]]
-            er += w * out[i, 0]
-            el += w * out[i, 1]
-        last_exact[0] = er
-        last_exact[1] = el
-        n_last[0] = n
-        for i in range(n):
-            s = reach[i]
-            last_reach[i] = s
-            for j in range(n_actions):
-                last_policy[s, j] = policy[s, j]
-    return mean_len, mean_ret, success, last_exact[0], last_exact[1]
+    er, el = exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
+                                scratch)
+    return mean_len, mean_ret, success, er, el
 
 
 @njit(cache=True, nogil=True)
@@ -271,7 +303,8 @@ def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
             np.full(n_states, -1, np.int64),
             np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(nnz), np.zeros(nnz, np.bool_),
             np.zeros(n_states + 1, np.int64), np.zeros(nnz, np.int64), np.zeros(nnz),
-            np.zeros(n_states), np.zeros((n_states, 2)), np.zeros((n_states, 2)))
+            np.zeros(n_states), np.zeros((n_states, 2)), np.zeros((n_states, 2)),
+            np.zeros(n_states + 1, np.int64))
 
 
 # --------------------------------------------------------------------------- episode log
@@ -470,12 +503,10 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         done = term[k]
         t_ep += 1
         trunc = (not done) and t_ep >= time_limit
-        if (done and mask_terminal) or (trunc and not boot_truncated):
-            outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, 0.0,
-                                               s2, t + 1, t_star, m, epsilon1)
-        else:
-            outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, gamma,
-                                               s2, t + 1, t_star, m, epsilon1)
+        # one inlined copy of the update, not one per branch
+        discount = 0.0 if (done and mask_terminal) or (trunc and not boot_truncated) else gamma
+        outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, discount,
+                                           s2, t + 1, t_star, m, epsilon1)
         if outcome >= 2 and outcome <= 4:
             attempts += 1
             if outcome == 2:

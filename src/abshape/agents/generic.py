@@ -24,23 +24,28 @@ import gymnasium as gym
 import numpy as np
 
 from abshape.agents.config import TabularConfig
-from abshape.agents.engine import check_potential
+from abshape.agents.engine import check_potential, eval_scratch, exact_greedy_value, model_arrays
 from abshape.agents.kernels import (
     DELAYED_FAIL,
     DELAYED_FAIL_STOP,
     DELAYED_SUCCESS,
-    active_passive_step,
+    QC_ALPHA,
+    QC_BOOT_B,
+    QC_BOOT_P,
+    QC_END_MODE,
+    QC_EPS,
+    QC_GAMMA,
+    QC_SIZE,
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
     linear_slope,
     linear_value,
+    q_learner_step,
     seed_state,
-    shaped_q_step,
 )
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, Transition
-from abshape.mdp.solvers import finite_horizon_evaluation, greedy_policy
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
@@ -133,6 +138,14 @@ class QLearner:
         self._eps = (config.epsilon_start,
                      linear_slope(config.epsilon_start, config.epsilon_end, config.epsilon_steps),
                      config.epsilon_end, config.epsilon_steps)
+        consts = np.zeros(QC_SIZE)
+        consts[QC_GAMMA] = self.gamma
+        consts[QC_END_MODE] = self._end_mode
+        consts[QC_BOOT_B] = float(self._boot_b)
+        consts[QC_BOOT_P] = float(self._boot_p)
+        consts[QC_ALPHA:QC_ALPHA + 4] = self._alpha
+        consts[QC_EPS:QC_EPS + 4] = self._eps
+        self._consts = consts
         # The ε-greedy action for the successor of the last update, drawn in the same numba
         # call (one dispatch per step, not two): (state, action) for act at ``steps``.
         self._pending_s: Any = None
@@ -175,30 +188,18 @@ class QLearner:
             s, s2 = obs, next_obs
         else:
             s, s2 = self._index(obs), self._index(next_obs)
-        a0, da, a1, n = self._alpha
-        alpha = _schedule(a0, da, a1, self.steps, n)
         if self._phi_list is not None:
             phi_s = self._phi_list[s]
             phi_s2 = self._phi_list[s2]
         else:
             phi_s = self._phi_of(obs)
             phi_s2 = self._phi_of(next_obs)
-        gamma = self.gamma
-        end = terminated or truncated
-        disc_b = 0.0 if terminated or (truncated and not self._boot_b) else gamma
-        self.steps += 1
-        e0, de, e1, n = self._eps
-        eps = _schedule(e0, de, e1, self.steps, n)
-        if self.two_tables:
-            disc_p = 0.0 if terminated or (truncated and not self._boot_p) else gamma
-            self.last_bonus, next_a = active_passive_step(
-                self.q_active, self.q_passive, s, a, r, s2, phi_s, phi_s2, gamma, end,
-                self._end_mode, disc_b, disc_p, alpha, eps, self.rng)
-        else:
-            self.last_bonus, next_a = shaped_q_step(
-                self.q_active, s, a, r, s2, phi_s, phi_s2, gamma, end, self._end_mode, disc_b,
-                alpha, eps, self.rng)
-        if not end:
+        step = self.steps
+        self.last_bonus, next_a = q_learner_step(
+            self.q_active, self.q_passive, self.two_tables, s, a, r, s2, phi_s, phi_s2,
+            terminated, truncated, step, self._consts, self.rng)
+        self.steps = step + 1
+        if next_a >= 0:
             self._pending_s = s2
             self._pending_a = next_a
             self._pending_step = self.steps
@@ -305,17 +306,19 @@ def run_loop(env: gym.Env[Any, Any], learner: Learner, total_steps: int, seed: i
     act = learner.act
     update = learner.update
     step = env.step
+    reset = env.reset
+    make = tuple.__new__  # what Transition(...) does, minus a Python-level call
     for _ in range(total_steps):
         a = act(obs, True)
         next_obs, r, terminated, truncated, _ = step(a)
         t_ep += 1
-        truncated = bool(truncated) or t_ep == limit
-        tr = Transition(obs, a, float(r), next_obs, bool(terminated),
-                        truncated and not terminated)
+        terminated = bool(terminated)
+        truncated = (bool(truncated) or t_ep == limit) and not terminated
+        tr: Transition = make(Transition, (obs, a, float(r), next_obs, terminated, truncated))
         update(tr)
         yield tr
         if terminated or truncated:
-            obs, _ = env.reset()
+            obs, _ = reset()
             t_ep = 0
         else:
             obs = next_obs
@@ -438,12 +441,19 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
     ep_start: list[int] = []
     ep_last: list[int] = []
 
+    if mdp is not None:
+        # the compiled engine's exact evaluation (one definition), with its reuse of the last
+        # result while the greedy policy is unchanged where it matters
+        m_ptr, _, m_nxt, m_prob, m_rew, m_term, _, m_init = model_arrays(mdp)
+        m_scratch = eval_scratch(S, A, m_nxt.shape[0])
+
     def evaluate(step: int) -> None:
         length, ret, succ = _rollouts(eval_env, learner, config.eval_episodes, T, gamma)
         if mdp is not None:
-            pi = greedy_policy(learner.q_passive)
-            er, el = finite_horizon_evaluation(mdp, pi, T)
-            exact = (float(mdp.initial @ er), float(mdp.initial @ el))
+            er, el = exact_greedy_value(m_ptr, m_nxt, m_prob, m_rew, m_term, m_init, mdp.gamma,
+                                        np.ascontiguousarray(learner.q_passive, np.float64), T,
+                                        m_scratch)
+            exact = (float(er), float(el))
         else:
             exact = (float("nan"), float("nan"))
         for key, value in zip(ev, (step, len(ep_len), length, ret, succ, *exact), strict=True):
@@ -457,26 +467,30 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
     disc = 1.0
     start = -1
     every = config.eval_every
-    for step, tr in enumerate(run_loop(env, learner, config.total_steps, seed, T), start=1):
+    next_eval = every
+    step = 0
+    for obs, _, r, next_obs, terminated, truncated in run_loop(env, learner, config.total_steps,
+                                                               seed, T):
+        step += 1
         if t_ep == 0:
-            start = _try_index(index, tr.obs)
-        r = tr.reward
+            start = _try_index(index, obs)
         g_raw += disc * r
         g_shaped += disc * (r + learner.last_bonus)
         disc *= gamma
         t_ep += 1
-        if tr.terminated or tr.truncated:
+        if terminated or truncated:
             ep_len.append(t_ep)
             ep_ret.append(g_raw)
             ep_shaped.append(g_shaped)
-            ep_term.append(tr.terminated)
+            ep_term.append(terminated)
             ep_start.append(start)
-            ep_last.append(_try_index(index, tr.next_obs))
+            ep_last.append(_try_index(index, next_obs))
             t_ep = 0
             g_raw = g_shaped = 0.0
             disc = 1.0
-        if step % every == 0:
+        if step == next_eval:
             evaluate(step)
+            next_eval += every
     if config.total_steps % every:
         evaluate(config.total_steps)
     wall = time.perf_counter() - t0

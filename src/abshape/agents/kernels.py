@@ -272,52 +272,69 @@ def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_
     return f
 
 
-@njit(cache=True, nogil=True)
-def shaped_q_step(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,  # type: ignore[no-untyped-def]
-                  discount, alpha, epsilon, state):
-    """:func:`shaped_q_update`, then the next ε-greedy action from ``next_s`` in the same call.
+@njit(cache=True, nogil=True, inline="always")
+def step_discount(terminated, truncated, bootstrap, gamma):  # type: ignore[no-untyped-def]
+    """The factor on the successor's value: 0 if terminated, or truncated without bootstrap.
 
-    For Python drivers (:mod:`abshape.agents.generic`): one dispatch into numba per step
-    instead of two. The action is what :func:`epsilon_greedy` would draw right after the
-    update (same table, same generator state); none (-1, nothing drawn) if ``episode_end``.
-
-    Returns:
-        ``(F, next action or -1)``.
+    SPEC §2.2: ``terminated`` never bootstraps; at a time limit each learner has its own
+    choice (``bootstrap``).
 
     Example:
+        >>> step_discount(False, True, False, 0.9), step_discount(False, True, True, 0.9)
+        (0.0, 0.9)
+    """
+    return 0.0 if terminated or (truncated and not bootstrap) else gamma
+
+
+# Layout of the ``consts`` array of :func:`q_learner_step`.
+QC_GAMMA, QC_END_MODE, QC_BOOT_B, QC_BOOT_P = 0, 1, 2, 3
+QC_ALPHA = 4  # start, slope, end, duration
+QC_EPS = 8  # start, slope, end, duration
+QC_SIZE = 12
+
+
+@njit(cache=True, nogil=True)
+def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,  # type: ignore[no-untyped-def]
+                   terminated, truncated, step, consts, state):
+    """One step of (active-passive) Q-learning for Python drivers, then the next action.
+
+    The update of the compiled engine's step (:func:`step_discount`, :func:`linear_value`,
+    :func:`active_passive_update` or :func:`shaped_q_update`) at time ``step`` (α at ``step``),
+    then, unless the episode ended, the ε-greedy action from ``next_s`` at time ``step + 1``:
+    what :func:`epsilon_greedy` would draw right after the update. One dispatch into numba per
+    step instead of several (each costs ~0.3 µs from Python); the constants travel in one
+    array (``QC_*`` layout: γ, end mode, the two bootstrap flags, α and ε schedules).
+
+    Returns:
+        ``(F, next action or -1)``; -1 (nothing drawn) when the episode ended.
+
+    Example:
+        >>> c = np.zeros(QC_SIZE); c[QC_GAMMA] = 0.9
+        >>> c[QC_ALPHA:QC_ALPHA + 4] = [0.5, 0.0, 0.5, 10]; c[QC_EPS + 3] = 10
         >>> q = np.zeros((2, 2)); q[1, 1] = 1.0
-        >>> shaped_q_step(q, 0, 0, 0.0, 1, 0.0, 0.0, 0.9, False, 0, 0.9, 0.5, 0.0, seed_state(0))
+        >>> q_learner_step(q, q, False, 0, 0, 0.0, 1, 0.0, 0.0, False, False, 0, c, seed_state(0))
         (0.0, 1)
+        >>> float(q[0, 0])  # 0.5 * (0 + 0.9 * 1)
+        0.45
     """
-    f = shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,
-                        discount, alpha)
-    if episode_end:
+    gamma = consts[QC_GAMMA]
+    end_mode = int(consts[QC_END_MODE])
+    alpha = linear_value(consts[QC_ALPHA], consts[QC_ALPHA + 1], consts[QC_ALPHA + 2], step,
+                         consts[QC_ALPHA + 3])
+    end = terminated or truncated
+    disc_b = step_discount(terminated, truncated, consts[QC_BOOT_B] != 0.0, gamma)
+    if two_tables:
+        disc_p = step_discount(terminated, truncated, consts[QC_BOOT_P] != 0.0, gamma)
+        f = active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next,
+                                  gamma, end, end_mode, disc_b, disc_p, alpha)
+    else:
+        f = shaped_q_update(q_active, s, a, reward, next_s, phi_s, phi_next, gamma, end,
+                            end_mode, disc_b, alpha)
+    if end:
         return f, -1
-    return f, epsilon_greedy(q, next_s, epsilon, state)
-
-
-@njit(cache=True, nogil=True)
-def active_passive_step(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,  # type: ignore[no-untyped-def]
-                        episode_end, end_mode, active_discount, passive_discount, alpha,
-                        epsilon, state):
-    """:func:`active_passive_update`, then the next ε-greedy action (on the active table).
-
-    Like :func:`shaped_q_step`: one numba dispatch per step for Python drivers.
-
-    Returns:
-        ``(F, next action or -1)``.
-
-    Example:
-        >>> qa, qp = np.zeros((2, 2)), np.zeros((2, 2))
-        >>> active_passive_step(qa, qp, 0, 0, 1.0, 1, 0.0, 0.0, 0.9, True, 0, 0.0, 0.0, 1.0, 0.0,
-        ...                     seed_state(0))
-        (0.0, -1)
-    """
-    f = active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,
-                              episode_end, end_mode, active_discount, passive_discount, alpha)
-    if episode_end:
-        return f, -1
-    return f, epsilon_greedy(q_active, next_s, epsilon, state)
+    eps = linear_value(consts[QC_EPS], consts[QC_EPS + 1], consts[QC_EPS + 2], step + 1,
+                       consts[QC_EPS + 3])
+    return f, epsilon_greedy(q_active, next_s, eps, state)
 
 
 # Outcomes of delayed_q_update, for logs and tests.

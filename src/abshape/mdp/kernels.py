@@ -70,7 +70,7 @@ def vi_sweep_gauss_seidel(ptr, nxt, prob, rew, term, gamma, n_actions, values, f
 
 
 @njit(cache=True, nogil=True)
-def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new):  # type: ignore[no-untyped-def]
+def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new, level_end):  # type: ignore[no-untyped-def]
     """Backward induction over ``horizon`` steps on a policy's chain, in the given buffers.
 
     The one definition of the finite-horizon backup used by :func:`finite_horizon_evaluation`
@@ -87,15 +87,25 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
     may be padded with zero weights (the engine pads them to one length, so the inner loop's
     trip count is predictable): adding 0.0 leaves every sum bit-identical.
 
+    ``level_end`` limits the work to what the values at the chain's first states need:
+    backward step t (computing J_t) updates only states ``0..level_end[min(t, len - 1)] - 1``.
+    With the states in breadth-first order from the start and ``level_end[d]`` the number of
+    states at distance <= d, J_0 of the start states is exact (a state at distance d <= t
+    reads successors at distance <= d + 1, updated at step t + 1) and the early backward steps
+    skip the states the start cannot reach in time. ``level_end = [n_states]`` updates all.
+
     Returns:
         The buffer holding (J_0, L_0) in its columns 0 and 1 (``cur`` or ``new`` depending on
-        the parity of ``horizon``), valid on its first ``n_states`` rows.
+        the parity of ``horizon``), valid on its first ``n_states`` rows for a single level
+        (else on the start states).
     """
     for s in range(n_states):
         cur[s, 0] = 0.0
         cur[s, 1] = 0.0
-    for _ in range(horizon):
-        for s in range(n_states):
+    last_level = level_end.shape[0] - 1
+    for t in range(horizon - 1, -1, -1):
+        m = level_end[t] if t < last_level else level_end[last_level]
+        for s in range(m):
             j = 0.0
             ln = 0.0
             for i in range(row[s], row[s + 1]):
@@ -164,7 +174,8 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
                     c += 1
         row[s + 1] = c
     out = chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon,
-                             np.empty((n_states, 2)), np.empty((n_states, 2)))
+                             np.empty((n_states, 2)), np.empty((n_states, 2)),
+                             np.full(1, n_states, np.int64))
     return out[:, 0].copy(), out[:, 1].copy()
 
 
