@@ -99,3 +99,52 @@ def test_fig6_at_a_reduced_budget(tmp_path) -> None:  # type: ignore[no-untyped-
     assert again["timing"]["runs_trained"] == 0
     key = "final_cumulative_reward"
     assert again["dqn_shaped"][key] == s["dqn_shaped"][key]
+
+
+def test_rescale_discount_matches_value_iteration_at_the_new_discount() -> None:
+    # On a deterministic goal MDP V = γ^(τ-1) exactly, so the transform must give the values
+    # that value iteration finds at the new discount.
+    from abshape.envs.grid import grid_mdp
+    from abshape.mdp import value_iteration
+    v98 = value_iteration(grid_mdp("rooms4", fail_prob=0.0, gamma=0.98)).values
+    v95 = value_iteration(grid_mdp("rooms4", fail_prob=0.0, gamma=0.95)).values
+    assert np.allclose(fig6.rescale_discount(v98, 0.98, 0.95), v95, atol=1e-9)
+    with pytest.raises(AbshapeError, match="gamma_to"):
+        fig6.rescale_discount(v98, 0.98, 1.0)
+
+
+def test_time_scaled_potential_stops_penalising_progress_at_the_robots_pace() -> None:
+    # The robot drives along the bottom corridor (row 7) in +x at v = 0.2, so it crosses one
+    # cell every 5 steps. Φ is 0.98^(cells to x = 19): each cell crossed multiplies it by
+    # 1/0.98. The discounted shaping over one cell is γ^5 Φ(next) − Φ(cur)
+    # = Φ(cur) (0.99^5 / 0.98 − 1) < 0 for the raw values; with time_scale 5 the values are
+    # re-expressed at γ' = 0.99^5 and the bonus for a cell crossed at that pace is 0.
+    from abshape.envs.maps import load_map
+    from abshape.envs.office import make_office_env, office_product
+    g = load_map("office")
+    values = np.zeros(office_product("grid").n_states)
+    for x in range(1, 20):
+        values[int(g.cell_index[7, x]) * 10] = 0.98 ** (19 - x)
+    gamma = 0.99
+    sums: dict[str, list[float]] = {}
+    for name, scale in (("raw", None), ("scaled", 5.0)):
+        phi = fig6.robot_potential(values, time_scale=scale, robot_gamma=gamma)
+        env = make_office_env("robot", fail_prob=0.0)
+        env.reset(seed=0)
+        robot = env.unwrapped
+        robot.set_pose(2.0, 7.0, heading=0, speed_level=1)
+        obs, *_ = env.step(5)               # no-op: moves to x = 2.2
+        cell, start_phi, t, seg = robot.cell, phi(obs), 0, []
+        while robot.pose[0] < 17.0:
+            obs, *_ = env.step(5)
+            t += 1
+            if robot.cell != cell:          # one cell crossed in t steps
+                seg.append(gamma ** t * phi(obs) - start_phi)
+                cell, start_phi, t = robot.cell, phi(obs), 0
+        sums[name] = seg
+    raw, scaled = np.array(sums["raw"][1:]), np.array(sums["scaled"][1:])
+    assert raw.size >= 10 and raw.size == scaled.size
+    per_cell = np.array([0.98 ** (19 - x) for x in range(3, 3 + raw.size)])
+    assert np.allclose(raw, per_cell * (gamma ** 5 / 0.98 - 1.0), rtol=1e-6)
+    assert (raw < 0).all()
+    assert np.allclose(scaled, 0.0, atol=1e-12)

@@ -78,6 +78,25 @@ class Learner(Protocol):
         ...
 
 
+def _entry_point(kernel: Any, *sample_args: Any) -> Any:
+    """The compiled entry of ``kernel`` for the types of ``sample_args``, or ``kernel`` itself.
+
+    Calling a numba dispatcher from Python first resolves the argument types (~0.6 µs for the
+    14 arguments of :func:`q_learner_step`, as long as the step itself); the entry point of one
+    compiled signature skips that and only converts the arguments. Callers use it solely with
+    arguments of exactly these types (checked on the hot path) and fall back to the dispatcher
+    otherwise; any failure to find it falls back too.
+    """
+    try:
+        import numba
+
+        kernel(*sample_args)  # compile, or load from the disk cache
+        key = tuple(numba.typeof(x) for x in sample_args)
+        return kernel.overloads[key].entry_point
+    except Exception:  # pragma: no cover - numba internals moved: stay correct, just slower
+        return kernel
+
+
 def _index_fn(obs_index: ObsIndex | None, n_states: int) -> ObsIndex:
     if obs_index is None:
         return int
@@ -146,6 +165,13 @@ class QLearner:
         consts[QC_ALPHA:QC_ALPHA + 4] = self._alpha
         consts[QC_EPS:QC_EPS + 4] = self._eps
         self._consts = consts
+        # entry points for these very arrays and Python scalars (see _entry_point)
+        self._fast_tables = (self.q_active, self.q_passive, self.rng, self.eval_rng)
+        self._fast_step = _entry_point(
+            q_learner_step, self.q_active.copy(), self.q_passive.copy(), self.two_tables, 0, 0,
+            0.0, 0, 0.0, 0.0, True, False, 0, consts, self.rng.copy())
+        self._fast_greedy = _entry_point(greedy_action, self.q_passive.copy(), 0,
+                                         self.eval_rng.copy())
         # The ε-greedy action for the successor of the last update, drawn in the same numba
         # call (one dispatch per step, not two): (state, action) for act at ``steps``.
         self._pending_s: Any = None
@@ -179,7 +205,11 @@ class QLearner:
             e0, de, e1, n = self._eps
             eps = _schedule(e0, de, e1, self.steps, n)
             return epsilon_greedy(self.q_active, s, eps, self.rng)
-        return greedy_action(self.q_passive, s, self.eval_rng)
+        q = self.q_passive
+        rng = self.eval_rng
+        if s.__class__ is int and q is self._fast_tables[1] and rng is self._fast_tables[3]:
+            return self._fast_greedy(q, s, rng)
+        return greedy_action(q, s, rng)
 
     def update(self, transition: Transition) -> None:
         """One step of the rule; sets ``last_bonus`` to the F applied."""
@@ -195,9 +225,18 @@ class QLearner:
             phi_s = self._phi_of(obs)
             phi_s2 = self._phi_of(next_obs)
         step = self.steps
-        self.last_bonus, next_a = q_learner_step(
-            self.q_active, self.q_passive, self.two_tables, s, a, r, s2, phi_s, phi_s2,
-            terminated, truncated, step, self._consts, self.rng)
+        qa = self.q_active
+        qp = self.q_passive
+        rng = self.rng
+        fast = self._fast_tables
+        kernel = (self._fast_step
+                  if qa is fast[0] and qp is fast[1] and rng is fast[2] and s.__class__ is int
+                  and s2.__class__ is int and a.__class__ is int and r.__class__ is float
+                  and terminated.__class__ is bool and truncated.__class__ is bool
+                  and step.__class__ is int
+                  else q_learner_step)
+        self.last_bonus, next_a = kernel(qa, qp, self.two_tables, s, a, r, s2, phi_s, phi_s2,
+                                         terminated, truncated, step, self._consts, rng)
         self.steps = step + 1
         if next_a >= 0:
             self._pending_s = s2
@@ -468,10 +507,8 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
     start = -1
     every = config.eval_every
     next_eval = every
-    step = 0
-    for obs, _, r, next_obs, terminated, truncated in run_loop(env, learner, config.total_steps,
-                                                               seed, T):
-        step += 1
+    loop = run_loop(env, learner, config.total_steps, seed, T)
+    for step, (obs, _, r, next_obs, terminated, truncated) in enumerate(loop, start=1):
         if t_ep == 0:
             start = _try_index(index, obs)
         g_raw += disc * r

@@ -223,7 +223,7 @@ class GridEnv(gym.Env[int, int]):
     @property
     def np_random(self) -> np.random.Generator:
         """The env's generator (Gymnasium's); setting it drops the uniforms drawn ahead."""
-        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined, no-any-return]
+        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined]
 
     @np_random.setter
     def np_random(self, value: np.random.Generator) -> None:

@@ -39,6 +39,7 @@ from abshape.agents.engine import train_tabular
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError
 from abshape.envs.office import (
+    OFFICE_GAMMAS,
     OFFICE_TIME_LIMITS,
     grid_to_rooms_mapping,
     make_office_env,
@@ -71,6 +72,9 @@ VARIANTS = ("dqn", "dqn_shaped")
 GRID_VARIANTS = ("q_learning", "delayed_q", "shaped")
 ROBOT_HEAD_INDEX = 5
 """The automaton state's entry in the robot product's observation."""
+POTENTIAL_TIME_SCALE: float | None = None
+"""Default robot steps per grid cell for fig6's potential (:func:`robot_potential`); None: the
+paper's Φ = V_grid as learnt. See the measurement in :func:`run_fig6`'s notes."""
 
 
 def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
@@ -100,8 +104,57 @@ def make_robot_env(time_limit: int = OFFICE_TIME_LIMITS["robot"]
     return env, ROBOT_HEAD_INDEX
 
 
-def robot_potential(v_grid: np.ndarray) -> Callable[[np.ndarray], float]:
-    """Φ(obs) = V_grid(φ0(obs)) for robot-product observations (Eq. 3)."""
+def rescale_discount(values: np.ndarray, gamma_from: float, gamma_to: float) -> np.ndarray:
+    """Re-express goal-MDP values learnt at discount γ at another discount γ': V^(ln γ'/ln γ).
+
+    In a goal MDP with reward 1 on reaching the goal, V(s) = E[γ^(τ-1)] (τ the steps to the
+    goal, 0 where it is never reached), so for a deterministic τ the transform gives exactly
+    γ'^(τ-1), the value at γ'; for a random τ it is an approximation (Jensen). Negative values
+    (noise in learnt tables) are clipped to 0. This is the time-scale fix of fig6: the grid
+    level's values (γ_grid = 0.98 per cell) become a potential for a robot that needs k
+    steps of discount γ per cell, γ' = γ^k (:func:`robot_potential`, ``time_scale``).
+
+    Example:
+        >>> v = 0.98 ** np.arange(4.0)            # 0, 1, 2, 3 steps from the goal
+        >>> np.allclose(rescale_discount(v, 0.98, 0.95), 0.95 ** np.arange(4.0))
+        True
+    """
+    for name, g in (("gamma_from", gamma_from), ("gamma_to", gamma_to)):
+        if not 0.0 < g < 1.0:
+            raise AbshapeError(f"{name} is {g}; the discount transform needs 0 < γ < 1")
+    power = np.log(gamma_to) / np.log(gamma_from)
+    return np.asarray(np.clip(np.asarray(values, dtype=np.float64), 0.0, None) ** power)
+
+
+def robot_potential(v_grid: np.ndarray, time_scale: float | None = None,
+                    robot_gamma: float = 0.99, grid_gamma: float = OFFICE_GAMMAS["grid"]
+                    ) -> Callable[[np.ndarray], float]:
+    """Φ(obs) = V_grid(φ0(obs)) for robot-product observations (Eq. 3).
+
+    Args:
+        v_grid: the grid product's values (learnt at discount ``grid_gamma``).
+        time_scale: robot steps per grid step k, or None (the paper's Φ, V_grid as learnt).
+            With k, V_grid is re-expressed at the discount γ_robot^k
+            (:func:`rescale_discount`), so that along a path the robot follows at k steps per
+            cell, γ^k Φ(next) ≈ Φ(current): crossing a cell at the robot's pace is no longer
+            penalised (measured in fig6: k ≈ 3.3-3.7 at v = 0.4-0.6; see SPEC §2.5).
+        robot_gamma: the robot learner's discount γ.
+        grid_gamma: the discount the grid values were learnt with.
+
+    Example:
+        >>> import math
+        >>> from abshape.envs.office import office_product
+        >>> n = office_product("grid").n_states
+        >>> phi = robot_potential(np.full(n, 0.5), time_scale=2.0)
+        >>> obs, _ = make_robot_env()[0].reset(seed=0)
+        >>> abs(phi(obs) - 0.5 ** (2 * math.log(0.99) / math.log(0.98))) < 1e-12
+        True
+    """
+    if time_scale is not None:
+        if not time_scale > 0.0:
+            raise AbshapeError(f"time_scale is {time_scale}; give robot steps per grid step > 0 "
+                               "(or None for the untransformed values)")
+        v_grid = rescale_discount(v_grid, grid_gamma, robot_gamma ** float(time_scale))
     from abshape.envs.robot import robot_grid_mapping
 
     phi = robot_grid_mapping(n_q=office_task().n_states)
@@ -155,7 +208,9 @@ def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
     cfg = DQNConfig.from_dict(spec["config"])
     env, head = make_robot_env(spec["time_limit"])
     eval_env, _ = make_robot_env(spec["time_limit"])
-    potential = None if spec["v_grid"] is None else robot_potential(np.asarray(spec["v_grid"]))
+    potential = None if spec["v_grid"] is None else robot_potential(
+        np.asarray(spec["v_grid"]), time_scale=spec.get("potential_time_scale"),
+        robot_gamma=cfg.gamma)
     run = train_dqn(env, cfg, seed=spec["seed"], potential=potential, eval_env=eval_env,
                     head_index=head, n_heads=office_task().n_states)
     return run.to_arrays()
@@ -287,7 +342,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
              passive: bool = True, grid_config: TabularConfig = GRID_CONFIG,
              rooms_config: TabularConfig = ROOMS_CONFIG,
              out_dir: str | os.PathLike[str] | None = None,
-             dqn_changes: dict[str, Any] | None = None) -> dict[str, Any]:
+             dqn_changes: dict[str, Any] | None = None,
+             potential_time_scale: float | None = POTENTIAL_TIME_SCALE) -> dict[str, Any]:
     """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
 
     Args:
@@ -303,6 +359,9 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
         rooms_config: the room level's learner.
         out_dir: alias of ``out``.
         dqn_changes: DQNConfig fields to change (e.g. ``{"passive_cql_alpha": 1.0}``).
+        potential_time_scale: robot steps per grid cell k for the potential
+            (:func:`robot_potential`): V_grid re-expressed at discount γ_robot^k; None uses
+            V_grid as learnt (the paper's Φ). Default :data:`POTENTIAL_TIME_SCALE`.
 
     Returns:
         The summary dict (also ``OUT/fig6/summary.json``).
@@ -329,9 +388,12 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
     tasks: list[tuple[Path, dict[str, Any], dict[str, Any]]] = []
     for variant in VARIANTS:
         for i, seed in enumerate(seeds):
-            spec = {"config": configs[variant].to_dict(), "seed": seed,
-                    "time_limit": time_limit,
-                    "v_grid": None if variant == "dqn" else v_grid[i].tolist()}
+            spec: dict[str, Any] = {"config": configs[variant].to_dict(), "seed": seed,
+                                    "time_limit": time_limit,
+                                    "v_grid": None if variant == "dqn" else v_grid[i].tolist()}
+            if variant != "dqn" and potential_time_scale is not None:
+                # Only when set, so that runs made before the option keep their hash.
+                spec["potential_time_scale"] = float(potential_time_scale)
             key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
                          "grid": grid_config.to_dict()})
             meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
@@ -372,7 +434,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                            "dqn": configs["dqn"].to_dict(),
                            "dqn_shaped": configs["dqn_shaped"].to_dict(),
                            "grid": grid_config.to_dict(), "rooms": rooms_config.to_dict(),
-                           "robot_time_limit": time_limit, "evaluated_network": "active"}
+                           "robot_time_limit": time_limit, "evaluated_network": "active",
+                           "potential_time_scale": potential_time_scale}
     summary["timing"] = {"tabular_s": tabular_s, "dqn_s": dqn_s, "runs_trained": len(tasks),
                          "total_wall_s": time.perf_counter() - t_start}
     summary["plot"] = _plot_fig6(summary, fig_dir, ("dqn", "dqn_shaped", "dqn_shaped_passive"),
