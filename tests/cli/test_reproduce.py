@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -50,13 +49,6 @@ def test_bad_config_value_exits_2(tmp_path, capsys):
     cfg.write_text(json.dumps(d))
     assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path)]) == 2
     assert "epsilon_strat" in capsys.readouterr().err
-
-
-@pytest.mark.skipif(importlib.util.find_spec("abshape.experiments.fig6") is not None,
-                    reason="the deep part is present")
-def test_fig6_without_the_deep_part(capsys, tmp_path):
-    assert main(["reproduce", "fig6", "--out", str(tmp_path)]) == 2
-    assert "deep" in capsys.readouterr().err
 
 
 def test_progress_bar_on_stderr(tmp_path, capsys):

@@ -56,31 +56,13 @@ def _rotl(x, k):  # type: ignore[no-untyped-def]
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@njit(cache=True, nogil=True, inline="always")
-def rng_load(state):  # type: ignore[no-untyped-def]
-    """The generator's 4 words as a tuple, for kernels that keep the state in registers.
-
-    Every function below has a ``*_r`` form taking and returning this tuple. A whole-run
-    kernel loads the state once, threads it through its loop and stores it back
-    (:func:`rng_store`): an array state is reloaded and stored at every draw (the compiler
-    cannot tell it from the Q tables being written), a serial chain through memory.
-    """
-    return (state[0], state[1], state[2], state[3])
-
-
-@njit(cache=True, nogil=True, inline="always")
-def rng_store(state, st):  # type: ignore[no-untyped-def]
-    """Write the tuple form ``st`` back into the array ``state``."""
-    state[0] = st[0]
-    state[1] = st[1]
-    state[2] = st[2]
-    state[3] = st[3]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def rng_next_r(st):  # type: ignore[no-untyped-def]
-    """xoshiro256** (Blackman and Vigna 2018) on the tuple state: (64-bit output, new state)."""
-    s0, s1, s2, s3 = st
+@njit(cache=True, nogil=True)
+def rng_next(state):  # type: ignore[no-untyped-def]
+    """Next 64-bit output of xoshiro256** (Blackman and Vigna 2018); advances ``state``."""
+    s0 = state[0]
+    s1 = state[1]
+    s2 = state[2]
+    s3 = state[3]
     result = _rotl(s1 * np.uint64(5), 7) * np.uint64(9)
     t = s1 << np.uint64(17)
     s2 ^= s0
@@ -89,30 +71,11 @@ def rng_next_r(st):  # type: ignore[no-untyped-def]
     s0 ^= s3
     s2 ^= t
     s3 = _rotl(s3, 45)
-    return result, (s0, s1, s2, s3)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def rng_uniform_r(st):  # type: ignore[no-untyped-def]
-    """:func:`rng_uniform` on the tuple state: (float in [0, 1), new state)."""
-    x, st = rng_next_r(st)
-    # via int64: a signed conversion is one instruction, an unsigned one is several
-    return float(np.int64(x >> np.uint64(11))) * _U53, st
-
-
-@njit(cache=True, nogil=True, inline="always")
-def rng_below_r(st, n):  # type: ignore[no-untyped-def]
-    """:func:`rng_below` on the tuple state: (integer in [0, n), new state)."""
-    u, st = rng_uniform_r(st)
-    return int(u * n), st
-
-
-@njit(cache=True, nogil=True)
-def rng_next(state):  # type: ignore[no-untyped-def]
-    """Next 64-bit output of xoshiro256** (Blackman and Vigna 2018); advances ``state``."""
-    x, st = rng_next_r(rng_load(state))
-    rng_store(state, st)
-    return x
+    state[0] = s0
+    state[1] = s1
+    state[2] = s2
+    state[3] = s3
+    return result
 
 
 @njit(cache=True, nogil=True)
@@ -124,17 +87,14 @@ def rng_uniform(state):  # type: ignore[no-untyped-def]
         >>> 0.0 <= rng_uniform(st) < 1.0
         True
     """
-    u, st = rng_uniform_r(rng_load(state))
-    rng_store(state, st)
-    return u
+    # via int64: a signed conversion is one instruction, an unsigned one is several
+    return float(np.int64(rng_next(state) >> np.uint64(11))) * _U53
 
 
 @njit(cache=True, nogil=True)
 def rng_below(state, n):  # type: ignore[no-untyped-def]
     """An integer uniform in [0, n) (bias below 2**-53 for the small n used here)."""
-    k, st = rng_below_r(rng_load(state), n)
-    rng_store(state, st)
-    return k
+    return int(rng_uniform(state) * n)
 
 
 # --------------------------------------------------------------------------- schedules
@@ -173,27 +133,6 @@ def linear_schedule(start, end, step, duration):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- action selection
-@njit(cache=True, nogil=True, inline="always")
-def greedy_action_r(q, s, st):  # type: ignore[no-untyped-def]
-    """:func:`greedy_action` on the tuple state: (action, new state)."""
-    n_actions = q.shape[1]
-    best = q[s, 0]
-    choice = 0
-    ties = 1
-    for a in range(1, n_actions):
-        v = q[s, a]
-        if v > best:
-            best = v
-            choice = a
-            ties = 1
-        elif v == best:
-            ties += 1
-            k, st = rng_below_r(st, ties)
-            if k == 0:
-                choice = a
-    return choice, st
-
-
 @njit(cache=True, nogil=True)
 def greedy_action(q, s, state):  # type: ignore[no-untyped-def]
     """argmax_a Q(s, a), ties broken uniformly at random (reservoir sampling over the ties).
@@ -206,18 +145,21 @@ def greedy_action(q, s, state):  # type: ignore[no-untyped-def]
         >>> greedy_action(q, 0, seed_state(0))
         1
     """
-    a, st = greedy_action_r(q, s, rng_load(state))
-    rng_store(state, st)
-    return a
-
-
-@njit(cache=True, nogil=True, inline="always")
-def epsilon_greedy_r(q, s, epsilon, st):  # type: ignore[no-untyped-def]
-    """:func:`epsilon_greedy` on the tuple state: (action, new state)."""
-    coin, st = rng_uniform_r(st)
-    explore, st = rng_below_r(st, q.shape[1])
-    greedy, st = greedy_action_r(q, s, st)
-    return (explore if coin < epsilon else greedy), st
+    n_actions = q.shape[1]
+    best = q[s, 0]
+    choice = 0
+    ties = 1
+    for a in range(1, n_actions):
+        v = q[s, a]
+        if v > best:
+            best = v
+            choice = a
+            ties = 1
+        elif v == best:
+            ties += 1
+            if rng_below(state, ties) == 0:
+                choice = a
+    return choice
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -234,9 +176,10 @@ def epsilon_greedy(q, s, epsilon, state):  # type: ignore[no-untyped-def]
         >>> epsilon_greedy(q, 0, 0.0, seed_state(0))
         1
     """
-    a, st = epsilon_greedy_r(q, s, epsilon, rng_load(state))
-    rng_store(state, st)
-    return a
+    coin = rng_uniform(state)
+    explore = rng_below(state, q.shape[1])
+    greedy = greedy_action(q, s, state)
+    return explore if coin < epsilon else greedy
 
 
 # --------------------------------------------------------------------------- update rules
@@ -503,39 +446,23 @@ def cumulative_probs(ptr, prob):  # type: ignore[no-untyped-def]
     return cum
 
 
-@njit(cache=True, nogil=True, inline="always")
-def sample_entry_r(ptr, cum, sa, st):  # type: ignore[no-untyped-def]
-    """:func:`sample_entry` on the tuple state: (entry index, new state)."""
-    u, st = rng_uniform_r(st)
+@njit(cache=True, nogil=True)
+def sample_entry(ptr, cum, sa, state):  # type: ignore[no-untyped-def]
+    """Index k of a transition of pair ``sa``, drawn with the model's probabilities."""
+    u = rng_uniform(state)
     k = ptr[sa]
     last = ptr[sa + 1] - 1
     while k < last and u >= cum[k]:
         k += 1
-    return k, st
-
-
-@njit(cache=True, nogil=True)
-def sample_entry(ptr, cum, sa, state):  # type: ignore[no-untyped-def]
-    """Index k of a transition of pair ``sa``, drawn with the model's probabilities."""
-    k, st = sample_entry_r(ptr, cum, sa, rng_load(state))
-    rng_store(state, st)
     return k
-
-
-@njit(cache=True, nogil=True, inline="always")
-def sample_state_r(cum, st):  # type: ignore[no-untyped-def]
-    """:func:`sample_state` on the tuple state: (state, new generator state)."""
-    u, st = rng_uniform_r(st)
-    s = 0
-    last = cum.shape[0] - 1
-    while s < last and u >= cum[s]:
-        s += 1
-    return s, st
 
 
 @njit(cache=True, nogil=True)
 def sample_state(cum, state):  # type: ignore[no-untyped-def]
     """A state drawn from a distribution given by its running sums (last entry 1)."""
-    s, st = sample_state_r(cum, rng_load(state))
-    rng_store(state, st)
+    u = rng_uniform(state)
+    s = 0
+    last = cum.shape[0] - 1
+    while s < last and u >= cum[s]:
+        s += 1
     return s
