@@ -148,3 +148,10 @@ def test_time_scaled_potential_stops_penalising_progress_at_the_robots_pace() ->
     assert np.allclose(raw, per_cell * (gamma ** 5 / 0.98 - 1.0), rtol=1e-6)
     assert (raw < 0).all()
     assert np.allclose(scaled, 0.0, atol=1e-12)
+
+
+def test_run_fig6_refuses_an_unknown_potential_source(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(AbshapeError, match="potential_values"):
+        fig6.run_fig6(tmp_path, runs=1, steps=10, progress=False, potential_values="oracle")
+    with pytest.raises(AbshapeError, match="time_scale"):
+        fig6.robot_potential(np.zeros(1520), time_scale=0.0)

@@ -6,6 +6,11 @@ rollouts on the unshaped MDP and an exact evaluation of the greedy policy from t
 :func:`train_tabular` runs one kernel per seed, spread over threads (the kernels release the
 GIL), so a 10-seed curve uses both cores.
 
+Exact evaluation (:func:`exact_greedy_value`) runs the finite-horizon backup only on the
+states reachable from the start, pruned by distance, and reuses the last result while the greedy
+policy is unchanged on those states: bit-identical to evaluating the whole model, and free
+whenever the policy did not move.
+
 Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``: stream 0 drives
 training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
 therefore never perturbs training, and a seed gives bit-identical results whatever ``workers``.
@@ -164,15 +169,18 @@ def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
     """Pad the first ``n`` rows of a chain in place to one length D (weight 0, own successor).
 
     A fixed trip count keeps the inner loop of :func:`abshape.mdp.kernels.chain_horizon_into`
-    predictable (grids: D = 4 against 3.8 entries per state on average); the added zero terms
-    leave every sum bit-identical. Skipped where padding would more than double the entries or
-    overflow the buffers.
+    predictable, and rows of 4 (D <= 4 is padded to 4; grids have 3.8 entries per state on
+    average) take its unrolled path; the added zero terms leave every sum bit-identical.
+    Skipped where padding would add more than ``nnz + 4 n`` entries or overflow the
+    buffers.
     """
     nnz = row[n]
     deg = 0
     for s in range(n):
         deg = max(deg, row[s + 1] - row[s])
-    if deg * n == nnz or deg * n > 2 * nnz or deg * n > succ.shape[0]:
+    if deg <= 4:
+        deg = 4  # the unrolled 4-entry path of chain_horizon_into
+    if deg * n == nnz or deg * n > 2 * nnz + 4 * n or deg * n > succ.shape[0]:
         return
     end = nnz
     for s in range(n - 1, -1, -1):
@@ -203,6 +211,18 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
 
     Returns:
         (expected return, expected length).
+
+    Example:
+        A chain 0 -> 1 -> goal with one action: return γ = 0.9 and length 2 from state 0.
+
+        >>> m = TabularMDP.from_transitions(3, 1, [
+        ...     (0, 0, 1, 1.0, 0.0, False), (1, 0, 2, 1.0, 1.0, True), (2, 0, 2, 1.0, 0.0, True)],
+        ...     initial=[1, 0, 0], gamma=0.9)
+        >>> ptr, _, nxt, prob, rew, term, _, init = model_arrays(m)
+        >>> q = np.zeros((3, 1))
+        >>> exact_greedy_value(ptr, nxt, prob, rew, term, init, 0.9, q, 10,
+        ...                    eval_scratch(3, 1, nxt.shape[0]))
+        (0.9, 2.0)
     """
     (policy, last_policy, last_exact, n_last, last_reach, local, reach, slot, c_nxt, c_prob,
      c_rew, c_term, row, succ, weight, r_pi, b1, b2, level_end) = scratch

@@ -229,11 +229,11 @@ class QLearner:
         qp = self.q_passive
         rng = self.rng
         fast = self._fast_tables
+        # the entry point converts scalars like the dispatcher (floats and flags from any
+        # number); indices must be ints to be indices, the arrays exactly ours
         kernel = (self._fast_step
                   if qa is fast[0] and qp is fast[1] and rng is fast[2] and s.__class__ is int
-                  and s2.__class__ is int and a.__class__ is int and r.__class__ is float
-                  and terminated.__class__ is bool and truncated.__class__ is bool
-                  and step.__class__ is int
+                  and s2.__class__ is int and a.__class__ is int
                   else q_learner_step)
         self.last_bonus, next_a = kernel(qa, qp, self.two_tables, s, a, r, s2, phi_s, phi_s2,
                                          terminated, truncated, step, self._consts, rng)

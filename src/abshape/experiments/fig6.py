@@ -343,7 +343,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
              rooms_config: TabularConfig = ROOMS_CONFIG,
              out_dir: str | os.PathLike[str] | None = None,
              dqn_changes: dict[str, Any] | None = None,
-             potential_time_scale: float | None = POTENTIAL_TIME_SCALE) -> dict[str, Any]:
+             potential_time_scale: float | None = POTENTIAL_TIME_SCALE,
+             potential_values: str = "learned") -> dict[str, Any]:
     """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
 
     Args:
@@ -362,6 +363,10 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
         potential_time_scale: robot steps per grid cell k for the potential
             (:func:`robot_potential`): V_grid re-expressed at discount γ_robot^k; None uses
             V_grid as learnt (the paper's Φ). Default :data:`POTENTIAL_TIME_SCALE`.
+        potential_values: where V_grid comes from: ``"learned"`` (the paper's method: the grid
+            level's passive values, max_a Q_passive) or ``"exact"`` (value iteration on the
+            grid product's model, a diagnostic oracle: what the shaping does with a potential
+            that is right everywhere, not only where the grid learner went).
 
     Returns:
         The summary dict (also ``OUT/fig6/summary.json``).
@@ -373,6 +378,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                            f"{workers})")
     if on_change not in ("error", "rerun"):
         raise AbshapeError(f"on_change is {on_change!r}; use 'error' or 'rerun'")
+    if potential_values not in ("learned", "exact"):
+        raise AbshapeError(f"potential_values is {potential_values!r}; use 'learned' or 'exact'")
     fig_dir = out_path / "fig6"
     seeds = list(range(runs))
     changes = dict(dqn_changes or {})
@@ -383,6 +390,10 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
     rooms_runs, grid_runs = train_grid_levels(seeds, grid_config, rooms_config, workers=workers)
     tabular_s = time.perf_counter() - t0
     v_grid = [run.q_passive.max(axis=1) for run in grid_runs]
+    if potential_values == "exact":
+        from abshape.mdp import value_iteration
+        exact = value_iteration(office_product("grid")).values
+        v_grid = [exact for _ in grid_runs]
     time_limit = OFFICE_TIME_LIMITS["robot"]
 
     tasks: list[tuple[Path, dict[str, Any], dict[str, Any]]] = []
@@ -394,6 +405,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
             if variant != "dqn" and potential_time_scale is not None:
                 # Only when set, so that runs made before the option keep their hash.
                 spec["potential_time_scale"] = float(potential_time_scale)
+            if variant != "dqn" and potential_values != "learned":
+                spec["potential_values"] = potential_values
             key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
                          "grid": grid_config.to_dict()})
             meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
@@ -435,7 +448,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                            "dqn_shaped": configs["dqn_shaped"].to_dict(),
                            "grid": grid_config.to_dict(), "rooms": rooms_config.to_dict(),
                            "robot_time_limit": time_limit, "evaluated_network": "active",
-                           "potential_time_scale": potential_time_scale}
+                           "potential_time_scale": potential_time_scale,
+                           "potential_values": potential_values}
     summary["timing"] = {"tabular_s": tabular_s, "dqn_s": dqn_s, "runs_trained": len(tasks),
                          "total_wall_s": time.perf_counter() - t_start}
     summary["plot"] = _plot_fig6(summary, fig_dir, ("dqn", "dqn_shaped", "dqn_shaped_passive"),
