@@ -9,7 +9,6 @@ spec and seed, so results are identical whatever the backend, the worker count o
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import (
     Executor,
@@ -21,7 +20,7 @@ from concurrent.futures import (
 
 import numpy as np
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, available_cores
 from abshape.experiments.tasks import RunTask, execute_spec, run_arrays
 
 BACKENDS = ("local", "ray")
@@ -29,14 +28,6 @@ POOLS = ("thread", "process")
 DEFAULT_POOL = "thread"
 """Threads: the engine's kernels release the GIL, and threads share the compiled code and the
 cached models, where each process would first re-import numba and reload the kernels."""
-
-
-def default_workers() -> int:
-    """The cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def run_task_arrays(spec: str) -> dict[str, np.ndarray]:
@@ -59,7 +50,7 @@ def run_local(tasks: Sequence[RunTask], workers: int | None = None, pool: str = 
     """Run ``tasks`` on a local pool of ``workers`` (default: all cores)."""
     if not tasks:
         return
-    n = min(workers or default_workers(), len(tasks))
+    n = min(workers or available_cores(), len(tasks))
     if n < 1:
         raise AbshapeError(f"workers is {workers}; give at least 1")
     ex = _executor(pool, n)

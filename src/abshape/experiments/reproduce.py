@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from abshape.core import AbshapeError
-from abshape.experiments.backends import DEFAULT_POOL, default_workers
+from abshape.core import AbshapeError, available_cores
+from abshape.experiments.backends import DEFAULT_POOL
 from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.plots import plot_figure
 from abshape.experiments.report import write_report
@@ -70,7 +70,7 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
     timing = {
         "command": command,
         "backend": backend,
-        "workers": workers or default_workers(),
+        "workers": workers or available_cores(),
         "pool": pool if backend == "local" else None,
         "runs_trained": stats.trained,
         "runs_skipped": stats.skipped,
