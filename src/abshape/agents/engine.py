@@ -328,11 +328,37 @@ def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- episode log
+# Logs are 2-D float arrays (one row per episode / evaluation) so both whole-run kernels share
+# one definition of what is recorded; the Python front splits the columns.
+EPISODE_COLUMNS = ("length", "return", "shaped_return", "terminated", "start_state", "last_state")
+EVAL_COLUMNS = ("step", "episode", "length", "return", "success", "exact_return", "exact_length")
+
+
 @njit(cache=True, nogil=True)
-def _grown(arr):  # type: ignore[no-untyped-def]
-    out = np.empty(2 * arr.shape[0], dtype=arr.dtype)
-    out[:arr.shape[0]] = arr
-    return out
+def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignore[no-untyped-def]
+    """Write episode ``n`` (growing the log when full); returns the log."""
+    if n == log.shape[0]:
+        grown = np.empty((2 * n, log.shape[1]))
+        grown[:n] = log
+        log = grown
+    log[n, 0] = length
+    log[n, 1] = ret
+    log[n, 2] = shaped
+    log[n, 3] = 1.0 if done else 0.0
+    log[n, 4] = start
+    log[n, 5] = last
+    return log
+
+
+@njit(cache=True, nogil=True)
+def _log_evaluation(log, i, step, n_episodes_done, ptr, cum, nxt, prob, rew, term, init_cum,  # type: ignore[no-untyped-def]
+                    initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch):
+    """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``."""
+    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
+                          time_limit, eval_episodes, eval_rng, scratch)
+    log[i, 0] = step
+    log[i, 1] = n_episodes_done
+    log[i, 2], log[i, 3], log[i, 4], log[i, 5], log[i, 6] = res
 
 
 @njit(cache=True, nogil=True)
@@ -356,34 +382,21 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     (for plain Q-learning, the only one).
 
     Returns:
-        (q_passive, q_active, eval arrays x7, episode arrays x6, n_episodes) where the episode
-        arrays are over-allocated to capacity and valid up to ``n_episodes``.
+        (q_passive, q_active, evaluation log (one row per evaluation, columns
+        :data:`EVAL_COLUMNS`), episode log (columns :data:`EPISODE_COLUMNS`, over-allocated and
+        valid up to ``n_episodes``), n_episodes).
     """
     q_b = np.full((n_states, n_actions), q_init)
     q_p = np.full((n_states, n_actions), q_init) if two_tables else q_b
 
     n_eval = _n_evaluations(total_steps, eval_every)
-    ev_step = np.zeros(n_eval, np.int64)
-    ev_episode = np.zeros(n_eval, np.int64)
-    ev_len = np.zeros(n_eval)
-    ev_ret = np.zeros(n_eval)
-    ev_succ = np.zeros(n_eval)
-    ex_ret = np.zeros(n_eval)
-    ex_len = np.zeros(n_eval)
+    ev = np.zeros((n_eval, len(EVAL_COLUMNS)))
     scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
-
-    cap = 1024
-    ep_len = np.zeros(cap, np.int64)
-    ep_ret = np.zeros(cap)
-    ep_shaped = np.zeros(cap)
-    ep_term = np.zeros(cap, np.bool_)
-    ep_start = np.zeros(cap, np.int64)
-    ep_last = np.zeros(cap, np.int64)
+    ep = np.zeros((1024, len(EPISODE_COLUMNS)))
     n_ep = 0
 
-    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                          time_limit, eval_episodes, eval_rng, scratch)
-    ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
+    _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
+                    time_limit, eval_episodes, eval_rng, scratch)
     ei = 1
     next_eval = eval_every
 
@@ -420,19 +433,7 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
         g_shaped += disc * (r + f)
         disc *= gamma
         if end:
-            if n_ep == ep_len.shape[0]:
-                ep_len = _grown(ep_len)
-                ep_ret = _grown(ep_ret)
-                ep_shaped = _grown(ep_shaped)
-                ep_term = _grown(ep_term)
-                ep_start = _grown(ep_start)
-                ep_last = _grown(ep_last)
-            ep_len[n_ep] = t_ep
-            ep_ret[n_ep] = g_raw
-            ep_shaped[n_ep] = g_shaped
-            ep_term[n_ep] = done
-            ep_start[n_ep] = s0
-            ep_last[n_ep] = s2
+            ep = _log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
             n_ep += 1
             s = sample_state(init_cum, rng)
             s0 = s
@@ -445,21 +446,14 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
             s = s2
             phi_s = phi_s2
         if t + 1 == next_eval:
-            res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                                  time_limit, eval_episodes, eval_rng, scratch)
-            ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
-            ev_step[ei] = t + 1
-            ev_episode[ei] = n_ep
+            _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
+                            initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch)
             ei += 1
             next_eval += eval_every
     if ei < n_eval:
-        res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                              time_limit, eval_episodes, eval_rng, scratch)
-        ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
-        ev_step[ei] = total_steps
-        ev_episode[ei] = n_ep
-    return (q_p, q_b, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
-            ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last, n_ep)
+        _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
+                        initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch)
+    return q_p, q_b, ev, ep, n_ep
 
 
 # --------------------------------------------------------------------------- Delayed Q
@@ -487,26 +481,13 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     successes = 0
 
     n_eval = _n_evaluations(total_steps, eval_every)
-    ev_step = np.zeros(n_eval, np.int64)
-    ev_episode = np.zeros(n_eval, np.int64)
-    ev_len = np.zeros(n_eval)
-    ev_ret = np.zeros(n_eval)
-    ev_succ = np.zeros(n_eval)
-    ex_ret = np.zeros(n_eval)
-    ex_len = np.zeros(n_eval)
+    ev = np.zeros((n_eval, len(EVAL_COLUMNS)))
     scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
-
-    cap = 1024
-    ep_len = np.zeros(cap, np.int64)
-    ep_ret = np.zeros(cap)
-    ep_term = np.zeros(cap, np.bool_)
-    ep_start = np.zeros(cap, np.int64)
-    ep_last = np.zeros(cap, np.int64)
+    ep = np.zeros((1024, len(EPISODE_COLUMNS)))
     n_ep = 0
 
-    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                          time_limit, eval_episodes, eval_rng, scratch)
-    ev_len[0], ev_ret[0], ev_succ[0], ex_ret[0], ex_len[0] = res
+    _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
+                    time_limit, eval_episodes, eval_rng, scratch)
     ei = 1
     next_eval = eval_every
 
@@ -534,17 +515,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         g_raw += disc * r
         disc *= gamma
         if done or trunc:
-            if n_ep == ep_len.shape[0]:
-                ep_len = _grown(ep_len)
-                ep_ret = _grown(ep_ret)
-                ep_term = _grown(ep_term)
-                ep_start = _grown(ep_start)
-                ep_last = _grown(ep_last)
-            ep_len[n_ep] = t_ep
-            ep_ret[n_ep] = g_raw
-            ep_term[n_ep] = done
-            ep_start[n_ep] = s0
-            ep_last[n_ep] = s2
+            ep = _log_episode(ep, n_ep, t_ep, g_raw, g_raw, done, s0, s2)
             n_ep += 1
             s = sample_state(init_cum, rng)
             s0 = s
@@ -554,21 +525,14 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         else:
             s = s2
         if t + 1 == next_eval:
-            res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                                  time_limit, eval_episodes, eval_rng, scratch)
-            ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
-            ev_step[ei] = t + 1
-            ev_episode[ei] = n_ep
+            _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
+                            initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch)
             ei += 1
             next_eval += eval_every
     if ei < n_eval:
-        res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                              time_limit, eval_episodes, eval_rng, scratch)
-        ev_len[ei], ev_ret[ei], ev_succ[ei], ex_ret[ei], ex_len[ei] = res
-        ev_step[ei] = total_steps
-        ev_episode[ei] = n_ep
-    return (q, q, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
-            ep_len, ep_ret, ep_ret, ep_term, ep_start, ep_last, n_ep, attempts, successes)
+        _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
+                        initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch)
+    return q, q, ev, ep, n_ep, attempts, successes
 
 
 # --------------------------------------------------------------------------- Python front
@@ -659,18 +623,19 @@ def _run_one(arrays: ModelArrays, mdp: TabularMDP, config: TabularConfig, seed: 
             end_mode_code(config.end_mode), boot_b, config.passive_bootstrap_on_truncation,
             config.eval_every, config.eval_episodes, config.q_init)
     wall = time.perf_counter() - t0
-    (q_p, q_b, ev_step, ev_episode, ev_len, ev_ret, ev_succ, ex_ret, ex_len,
-     ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last, n_ep) = out[:16]
-    n = int(n_ep)
+    q_p, q_b, ev, ep_log, n_ep = out[:5]
+    ep = ep_log[:int(n_ep)]
     return RunResult(
         seed=seed, config=config, algorithm=config.algorithm, q_passive=q_p,
         q_active=q_b if config.algorithm == "active_passive" else None,
-        eval_step=ev_step, eval_episode=ev_episode, eval_length=ev_len, eval_return=ev_ret,
-        eval_success=ev_succ, exact_return=ex_ret, exact_length=ex_len,
-        episode_length=ep_len[:n].copy(), episode_return=ep_ret[:n].copy(),
-        episode_shaped_return=ep_shaped[:n].copy(), episode_terminated=ep_term[:n].copy(),
+        eval_step=ev[:, 0].astype(np.int64), eval_episode=ev[:, 1].astype(np.int64),
+        eval_length=ev[:, 2].copy(), eval_return=ev[:, 3].copy(), eval_success=ev[:, 4].copy(),
+        exact_return=ev[:, 5].copy(), exact_length=ev[:, 6].copy(),
+        episode_length=ep[:, 0].astype(np.int64), episode_return=ep[:, 1].copy(),
+        episode_shaped_return=ep[:, 2].copy(), episode_terminated=ep[:, 3] != 0.0,
         steps_per_s=config.total_steps / wall if wall > 0 else float("inf"), wall_s=wall,
-        episode_start_state=ep_start[:n].copy(), episode_last_state=ep_last[:n].copy(),
+        episode_start_state=ep[:, 4].astype(np.int64),
+        episode_last_state=ep[:, 5].astype(np.int64),
     )
 
 

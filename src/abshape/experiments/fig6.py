@@ -55,6 +55,7 @@ from abshape.experiments.results import (
 )
 from abshape.experiments.stats import curve_mean_std
 from abshape.hierarchy import Level, train_hierarchy
+from abshape.mdp import TabularMDP
 
 ROOMS_CONFIG = TabularConfig(
     "q_learning", total_steps=10_000, time_limit=OFFICE_TIME_LIMITS["rooms"], alpha_start=0.1,
@@ -166,12 +167,40 @@ def robot_potential(v_grid: np.ndarray, time_scale: float | None = None,
     return lambda obs: table[phi(obs)]
 
 
+GRID_STARTS = ("start", "uniform")
+
+
+def exploring_starts(mdp: TabularMDP, n_q: int, absorbing: Sequence[int]) -> TabularMDP:
+    """The product ``mdp`` (states s * n_q + q) started uniformly in every (s, q), q live.
+
+    Example:
+        >>> m = exploring_starts(office_product("grid"), 10, (8, 9))
+        >>> int((m.initial > 0).sum()) == 152 * 8, float(m.initial.sum())
+        (True, 1.0)
+    """
+    live = ~np.isin(np.arange(mdp.n_states) % n_q, np.asarray(absorbing))
+    return mdp.with_initial(live / live.sum())
+
+
 def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CONFIG,
                       rooms_config: TabularConfig = ROOMS_CONFIG,
-                      workers: int | None = None) -> tuple[list[RunResult], list[RunResult]]:
-    """Rooms then grid (shaped by the rooms' passive values): (rooms runs, grid runs)."""
+                      workers: int | None = None, grid_starts: str = "start"
+                      ) -> tuple[list[RunResult], list[RunResult]]:
+    """Rooms then grid (shaped by the rooms' passive values): (rooms runs, grid runs).
+
+    ``grid_starts``: ``"start"`` (the map's start cell, the reference setting) or
+    ``"uniform"`` (exploring starts: every cell with every automaton state but accept and sink,
+    :func:`exploring_starts`), so that the grid level learns values where the robot goes and
+    not only along its own path (see :func:`run_fig6`).
+    """
+    if grid_starts not in GRID_STARTS:
+        raise AbshapeError(f"grid_starts is {grid_starts!r}; use 'start' or 'uniform'")
     rooms = office_product("rooms")
     grid = office_product("grid")
+    if grid_starts == "uniform":
+        task = office_task()
+        absorbing = np.flatnonzero(task.accepting | task.rejecting).tolist()
+        grid = exploring_starts(grid, task.n_states, absorbing)
     levels = [Level("rooms", rooms, rooms_config),
               Level("grid", grid, grid_config, mapping=grid_to_rooms_mapping())]
     result = train_hierarchy(levels, seeds, workers=workers)
@@ -344,7 +373,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
              out_dir: str | os.PathLike[str] | None = None,
              dqn_changes: dict[str, Any] | None = None,
              potential_time_scale: float | None = POTENTIAL_TIME_SCALE,
-             potential_values: str = "learned") -> dict[str, Any]:
+             potential_values: str = "learned",
+             grid_starts: str = "start") -> dict[str, Any]:
     """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
 
     Args:
@@ -367,6 +397,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
             level's passive values, max_a Q_passive) or ``"exact"`` (value iteration on the
             grid product's model, a diagnostic oracle: what the shaping does with a potential
             that is right everywhere, not only where the grid learner went).
+        grid_starts: the grid level's start states, ``"start"`` or ``"uniform"``
+            (:func:`train_grid_levels`).
 
     Returns:
         The summary dict (also ``OUT/fig6/summary.json``).
@@ -387,7 +419,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                "dqn_shaped": fig6_dqn_config(steps, passive=passive, **changes)}
 
     t0 = time.perf_counter()
-    rooms_runs, grid_runs = train_grid_levels(seeds, grid_config, rooms_config, workers=workers)
+    rooms_runs, grid_runs = train_grid_levels(seeds, grid_config, rooms_config, workers=workers,
+                                              grid_starts=grid_starts)
     tabular_s = time.perf_counter() - t0
     v_grid = [run.q_passive.max(axis=1) for run in grid_runs]
     if potential_values == "exact":
@@ -407,6 +440,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                 spec["potential_time_scale"] = float(potential_time_scale)
             if variant != "dqn" and potential_values != "learned":
                 spec["potential_values"] = potential_values
+            if variant != "dqn" and grid_starts != "start":
+                spec["grid_starts"] = grid_starts
             key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
                          "grid": grid_config.to_dict()})
             meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
@@ -449,7 +484,7 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                            "grid": grid_config.to_dict(), "rooms": rooms_config.to_dict(),
                            "robot_time_limit": time_limit, "evaluated_network": "active",
                            "potential_time_scale": potential_time_scale,
-                           "potential_values": potential_values}
+                           "potential_values": potential_values, "grid_starts": grid_starts}
     summary["timing"] = {"tabular_s": tabular_s, "dqn_s": dqn_s, "runs_trained": len(tasks),
                          "total_wall_s": time.perf_counter() - t_start}
     summary["plot"] = _plot_fig6(summary, fig_dir, ("dqn", "dqn_shaped", "dqn_shaped_passive"),
