@@ -183,6 +183,18 @@ def epsilon_greedy(q, s, epsilon, state):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- update rules
+@njit(cache=True, nogil=True, inline="always")
+def discounted_max_q(q, s, discount):  # type: ignore[no-untyped-def]
+    """γ-discounted max_b Q(s, b): ``discount * max Q(s, ·)``, exactly 0 when discount is 0."""
+    if discount == 0.0:
+        return 0.0
+    best = q[s, 0]
+    for b in range(1, q.shape[1]):
+        v = q[s, b]
+        best = v if v > best else best
+    return discount * best
+
+
 @njit(cache=True, nogil=True)
 def q_update(q, s, a, reward, discount, next_s, alpha):  # type: ignore[no-untyped-def]
     """One Q-learning step: Q(s,a) += α (r + discount · max_a' Q(s', a') − Q(s, a)).
@@ -202,15 +214,7 @@ def q_update(q, s, a, reward, discount, next_s, alpha):  # type: ignore[no-untyp
         >>> round(float(q[0, 1]), 6)
         0.32
     """
-    boot = 0.0
-    if discount != 0.0:
-        n_actions = q.shape[1]
-        boot = q[next_s, 0]
-        for b in range(1, n_actions):
-            v = q[next_s, b]
-            boot = v if v > boot else boot
-        boot *= discount
-    td = reward + boot - q[s, a]
+    td = reward + discounted_max_q(q, next_s, discount) - q[s, a]
     q[s, a] += alpha * td
     return td
 
@@ -393,16 +397,7 @@ def delayed_q_update(q, u, count, last_attempt, learn, s, a, reward, discount, n
         1.1
     """
     if learn[s, a]:
-        boot = 0.0
-        if discount != 0.0:
-            n_actions = q.shape[1]
-            boot = q[next_s, 0]
-            for b in range(1, n_actions):
-                v = q[next_s, b]
-                if v > boot:
-                    boot = v
-            boot *= discount
-        u[s, a] += reward + boot
+        u[s, a] += reward + discounted_max_q(q, next_s, discount)
         count[s, a] += 1
         if count[s, a] < m:
             return DELAYED_SAMPLE, t_star

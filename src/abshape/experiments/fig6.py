@@ -211,15 +211,15 @@ def _hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _existing(path: Path, key: str, on_change: str) -> bool:
-    """Whether a finished run with settings hash ``key`` is on disk (see module docstring)."""
+def _existing(path: Path, key: str, on_change: str, also: Sequence[str] = ()) -> bool:
+    """Whether a finished run with settings hash ``key`` (or one of ``also``) is on disk."""
     if not path.exists():
         return False
     try:
         meta = load_run_meta(path)
     except AbshapeError:
         return False
-    if meta.get("settings_hash") == key:
+    if meta.get("settings_hash") == key or meta.get("settings_hash") in also:
         return True
     if on_change == "rerun":
         return False
@@ -442,11 +442,14 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                 spec["potential_values"] = potential_values
             if variant != "dqn" and grid_starts != "start":
                 spec["grid_starts"] = grid_starts
-            key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
-                         "grid": grid_config.to_dict()})
+            levels_key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
+                                "grid": grid_config.to_dict()})
+            # The plain runs do not depend on the tabular levels; files keyed the older way
+            # (with the levels) still count when the levels match.
+            key = _hash({"spec": spec}) if variant == "dqn" else levels_key
             meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
             path = fig_dir / "runs" / f"{variant}_seed{seed}.npz"
-            if not _existing(path, key, on_change):
+            if not _existing(path, key, on_change, also=(levels_key,)):
                 tasks.append((path, spec, meta))
 
     t0 = time.perf_counter()
