@@ -155,3 +155,22 @@ def test_run_fig6_refuses_an_unknown_potential_source(tmp_path) -> None:  # type
         fig6.run_fig6(tmp_path, runs=1, steps=10, progress=False, potential_values="oracle")
     with pytest.raises(AbshapeError, match="time_scale"):
         fig6.robot_potential(np.zeros(1520), time_scale=0.0)
+
+
+def test_exploring_starts_give_the_grid_values_where_the_robot_goes() -> None:
+    # Against value iteration on the exact grid model, over every cell with the automaton in a
+    # waiting or entering state (W1, E1, W2, E2): from the start cell only, the learnt values
+    # stay 0 off the learner's path; from uniform starts they approach V* everywhere.
+    from abshape.envs.office import office_product
+    from abshape.mdp import value_iteration
+    exact = value_iteration(office_product("grid")).values
+    live = np.isin(np.arange(exact.size) % 10, [0, 1, 4, 5])
+    _, ref = fig6.train_grid_levels([0], fig6.GRID_CONFIG, workers=1, grid_starts="start")
+    _, fix = fig6.train_grid_levels([0], fig6.POTENTIAL_GRID_CONFIG, workers=1,
+                                    grid_starts="uniform")
+    v_ref, v_fix = ref[0].q_passive.max(axis=1), fix[0].q_passive.max(axis=1)
+    assert np.mean(v_ref[live] <= 0.0) > 0.3
+    assert np.mean(v_fix[live] <= 0.0) == 0.0
+    assert np.mean(np.abs(v_fix[live] - exact[live])) < 0.05
+    with pytest.raises(AbshapeError, match="grid_starts"):
+        fig6.train_grid_levels([0], grid_starts="everywhere")

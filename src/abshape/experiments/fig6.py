@@ -6,6 +6,11 @@ interact, times the task), learnt by active-passive Q-learning; the grid level's
 shape the continuous robot, learnt by Dueling DQN with Φ(obs) = V_grid(φ0(obs)),
 V_grid = max_a Q_passive,grid (Eq. 3). The baseline is the same Dueling DQN without shaping.
 
+The grid level that makes the potential starts in every (cell, q) and learns 3M steps
+(:data:`POTENTIAL_GRID_CONFIG`, ``grid_starts="uniform"``): the reference grid level (130k
+steps from the start cell) has values only along its own path, which left the robot without a
+signal almost everywhere and shaping did not help (0.02 vs 0.08 greedy success, 5 seeds).
+
 ``fig6-grid`` is the same task one level up, tabular and fast: Q-learning, Delayed Q and
 active-passive Q-learning shaped by the room level ("shaped").
 
@@ -69,13 +74,28 @@ GRID_CONFIG = TabularConfig(
 """The grid level, shaped by the room level [ref office2-1sh: 130k steps, α .1→.05,
 ε 1→.1 over 100k, γ .98, time limit 70]."""
 
+POTENTIAL_GRID_CONFIG = GRID_CONFIG.replace(total_steps=3_000_000,
+                                            epsilon_decay_steps=2_300_000, eval_every=100_000)
+"""The grid level that makes fig6's potential (with exploring starts, ``grid_starts="uniform"``).
+
+:data:`GRID_CONFIG` from the start cell learns values only along its own path: V_grid was 0 in
+74% of the steps of a random robot, with cliffs of F ≈ −Φ at the path's edges, and shaped
+Dueling DQN reached 0.03 greedy success (3 seeds). Started uniformly and trained 3M steps
+(about 0.2 s per seed; the tabular kernels are fast) the learnt values match value iteration
+(mean |V − V*| 0.007); shaped Dueling DQN then reached 0.82 final greedy success (5 seeds,
+80% after a median 120k steps) against 0.08 unshaped."""
+
 VARIANTS = ("dqn", "dqn_shaped")
 GRID_VARIANTS = ("q_learning", "delayed_q", "shaped")
 ROBOT_HEAD_INDEX = 5
 """The automaton state's entry in the robot product's observation."""
 POTENTIAL_TIME_SCALE: float | None = None
 """Default robot steps per grid cell for fig6's potential (:func:`robot_potential`); None: the
-paper's Φ = V_grid as learnt. See the measurement in :func:`run_fig6`'s notes."""
+paper's Φ = V_grid as learnt. Measured: a grid-guided robot needs k ≈ 3.3-3.7 steps per cell
+(v = 0.6-0.4), and with V_grid exact at γ_grid = 0.98 crossing a cell at that pace is indeed
+penalised (γ^k Φ(next) − Φ(cur) < 0 in 58-80% of the cells crossed); but k = 3.5 changed little
+(3 seeds, greedy success 0.63 with vs 0.77 without, exact V_grid; 0.17 vs 0.03 with the
+reference learnt V_grid), so the default leaves the values as learnt."""
 
 
 def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
@@ -368,13 +388,13 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
 # ------------------------------------------------------------------------------- fig6
 def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int = 200_000,
              workers: int = 2, progress: bool = True, on_change: str = "error",
-             passive: bool = True, grid_config: TabularConfig = GRID_CONFIG,
+             passive: bool = True, grid_config: TabularConfig = POTENTIAL_GRID_CONFIG,
              rooms_config: TabularConfig = ROOMS_CONFIG,
              out_dir: str | os.PathLike[str] | None = None,
              dqn_changes: dict[str, Any] | None = None,
              potential_time_scale: float | None = POTENTIAL_TIME_SCALE,
              potential_values: str = "learned",
-             grid_starts: str = "start") -> dict[str, Any]:
+             grid_starts: str = "uniform") -> dict[str, Any]:
     """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
 
     Args:
@@ -386,7 +406,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
         on_change: ``"error"`` or ``"rerun"`` for run files made with other settings.
         passive: also train the passive network in the shaped runs (measured, reported as
             ``dqn_shaped_passive``; the active network is what ``dqn_shaped`` evaluates).
-        grid_config: the grid level's learner.
+        grid_config: the grid level's learner (default :data:`POTENTIAL_GRID_CONFIG`;
+            :data:`GRID_CONFIG` with ``grid_starts="start"`` is the reference setting).
         rooms_config: the room level's learner.
         out_dir: alias of ``out``.
         dqn_changes: DQNConfig fields to change (e.g. ``{"passive_cql_alpha": 1.0}``).
@@ -397,7 +418,8 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
             level's passive values, max_a Q_passive) or ``"exact"`` (value iteration on the
             grid product's model, a diagnostic oracle: what the shaping does with a potential
             that is right everywhere, not only where the grid learner went).
-        grid_starts: the grid level's start states, ``"start"`` or ``"uniform"``
+        grid_starts: the grid level's start states, ``"uniform"`` (exploring starts, the
+            default: see :data:`POTENTIAL_GRID_CONFIG`) or ``"start"``
             (:func:`train_grid_levels`).
 
     Returns:
