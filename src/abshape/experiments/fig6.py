@@ -370,7 +370,10 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
             s = np.asarray(c[f"{key}_std"], dtype=float)
             line = "--" if name.endswith("passive") else "-"
             ax.plot(x, m, line, label=labels.get(name, name))
-            ax.fill_between(x, m - s, m + s, alpha=0.2)
+            lo, hi = m - s, m + s
+            if key == "success":  # a rate: keep the ± std band inside [0, 1]
+                lo, hi = np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0)
+            ax.fill_between(x, lo, hi, alpha=0.2)
     axes[0].set_ylabel("cumulative training reward")
     axes[1].set_ylabel("greedy evaluation success rate")
     from matplotlib.ticker import FuncFormatter
