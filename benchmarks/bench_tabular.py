@@ -3,8 +3,10 @@
 Compiled: 500k steps per seed, 10 seeds, evaluation every 2000 steps (10 greedy rollouts plus the
 exact evaluation), seeds spread over all cores. Per-core figure = total steps / wall / workers.
 Generic: the Python-driven learner on the Gymnasium env (``gym.make("abshape/Rooms8-v0")``,
-i.e. with Gymnasium's wrappers; ``_raw_env``: the bare GridEnv), with the same evaluation, next
-to a hand-written Gymnasium + numpy active-passive loop (no evaluation) as the reference.
+i.e. with the wrappers its registration asks for: TimeLimit only, no env checker or order
+enforcer; ``_raw_env``: the bare GridEnv), with the same evaluation, next to a hand-written
+Gymnasium + numpy active-passive loop (no evaluation) on the same ``gym.make`` env as the
+reference.
 
 Rates: ``*_steps_per_s`` from wall time; ``*_cpu_steps_per_s`` from CPU time (thread time for
 one-thread runs, process time over all threads for the multi-seed runs), robust to the other
@@ -195,7 +197,7 @@ def main() -> None:
         cfg = configs["active_passive"].replace(total_steps=gsteps)
         out["generic_steps"] = gsteps
         train_generic(env, cfg.replace(total_steps=3000), 0, potential=phi, mdp=mdp)  # compile
-        # gym.make's env (TimeLimit, OrderEnforcing, PassiveEnvChecker around GridEnv), and the
+        # gym.make's env (TimeLimit around GridEnv, see abshape.envs.registration), and the
         # bare GridEnv (the loop applies the time limit itself: the same episodes)
         envs = (("", env), ("_raw_env", GridEnv("rooms8", 0.05)))
         for env_tag, e in envs:

@@ -283,11 +283,29 @@ class DelayedQLearner:
         self.rng = seed_state(seed, 0)
         self.eval_rng = seed_state(seed, 1)
         self._index = _index_fn(obs_index, n_states)
+        # entry points for these very arrays (see _entry_point), used while they are ours
+        self._masked_gamma = (0.0, self.gamma)
+        self._fast_tables = (self.q_passive, self.u, self.count, self.last_attempt, self.learn,
+                             self.rng, self.eval_rng)
+        self._fast_update = _entry_point(
+            delayed_q_update, self.q_passive.copy(), self.u.copy(), self.count.copy(),
+            self.last_attempt.copy(), self.learn.copy(), 0, 0, 0.0, 0.0, 0, 1, 0,
+            config.delayed_m, config.delayed_epsilon1)
+        self._fast_greedy = _entry_point(greedy_action, self.q_passive.copy(), 0, self.rng.copy())
+
+    def _ours(self) -> bool:
+        f = self._fast_tables
+        return (self.q_passive is f[0] and self.u is f[1] and self.count is f[2]
+                and self.last_attempt is f[3] and self.learn is f[4] and self.rng is f[5]
+                and self.eval_rng is f[6])
 
     def act(self, obs: Any, explore: bool = True) -> int:
         """Greedy (ties random); Delayed Q explores through optimism, not ε."""
         rng = self.rng if explore else self.eval_rng
-        return int(greedy_action(self.q_passive, self._index(obs), rng))
+        s = self._index(obs)
+        if s.__class__ is int and self._ours():
+            return int(self._fast_greedy(self.q_passive, s, rng))
+        return int(greedy_action(self.q_passive, s, rng))
 
     def update(self, transition: Transition) -> None:
         """One step of the rule at time ``steps + 1``."""
@@ -296,11 +314,16 @@ class DelayedQLearner:
         masked = (terminated and c.delayed_mask_terminal) or \
             (truncated and not terminated and not c.passive_bootstrap_on_truncation)
         self.steps += 1
-        outcome, self.t_star = delayed_q_update(
+        s = self._index(obs)
+        s2 = self._index(next_obs)
+        a = int(a)
+        kernel = (self._fast_update if s.__class__ is int and s2.__class__ is int
+                  and self._ours() else delayed_q_update)
+        outcome, self.t_star = kernel(
             self.q_passive, self.u, self.count, self.last_attempt, self.learn,
-            self._index(obs), int(a), float(r), 0.0 if masked else self.gamma,
-            self._index(next_obs), self.steps, self.t_star, c.delayed_m, c.delayed_epsilon1)
-        self.last_outcome = int(outcome)
+            s, a, float(r), self._masked_gamma[not masked],
+            s2, self.steps, self.t_star, c.delayed_m, c.delayed_epsilon1)
+        self.last_outcome = outcome = int(outcome)
         if outcome in (DELAYED_SUCCESS, DELAYED_FAIL, DELAYED_FAIL_STOP):
             self.attempts += 1
             self.successes += outcome == DELAYED_SUCCESS
@@ -363,21 +386,64 @@ def run_loop(env: gym.Env[Any, Any], learner: Learner, total_steps: int, seed: i
             obs = next_obs
 
 
-def _rollouts(env: gym.Env[Any, Any], learner: Learner, episodes: int, time_limit: int,
-              gamma: float) -> tuple[float, float, float]:
+def _greedy_fn(learner: Learner) -> Callable[[Any], int]:
+    """``learner.act(obs, False)``, minus the method's checks where they cannot fail."""
+    if isinstance(learner, QLearner) and learner._index is None:
+        q = learner.q_passive
+        rng = learner.eval_rng
+        fast = learner._fast_greedy
+        if q is learner._fast_tables[1] and rng is learner._fast_tables[3]:
+            def greedy(obs: Any) -> int:
+                return int(fast(q, obs, rng) if obs.__class__ is int
+                           else greedy_action(q, obs, rng))
+            return greedy
+    if isinstance(learner, DelayedQLearner) and learner._index is int and learner._ours():
+        qd = learner.q_passive
+        rng_d = learner.eval_rng
+        fast_d = learner._fast_greedy
+
+        def greedy_d(obs: Any) -> int:
+            return int(fast_d(qd, obs, rng_d) if obs.__class__ is int
+                       else greedy_action(qd, int(obs), rng_d))
+        return greedy_d
+    return lambda obs: learner.act(obs, False)
+
+
+def _lean_eval_env(env: gym.Env[Any, Any], time_limit: int) -> gym.Env[Any, Any]:
+    """``env`` without the wrappers that cannot change a rollout of at most ``time_limit`` steps.
+
+    The env checker and the order enforcer only check (the rollouts reset first), and a
+    :class:`~gymnasium.wrappers.TimeLimit` of at least ``time_limit`` steps never fires before
+    the rollout stops itself. Exact types only: a subclass may do more.
+    """
+    from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+
+    while True:
+        kind = type(env)
+        if kind is PassiveEnvChecker or kind is OrderEnforcing or (
+                kind is TimeLimit and env._max_episode_steps >= time_limit):  # type: ignore[attr-defined]
+            env = env.env  # type: ignore[attr-defined]
+        else:
+            return env
+
+
+def _rollouts(env: gym.Env[Any, Any], greedy: Callable[[Any], int], episodes: int,
+              time_limit: int, gamma: float) -> tuple[float, float, float]:
     if episodes == 0:
         return float("nan"), float("nan"), float("nan")
     lengths = 0.0
     returns = 0.0
     successes = 0.0
+    step = env.step
+    reset = env.reset
     for _ in range(episodes):
-        obs, _ = env.reset()
+        obs, _ = reset()
         g = 0.0
         disc = 1.0
         steps = 0
         terminated = False
         while steps < time_limit:
-            obs, r, terminated, truncated, _ = env.step(learner.act(obs, False))
+            obs, r, terminated, truncated, _ = step(greedy(obs))
             g += disc * float(r)
             disc *= gamma
             steps += 1
@@ -465,10 +531,11 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         potential if potential is None or callable(potential) else check_potential(potential, S))
     learner = make_learner(config, S, A, gamma, seed, pot, obs_index)
     index = _index_fn(obs_index, S)
-    eval_env = copy.deepcopy(env)
+    T = config.time_limit
+    eval_env = _lean_eval_env(copy.deepcopy(env), T)
     eval_seed = int(np.random.SeedSequence(seed).generate_state(3, dtype=np.uint32)[2])
     eval_env.reset(seed=eval_seed)
-    T = config.time_limit
+    greedy = _greedy_fn(learner)
 
     ev: dict[str, list[float]] = {k: [] for k in (
         "step", "episode", "length", "return", "success", "exact_return", "exact_length")}
@@ -487,7 +554,7 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         m_scratch = eval_scratch(S, A, m_nxt.shape[0])
 
     def evaluate(step: int) -> None:
-        length, ret, succ = _rollouts(eval_env, learner, config.eval_episodes, T, gamma)
+        length, ret, succ = _rollouts(eval_env, greedy, config.eval_episodes, T, gamma)
         if mdp is not None:
             er, el = exact_greedy_value(m_ptr, m_nxt, m_prob, m_rew, m_term, m_init, mdp.gamma,
                                         np.ascontiguousarray(learner.q_passive, np.float64), T,
@@ -500,34 +567,38 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
 
     t0 = time.perf_counter()
     evaluate(0)
-    t_ep = 0
-    g_raw = 0.0
-    g_shaped = 0.0
-    disc = 1.0
-    start = -1
     every = config.eval_every
-    next_eval = every
-    loop = run_loop(env, learner, config.total_steps, seed, T)
-    for step, (obs, _, r, next_obs, terminated, truncated) in enumerate(loop, start=1):
-        if t_ep == 0:
-            start = _try_index(index, obs)
-        g_raw += disc * r
-        g_shaped += disc * (r + learner.last_bonus)
-        disc *= gamma
-        t_ep += 1
-        if terminated or truncated:
-            ep_len.append(t_ep)
-            ep_ret.append(g_raw)
-            ep_shaped.append(g_shaped)
-            ep_term.append(terminated)
-            ep_start.append(start)
-            ep_last.append(_try_index(index, next_obs))
-            t_ep = 0
-            g_raw = g_shaped = 0.0
-            disc = 1.0
-        if step == next_eval:
-            evaluate(step)
-            next_eval += every
+    if isinstance(learner, QLearner) and learner._index is None and learner._phi_list is not None:
+        _fast_q_loop(env, learner, config.total_steps, seed, T, gamma, every, evaluate,
+                     (ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last))
+    else:
+        t_ep = 0
+        g_raw = 0.0
+        g_shaped = 0.0
+        disc = 1.0
+        start = -1
+        next_eval = every
+        loop = run_loop(env, learner, config.total_steps, seed, T)
+        for step, (obs, _, r, next_obs, terminated, truncated) in enumerate(loop, start=1):
+            if t_ep == 0:
+                start = _try_index(index, obs)
+            g_raw += disc * r
+            g_shaped += disc * (r + learner.last_bonus)
+            disc *= gamma
+            t_ep += 1
+            if terminated or truncated:
+                ep_len.append(t_ep)
+                ep_ret.append(g_raw)
+                ep_shaped.append(g_shaped)
+                ep_term.append(terminated)
+                ep_start.append(start)
+                ep_last.append(_try_index(index, next_obs))
+                t_ep = 0
+                g_raw = g_shaped = 0.0
+                disc = 1.0
+            if step == next_eval:
+                evaluate(step)
+                next_eval += every
     if config.total_steps % every:
         evaluate(config.total_steps)
     wall = time.perf_counter() - t0
@@ -548,6 +619,88 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         episode_start_state=np.asarray(ep_start, np.int64),
         episode_last_state=np.asarray(ep_last, np.int64),
     )
+
+
+def _fast_q_loop(env: gym.Env[Any, Any], learner: QLearner, total_steps: int, seed: int,
+                 time_limit: int, gamma: float, every: int, evaluate: Callable[[int], None],
+                 logs: tuple[list[Any], ...]) -> None:
+    """:func:`run_loop` of a :class:`QLearner` on state-index observations, and the log, fused.
+
+    The same calls in the same order as ``run_loop`` + ``QLearner.act``/``update`` (so the
+    same result, bit for bit), without the generator, the transitions and the method calls:
+    the interpreter's per-step overhead is most of the generic path's time.
+    """
+    ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last = logs
+    env_step = env.step
+    reset = env.reset
+    qa = learner.q_active
+    qp = learner.q_passive
+    rng = learner.rng
+    two = learner.two_tables
+    consts = learner._consts
+    phi = learner._phi_list
+    assert phi is not None
+    e0, de, e1, n_eps = learner._eps
+    schedule = _schedule
+    explore = epsilon_greedy
+    slow = q_learner_step
+    fast_tables = learner._fast_tables
+    fast = (learner._fast_step if qa is fast_tables[0] and qp is fast_tables[1]
+            and rng is fast_tables[2] else slow)
+    step0 = learner.steps
+    limit = time_limit
+    obs, _ = reset(seed=seed)
+    a = -1
+    if learner._pending_step == step0 and learner._pending_s == obs:
+        a = learner._pending_a
+        learner._pending_step = -1
+    bonus = learner.last_bonus
+    t_ep = 0
+    g_raw = 0.0
+    g_shaped = 0.0
+    disc = 1.0
+    start = -1
+    next_eval = step0 + every
+    step = step0
+    for step in range(step0, step0 + total_steps):
+        if t_ep == 0:
+            start = _try_index(int, obs)
+        if a < 0:
+            a = explore(qa, obs, schedule(e0, de, e1, step, n_eps), rng)
+        next_obs, r, terminated, truncated, _ = env_step(a)
+        t_ep += 1
+        terminated = bool(terminated)
+        truncated = (bool(truncated) or t_ep == limit) and not terminated
+        r = float(r)
+        kernel = (fast if obs.__class__ is int and next_obs.__class__ is int
+                  and a.__class__ is int else slow)
+        bonus, a = kernel(qa, qp, two, obs, a, r, next_obs, phi[obs], phi[next_obs],
+                          terminated, truncated, step, consts, rng)
+        g_raw += disc * r
+        g_shaped += disc * (r + bonus)
+        disc *= gamma
+        if terminated or truncated:
+            ep_len.append(t_ep)
+            ep_ret.append(g_raw)
+            ep_shaped.append(g_shaped)
+            ep_term.append(terminated)
+            ep_start.append(start)
+            ep_last.append(_try_index(int, next_obs))
+            t_ep = 0
+            g_raw = g_shaped = 0.0
+            disc = 1.0
+            obs, _ = reset()
+        else:
+            obs = next_obs
+        if step + 1 == next_eval:
+            evaluate(step + 1 - step0)
+            next_eval += every
+    learner.steps = step0 + total_steps
+    learner.last_bonus = bonus
+    if a >= 0:
+        learner._pending_s = obs
+        learner._pending_a = a
+        learner._pending_step = learner.steps
 
 
 def _try_index(index: ObsIndex, obs: Any) -> int:
