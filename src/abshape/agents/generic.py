@@ -540,12 +540,8 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
     ev: dict[str, list[float]] = {k: [] for k in (
         "step", "episode", "length", "return", "success", "exact_return", "exact_length")}
 
-    ep_len: list[int] = []
-    ep_ret: list[float] = []
-    ep_shaped: list[float] = []
-    ep_term: list[bool] = []
-    ep_start: list[int] = []
-    ep_last: list[int] = []
+    # one row per training episode: (length, raw return, shaped return, terminated, start, last)
+    episodes: list[tuple[int, float, float, bool, int, int]] = []
 
     if mdp is not None:
         # the compiled engine's exact evaluation (one definition), with its reuse of the last
@@ -562,15 +558,14 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
             exact = (float(er), float(el))
         else:
             exact = (float("nan"), float("nan"))
-        for key, value in zip(ev, (step, len(ep_len), length, ret, succ, *exact), strict=True):
+        for key, value in zip(ev, (step, len(episodes), length, ret, succ, *exact), strict=True):
             ev[key].append(value)
 
     t0 = time.perf_counter()
     evaluate(0)
     every = config.eval_every
     if isinstance(learner, QLearner) and learner._index is None and learner._phi_list is not None:
-        _fast_q_loop(env, learner, config.total_steps, seed, T, gamma, every, evaluate,
-                     (ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last))
+        _fast_q_loop(env, learner, config.total_steps, seed, T, gamma, every, evaluate, episodes)
     else:
         t_ep = 0
         g_raw = 0.0
@@ -587,12 +582,8 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
             disc *= gamma
             t_ep += 1
             if terminated or truncated:
-                ep_len.append(t_ep)
-                ep_ret.append(g_raw)
-                ep_shaped.append(g_shaped)
-                ep_term.append(terminated)
-                ep_start.append(start)
-                ep_last.append(_try_index(index, next_obs))
+                episodes.append((t_ep, g_raw, g_shaped, terminated, start,
+                                 _try_index(index, next_obs)))
                 t_ep = 0
                 g_raw = g_shaped = 0.0
                 disc = 1.0
@@ -603,6 +594,7 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         evaluate(config.total_steps)
     wall = time.perf_counter() - t0
     q_active = learner.q_active if config.algorithm == "active_passive" else None
+    cols = list(zip(*episodes, strict=True)) if episodes else [()] * 6
     return RunResult(
         seed=int(seed), config=config, algorithm=config.algorithm,
         q_passive=learner.q_passive.copy(),
@@ -612,25 +604,25 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         eval_length=np.asarray(ev["length"]), eval_return=np.asarray(ev["return"]),
         eval_success=np.asarray(ev["success"]), exact_return=np.asarray(ev["exact_return"]),
         exact_length=np.asarray(ev["exact_length"]),
-        episode_length=np.asarray(ep_len, np.int64), episode_return=np.asarray(ep_ret),
-        episode_shaped_return=np.asarray(ep_shaped),
-        episode_terminated=np.asarray(ep_term, np.bool_),
+        episode_length=np.asarray(cols[0], np.int64),
+        episode_return=np.asarray(cols[1], np.float64),
+        episode_shaped_return=np.asarray(cols[2], np.float64),
+        episode_terminated=np.asarray(cols[3], np.bool_),
         steps_per_s=config.total_steps / wall if wall > 0 else float("inf"), wall_s=wall,
-        episode_start_state=np.asarray(ep_start, np.int64),
-        episode_last_state=np.asarray(ep_last, np.int64),
+        episode_start_state=np.asarray(cols[4], np.int64),
+        episode_last_state=np.asarray(cols[5], np.int64),
     )
 
 
 def _fast_q_loop(env: gym.Env[Any, Any], learner: QLearner, total_steps: int, seed: int,
                  time_limit: int, gamma: float, every: int, evaluate: Callable[[int], None],
-                 logs: tuple[list[Any], ...]) -> None:
+                 episodes: list[tuple[int, float, float, bool, int, int]]) -> None:
     """:func:`run_loop` of a :class:`QLearner` on state-index observations, and the log, fused.
 
     The same calls in the same order as ``run_loop`` + ``QLearner.act``/``update`` (so the
     same result, bit for bit), without the generator, the transitions and the method calls:
     the interpreter's per-step overhead is most of the generic path's time.
     """
-    ep_len, ep_ret, ep_shaped, ep_term, ep_start, ep_last = logs
     env_step = env.step
     reset = env.reset
     qa = learner.q_active
@@ -680,12 +672,8 @@ def _fast_q_loop(env: gym.Env[Any, Any], learner: QLearner, total_steps: int, se
         g_shaped += disc * (r + bonus)
         disc *= gamma
         if terminated or truncated:
-            ep_len.append(t_ep)
-            ep_ret.append(g_raw)
-            ep_shaped.append(g_shaped)
-            ep_term.append(terminated)
-            ep_start.append(start)
-            ep_last.append(_try_index(int, next_obs))
+            episodes.append((t_ep, g_raw, g_shaped, terminated, start,
+                             _try_index(int, next_obs)))
             t_ep = 0
             g_raw = g_shaped = 0.0
             disc = 1.0
