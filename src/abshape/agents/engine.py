@@ -335,6 +335,14 @@ EVAL_COLUMNS = ("step", "episode", "length", "return", "success", "exact_return"
 
 
 @njit(cache=True, nogil=True)
+def _new_logs(total_steps, eval_every, n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
+    """(number of evaluations, evaluation log, episode log, evaluation scratch) of a run."""
+    n_eval = _n_evaluations(total_steps, eval_every)
+    return (n_eval, np.zeros((n_eval, len(EVAL_COLUMNS))),
+            np.zeros((1024, len(EPISODE_COLUMNS))), eval_scratch(n_states, n_actions, nnz))
+
+
+@njit(cache=True, nogil=True)
 def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignore[no-untyped-def]
     """Write episode ``n`` (growing the log when full); returns the log."""
     if n == log.shape[0]:
@@ -389,10 +397,8 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     q_b = np.full((n_states, n_actions), q_init)
     q_p = np.full((n_states, n_actions), q_init) if two_tables else q_b
 
-    n_eval = _n_evaluations(total_steps, eval_every)
-    ev = np.zeros((n_eval, len(EVAL_COLUMNS)))
-    scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
-    ep = np.zeros((1024, len(EPISODE_COLUMNS)))
+    n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
+                                        nxt.shape[0])
     n_ep = 0
 
     _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
@@ -480,10 +486,8 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     attempts = 0
     successes = 0
 
-    n_eval = _n_evaluations(total_steps, eval_every)
-    ev = np.zeros((n_eval, len(EVAL_COLUMNS)))
-    scratch = eval_scratch(n_states, n_actions, nxt.shape[0])
-    ep = np.zeros((1024, len(EPISODE_COLUMNS)))
+    n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
+                                        nxt.shape[0])
     n_ep = 0
 
     _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
