@@ -46,7 +46,13 @@ from abshape.agents.kernels import (
 )
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, available_cores, check_finite
-from abshape.mdp.kernels import chain_horizon_into, greedy_policy_into
+from abshape.mdp.kernels import (
+    chain_buffers,
+    chain_horizon_into,
+    greedy_policy_into,
+    pad_rows,
+    reachable_chain_into,
+)
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
@@ -77,137 +83,17 @@ def model_arrays(mdp: TabularMDP) -> ModelArrays:
 
 # --------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
-def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach, slot, c_nxt,  # type: ignore[no-untyped-def]
-                         c_prob, c_rew, c_term, row, succ, weight, r_pi, level_end):
-    """The chain of a stochastic policy on the states reachable from the start, renumbered.
-
-    Breadth-first from the support of ``initial`` (in state order) along the policy's
-    non-terminating transitions: reachable state ``reach[i]`` becomes chain state i, its
-    successors ``succ[row[i]:row[i + 1]]`` (chain numbers) with weights ``weight``, and
-    ``r_pi[i]`` its expected reward, the input of
-    :func:`abshape.mdp.kernels.chain_horizon_into`. Only these states influence the values at
-    the start, so evaluating this chain gives the start's values of the whole model exactly.
-
-    Per state, entries with the same (s', reward, terminated) are merged first (summed weight
-    Σ_a π(a|s) p_k): tied actions, every unvisited state early in training, share their
-    successors, and zero-weight actions cost nothing.
-
-    ``local`` (S, filled with -1) and ``slot`` (S, -1) are scratch, left as found; ``c_*`` hold
-    one state's merged entries.
-
-    ``level_end[d]`` receives the number of states at distance <= d from the start (BFS
-    order: distances never decrease along ``reach``), for the pruned backward induction of
-    :func:`abshape.mdp.kernels.chain_horizon_into`.
-
-    Returns:
-        (number of reachable states n, number of them in the initial support, number of
-        distance levels).
-    """
-    n_states, n_actions = policy.shape
-    n = 0
-    for s in range(n_states):
-        if initial[s] > 0.0:
-            local[s] = n
-            reach[n] = s
-            n += 1
-    n_init = n
-    c_all = 0
-    row[0] = 0
-    i = 0
-    n_levels = 0
-    level_stop = n  # states 0..level_stop-1 are at distance <= n_levels
-    while i < n:
-        if i == level_stop:
-            level_end[n_levels] = level_stop
-            n_levels += 1
-            level_stop = n
-        s = reach[i]
-        c = 0
-        for a in range(n_actions):
-            w = policy[s, a]
-            if w == 0.0:
-                continue
-            sa = s * n_actions + a
-            for k in range(ptr[sa], ptr[sa + 1]):
-                s2 = nxt[k]
-                j = slot[s2]
-                if j >= 0 and c_rew[j] == rew[k] and c_term[j] == term[k]:
-                    c_prob[j] += w * prob[k]
-                else:
-                    slot[s2] = c
-                    c_nxt[c] = s2
-                    c_prob[c] = w * prob[k]
-                    c_rew[c] = rew[k]
-                    c_term[c] = term[k]
-                    c += 1
-        acc = 0.0
-        for j in range(c):
-            s2 = c_nxt[j]
-            slot[s2] = -1
-            pk = c_prob[j]
-            acc += pk * c_rew[j]
-            if not c_term[j]:
-                if local[s2] < 0:
-                    local[s2] = n
-                    reach[n] = s2
-                    n += 1
-                weight[c_all] = pk
-                succ[c_all] = local[s2]
-                c_all += 1
-        r_pi[i] = acc
-        i += 1
-        row[i] = c_all
-    level_end[n_levels] = n
-    n_levels += 1
-    for i in range(n):
-        local[reach[i]] = -1
-    return n, n_init, n_levels
-
-
-@njit(cache=True, nogil=True)
-def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
-    """Pad the first ``n`` rows of a chain in place to one length D (weight 0, own successor).
-
-    A fixed trip count keeps the inner loop of :func:`abshape.mdp.kernels.chain_horizon_into`
-    predictable, and rows of 4 (D <= 4 is padded to 4; grids have 3.8 entries per state on
-    average) take its unrolled path; the added zero terms leave every sum bit-identical.
-    Skipped where padding would add more than ``nnz + 4 n`` entries or overflow the
-    buffers.
-    """
-    nnz = row[n]
-    deg = 0
-    for s in range(n):
-        deg = max(deg, row[s + 1] - row[s])
-    if deg <= 4:
-        deg = 4  # the unrolled 4-entry path of chain_horizon_into
-    if deg * n == nnz or deg * n > 2 * nnz + 4 * n or deg * n > succ.shape[0]:
-        return
-    end = nnz
-    for s in range(n - 1, -1, -1):
-        start = row[s]
-        dst = s * deg
-        length = end - start
-        for i in range(length - 1, -1, -1):  # dst >= start: copy from the top down
-            succ[dst + i] = succ[start + i]
-            weight[dst + i] = weight[start + i]
-        for i in range(length, deg):
-            succ[dst + i] = s
-            weight[dst + i] = 0.0
-        row[s + 1] = dst + deg
-        end = start
-
-
-@njit(cache=True, nogil=True)
 def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit, scratch):  # type: ignore[no-untyped-def]
     """Expected discounted return and E[min(τ, T)] from the start of the greedy policy of ``q``.
 
     The greedy policy is uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`,
     tol 0), evaluated by :func:`abshape.mdp.kernels.chain_horizon_into` over ``time_limit``
     steps on its chain restricted to the states reachable from the start
-    (:func:`reachable_chain_into`). The result is reused when the greedy policy is unchanged on
-    the states the last evaluation reached (the reachable set, and so the result, is then the
-    same: exact, and nearly free late in training). ``scratch``: :func:`eval_scratch`, one per
-    run (it remembers the last evaluation).
+    (:func:`abshape.mdp.kernels.reachable_chain_into`, the chain
+    :func:`~abshape.mdp.finite_horizon_evaluation` builds over all states). The result is reused
+    when the greedy policy is unchanged on the states the last evaluation reached (the reachable
+    set, and so the result, is then the same: exact, and nearly free late in training).
+    ``scratch``: :func:`eval_scratch`, one per run (it remembers the last evaluation).
 
     Returns:
         (expected return, expected length).
@@ -316,15 +202,18 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
 
 @njit(cache=True, nogil=True)
 def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
-    """Buffers for :func:`evaluate_greedy`, allocated once per run."""
+    """Buffers for :func:`evaluate_greedy`, allocated once per run.
+
+    The greedy policy, the last evaluation (its policy, result, number of reached states and
+    which), the chain (:func:`abshape.mdp.kernels.chain_buffers`) and the two backward-induction
+    buffers.
+    """
+    (local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
+     level_end) = chain_buffers(n_states, nnz)
     return (np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0), np.zeros(2),
-            np.full(1, -1, np.int64), np.zeros(n_states, np.int64),
-            np.full(n_states, -1, np.int64), np.zeros(n_states, np.int64),
-            np.full(n_states, -1, np.int64),
-            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(nnz), np.zeros(nnz, np.bool_),
-            np.zeros(n_states + 1, np.int64), np.zeros(nnz, np.int64), np.zeros(nnz),
-            np.zeros(n_states), np.zeros((n_states, 2)), np.zeros((n_states, 2)),
-            np.zeros(n_states + 1, np.int64))
+            np.full(1, -1, np.int64), np.zeros(n_states, np.int64), local, reach, slot, c_nxt,
+            c_prob, c_rew, c_term, row, succ, weight, r_pi, np.zeros((n_states, 2)),
+            np.zeros((n_states, 2)), level_end)
 
 
 # --------------------------------------------------------------------------- episode log

@@ -1,7 +1,8 @@
 """Numba kernels over the CSR layout of :class:`~abshape.mdp.tabular.TabularMDP`.
 
-These are the single definition of the Bellman backups; the solvers and the compiled training
-engine (which evaluates greedy policies exactly during training) both call them. They live at
+These are the single definition of the Bellman backups and of a policy's chain; the solvers and
+the compiled training engine (which evaluates greedy policies exactly during training) both call
+them. They live at
 module level with ``cache=True`` so that every process reuses the compiled code from disk.
 
 Array names follow the model: ``ptr`` (pair offsets), ``nxt`` (next states), ``prob``, ``rew``,
@@ -70,6 +71,142 @@ def vi_sweep_gauss_seidel(ptr, nxt, prob, rew, term, gamma, n_actions, values, f
 
 
 @njit(cache=True, nogil=True)
+def chain_buffers(n_states, nnz):  # type: ignore[no-untyped-def]
+    """Scratch of :func:`reachable_chain_into` for a model with ``nnz`` transition entries.
+
+    Returns:
+        ``(local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
+        level_end)`` in the order :func:`reachable_chain_into` takes them.
+    """
+    return (np.full(n_states, -1, np.int64), np.zeros(n_states, np.int64),
+            np.full(n_states, -1, np.int64), np.zeros(nnz, np.int64), np.zeros(nnz),
+            np.zeros(nnz), np.zeros(nnz, np.bool_), np.zeros(n_states + 1, np.int64),
+            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(n_states),
+            np.zeros(n_states + 1, np.int64))
+
+
+@njit(cache=True, nogil=True)
+def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reach, slot, c_nxt,  # type: ignore[no-untyped-def]
+                         c_prob, c_rew, c_term, row, succ, weight, r_pi, level_end):
+    """The chain of a stochastic policy on the states reachable from the start, renumbered.
+
+    Breadth-first from the support of ``initial`` (in state order) along the policy's
+    non-terminating transitions: reachable state ``reach[i]`` becomes chain state i, its
+    successors ``succ[row[i]:row[i + 1]]`` (chain numbers) with weights ``weight``, and
+    ``r_pi[i]`` its expected reward, the input of :func:`chain_horizon_into`. Only these states
+    influence the values at the start, so evaluating this chain gives the start's values of the
+    whole model exactly. With every state in the support (as :func:`finite_horizon_evaluation`
+    does) the chain is the whole model and keeps the states' numbers.
+
+    Per state, entries with the same (s', reward, terminated) are merged first (summed weight
+    Σ_a π(a|s) p_k): tied actions, every unvisited state early in training, share their
+    successors, and zero-weight actions cost nothing.
+
+    ``local`` (S, filled with -1) and ``slot`` (S, -1) are scratch, left as found; ``c_*`` hold
+    one state's merged entries; :func:`chain_buffers` allocates all of them.
+
+    ``level_end[d]`` receives the number of states at distance <= d from the start (BFS
+    order: distances never decrease along ``reach``), for the pruned backward induction of
+    :func:`chain_horizon_into`.
+
+    Returns:
+        (number of reachable states n, number of them in the initial support, number of
+        distance levels).
+    """
+    n_states, n_actions = policy.shape
+    n = 0
+    for s in range(n_states):
+        if initial[s] > 0.0:
+            local[s] = n
+            reach[n] = s
+            n += 1
+    n_init = n
+    c_all = 0
+    row[0] = 0
+    i = 0
+    n_levels = 0
+    level_stop = n  # states 0..level_stop-1 are at distance <= n_levels
+    while i < n:
+        if i == level_stop:
+            level_end[n_levels] = level_stop
+            n_levels += 1
+            level_stop = n
+        s = reach[i]
+        c = 0
+        for a in range(n_actions):
+            w = policy[s, a]
+            if w == 0.0:
+                continue
+            sa = s * n_actions + a
+            for k in range(ptr[sa], ptr[sa + 1]):
+                s2 = nxt[k]
+                j = slot[s2]
+                if j >= 0 and c_rew[j] == rew[k] and c_term[j] == term[k]:
+                    c_prob[j] += w * prob[k]
+                else:
+                    slot[s2] = c
+                    c_nxt[c] = s2
+                    c_prob[c] = w * prob[k]
+                    c_rew[c] = rew[k]
+                    c_term[c] = term[k]
+                    c += 1
+        acc = 0.0
+        for j in range(c):
+            s2 = c_nxt[j]
+            slot[s2] = -1
+            pk = c_prob[j]
+            acc += pk * c_rew[j]
+            if not c_term[j]:
+                if local[s2] < 0:
+                    local[s2] = n
+                    reach[n] = s2
+                    n += 1
+                weight[c_all] = pk
+                succ[c_all] = local[s2]
+                c_all += 1
+        r_pi[i] = acc
+        i += 1
+        row[i] = c_all
+    level_end[n_levels] = n
+    n_levels += 1
+    for i in range(n):
+        local[reach[i]] = -1
+    return n, n_init, n_levels
+
+
+@njit(cache=True, nogil=True)
+def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
+    """Pad the first ``n`` rows of a chain in place to one length D (weight 0, own successor).
+
+    A fixed trip count keeps the inner loop of :func:`chain_horizon_into` predictable, and rows
+    of 4 (D <= 4 is padded to 4; grids have 3.8 entries per state on average) take its unrolled
+    path; the added zero terms leave every sum bit-identical. Skipped where padding would add
+    more than ``nnz + 4 n`` entries or overflow the buffers.
+    """
+    nnz = row[n]
+    deg = 0
+    for s in range(n):
+        deg = max(deg, row[s + 1] - row[s])
+    if deg <= 4:
+        deg = 4  # the unrolled 4-entry path of chain_horizon_into
+    if deg * n == nnz or deg * n > 2 * nnz + 4 * n or deg * n > succ.shape[0]:
+        return
+    end = nnz
+    for s in range(n - 1, -1, -1):
+        start = row[s]
+        dst = s * deg
+        length = end - start
+        for i in range(length - 1, -1, -1):  # dst >= start: copy from the top down
+            succ[dst + i] = succ[start + i]
+            weight[dst + i] = weight[start + i]
+        for i in range(length, deg):
+            succ[dst + i] = s
+            weight[dst + i] = 0.0
+        row[s + 1] = dst + deg
+        end = start
+
+
+@njit(cache=True, nogil=True)
 def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new, level_end):  # type: ignore[no-untyped-def]
     """Backward induction over ``horizon`` steps on a policy's chain, in the given buffers.
 
@@ -84,7 +221,7 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
 
     ``cur`` and ``new`` are (at least ``n_states``, 2) buffers, overwritten: J and L of a state
     side by side, so each successor costs one cache line, not two (measured 1.3x faster). Rows
-    may be padded with zero weights (the engine pads them to one length, so the inner loop's
+    may be padded with zero weights (:func:`pad_rows` makes them one length, so the inner loop's
     trip count is predictable): adding 0.0 leaves every sum bit-identical.
 
     ``level_end`` limits the work to what the values at the chain's first states need:
@@ -164,9 +301,9 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
         L_t(s) = 1 + Σ_a π(a|s) Σ_k p_k (1 - term_k) L_{t+1}(s'_k)
 
     so ``J_0`` is the expected discounted return of an episode truncated at ``horizon`` steps and
-    ``L_0(s) = E[min(τ, horizon)]``, τ the termination time. The policy's chain (r_π and the
-    non-terminating entries weighted by π(a|s) p_k) is built once, so each of the ``horizon``
-    backward steps is two branch-free multiply-adds per entry.
+    ``L_0(s) = E[min(τ, horizon)]``, τ the termination time. The policy's chain is the one the
+    training engine evaluates (:func:`reachable_chain_into`), built once with every state as a
+    start, so its states keep their numbers and every state gets its values.
 
     Args:
         ptr: pair offsets of the model.
@@ -181,35 +318,15 @@ def finite_horizon_evaluation(ptr, nxt, prob, rew, term, gamma, policy, horizon)
     Returns:
         (J_0, L_0), each of shape (S,).
     """
-    n_states, n_actions = policy.shape
-    count = 0
-    for s in range(n_states):
-        for a in range(n_actions):
-            if policy[s, a] != 0.0:
-                sa = s * n_actions + a
-                count += ptr[sa + 1] - ptr[sa]
-    row = np.zeros(n_states + 1, np.int64)
-    weight = np.empty(count)
-    succ = np.empty(count, np.int64)
-    r_pi = np.zeros(n_states)
-    c = 0
-    for s in range(n_states):
-        for a in range(n_actions):
-            w = policy[s, a]
-            if w == 0.0:
-                continue
-            sa = s * n_actions + a
-            for k in range(ptr[sa], ptr[sa + 1]):
-                pk = w * prob[k]
-                r_pi[s] += pk * rew[k]
-                if not term[k]:
-                    weight[c] = pk
-                    succ[c] = nxt[k]
-                    c += 1
-        row[s + 1] = c
-    out = chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon,
-                             np.empty((n_states, 2)), np.empty((n_states, 2)),
-                             np.full(1, n_states, np.int64))
+    n_states = policy.shape[0]
+    (local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
+     level_end) = chain_buffers(n_states, nxt.shape[0])
+    n, _, n_levels = reachable_chain_into(ptr, nxt, prob, rew, term, policy,
+                                          np.ones(n_states), local, reach, slot, c_nxt, c_prob,
+                                          c_rew, c_term, row, succ, weight, r_pi, level_end)
+    pad_rows(row, succ, weight, n)
+    out = chain_horizon_into(row, succ, weight, r_pi, n, gamma, horizon, np.empty((n, 2)),
+                             np.empty((n, 2)), level_end[:n_levels])
     return out[:, 0].copy(), out[:, 1].copy()
 
 
