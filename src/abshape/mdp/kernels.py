@@ -207,6 +207,37 @@ def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
+def _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end):  # type: ignore[no-untyped-def]
+    """:func:`chain_horizon_into` for chains whose rows all hold exactly 4 entries.
+
+    The same sums without the inner loop, and added pairwise, (w0 c0 + w1 c1) + (w2 c2 + w3 c3),
+    which halves the chain of dependent additions. A function of its own: inside
+    :func:`chain_horizon_into` the same loop ran 1.4x slower (measured), and adding in turn
+    1.4x slower again. Rows with fewer than four real entries (the rest padded with zeros) get
+    the same bits as the general loop; full rows may differ from it in rounding.
+    """
+    last_level = level_end.shape[0] - 1
+    for t in range(horizon - 1, -1, -1):
+        m = level_end[t] if t < last_level else level_end[last_level]
+        for s in range(m):
+            i = 4 * s
+            w0 = weight[i]
+            w1 = weight[i + 1]
+            w2 = weight[i + 2]
+            w3 = weight[i + 3]
+            x0 = succ[i]
+            x1 = succ[i + 1]
+            x2 = succ[i + 2]
+            x3 = succ[i + 3]
+            j = (w0 * cur[x0, 0] + w1 * cur[x1, 0]) + (w2 * cur[x2, 0] + w3 * cur[x3, 0])
+            ln = (w0 * cur[x0, 1] + w1 * cur[x1, 1]) + (w2 * cur[x2, 1] + w3 * cur[x3, 1])
+            new[s, 0] = r_pi[s] + gamma * j
+            new[s, 1] = 1.0 + ln
+        cur, new = new, cur
+    return cur
+
+
+@njit(cache=True, nogil=True)
 def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new, level_end):  # type: ignore[no-untyped-def]
     """Backward induction over ``horizon`` steps on a policy's chain, in the given buffers.
 
@@ -245,35 +276,8 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
             four = False
             break
     last_level = level_end.shape[0] - 1
-    if four:
-        # Every row holds exactly 4 entries (grids, padded by the engine): the same sums
-        # without the inner loop, which measured 2.3x faster. Starting from the first product
-        # instead of 0.0 + it changes no bits: the only difference would be the sign of a zero,
-        # and r_π(s) + γ·(-0.0) equals r_π(s) + γ·0.0.
-        for t in range(horizon - 1, -1, -1):
-            m = level_end[t] if t < last_level else level_end[last_level]
-            for s in range(m):
-                i = 4 * s
-                w0 = weight[i]
-                w1 = weight[i + 1]
-                w2 = weight[i + 2]
-                w3 = weight[i + 3]
-                x0 = succ[i]
-                x1 = succ[i + 1]
-                x2 = succ[i + 2]
-                x3 = succ[i + 3]
-                j = w0 * cur[x0, 0]
-                j += w1 * cur[x1, 0]
-                j += w2 * cur[x2, 0]
-                j += w3 * cur[x3, 0]
-                ln = w0 * cur[x0, 1]
-                ln += w1 * cur[x1, 1]
-                ln += w2 * cur[x2, 1]
-                ln += w3 * cur[x3, 1]
-                new[s, 0] = r_pi[s] + gamma * j
-                new[s, 1] = 1.0 + ln
-            cur, new = new, cur
-        return cur
+    if four:  # grids, padded by pad_rows
+        return _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end)
     for t in range(horizon - 1, -1, -1):
         m = level_end[t] if t < last_level else level_end[last_level]
         for s in range(m):
