@@ -5,7 +5,7 @@ Everything here is dependency-free (numpy only) so that every layer can import i
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -85,3 +85,27 @@ def available_cores() -> int:
     if hasattr(os, "sched_getaffinity"):
         return max(1, len(os.sched_getaffinity(0)))
     return max(1, os.cpu_count() or 1)
+
+
+LOG_REFRESH_S = 30.0
+"""Seconds between progress lines when stderr is not a terminal (a log file, a batch job)."""
+
+
+def progress_bar(total: int, desc: str, unit: str, **kwargs: Any) -> Any:
+    """A tqdm bar on stderr: live on a terminal, one line every :data:`LOG_REFRESH_S` in a log.
+
+    tqdm redraws up to ten times a second; written to a file, every redraw is a line, so a
+    sweep's log would fill with thousands of them.
+
+    Example:
+        >>> with progress_bar(3, "demo", "run", disable=True) as bar:
+        ...     bar.update(3)
+    """
+    import sys
+
+    from tqdm import tqdm
+
+    live = sys.stderr.isatty()
+    kwargs.setdefault("mininterval", 0.1 if live else LOG_REFRESH_S)
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=live,
+                **kwargs)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from abshape.core import AbshapeError, available_cores
+from abshape.core import AbshapeError, available_cores, progress_bar
 
 PRESETS: dict[str, tuple[str, str]] = {
     "rooms8-shaped": ("fig3b", "shaped"),
@@ -107,9 +107,7 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers or min(len(seeds), available_cores())
     progress = None
     if not args.json:
-        from tqdm import tqdm
-
-        progress = tqdm(total=len(seeds), desc=f"train {curve}", unit="run", leave=False)
+        progress = progress_bar(len(seeds), f"train {curve}", "run", leave=False)
     t0 = time.perf_counter()
     results = []
     with ThreadPoolExecutor(max(1, workers)) as pool:

@@ -42,7 +42,7 @@ from abshape.agents.dqn.config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult
 from abshape.agents.engine import train_tabular
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, progress_bar
 from abshape.envs.office import (
     OFFICE_GAMMAS,
     OFFICE_TIME_LIMITS,
@@ -274,8 +274,7 @@ def _pool(workers: int) -> ProcessPoolExecutor:
 def _progress_bar(total: int, enabled: bool, desc: str) -> Any:
     if not enabled:
         return None
-    from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit="run")
+    return progress_bar(total, desc, "run")
 
 
 # ------------------------------------------------------------------------------- summaries

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import sys
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, progress_bar
 from abshape.experiments.backends import DEFAULT_POOL, run_tasks
 from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.results import (
@@ -152,11 +151,8 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     total_steps = sum(t.total_steps for t in pending)
     bar: Any = None
     if progress and pending:
-        from tqdm import tqdm
-
-        bar = tqdm(total=total_steps, unit="step", unit_scale=True, file=sys.stderr,
-                   desc="reproduce", dynamic_ncols=True, smoothing=0.1)
-        bar.set_postfix_str(f"runs {stats.skipped}/{stats.tasks}")
+        bar = progress_bar(total_steps, "reproduce", "step", unit_scale=True, smoothing=0.1)
+        bar.set_postfix_str(f"runs {stats.skipped}/{stats.tasks}", refresh=False)
     start = time.perf_counter()
     try:
         for task, arrays in run_tasks(pending, backend, workers, pool, address):
@@ -167,7 +163,8 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
             stats.steps += task.total_steps
             if bar is not None:
                 bar.update(task.total_steps)
-                bar.set_postfix_str(f"runs {stats.skipped + stats.trained}/{stats.tasks}")
+                bar.set_postfix_str(f"runs {stats.skipped + stats.trained}/{stats.tasks}",
+                                    refresh=False)
     finally:
         stats.wall_s = time.perf_counter() - start
         if bar is not None:
