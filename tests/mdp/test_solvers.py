@@ -109,6 +109,41 @@ def test_stochastic_policy_evaluation_matches_dense_linear_algebra(seed):
     np.testing.assert_allclose(ret, v, atol=1e-9)
 
 
+def _dense_finite_horizon(m: TabularMDP, pi: np.ndarray, horizon: int):
+    """J_0 and L_0 by backward induction on dense matrices: the independent reference."""
+    P = np.zeros((m.n_states, m.n_actions, m.n_states))  # non-terminating mass only
+    for sa in range(m.n_states * m.n_actions):
+        for k in range(m.ptr[sa], m.ptr[sa + 1]):
+            if not m.terminated[k]:
+                P[sa // m.n_actions, sa % m.n_actions, m.next_state[k]] += m.prob[k]
+    P_pi = np.einsum("sa,sat->st", pi, P)
+    r_pi = np.einsum("sa,sa->s", pi, m.expected_reward())
+    J = np.zeros(m.n_states)
+    L = np.zeros(m.n_states)
+    for _ in range(horizon):
+        J, L = r_pi + m.gamma * P_pi @ J, 1.0 + P_pi @ L
+    return J, L
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("ties", [False, True])
+def test_finite_horizon_matches_dense_backward_induction(seed, ties):
+    # random models (long rows: the general loop) and a slippery grid (rows of at most four
+    # entries: the unrolled path), policies deterministic or uniform over random ties
+    from abshape.envs.grid import grid_mdp
+    from abshape.envs.maps import load_map
+
+    rng = np.random.default_rng(seed)
+    for m in (random_mdp(seed), grid_mdp(load_map("rooms4"), 0.2, 0.95)):
+        q = rng.integers(0, 2 if ties else 10**6, size=(m.n_states, m.n_actions)).astype(float)
+        pi = greedy_policy(q)
+        for horizon in (1, 7, 60):
+            ret, length = finite_horizon_evaluation(m, pi, horizon)
+            want_ret, want_len = _dense_finite_horizon(m, pi, horizon)
+            np.testing.assert_allclose(ret, want_ret, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(length, want_len, rtol=1e-12, atol=1e-12)
+
+
 def test_expected_steps_infinite_when_termination_not_certain():
     m = chain(3, 0.9)
     stay = np.ones(4, dtype=np.int64)  # action 1: stay forever

@@ -2,8 +2,8 @@
 
 These are the single definition of the Bellman backups and of a policy's chain; the solvers and
 the compiled training engine (which evaluates greedy policies exactly during training) both call
-them. They live at
-module level with ``cache=True`` so that every process reuses the compiled code from disk.
+them. They live at module level with ``cache=True`` so that every process reuses the compiled
+code from disk.
 
 Array names follow the model: ``ptr`` (pair offsets), ``nxt`` (next states), ``prob``, ``rew``,
 ``term`` (the transition terminates inside the MDP, so its successor is not bootstrapped).
