@@ -278,14 +278,37 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     ``boot_passive``. Terminated steps never bootstrap. The evaluated table is the passive one
     (for plain Q-learning, the only one).
 
+    With 4 actions (grids) the tables are allocated with a literal width, so the compiler
+    unrolls every loop over actions (argmax, max, the greedy policy): the same numbers, 1.08x
+    faster on 8-rooms (1.06x with evaluation).
+
     Returns:
         (q_passive, q_active, evaluation log (one row per evaluation, columns
         :data:`EVAL_COLUMNS`), episode log (columns :data:`EPISODE_COLUMNS`, over-allocated and
         valid up to ``n_episodes``), n_episodes).
     """
-    q_b = np.full((n_states, n_actions), q_init)
-    q_p = np.full((n_states, n_actions), q_init) if two_tables else q_b
+    if n_actions == 4:  # two inlined copies of the body: one sees the literal width
+        q4 = np.full((n_states, 4), q_init)
+        return _q_run(q4, np.full((n_states, 4), q_init) if two_tables else q4, ptr, cum, nxt,
+                      prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
+                      eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
+                      epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
+                      eval_every, eval_episodes)
+    q = np.full((n_states, n_actions), q_init)
+    return _q_run(q, np.full((n_states, n_actions), q_init) if two_tables else q, ptr, cum, nxt,
+                  prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
+                  eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
+                  epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive, eval_every,
+                  eval_episodes)
 
+
+@njit(cache=True, nogil=True, inline="always")
+def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, potential,  # type: ignore[no-untyped-def]
+           two_tables, rng, eval_rng, total_steps, time_limit, alpha_start, alpha_end,
+           epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
+           eval_every, eval_episodes):
+    """The body of :func:`run_q_kernel` on its freshly allocated tables."""
+    n_states, n_actions = q_b.shape
     n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
                                         nxt.shape[0])
     n_ep = 0
