@@ -42,6 +42,18 @@ def test_bad_input_exits_2(argv, message, capsys):
     assert message in capsys.readouterr().err
 
 
+def test_unwritable_output_exits_2_with_one_line(tmp_path, capsys):
+    d = tiny_dict("fig3a", runs=1)
+    cfg = tmp_path / "mine.json"
+    cfg.write_text(json.dumps(d))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")  # --out below a regular file cannot be created, even by root
+    assert main(["reproduce", "--config", str(cfg), "--out", str(blocker / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert str(blocker) in err and "check the path" in err
+
+
 def test_bad_config_value_exits_2(tmp_path, capsys):
     d = tiny_dict("fig3a")
     d["curves"]["shaped"]["agent"]["epsilon_strat"] = 0.5

@@ -1,6 +1,7 @@
 """The ``abshape`` command line: one subcommand per module in this package.
 
-Every command reports bad input as one line on stderr and exits with status 2, no traceback.
+Every command reports bad input (including a path it cannot read or write) as one line on
+stderr and exits with status 2, no traceback.
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         status = args.func(args)
     except AbshapeError as err:
         print(f"abshape {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a path that cannot be read or written: also bad input
+        where = f": {err.filename}" if err.filename else ""
+        print(f"abshape {args.command}: error: {err.strerror or err}{where}; check the path "
+              "and that it can be written", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"abshape {args.command}: interrupted", file=sys.stderr)
