@@ -60,6 +60,35 @@ def test_wrapper_rejects_bad_potentials():
     shaped = PotentialShaping(env, lambda obs: float("inf"), 0.9)
     with pytest.raises(AbshapeError):
         shaped.reset(seed=0)
+    with pytest.raises(AbshapeError, match=r"shape \(3,\).*16 observations"):
+        PotentialShaping(env, np.zeros(3), 0.9)
+    with pytest.raises(AbshapeError, match=r"potential\[5\] is nan"):
+        PotentialShaping(env, np.where(np.arange(16) == 5, np.nan, 0.0), 0.9)
+    with pytest.raises(AbshapeError, match="Discrete observation space"):
+        PotentialShaping(gym.make("CartPole-v1"), np.zeros(4), 0.9)
+    with pytest.raises(AbshapeError, match="callable of the observation or an array"):
+        PotentialShaping(env, "not a potential", 0.9)
+
+
+def test_wrapper_takes_a_list_and_honours_the_space_start():
+    class Shifted(gym.Env):  # observations 10..12, as gym.spaces.Discrete(3, start=10)
+        observation_space = gym.spaces.Discrete(3, start=10)
+        action_space = gym.spaces.Discrete(1)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self._s = 10
+            return self._s, {}
+
+        def step(self, action):
+            self._s += 1
+            return self._s, 0.0, self._s == 12, False, {}
+
+    env = PotentialShaping(Shifted(), [0.0, 1.0, 2.0], gamma=0.5)
+    _, info = env.reset(seed=0)
+    assert info["potential"] == 0.0
+    _, r, *_ = env.step(0)
+    assert r == pytest.approx(0.5 * 1.0 - 0.0)  # Φ(11) = table[1]
 
 
 def test_mapping_potential_and_composition():

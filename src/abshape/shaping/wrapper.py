@@ -12,7 +12,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, check_finite
 from abshape.shaping.bonus import end_mode_code, shaping_bonus
 
 
@@ -22,7 +22,11 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
     Args:
         env: the env to shape.
         potential: Φ, a function of the observation (e.g. ``lambda obs: values[phi(obs)]``), or
-            an array indexed by a Discrete observation.
+            an array with one value per observation of a Discrete observation space.
+
+    Raises:
+        AbshapeError: for γ outside [0, 1], an unknown end mode, or a potential array that does
+            not fit the observation space or holds NaN.
         gamma: discount of the learner (the bonus must use the learner's γ).
         end_mode: ``"kept"`` (biased, the paper's) or ``"zeroed"`` (return-invariant) potential
             at episode ends, terminated or truncated alike.
@@ -44,15 +48,10 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         super().__init__(env)
         if not 0.0 <= gamma <= 1.0:
             raise AbshapeError(f"gamma is {gamma}; it must be in [0, 1]")
-        if isinstance(potential, np.ndarray):
-            table = np.asarray(potential, dtype=np.float64)
-            if not np.all(np.isfinite(table)):
-                raise AbshapeError("the potential table holds NaN or inf")
-            self._potential: Callable[[Any], float] = lambda obs: float(table[int(obs)])
-        elif callable(potential):
-            self._potential = potential
+        if callable(potential):
+            self._potential: Callable[[Any], float] = potential
         else:
-            raise AbshapeError("potential must be a callable of the observation or an array")
+            self._potential = _table_potential(env.observation_space, potential)
         self.gamma = float(gamma)
         self.end_mode = end_mode_code(end_mode)
         self._last_potential = 0.0
@@ -79,3 +78,24 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         self._last_potential = phi_next
         info = dict(info, raw_reward=float(reward), potential=phi_next, shaping_bonus=bonus)
         return obs, float(reward) + bonus, terminated, truncated, info
+
+
+def _table_potential(space: gym.Space[Any], potential: Any) -> Callable[[Any], float]:
+    """Φ as a lookup in an array with one finite value per observation of ``space``."""
+    try:
+        table = np.asarray(potential, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise AbshapeError(
+            "potential must be a callable of the observation or an array of numbers, got "
+            f"{type(potential).__name__}") from None
+    if not isinstance(space, gym.spaces.Discrete):
+        raise AbshapeError(
+            f"a potential array needs a Discrete observation space, but the env's is {space}; "
+            "pass a callable of the observation instead")
+    n, start = int(space.n), int(space.start)
+    if table.shape != (n,):
+        raise AbshapeError(
+            f"the potential array has shape {table.shape}, but the env has {n} observations: "
+            f"give one value per observation, shape ({n},)")
+    check_finite("potential", table)
+    return lambda obs: float(table[int(obs) - start])
