@@ -189,3 +189,11 @@ def test_tensorboard_logger_needs_tensorboard_or_says_so(tmp_path) -> None:  # t
     log("x", 1.0, 0)
     log.writer.flush()  # type: ignore[attr-defined]
     assert any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), "high"])
+def test_a_potential_that_is_not_a_finite_number_stops_training(bad) -> None:  # type: ignore[no-untyped-def]
+    cfg = DQNConfig(total_steps=300, learning_starts=100, hidden=(8,), eval_every=0,
+                    eval_episodes=1)
+    with pytest.raises(AbshapeError, match="potential of observation"):
+        train_dqn(CorridorEnv(), cfg, seed=0, potential=lambda obs: bad)

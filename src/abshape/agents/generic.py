@@ -47,7 +47,7 @@ from abshape.agents.kernels import (
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, Transition
 from abshape.mdp.tabular import TabularMDP
-from abshape.shaping.bonus import end_mode_code
+from abshape.shaping.bonus import end_mode_code, potential_value
 
 __all__ = [
     "DelayedQLearner",
@@ -188,10 +188,7 @@ class QLearner:
 
     def _phi_of(self, obs: Any) -> float:
         assert self._phi_fn is not None
-        value = float(self._phi_fn(obs))
-        if not np.isfinite(value):
-            raise AbshapeError(f"the potential of observation {obs!r} is {value}")
-        return value
+        return potential_value(self._phi_fn, obs)
 
     def act(self, obs: Any, explore: bool = True) -> int:
         """ε-greedy on the active table when exploring, else greedy on the passive one."""

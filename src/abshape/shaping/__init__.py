@@ -1,6 +1,13 @@
 """Potential-based shaping from abstract values: Φ = V_{i+1} ∘ φ_i (Eq. 3), F (Eq. 1)."""
 
-from abshape.shaping.bonus import KEPT, ZEROED, EndMode, end_mode_code, shaping_bonus
+from abshape.shaping.bonus import (
+    KEPT,
+    ZEROED,
+    EndMode,
+    end_mode_code,
+    potential_value,
+    shaping_bonus,
+)
 from abshape.shaping.mapping import (
     FunctionMapping,
     GoalConsistency,
@@ -21,5 +28,6 @@ __all__ = [
     "TabularMapping",
     "end_mode_code",
     "goal_consistency",
+    "potential_value",
     "shaping_bonus",
 ]

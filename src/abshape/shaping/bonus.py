@@ -14,7 +14,9 @@ ordinary callable from Python too.
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from collections.abc import Callable
+from typing import Any, Literal
 
 from numba import njit
 
@@ -64,3 +66,28 @@ def end_mode_code(mode: str) -> int:
             f"unknown potential end mode {mode!r}; use 'kept' (biased, the paper's) or "
             "'zeroed' (return-invariant)"
         ) from None
+
+
+def potential_value(potential: Callable[[Any], Any], obs: Any) -> float:
+    """Φ(obs) from a potential given as a function of the observation, checked.
+
+    The one check every caller of a user's potential function makes (the wrapper, the generic
+    learners, the DQN): a value that is not a finite number stops training at once, naming the
+    observation, instead of spreading NaN through the learner.
+
+    Raises:
+        AbshapeError: if Φ(obs) is not a number, or is NaN or infinite.
+
+    Example:
+        >>> potential_value(lambda obs: obs / 2, 3)
+        1.5
+    """
+    raw = potential(obs)
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise AbshapeError(
+            f"the potential of observation {obs!r} is {raw!r}, not a number") from None
+    if not math.isfinite(value):
+        raise AbshapeError(f"the potential of observation {obs!r} is {value}; it must be finite")
+    return value

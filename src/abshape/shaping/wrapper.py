@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from abshape.core import AbshapeError, check_finite
-from abshape.shaping.bonus import end_mode_code, shaping_bonus
+from abshape.shaping.bonus import end_mode_code, potential_value, shaping_bonus
 
 
 class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
@@ -57,10 +57,7 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         self._last_potential = 0.0
 
     def _phi(self, obs: Any) -> float:
-        value = float(self._potential(obs))
-        if not np.isfinite(value):
-            raise AbshapeError(f"the potential of observation {obs!r} is {value}")
-        return value
+        return potential_value(self._potential, obs)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         """Reset and remember Φ(s_0)."""

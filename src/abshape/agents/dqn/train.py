@@ -18,7 +18,7 @@ from abshape.agents.dqn.agent import DQNAgent, ObsEncoder
 from abshape.agents.dqn.config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult, derive_seed
 from abshape.core import AbshapeError
-from abshape.shaping.bonus import end_mode_code, shaping_bonus
+from abshape.shaping.bonus import end_mode_code, potential_value, shaping_bonus
 
 Potential = Callable[[np.ndarray], float]
 Logger = Callable[[str, float, int], None]
@@ -163,7 +163,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         do_eval(0)
     obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
     feats, head = encoder(obs)
-    phi = potential(obs) if shaped else 0.0  # type: ignore[misc]
+    phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
     ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
     t0 = time.perf_counter()
     reported = step
@@ -177,7 +177,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         ended = bool(terminated or truncated)
         next_feats, next_head = encoder(obs)
         if shaped:
-            phi_next = float(potential(obs))  # type: ignore[misc]
+            phi_next = potential_value(potential, obs)  # type: ignore[arg-type]
             shaped_r = r + shaping_bonus(phi, phi_next, gamma, ended, end_mode)
             phi = phi_next
         else:
@@ -214,7 +214,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
             ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
             obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
             feats, head = encoder(obs)
-            phi = potential(obs) if shaped else 0.0  # type: ignore[misc]
+            phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
             stopping = stop_at is not None and step >= stop_at
             if on_checkpoint is not None and (stopping or (next_ckpt > 0 and step >= next_ckpt)):
                 train_time += time.perf_counter() - t0
