@@ -131,6 +131,14 @@ def test_shaping_bonus_and_raw_reward_are_both_stored() -> None:
     np.testing.assert_array_equal(buf[:, 7], raw)   # terminated exactly at the goal
 
 
+@pytest.mark.parametrize("hidden", ["64", 64, [64.5], [True], []])
+def test_hidden_must_be_a_list_of_integers(hidden) -> None:  # type: ignore[no-untyped-def]
+    # "64" used to become two layers of 6 and 4 units
+    with pytest.raises(AbshapeError, match="list of integers"):
+        DQNConfig(hidden=hidden)
+    assert DQNConfig(hidden=np.array([8, 4])).hidden == (8, 4)
+
+
 def test_bad_config_names_the_field() -> None:
     with pytest.raises(AbshapeError, match="batch_size"):
         DQNConfig(batch_size=0)

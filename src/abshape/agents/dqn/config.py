@@ -8,6 +8,7 @@ per 4 env steps (as good per env step as one per step, 4x faster).
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -94,7 +95,15 @@ class DQNConfig:
     log_every: int = 1_000
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        hidden = self.hidden
+        iterable = hasattr(hidden, "__iter__") and not isinstance(hidden, str | bytes)
+        sizes = tuple(hidden) if iterable else ()
+        if not sizes or not all(isinstance(h, numbers.Integral) and not isinstance(h, bool)
+                                for h in sizes):
+            raise AbshapeError(
+                f"DQNConfig.hidden is {hidden!r}; give the layer sizes as a list of integers, "
+                "e.g. [64, 64, 64]")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in sizes))
         positive = ("total_steps", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                     "target_update_interval", "eval_episodes", "num_threads", "log_every")
         for name in positive:
