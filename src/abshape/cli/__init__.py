@@ -48,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:  # a path that cannot be read or written: also bad input
         where = f": {err.filename}" if err.filename else ""
         print(f"abshape {args.command}: error: {err.strerror or err}{where}; check the path "
-              "and that it can be written", file=sys.stderr)
+              "and its permissions", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"abshape {args.command}: interrupted", file=sys.stderr)

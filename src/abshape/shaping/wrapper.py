@@ -23,13 +23,13 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         env: the env to shape.
         potential: Φ, a function of the observation (e.g. ``lambda obs: values[phi(obs)]``), or
             an array with one value per observation of a Discrete observation space.
+        gamma: discount of the learner (the bonus must use the learner's γ).
+        end_mode: ``"kept"`` (biased, the paper's) or ``"zeroed"`` (return-invariant) potential
+            at episode ends, terminated or truncated alike.
 
     Raises:
         AbshapeError: for γ outside [0, 1], an unknown end mode, or a potential array that does
             not fit the observation space or holds NaN.
-        gamma: discount of the learner (the bonus must use the learner's γ).
-        end_mode: ``"kept"`` (biased, the paper's) or ``"zeroed"`` (return-invariant) potential
-            at episode ends, terminated or truncated alike.
 
     ``info`` gains ``raw_reward``, ``potential`` (Φ(s')) and ``shaping_bonus`` (F).
 
