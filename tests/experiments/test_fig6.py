@@ -84,9 +84,11 @@ def test_fig6_grid_writes_summary_and_resumes(tmp_path) -> None:  # type: ignore
 
 @pytest.mark.slow
 @pytest.mark.deep
-def test_fig6_at_a_reduced_budget(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_fig6_at_a_reduced_budget(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     pytest.importorskip("torch")
+    monkeypatch.setattr(fig6, "CHECKPOINT_EVERY", 1000)  # the runs checkpoint as they train
     s = fig6.run_fig6(tmp_path, runs=2, steps=4000, workers=2, progress=False)
+    assert not list((tmp_path / "fig6" / "runs").glob("*_ckpt.*"))  # removed once saved
     on_disk = json.loads((tmp_path / "fig6" / "summary.json").read_text())
     for key in ("dqn", "dqn_shaped", "dqn_shaped_passive"):
         for field in ("final_success_rate", "steps_to_80pct_success", "training_success_rate"):
@@ -174,3 +176,42 @@ def test_exploring_starts_give_the_grid_values_where_the_robot_goes() -> None:
     assert np.mean(np.abs(v_fix[live] - exact[live])) < 0.05
     with pytest.raises(AbshapeError, match="grid_starts"):
         fig6.train_grid_levels([0], grid_starts="everywhere")
+
+
+def test_an_interrupted_dqn_run_resumes_from_its_checkpoint(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("torch")
+    from abshape.agents.dqn import save_checkpoint, train_dqn
+    from abshape.envs.office import office_product, office_task
+    from abshape.mdp import value_iteration
+
+    monkeypatch.setattr(fig6, "CHECKPOINT_EVERY", 400)
+    cfg = fig6.fig6_dqn_config(1_200, passive=False, hidden=(8,), eval_every=600,
+                               eval_episodes=1)
+    v_grid = value_iteration(office_product("grid")).values  # shaped: returns tell runs apart
+    spec = {"config": cfg.to_dict(), "seed": 1, "time_limit": 60, "v_grid": v_grid.tolist()}
+    full = fig6._run_dqn_task(spec)
+    potential = fig6.robot_potential(v_grid, robot_gamma=cfg.gamma)
+
+    def interrupted(seed: int, key: str) -> str:
+        """A run of ``seed`` stopped after ~500 steps, its checkpoint tagged ``key``."""
+        base = tmp_path / f"seed{seed}_{key}"
+        env, head = fig6.make_robot_env(60)
+        eval_env, _ = fig6.make_robot_env(60)
+        train_dqn(env, cfg, seed=seed, potential=potential, eval_env=eval_env, head_index=head,
+                  n_heads=office_task().n_states, stop_at=500,
+                  on_checkpoint=lambda t, m: save_checkpoint(base, t, dict(m, settings_hash=key)))
+        return str(base)
+
+    def same(a: dict, b: dict) -> bool:  # type: ignore[type-arg]
+        return all(np.array_equal(a[k], b[k]) for k in ("eval_return", "episode_end_step",
+                                                        "episode_shaped_return"))
+
+    # its own checkpoint: the resumed run is the uninterrupted one, bit for bit
+    own = fig6._run_dqn_task(dict(spec, checkpoint=interrupted(1, "k"), settings_hash="k"))
+    assert same(own, full)
+    # another seed's checkpoint under the same hash is resumed (so resuming did happen) ...
+    foreign = interrupted(2, "k")
+    assert not same(fig6._run_dqn_task(dict(spec, checkpoint=foreign, settings_hash="k")), full)
+    # ... and ignored when the settings hash differs: a fresh start
+    fresh = fig6._run_dqn_task(dict(spec, checkpoint=interrupted(2, "old"), settings_hash="new"))
+    assert same(fresh, full)

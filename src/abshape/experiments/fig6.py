@@ -247,11 +247,32 @@ def _existing(path: Path, key: str, on_change: str, also: Sequence[str] = ()) ->
                        "on_change='rerun' (--on-change rerun)")
 
 
+CHECKPOINT_EVERY = 20_000
+"""Env steps between the checkpoints of a fig6 DQN run (at the next episode end): an interrupted
+run resumes from its last one, bit for bit, losing at most this many steps."""
+
+
+def _checkpoint_base(run_path: Path) -> Path:
+    """Where run file ``X.npz`` keeps its checkpoint while it trains: ``X_ckpt.pt/.json``."""
+    return run_path.with_name(f"{run_path.stem}_ckpt")
+
+
+def _remove_checkpoint(base: Path) -> None:
+    for suffix in (".json", ".pt"):  # the JSON first: without it the checkpoint is incomplete
+        base.with_suffix(suffix).unlink(missing_ok=True)
+
+
 def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
-    """One DQN run (a process-pool task): returns the run's arrays."""
+    """One DQN run (a process-pool task): returns the run's arrays.
+
+    With ``spec["checkpoint"]`` (a path without suffix) and ``spec["settings_hash"]`` the run
+    checkpoints every ``spec["checkpoint_every"]`` steps (default :data:`CHECKPOINT_EVERY`) and,
+    if a complete checkpoint with the same settings hash is there, resumes from it
+    (bit-identical to an uninterrupted run).
+    """
     import torch
 
-    from abshape.agents.dqn import train_dqn
+    from abshape.agents.dqn import load_checkpoint, save_checkpoint, train_dqn
 
     torch.set_num_threads(1)
     cfg = DQNConfig.from_dict(spec["config"])
@@ -260,8 +281,28 @@ def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
     potential = None if spec["v_grid"] is None else robot_potential(
         np.asarray(spec["v_grid"]), time_scale=spec.get("potential_time_scale"),
         robot_gamma=cfg.gamma)
+    ckpt = spec.get("checkpoint")
+    key = spec.get("settings_hash")
+    resume = None
+    sink = None
+    if ckpt is not None:
+        base = Path(ckpt)
+        if base.with_suffix(".json").exists() and base.with_suffix(".pt").exists():
+            try:
+                tensors, meta = load_checkpoint(base)
+            except (AbshapeError, OSError, ValueError, RuntimeError):
+                tensors, meta = {}, {}  # unreadable: start afresh, it is overwritten
+            if meta.get("settings_hash") == key:
+                resume = (tensors, meta)
+
+        def sink(tensors: dict[str, Any], meta: dict[str, Any]) -> None:
+            save_checkpoint(base, tensors, dict(meta, settings_hash=key))
+
     run = train_dqn(env, cfg, seed=spec["seed"], potential=potential, eval_env=eval_env,
-                    head_index=head, n_heads=office_task().n_states)
+                    head_index=head, n_heads=office_task().n_states,
+                    checkpoint_every=(int(spec.get("checkpoint_every", CHECKPOINT_EVERY))
+                                      if sink is not None else 0),
+                    on_checkpoint=sink, resume=resume)
     return run.to_arrays()
 
 
@@ -474,7 +515,10 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
             meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
             path = fig_dir / "runs" / f"{variant}_seed{seed}.npz"
             if not _existing(path, key, on_change, also=(levels_key,)):
-                tasks.append((path, spec, meta))
+                # checkpoint settings travel beside the spec, outside the hashed settings
+                task = dict(spec, checkpoint=str(_checkpoint_base(path)), settings_hash=key,
+                            checkpoint_every=CHECKPOINT_EVERY)
+                tasks.append((path, task, meta))
 
     t0 = time.perf_counter()
     bar = _progress_bar(len(tasks), progress, "fig6")
@@ -484,6 +528,7 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
                 (pool.submit(_run_dqn_task, spec), path, meta) for path, spec, meta in tasks]
             for fut, path, meta in futures:
                 save_run(path, fut.result(), meta)
+                _remove_checkpoint(_checkpoint_base(path))
                 if bar is not None:
                     bar.update(1)
     if bar is not None:
