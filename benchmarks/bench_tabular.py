@@ -2,6 +2,8 @@
 
 Compiled: 500k steps per seed, 10 seeds, evaluation every 2000 steps (10 greedy rollouts plus the
 exact evaluation), seeds spread over all cores. Per-core figure = total steps / wall / workers.
+``compiled_active_passive_rollouts_only_steps_per_s``: the same without the exact evaluation
+(``exact_eval=False``), to show what it costs.
 Generic: the Python-driven learner on the Gymnasium env (``gym.make("abshape/Rooms8-v0")``,
 i.e. with the wrappers its registration asks for: TimeLimit only, no env checker or order
 enforcer; ``_raw_env``: the bare GridEnv), with the same evaluation, next to a hand-written
@@ -169,6 +171,15 @@ def main() -> None:
         out[f"compiled_{name}_cpu_steps_per_s"] = round(steps * n_seeds / best_cpu)
         out[f"compiled_{name}_final_exact_length"] = round(
             float(np.mean([r.exact_length[-1] for r in runs])), 3)
+        if name == "active_passive":  # the same with rollouts only: what the exact part costs
+            rollouts = cfg.replace(exact_eval=False)
+            best_r = np.inf
+            for _ in range(3):
+                t = time.perf_counter()
+                train_tabular(mdp, rollouts, range(n_seeds), potential=pot, workers=workers)
+                best_r = min(best_r, time.perf_counter() - t)
+            out[f"compiled_{name}_rollouts_only_steps_per_s"] = round(
+                steps * n_seeds / best_r / workers)
         # one seed in this thread: wall and thread CPU time (the latter is robust to other
         # processes on the machine, though not to a busy SMT sibling)
         noeval = cfg.replace(eval_every=steps, eval_episodes=0)

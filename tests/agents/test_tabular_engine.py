@@ -128,6 +128,21 @@ def test_evaluation_does_not_perturb_training() -> None:
     assert np.array_equal(a.episode_return, b.episode_return)
 
 
+@pytest.mark.parametrize("algorithm", ["active_passive", "delayed_q"])
+def test_without_exact_evaluation_only_the_exact_columns_change(algorithm: str) -> None:
+    mdp = random_mdp(4)
+    cfg = _cfg(algorithm=algorithm, eval_every=300, eval_episodes=3)
+    with_exact, = train_tabular(mdp, cfg, [5])
+    without, = train_tabular(mdp, cfg.replace(exact_eval=False), [5])
+    assert np.isnan(without.exact_return).all() and np.isnan(without.exact_length).all()
+    assert not np.isnan(with_exact.exact_length).any()
+    for name in ("q_passive", "eval_length", "eval_return", "episode_return", "eval_step"):
+        assert np.array_equal(getattr(with_exact, name), getattr(without, name)), name
+    # a default config keeps the dict (and so the task keys of saved runs) it always had
+    assert "exact_eval" not in cfg.to_dict()
+    assert TabularConfig.from_dict(cfg.replace(exact_eval=False).to_dict()).exact_eval is False
+
+
 def test_evaluation_points_and_exact_values() -> None:
     mdp = random_mdp(5)
     [run] = train_tabular(mdp, _cfg(total_steps=2300, eval_every=500), [1])

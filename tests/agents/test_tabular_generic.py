@@ -127,3 +127,14 @@ def test_epsilon_decays_then_holds() -> None:
     assert {learner.act(0) for _ in range(500)} == {1}
     learner.steps = 900
     assert {learner.act(0) for _ in range(500)} == {1}
+
+
+def test_generic_exact_evaluation_follows_the_config() -> None:
+    mdp = slippery_chain(n=5, slip=0.1, gamma=0.9)
+    cfg = TabularConfig("active_passive", total_steps=600, time_limit=12, eval_every=200,
+                        eval_episodes=2)
+    on = train_generic(ModelEnv(mdp), cfg, 3, mdp=mdp)
+    off = train_generic(ModelEnv(mdp), cfg.replace(exact_eval=False), 3, mdp=mdp)
+    assert not np.isnan(on.exact_length).any() and np.isnan(off.exact_length).all()
+    assert np.array_equal(on.q_passive, off.q_passive)
+    assert np.array_equal(on.eval_length, off.eval_length)

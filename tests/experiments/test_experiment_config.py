@@ -95,6 +95,7 @@ def test_spec_section3_settings():
     (lambda d: d.update(runs=0), "runs"),
     (lambda d: d["abstractions"].update(m3=["pG"]), "'pG'"),
     (lambda d: d.update(plot="bars"), "bars"),
+    (lambda d: d["curves"]["shaped"]["agent"].update(exact_eval=False), "exact_eval is false"),
 ])
 def test_bad_configs_name_the_problem(edit, message):
     d = raw("fig3b")

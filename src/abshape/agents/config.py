@@ -18,6 +18,8 @@ from abshape.core import AbshapeError
 
 Algorithm = Literal["q_learning", "active_passive", "delayed_q"]
 ALGORITHMS: tuple[str, ...] = ("q_learning", "active_passive", "delayed_q")
+LATER_FIELDS: dict[str, Any] = {"exact_eval": True}
+"""Fields added after the first release, with their defaults (see :meth:`TabularConfig.to_dict`)."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,10 @@ class TabularConfig:
         eval_every: evaluate the greedy policy every this many steps (and at steps 0 and end).
         eval_episodes: greedy rollouts per evaluation (0: exact evaluation only).
         q_init: initial value of the Q-learning tables (Delayed Q starts at 1/(1-γ)).
+        exact_eval: also evaluate the greedy policy exactly from the model at each evaluation
+            (expected return and E[min(τ, T)]; the compiled engine, or the generic path given
+            the model). False leaves ``exact_return`` / ``exact_length`` NaN: for models too
+            large to evaluate over T steps every ``eval_every`` steps. The experiments need it.
 
     Example:
         >>> c = TabularConfig("active_passive", total_steps=1000, time_limit=50)
@@ -79,6 +85,7 @@ class TabularConfig:
     eval_every: int = 1000
     eval_episodes: int = 10
     q_init: float = 0.0
+    exact_eval: bool = True
 
     def __post_init__(self) -> None:
         # numpy scalars (from arrays or sweeps) become plain Python numbers, so to_dict is JSON.
@@ -115,7 +122,7 @@ class TabularConfig:
                 "(return-invariant)"
             )
         for name in ("active_bootstrap_on_truncation", "passive_bootstrap_on_truncation",
-                     "delayed_mask_terminal"):
+                     "delayed_mask_terminal", "exact_eval"):
             if not isinstance(getattr(self, name), bool):
                 raise AbshapeError(f"{name} is {getattr(self, name)!r}; it must be true or false")
         _number("delayed_epsilon1", self.delayed_epsilon1)
@@ -132,8 +139,22 @@ class TabularConfig:
         return self.total_steps if self.epsilon_decay_steps is None else self.epsilon_decay_steps
 
     def to_dict(self) -> dict[str, Any]:
-        """All fields as a JSON-ready dict."""
-        return dataclasses.asdict(self)
+        """All fields as a JSON-ready dict.
+
+        Fields added after the first release (:data:`LATER_FIELDS`) appear only when they differ
+        from their defaults, so the dict of an unchanged config, and every hash of it (the task
+        keys of saved runs), stays what it was.
+
+        Example:
+            >>> c = TabularConfig("q_learning", total_steps=10, time_limit=5)
+            >>> "exact_eval" in c.to_dict(), c.replace(exact_eval=False).to_dict()["exact_eval"]
+            (False, False)
+        """
+        out = dataclasses.asdict(self)
+        for name, default in LATER_FIELDS.items():
+            if out[name] == default:
+                del out[name]
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TabularConfig:
@@ -147,7 +168,8 @@ class TabularConfig:
             abshape.core.AbshapeError: unknown TabularConfig key(s) alpah_start; known keys: \
 algorithm, total_steps, time_limit, alpha_start, alpha_end, epsilon_start, epsilon_end, \
 epsilon_decay_steps, end_mode, active_bootstrap_on_truncation, passive_bootstrap_on_truncation, \
-delayed_m, delayed_epsilon1, delayed_delta, delayed_mask_terminal, eval_every, eval_episodes, q_init
+delayed_m, delayed_epsilon1, delayed_delta, delayed_mask_terminal, eval_every, eval_episodes, \
+q_init, exact_eval
         """
         if not isinstance(d, dict):
             raise AbshapeError(f"a TabularConfig must come from a dict, got {type(d).__name__}")

@@ -150,7 +150,7 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
 
 @njit(cache=True, nogil=True)
 def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q, time_limit,  # type: ignore[no-untyped-def]
-                    n_episodes, eval_rng, scratch):
+                    n_episodes, eval_rng, scratch, exact=True):
     """Greedy rollouts on the unshaped model and the exact value of the greedy policy.
 
     Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
@@ -195,8 +195,12 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         mean_len = np.nan
         mean_ret = np.nan
         success = np.nan
-    er, el = exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
-                                scratch)
+    if exact:
+        er, el = exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
+                                    scratch)
+    else:
+        er = np.nan
+        el = np.nan
     return mean_len, mean_ret, success, er, el
 
 
@@ -249,10 +253,10 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
 
 @njit(cache=True, nogil=True)
 def _log_evaluation(log, i, step, n_episodes_done, ptr, cum, nxt, prob, rew, term, init_cum,  # type: ignore[no-untyped-def]
-                    initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch):
+                    initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch, exact):
     """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``."""
     res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                          time_limit, eval_episodes, eval_rng, scratch)
+                          time_limit, eval_episodes, eval_rng, scratch, exact)
     log[i, 0] = step
     log[i, 1] = n_episodes_done
     log[i, 2], log[i, 3], log[i, 4], log[i, 5], log[i, 6] = res
@@ -268,7 +272,7 @@ def _n_evaluations(total_steps, eval_every):  # type: ignore[no-untyped-def]
 def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states, n_actions,  # type: ignore[no-untyped-def]
                  potential, two_tables, rng, eval_rng, total_steps, time_limit, alpha_start,
                  alpha_end, epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour,
-                 boot_passive, eval_every, eval_episodes, q_init):
+                 boot_passive, eval_every, eval_episodes, q_init, exact_eval):
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
     The behaviour table (the active one, or the only one) learns r + F (F of Eq. 1 from
@@ -276,7 +280,8 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
     ε-greedy exploration; it bootstraps at a time limit iff ``boot_behaviour``. The passive table
     learns r from the same transitions with the same α and bootstraps at a time limit iff
     ``boot_passive``. Terminated steps never bootstrap. The evaluated table is the passive one
-    (for plain Q-learning, the only one).
+    (for plain Q-learning, the only one); ``exact_eval`` False leaves the exact evaluation out
+    (NaN in its columns).
 
     With 4 actions (grids) the tables are allocated with a literal width, so the compiler
     unrolls every loop over actions (argmax, max, the greedy policy): the same numbers, 1.08x
@@ -293,20 +298,20 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
                       prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
                       eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
                       epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
-                      eval_every, eval_episodes)
+                      eval_every, eval_episodes, exact_eval)
     q = np.full((n_states, n_actions), q_init)
     return _q_run(q, np.full((n_states, n_actions), q_init) if two_tables else q, ptr, cum, nxt,
                   prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
                   eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
                   epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive, eval_every,
-                  eval_episodes)
+                  eval_episodes, exact_eval)
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, potential,  # type: ignore[no-untyped-def]
            two_tables, rng, eval_rng, total_steps, time_limit, alpha_start, alpha_end,
            epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
-           eval_every, eval_episodes):
+           eval_every, eval_episodes, exact_eval):
     """The body of :func:`run_q_kernel` on its freshly allocated tables."""
     n_states, n_actions = q_b.shape
     n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
@@ -314,7 +319,7 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
     n_ep = 0
 
     _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                    time_limit, eval_episodes, eval_rng, scratch)
+                    time_limit, eval_episodes, eval_rng, scratch, exact_eval)
     ei = 1
     next_eval = eval_every
 
@@ -365,12 +370,14 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             phi_s = phi_s2
         if t + 1 == next_eval:
             _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                            initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch)
+                            initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch,
+                            exact_eval)
             ei += 1
             next_eval += eval_every
     if ei < n_eval:
         _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                        initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch)
+                        initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch,
+                        exact_eval)
     return q_p, q_b, ev, ep, n_ep
 
 
@@ -378,7 +385,7 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
 @njit(cache=True, nogil=True)
 def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states,  # type: ignore[no-untyped-def]
                          n_actions, rng, eval_rng, total_steps, time_limit, boot_truncated,
-                         mask_terminal, m, epsilon1, eval_every, eval_episodes):
+                         mask_terminal, m, epsilon1, eval_every, eval_episodes, exact_eval):
     """A whole run of Delayed Q-learning (Strehl et al. 2006; SPEC §2.4).
 
     Greedy actions (random ties) on Q initialised at 1/(1-γ). A terminated step uses 0 for
@@ -403,7 +410,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     n_ep = 0
 
     _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                    time_limit, eval_episodes, eval_rng, scratch)
+                    time_limit, eval_episodes, eval_rng, scratch, exact_eval)
     ei = 1
     next_eval = eval_every
 
@@ -442,12 +449,14 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
             s = s2
         if t + 1 == next_eval:
             _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                            initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch)
+                            initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch,
+                            exact_eval)
             ei += 1
             next_eval += eval_every
     if ei < n_eval:
         _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                        initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch)
+                        initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch,
+                        exact_eval)
     return q, q, ev, ep, n_ep, attempts, successes
 
 
@@ -527,7 +536,7 @@ def _run_one(arrays: ModelArrays, mdp: TabularMDP, config: TabularConfig, seed: 
             ptr, cum, nxt, prob, rew, term, init_cum, initial, mdp.gamma, S, A, rng, eval_rng,
             config.total_steps, config.time_limit, config.passive_bootstrap_on_truncation,
             config.delayed_mask_terminal, config.delayed_m, config.delayed_epsilon1,
-            config.eval_every, config.eval_episodes)
+            config.eval_every, config.eval_episodes, config.exact_eval)
     else:
         two = config.algorithm == "active_passive"
         boot_b = (config.active_bootstrap_on_truncation if two
@@ -537,7 +546,7 @@ def _run_one(arrays: ModelArrays, mdp: TabularMDP, config: TabularConfig, seed: 
             eval_rng, config.total_steps, config.time_limit, config.alpha_start,
             config.alpha_end, config.epsilon_start, config.epsilon_end, config.epsilon_steps,
             end_mode_code(config.end_mode), boot_b, config.passive_bootstrap_on_truncation,
-            config.eval_every, config.eval_episodes, config.q_init)
+            config.eval_every, config.eval_episodes, config.q_init, config.exact_eval)
     wall = time.perf_counter() - t0
     q_p, q_b, ev, ep_log, n_ep = out[:5]
     ep = ep_log[:int(n_ep)]

@@ -477,9 +477,9 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
 
     Evaluation every ``config.eval_every`` steps (and at steps 0 and the end) runs
     ``config.eval_episodes`` greedy rollouts on a deep copy of ``env`` (so training episodes are
-    not disturbed), seeded once from the run's seed, and, if ``mdp`` is given, the exact
-    evaluation of the greedy policy (uniform ties) from its initial distribution; else the
-    exact fields are NaN.
+    not disturbed), seeded once from the run's seed, and, if ``mdp`` is given (and
+    ``config.exact_eval``), the exact evaluation of the greedy policy (uniform ties) from its
+    initial distribution; else the exact fields are NaN.
 
     Args:
         env: a Gymnasium env with a Discrete observation space (or any, with ``obs_index``).
@@ -540,16 +540,18 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
     # one row per training episode: (length, raw return, shaped return, terminated, start, last)
     episodes: list[tuple[int, float, float, bool, int, int]] = []
 
-    if mdp is not None:
+    exact_model = mdp if config.exact_eval else None
+    if exact_model is not None:
         # the compiled engine's exact evaluation (one definition), with its reuse of the last
         # result while the greedy policy is unchanged where it matters
-        m_ptr, _, m_nxt, m_prob, m_rew, m_term, _, m_init = model_arrays(mdp)
+        m_ptr, _, m_nxt, m_prob, m_rew, m_term, _, m_init = model_arrays(exact_model)
         m_scratch = eval_scratch(S, A, m_nxt.shape[0])
 
     def evaluate(step: int) -> None:
         length, ret, succ = _rollouts(eval_env, greedy, config.eval_episodes, T, gamma)
-        if mdp is not None:
-            er, el = exact_greedy_value(m_ptr, m_nxt, m_prob, m_rew, m_term, m_init, mdp.gamma,
+        if exact_model is not None:
+            er, el = exact_greedy_value(m_ptr, m_nxt, m_prob, m_rew, m_term, m_init,
+                                        exact_model.gamma,
                                         np.ascontiguousarray(learner.q_passive, np.float64), T,
                                         m_scratch)
             exact = (float(er), float(el))

@@ -371,11 +371,16 @@ def _tabular_config(d: Mapping[str, Any], where: str) -> TabularConfig:
     from abshape.agents.config import TabularConfig
 
     try:
-        return TabularConfig.from_dict(dict(d))
+        config = TabularConfig.from_dict(dict(d))
     except AbshapeError as err:
         raise AbshapeError(f"{where}: {err}") from err
     except (TypeError, ValueError) as err:
         raise AbshapeError(f"{where}: {err}") from err
+    if not config.exact_eval:
+        raise AbshapeError(
+            f"{where}: exact_eval is false, but the experiments measure episodes to the optimum "
+            "on the exact evaluation; remove the key")
+    return config
 
 
 _TOP_REQUIRED = ("name", "title", "map", "runs", "seed", "ground", "abstract", "abstract_agent",
