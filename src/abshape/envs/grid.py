@@ -18,7 +18,7 @@ from gymnasium import spaces
 
 from abshape.core import AbshapeError, FloatArray, IntArray
 from abshape.envs.maps import GridMap, load_map
-from abshape.envs.render import grid_ansi, grid_rgb
+from abshape.envs.render import render_frame
 from abshape.mdp import TabularMDP
 
 MOVES: tuple[tuple[int, int], ...] = ((-1, 0), (0, -1), (1, 0), (0, 1))
@@ -266,8 +266,4 @@ class GridEnv(gym.Env[int, int]):
 
     def render(self) -> str | np.ndarray | None:
         """The map with the agent: a string (``"ansi"``) or an RGB array (``"rgb_array"``)."""
-        if self.render_mode == "ansi":
-            return grid_ansi(self.grid, self._cell)
-        if self.render_mode == "rgb_array":
-            return grid_rgb(self.grid, self._cell)
-        return None
+        return render_frame(self.render_mode, self.grid, self._cell)

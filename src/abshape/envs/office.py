@@ -59,7 +59,7 @@ from abshape.envs.product import (
     product_mapping,
     product_mdp,
 )
-from abshape.envs.render import grid_ansi, grid_rgb
+from abshape.envs.render import grid_ansi, render_frame
 from abshape.envs.rooms import partition_adjacency, region_mapping
 from abshape.mdp import TabularMDP
 from abshape.shaping import TabularMapping
@@ -482,11 +482,7 @@ class OfficeGridEnv(gym.Env[int, int]):
 
     def render(self) -> str | np.ndarray | None:
         """The map with the agent."""
-        if self.render_mode == "ansi":
-            return grid_ansi(self.grid, self._cell)
-        if self.render_mode == "rgb_array":
-            return grid_rgb(self.grid, self._cell)
-        return None
+        return render_frame(self.render_mode, self.grid, self._cell)
 
 
 class OfficeRoomEnv(gym.Env[int, int]):

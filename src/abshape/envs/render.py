@@ -93,6 +93,23 @@ def grid_rgb(grid: GridMap, agent_cell: int | None = None, highlight_region: int
     return big
 
 
+def render_frame(mode: str | None, grid: GridMap, agent_cell: int | None = None,
+                 highlight_region: int | None = None) -> str | npt.NDArray[np.uint8] | None:
+    """What an env's ``render()`` returns for its ``render_mode``: text, an RGB array or None.
+
+    Example:
+        >>> from abshape.envs.maps import GridMap
+        >>> g = GridMap("t", ("####", "#ab#", "####"), (1, 1), ("b",))
+        >>> render_frame("ansi", g, 1) == grid_ansi(g, 1), render_frame(None, g, 1)
+        (True, None)
+    """
+    if mode == "ansi":
+        return grid_ansi(grid, agent_cell, highlight_region)
+    if mode == "rgb_array":
+        return grid_rgb(grid, agent_cell, highlight_region)
+    return None
+
+
 def map_figure(grid: GridMap, title: str | None = None) -> Figure:
     """A matplotlib figure of the map: coloured regions with their letters, S and G marked.
 

@@ -24,7 +24,7 @@ from gymnasium import spaces
 from abshape.core import AbshapeError, BoolArray, IntArray
 from abshape.envs.grid import check_fail_prob
 from abshape.envs.maps import GridMap, load_map
-from abshape.envs.render import grid_ansi, grid_rgb
+from abshape.envs.render import render_frame
 from abshape.mdp import TabularMDP
 from abshape.shaping import GoalConsistency, TabularMapping, goal_consistency
 
@@ -351,8 +351,4 @@ class RoomEnv(gym.Env[int, int]):
 
     def render(self) -> str | np.ndarray | None:
         """The map with the current region marked (``*`` in text, brighter in RGB)."""
-        if self.render_mode == "ansi":
-            return grid_ansi(self.grid, highlight_region=self._region)
-        if self.render_mode == "rgb_array":
-            return grid_rgb(self.grid, highlight_region=self._region)
-        return None
+        return render_frame(self.render_mode, self.grid, highlight_region=self._region)
