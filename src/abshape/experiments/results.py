@@ -130,21 +130,28 @@ def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) 
         np.savez(handle, **clean)  # type: ignore[arg-type]
 
 
-def load_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
-    """Read every array of an NPZ file (``allow_pickle=False``).
-
-    Raises:
-        AbshapeError: if the file is missing or is not a readable NPZ file.
-    """
+@contextlib.contextmanager
+def _open_npz(path: str | os.PathLike[str]) -> Iterator[Any]:
+    """``np.load(path, allow_pickle=False)``, its failures as one clear AbshapeError."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            return {key: data[key] for key in data.files}
+            yield data
     except FileNotFoundError as err:
         raise AbshapeError(f"no run file at {os.fspath(path)}") from err
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise AbshapeError(
             f"{os.fspath(path)} is not a readable NPZ run file ({err}); delete it to retrain"
         ) from err
+
+
+def load_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read every array of an NPZ file (``allow_pickle=False``).
+
+    Raises:
+        AbshapeError: if the file is missing or is not a readable NPZ file.
+    """
+    with _open_npz(path) as data:
+        return {key: data[key] for key in data.files}
 
 
 def save_run(path: str | os.PathLike[str], run: Any, meta: Mapping[str, Any] | None = None) -> None:
@@ -176,17 +183,10 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
 
 def load_run_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The metadata dict stored by :func:`save_run` (empty if none was given)."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            if META_KEY not in data.files:
-                return {}
-            text = str(data[META_KEY][()])
-    except FileNotFoundError as err:
-        raise AbshapeError(f"no run file at {os.fspath(path)}") from err
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise AbshapeError(
-            f"{os.fspath(path)} is not a readable NPZ run file ({err}); delete it to retrain"
-        ) from err
+    with _open_npz(path) as data:
+        if META_KEY not in data.files:
+            return {}
+        text = str(data[META_KEY][()])
     return meta_from_arrays(text, path)
 
 
