@@ -252,14 +252,19 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
 
 
 @njit(cache=True, nogil=True)
-def _log_evaluation(log, i, step, n_episodes_done, ptr, cum, nxt, prob, rew, term, init_cum,  # type: ignore[no-untyped-def]
-                    initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch, exact):
-    """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``."""
+def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, time_limit, eval_episodes,  # type: ignore[no-untyped-def]
+                    eval_rng, scratch, exact):
+    """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``.
+
+    ``model`` is the tuple of :func:`model_arrays`; returns ``i + 1``, the next row.
+    """
+    ptr, cum, nxt, prob, rew, term, init_cum, initial = model
     res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
                           time_limit, eval_episodes, eval_rng, scratch, exact)
     log[i, 0] = step
     log[i, 1] = n_episodes_done
     log[i, 2], log[i, 3], log[i, 4], log[i, 5], log[i, 6] = res
+    return i + 1
 
 
 @njit(cache=True, nogil=True)
@@ -318,9 +323,9 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
                                         nxt.shape[0])
     n_ep = 0
 
-    _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q_p,
-                    time_limit, eval_episodes, eval_rng, scratch, exact_eval)
-    ei = 1
+    model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
+    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, time_limit, eval_episodes, eval_rng,
+                         scratch, exact_eval)
     next_eval = eval_every
 
     s = sample_state(init_cum, rng)
@@ -369,15 +374,12 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             s = s2
             phi_s = phi_s2
         if t + 1 == next_eval:
-            _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                            initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch,
-                            exact_eval)
-            ei += 1
+            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q_p, time_limit,
+                                 eval_episodes, eval_rng, scratch, exact_eval)
             next_eval += eval_every
     if ei < n_eval:
-        _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                        initial, gamma, q_p, time_limit, eval_episodes, eval_rng, scratch,
-                        exact_eval)
+        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q_p, time_limit, eval_episodes,
+                        eval_rng, scratch, exact_eval)
     return q_p, q_b, ev, ep, n_ep
 
 
@@ -409,9 +411,9 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
                                         nxt.shape[0])
     n_ep = 0
 
-    _log_evaluation(ev, 0, 0, 0, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                    time_limit, eval_episodes, eval_rng, scratch, exact_eval)
-    ei = 1
+    model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
+    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q, time_limit, eval_episodes, eval_rng,
+                         scratch, exact_eval)
     next_eval = eval_every
 
     s = sample_state(init_cum, rng)
@@ -448,15 +450,12 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         else:
             s = s2
         if t + 1 == next_eval:
-            _log_evaluation(ev, ei, t + 1, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                            initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch,
-                            exact_eval)
-            ei += 1
+            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q, time_limit,
+                                 eval_episodes, eval_rng, scratch, exact_eval)
             next_eval += eval_every
     if ei < n_eval:
-        _log_evaluation(ev, ei, total_steps, n_ep, ptr, cum, nxt, prob, rew, term, init_cum,
-                        initial, gamma, q, time_limit, eval_episodes, eval_rng, scratch,
-                        exact_eval)
+        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q, time_limit, eval_episodes,
+                        eval_rng, scratch, exact_eval)
     return q, q, ev, ep, n_ep, attempts, successes
 
 
