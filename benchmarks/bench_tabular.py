@@ -18,7 +18,12 @@ steps / wall / workers.
 ``compile_s`` is the first call in this process (numba's disk cache if warm);
 ``compile_cold_s`` compiles all kernels from scratch in a subprocess with an empty cache.
 
-Usage: python benchmarks/bench_tabular.py [--json] [--quick] [--no-cold]
+``reference_c_*``: the same active-passive training loop in plain C (``reference_loop.c``, no
+evaluation, one thread), compiled here with ``cc -O3 -march=native``: the speed the machine allows
+for this very algorithm, next to ``compiled_active_passive_one_core_no_eval_steps_per_s``;
+``reference_c_matches_engine`` checks its Q tables equal the engine's bit for bit.
+
+Usage: python benchmarks/bench_tabular.py [--json] [--quick] [--no-cold] [--no-c]
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import contextlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -37,6 +43,8 @@ from typing import Any
 import numpy as np
 
 from abshape.agents import TabularConfig, train_generic, train_tabular
+from abshape.agents.engine import model_arrays
+from abshape.agents.kernels import seed_state
 from abshape.mdp import TabularMDP, value_iteration
 
 ROOMS8 = """\
@@ -101,6 +109,37 @@ def _cold_compile_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def _reference_c(mdp: TabularMDP, phi: np.ndarray, cfg: TabularConfig) -> dict[str, Any]:
+    """Compile and run ``reference_loop.c`` (best of 3) and compare its tables with the engine's."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return {"reference_c_error": "no C compiler (cc or gcc) on PATH"}
+    source = os.path.join(os.path.dirname(os.path.abspath(__file__)), "reference_loop.c")
+    ptr, cum, nxt, _, rew, term, init_cum, _ = model_arrays(mdp)
+    with tempfile.TemporaryDirectory() as tmp:
+        exe, model, tables = (os.path.join(tmp, name) for name in ("loop", "model", "q"))
+        subprocess.run([cc, "-O3", "-march=native", "-ffp-contract=off", source, "-o", exe],
+                       check=True, capture_output=True)
+        with open(model, "wb") as f:
+            for array in (np.array([mdp.n_states, mdp.n_actions, nxt.shape[0]]), ptr, cum, nxt,
+                          rew, term.astype(np.uint8), init_cum, phi, seed_state(0, 0)):
+                f.write(np.ascontiguousarray(array).tobytes())
+        args = [exe, model, tables] + [str(v) for v in (
+            cfg.total_steps, cfg.time_limit, mdp.gamma, cfg.alpha_start, cfg.alpha_end,
+            cfg.epsilon_start, cfg.epsilon_end)]
+        best = max((json.loads(subprocess.run(args, check=True, capture_output=True,
+                                              text=True).stdout) for _ in range(3)),
+                   key=lambda r: r["steps_per_s"])
+        q = np.fromfile(tables).reshape(2, mdp.n_states, mdp.n_actions)
+    run = train_tabular(mdp, cfg.replace(eval_every=cfg.total_steps, eval_episodes=0), [0],
+                        potential=phi, workers=1)[0]
+    same = (np.array_equal(q[0], run.q_passive) and np.array_equal(q[1], run.q_active)
+            and best["episodes"] == run.episode_length.shape[0])
+    return {"reference_c_active_passive_no_eval_steps_per_s": round(best["steps_per_s"]),
+            "reference_c_compiler": f"{os.path.basename(cc)} -O3 -march=native",
+            "reference_c_matches_engine": bool(same)}
+
+
 def _hand_loop(env: Any, steps: int, phi: np.ndarray, seed: int) -> float:
     """Reference: the plainest Gymnasium + numpy active-passive loop (no evaluation)."""
     rng = np.random.default_rng(seed)
@@ -127,6 +166,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="50k steps per seed (smoke run)")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocess")
+    ap.add_argument("--no-c", action="store_true", help="skip the C reference loop")
     args = ap.parse_args()
 
     steps = 50_000 if args.quick else 500_000
@@ -192,6 +232,9 @@ def main() -> None:
                 cpu = min(cpu, time.thread_time() - tc)
             out[f"compiled_{name}_one_core{tag}_steps_per_s"] = round(steps / wall)
             out[f"compiled_{name}_one_core{tag}_cpu_steps_per_s"] = round(steps / cpu)
+
+    if not args.no_c:
+        out.update(_reference_c(mdp, phi, configs["active_passive"]))
 
     import gymnasium as gym
     try:
