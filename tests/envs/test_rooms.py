@@ -162,6 +162,25 @@ def test_block_partition_nests_and_solves():
         block_partition(grid, 0)
 
 
+def test_block_partition_with_a_parent_maps_blocks_into_the_larger_tiles():
+    grid = load_map("rooms8")
+    fine, up = block_partition(grid, 2, parent=4)
+    coarse, coarse_up = block_partition(grid, 4)
+    assert up.n_ground == int(fine.max()) + 1 and up.n_abstract == int(coarse.max()) + 1
+    # every 2x2 block lies in one 4x4 block, and φ sends it there: coarse = up ∘ fine
+    np.testing.assert_array_equal(up.phi[fine], coarse)
+    for b in range(up.n_ground):
+        assert np.unique(coarse[fine == b]).size == 1
+    # composing the two maps gives the regions: rooms -> 4x4 -> 2x2 -> cells is one hierarchy
+    np.testing.assert_array_equal(coarse_up.phi[up.phi[fine]], grid.cell_region)
+    for bad in (3, 2, 1):
+        with pytest.raises(AbshapeError, match="larger multiple"):
+            block_partition(grid, 2, parent=bad)
+    for bad_size in (1.5, "2", True):
+        with pytest.raises(AbshapeError, match="positive integer"):
+            block_partition(grid, bad_size)  # type: ignore[arg-type]
+
+
 def test_block_partition_size_one_is_the_ground_adjacency():
     grid = parse_map("start: 1 1\ngoal: c\n\n######\n#abbc#\n######\n")
     labels, up = block_partition(grid, 1)

@@ -22,6 +22,7 @@ CURVES = {
     "fig4a": {"shaped", "shaped_return_invariant"},
     "fig4b": {"shaped", "shaped_return_invariant"},
     "fig7": {"shaped_m2", "shaped_m2b", "shaped_m2c"},
+    "hierarchy": {"shaped", "shaped_blocks4", "shaped_blocks2", "shaped_blocks4_2"},
 }
 
 

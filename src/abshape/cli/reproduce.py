@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from abshape.core import AbshapeError
+from abshape.experiments.config import FIGURES as TABULAR
 
-TABULAR = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation")
 DEEP = {"fig6": "run_fig6", "fig6-grid": "run_fig6_grid"}
 CHOICES = (*TABULAR, *DEEP, "all")
 

@@ -34,8 +34,9 @@ def register(sub: Any) -> None:
         "train",
         help="train one configuration through its hierarchy",
         description="Train one curve of an experiment (a preset, or a config file and --curve) "
-                    "through its whole hierarchy: the abstract level first, then the ground "
-                    "level shaped by its passive values. Presets: " + ", ".join(PRESETS),
+                    "through its whole hierarchy: the abstract level first, then any middle "
+                    "levels, then the ground, each shaped by the passive values of the level "
+                    "above. Presets: " + ", ".join(PRESETS),
     )
     p.add_argument("config", metavar="PRESET|CONFIG",
                    help="a preset name, a built-in experiment (fig3b) or an experiment JSON file")
@@ -81,6 +82,14 @@ def _with_steps(config: Any, curve: str, steps: int) -> Any:
     d["curves"] = {curve: d["curves"][curve]}
     d["claims"] = []
     return from_dict(d, config.source)
+
+
+def _level_names(config: Any, curve: str) -> list[str]:
+    """The curve's hierarchy from the top: rooms, its middle block levels, the grid."""
+    c = config.curve(curve)
+    if c.abstraction is None:
+        return ["grid"]
+    return ["rooms", *(f"blocks{config.middle[m].block}" for m in c.middle), "grid"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -139,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
         "wall_s": wall,
         "workers": workers,
         "learner": cfg.to_dict(),
+        "levels": _level_names(config, curve),
     }
     if args.out is not None:
         out = Path(args.out)

@@ -249,17 +249,31 @@ def room_mdp(grid: GridMap | str, fail_prob: float = 0.1, gamma: float = 0.9,
                          _region_edge_indices(grid, extra_edges), state_names=grid.regions)
 
 
-def block_partition(grid: GridMap | str, block: int = 2) -> tuple[IntArray, TabularMapping]:
+def block_partition(grid: GridMap | str, block: int = 2,
+                    parent: int | None = None) -> tuple[IntArray, TabularMapping]:
     """Split every region into ``block`` x ``block`` tiles: a middle level between cells and rooms.
 
     A block is the set of cells in the same tile *and* the same region, so blocks nest inside
-    regions (rooms -> blocks -> cells). Blocks are numbered by first appearance in row-major cell
-    order. A block may be disconnected inside its tile where walls cut it diagonally; the
-    partition MDP then still treats it as one state.
+    regions (rooms -> blocks -> cells). Tiles are aligned on the map (tile ``x // block``,
+    ``y // block``), so the blocks of a size nest inside the blocks of any multiple of it, and
+    hierarchies of several block levels can be stacked (rooms -> 4x4 -> 2x2 -> cells). Blocks are
+    numbered by first appearance in row-major cell order. A block may be disconnected inside its
+    tile where walls cut it diagonally; the partition MDP then still treats it as one state.
+
+    Args:
+        grid: the map.
+        block: the tile size.
+        parent: the tile size of the level above, a multiple of ``block``; None: the level above
+            is the regions.
 
     Returns:
-        ``(labels, phi_blocks)``: the block of each cell (feed it to :func:`partition_mdp` and to
-        :class:`TabularMapping`), and φ from blocks to regions.
+        ``(labels, up)``: the block of each cell (feed it to :func:`partition_mdp` and to
+        :class:`TabularMapping`), and φ from these blocks to the level above (the regions, or the
+        ``parent`` blocks).
+
+    Raises:
+        AbshapeError: for a tile size that is not a positive integer, or a parent that is not a
+            larger multiple of it.
 
     Example:
         5x5 tiles cut rooms4's g into 3 blocks (its room and two door cells), y into 2, and
@@ -268,11 +282,13 @@ def block_partition(grid: GridMap | str, block: int = 2) -> tuple[IntArray, Tabu
         >>> labels, up = block_partition("rooms4", 5)
         >>> int(labels.max()) + 1, np.bincount(up.phi).tolist()    # regions g y r b
         (7, [3, 2, 1, 1])
+        >>> fine, up = block_partition("rooms4", 2, parent=4)       # 2x2 blocks in 4x4 blocks
+        >>> coarse, _ = block_partition("rooms4", 4)
+        >>> bool((up.phi[fine] == coarse).all())
+        True
     """
     grid = load_map(grid)
-    if int(block) != block or block < 1:
-        raise AbshapeError(f"block is {block!r}; it must be a positive integer")
-    b = int(block)
+    b = _tile_size("block", block)
     xs, ys = grid.cells[:, 0] // b, grid.cells[:, 1] // b
     tiles_x = (grid.width + b - 1) // b
     key = (grid.cell_region * ((grid.height + b - 1) // b) + ys) * tiles_x + xs
@@ -282,9 +298,26 @@ def block_partition(grid: GridMap | str, block: int = 2) -> tuple[IntArray, Tabu
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
     labels = rank[inverse.ravel()].astype(np.int64)
-    block_region = np.empty(order.size, dtype=np.int64)
-    block_region[labels] = grid.cell_region
-    return labels, TabularMapping(block_region, grid.n_regions, require_surjective=True)
+    if parent is None:
+        above, n_above = grid.cell_region, grid.n_regions
+    else:
+        p = _tile_size("parent", parent)
+        if p <= b or p % b:
+            raise AbshapeError(
+                f"parent tile size {parent} must be a larger multiple of the block size {block}, "
+                "so that every block lies inside one parent block")
+        above, _ = block_partition(grid, p)
+        n_above = int(above.max()) + 1
+    block_above = np.empty(order.size, dtype=np.int64)
+    block_above[labels] = above
+    return labels, TabularMapping(block_above, n_above, require_surjective=True)
+
+
+def _tile_size(name: str, value: Any) -> int:
+    if (isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating)
+            or value != int(value) or value < 1):
+        raise AbshapeError(f"{name} is {value!r}; it must be a positive integer")
+    return int(value)
 
 
 class RoomEnv(gym.Env[int, int]):

@@ -2,8 +2,9 @@
 
 A config names a map, the ground level (failure probability, γ, time limit), the abstract level
 (its MDP settings and its learner), the abstractions (the room MDP with optional extra edges,
-Fig. 7's modelling errors), the curves (a learner, optionally shaped from one abstraction) and the
-paper's claims to check. The built-in configs live in ``abshape/experiments/configs/*.json``;
+Fig. 7's modelling errors), optional middle levels (block MDPs between the rooms and the cells),
+the curves (a learner, optionally shaped from one abstraction through some middle levels) and the
+claims to check. The built-in configs live in ``abshape/experiments/configs/*.json``;
 copy one, edit it and pass it with ``abshape reproduce --config FILE``.
 
 The learner of each curve is ``defaults`` updated by the curve's ``agent`` dict, then validated by
@@ -43,7 +44,7 @@ CLAIM_CHECKS = (
 
 PLOTS = ("length", "returns_before_goal")
 POTENTIAL_SOURCES = ("passive", "exact")
-FIGURES = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation")
+FIGURES = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation", "hierarchy")
 """The built-in experiment configs, in report order."""
 
 
@@ -123,6 +124,57 @@ class LevelSpec:
 
 
 @dataclass(frozen=True)
+class MiddleLevelSpec:
+    """A level between the rooms and the cells: the "go to block j" MDP over square tiles.
+
+    Its states are the ``block`` x ``block`` tiles of each region
+    (:func:`abshape.envs.rooms.block_partition`, tiles aligned on the map so that they nest), its
+    model :func:`abshape.envs.rooms.partition_mdp`. A curve lists the middle levels it trains,
+    from the top; each is shaped by the level above it and shapes the level below.
+
+    Attributes:
+        block: the tile size (>= 2; the level above, if a middle level too, must use a multiple).
+        level: its MDP settings (``fail_prob``: a move between connected blocks stays instead).
+        agent: its learner (without time limit: it comes from ``level``).
+        potential_source: where *its* potential comes from: ``"passive"`` (the passive table of
+            the level above) or ``"exact"`` (value iteration on the level above).
+    """
+
+    block: int
+    level: LevelSpec
+    agent: Mapping[str, Any]
+    potential_source: str = "passive"
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str) -> MiddleLevelSpec:
+        """Validate and build from a JSON object (learner fields are checked later)."""
+        _check_keys(where, d, ("block", "fail_prob", "gamma", "time_limit", "agent"),
+                    ("potential_source",))
+        agent = d["agent"]
+        if not isinstance(agent, Mapping):
+            raise AbshapeError(f"{where}.agent must be a JSON object of learner fields")
+        if "time_limit" in agent:
+            raise AbshapeError(f"{where}.agent.time_limit: the time limit belongs to the level; "
+                               f"set {where.split(': ')[-1]}.time_limit instead")
+        source = d.get("potential_source", "passive")
+        if source not in POTENTIAL_SOURCES:
+            raise AbshapeError(
+                f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}")
+        level = {k: d[k] for k in ("fail_prob", "gamma", "time_limit")}
+        return cls(block=_int(f"{where}.block", d["block"], 2),
+                   level=LevelSpec.from_dict(level, where), agent=dict(agent),
+                   potential_source=source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        out: dict[str, Any] = {"block": self.block, **self.level.to_dict(),
+                               "agent": dict(self.agent)}
+        if self.potential_source != "passive":
+            out["potential_source"] = self.potential_source
+        return out
+
+
+@dataclass(frozen=True)
 class CurveSpec:
     """One curve of a figure: a learner on the ground level, optionally shaped.
 
@@ -131,7 +183,10 @@ class CurveSpec:
         label: legend text.
         agent: the learner's overrides of the config's ``defaults``.
         abstraction: name of the abstraction that shapes it, or None (no shaping).
-        potential_source: ``"passive"`` (the abstract passive table: the paper) or ``"exact"``.
+        potential_source: ``"passive"`` (the passive table of the level above: the paper) or
+            ``"exact"`` (value iteration on the level above).
+        middle: names of the config's middle levels trained between the abstraction and the
+            ground, from the top (empty: the abstraction shapes the ground directly).
         color: optional matplotlib colour.
         linestyle: optional matplotlib line style.
     """
@@ -143,12 +198,13 @@ class CurveSpec:
     potential_source: str = "passive"
     color: str | None = None
     linestyle: str | None = None
+    middle: tuple[str, ...] = ()
 
     @classmethod
     def from_dict(cls, name: str, d: Mapping[str, Any], where: str) -> CurveSpec:
         """Validate and build from a JSON object (learner fields are checked later)."""
         _check_keys(where, d, ("label", "agent"),
-                    ("abstraction", "potential_source", "color", "linestyle"))
+                    ("abstraction", "potential_source", "color", "linestyle", "middle"))
         if not isinstance(d["label"], str):
             raise AbshapeError(f"{where}.label must be a string")
         agent = d["agent"]
@@ -170,9 +226,15 @@ class CurveSpec:
         for key in ("color", "linestyle"):
             if d.get(key) is not None and not isinstance(d[key], str):
                 raise AbshapeError(f"{where}.{key} must be a string")
+        middle = d.get("middle", [])
+        if not isinstance(middle, list) or not all(isinstance(m, str) for m in middle):
+            raise AbshapeError(f"{where}.middle must be a list of middle level names")
+        if middle and abstraction is None:
+            raise AbshapeError(f"{where}: middle levels sit below an abstraction; set "
+                               f"{where.split(': ')[-1]}.abstraction")
         return cls(name=_name(f"{where} (curve name)", name), label=d["label"],
                    agent=dict(agent), abstraction=abstraction, potential_source=source,
-                   color=d.get("color"), linestyle=d.get("linestyle"))
+                   color=d.get("color"), linestyle=d.get("linestyle"), middle=tuple(middle))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (without the name, which is its key)."""
@@ -185,6 +247,8 @@ class CurveSpec:
             out["color"] = self.color
         if self.linestyle is not None:
             out["linestyle"] = self.linestyle
+        if self.middle:
+            out["middle"] = list(self.middle)
         return out
 
 
@@ -251,9 +315,13 @@ class ExperimentConfig:
         abstract_agent: the abstract level's learner (without time limit).
         abstractions: name -> extra edges (``"p-G"``) added to the derived room connectivity.
         defaults: learner fields shared by every curve.
+        middle: name -> a middle level (block MDP) that curves may train between their
+            abstraction and the ground.
         curves: the curves, in legend order.
         claims: the paper's claims checked in the report.
         plot: ``"length"`` (episode length curves) or ``"returns_before_goal"`` (Fig. 4b).
+        plot_max_episodes: the x range of the length-per-episode plot, from 0 (None: the
+            whole run).
         eval_tolerance: relative tolerance of "at the optimum" (0.05: within 5%).
         description: free text for the report (what the figure shows, caveats).
         source: where the config was read from (not part of the content).
@@ -272,8 +340,10 @@ class ExperimentConfig:
     curves: tuple[CurveSpec, ...]
     claims: tuple[ClaimSpec, ...] = ()
     plot: str = "length"
+    plot_max_episodes: int | None = None
     eval_tolerance: float = 0.05
     description: str = ""
+    middle: Mapping[str, MiddleLevelSpec] = field(default_factory=dict)
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -288,6 +358,7 @@ class ExperimentConfig:
                     f"{self.name}: curves.{c.name}.abstraction is {c.abstraction!r}; defined "
                     f"abstractions: {sorted(self.abstractions) or 'none'}"
                 )
+            self._check_middle(c)
         for i, claim in enumerate(self.claims):
             for cname in claim.curves:
                 if cname not in names:
@@ -298,8 +369,25 @@ class ExperimentConfig:
             raise AbshapeError(f"{self.name}: plot is {self.plot!r}; use one of {PLOTS}")
         # Validate every learner now, so a bad value fails at load time, not mid-sweep.
         self.abstract_config()
+        for name in self.middle:
+            self.middle_config(name)
         for c in self.curves:
             self.curve_config(c.name)
+
+    def _check_middle(self, c: CurveSpec) -> None:
+        """A curve's middle levels exist and nest: each tile size divides the one above."""
+        where = f"{self.name}: curves.{c.name}.middle"
+        above = None
+        for name in c.middle:
+            if name not in self.middle:
+                raise AbshapeError(f"{where} names {name!r}; defined middle levels: "
+                                   f"{sorted(self.middle) or 'none'}")
+            block = self.middle[name].block
+            if above is not None and (block >= above or above % block):
+                raise AbshapeError(
+                    f"{where}: {name!r} (block {block}) lies below a level of block {above}; "
+                    "list the levels from the top, each block size a divisor of the one above")
+            above = block
 
     @property
     def curve_names(self) -> tuple[str, ...]:
@@ -319,6 +407,12 @@ class ExperimentConfig:
             {**self.abstract_agent, "time_limit": self.abstract.time_limit},
             f"{self.name}: abstract_agent",
         )
+
+    def middle_config(self, name: str) -> TabularConfig:
+        """The validated learner config of middle level ``name``."""
+        m = self.middle[name]
+        return _tabular_config({**m.agent, "time_limit": m.level.time_limit},
+                               f"{self.name}: middle.{name}.agent")
 
     def curve_config(self, name: str) -> TabularConfig:
         """The validated learner config of curve ``name`` (defaults + overrides + time limit)."""
@@ -349,6 +443,10 @@ class ExperimentConfig:
             "plot": self.plot,
             "eval_tolerance": self.eval_tolerance,
         }
+        if self.plot_max_episodes is not None:
+            out["plot_max_episodes"] = self.plot_max_episodes
+        if self.middle:  # left out when empty: the configs that predate it keep their hashes
+            out["middle"] = {k: v.to_dict() for k, v in self.middle.items()}
         return out
 
     def content_hash(self) -> str:
@@ -385,7 +483,8 @@ def _tabular_config(d: Mapping[str, Any], where: str) -> TabularConfig:
 
 _TOP_REQUIRED = ("name", "title", "map", "runs", "seed", "ground", "abstract", "abstract_agent",
                  "abstractions", "defaults", "curves")
-_TOP_OPTIONAL = ("claims", "plot", "eval_tolerance", "description")
+_TOP_OPTIONAL = ("claims", "plot", "plot_max_episodes", "eval_tolerance", "description",
+                 "middle")
 
 
 def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConfig:
@@ -444,6 +543,11 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
     description = d.get("description", "")
     if not isinstance(description, str):
         raise AbshapeError(f"{name}: description must be a string")
+    middle_raw = d.get("middle", {})
+    if not isinstance(middle_raw, Mapping):
+        raise AbshapeError(f"{name}: middle must map level names to middle levels")
+    middle = {_name(f"{name}: middle key", k): MiddleLevelSpec.from_dict(v, f"{name}: middle.{k}")
+              for k, v in middle_raw.items()}
     return ExperimentConfig(
         name=name,
         title=str(d["title"]),
@@ -458,9 +562,12 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
         curves=curves,
         claims=claims,
         plot=d.get("plot", "length"),
+        plot_max_episodes=(None if d.get("plot_max_episodes") is None
+                           else _int(f"{name}: plot_max_episodes", d["plot_max_episodes"], 1)),
         eval_tolerance=_number(f"{name}: eval_tolerance", d.get("eval_tolerance", 0.05), 0.0,
                                1.0, lo_open=True, hi_open=True),
         description=description,
+        middle=middle,
         source=source,
     )
 

@@ -64,6 +64,8 @@ def length_figure(config: ExperimentConfig, summary: dict[str, Any], x: str = "e
         ax.set_xlabel("training episodes" if x == "episodes" else "env steps")
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0)
+        if x == "episodes" and config.plot_max_episodes is not None:
+            ax.set_xlim(0, config.plot_max_episodes)
     axes[0].set_ylabel("episode length")
     axes[1].legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{config.title} ({summary[config.curve_names[0]]['runs']} runs, mean ± std)",

@@ -88,6 +88,9 @@ def semantics_table(config: ExperimentConfig, summary: dict[str, Any]) -> list[s
         if s["shaped"]:
             edges = ", ".join(s["extra_edges"]) or "none"
             learner += f"; shaped from `{s['abstraction']}` (extra edges: {edges})"
+            if s.get("middle_blocks"):
+                learner += " through " + ", then ".join(
+                    f"{b}x{b} blocks" for b in s["middle_blocks"])
         lines.append(f"| `{name}` | {s['label']} | {learner} | {s['episode_end_semantics']} |")
     return lines
 
@@ -179,7 +182,7 @@ def figure_section(config: ExperimentConfig, summary: dict[str, Any], analysis: 
 
 
 def figure_notes(config: ExperimentConfig, summary: dict[str, Any]) -> list[str]:
-    """Data-driven notes on a figure (Delayed Q masking, Fig. 4b's constant, truncation)."""
+    """Data-driven notes on a figure (Delayed Q, Fig. 4b's constant, truncation, hierarchies)."""
     notes: list[str] = []
     if "delayed_q" in summary and "delayed_q_unmasked" in summary:
         notes.append(delayed_q_note(summary["delayed_q"], summary["delayed_q_unmasked"]))
@@ -205,7 +208,29 @@ def figure_notes(config: ExperimentConfig, summary: dict[str, Any]) -> list[str]
                      "caption says 1 → 0.")
     if "shaped" in summary and "shaped_bootstrap" in summary:
         notes.append(truncation_note(summary["shaped"], summary["shaped_bootstrap"]))
+    if any(s.get("middle") for s in summary.values()):
+        notes.append(hierarchy_note(summary))
     return notes
+
+
+def hierarchy_note(summary: dict[str, Any]) -> str:
+    """What the middle levels passed down: how many runs got a potential that is 0 everywhere."""
+    parts = []
+    for name, s in summary.items():
+        chain = " → ".join(["rooms", *(f"{b}x{b}" for b in s.get("middle_blocks", []))])
+        if not s.get("shaped"):
+            continue
+        zero = sum(m is not None and m == 0.0 for m in s["potential_max"])
+        iqm = s["episodes_to_optimum_iqm"]
+        speed = f", IQM {fmt_iqm(iqm)} episodes" if iqm["iqm"] is not None else ""
+        parts.append(f"`{name}` ({chain} → cells): {s['n_reached']}/{s['runs']} runs at the "
+                     f"optimum{speed}, {zero}/{s['runs']} runs shaped by a potential that is 0 "
+                     "everywhere")
+    return ("- **Deeper hierarchies.** Each middle level is a \"go to block j\" MDP, one action "
+            "per block, most of which stay put, learnt for a fixed budget and shaped by the "
+            "level above; the ground is shaped by the lowest level. A level that never reaches "
+            "its goal keeps Q = 0 and passes a zero potential down: the ground below it then "
+            "learns unshaped. Measured: " + "; ".join(parts) + ".")
 
 
 DEEP_FIGURES = ("fig6", "fig6-grid")
@@ -364,8 +389,9 @@ def render_markdown(configs: Sequence[ExperimentConfig], out: Path,
     loaded = [(c, *ld) for c in configs if (ld := _load(out / c.name)) is not None]
     lines = ["# abshape: reproduction of the tabular validation", "",
              "Cipollone et al., *Exploiting Multiple Abstractions in Episodic RL via Reward "
-             "Shaping*: Fig. 3a, 3b, 4a, 4b, 7, and one experiment the paper lacks "
-             "(bootstrapping the active learner at truncation). Every number below is computed "
+             "Shaping*: Fig. 3a, 3b, 4a, 4b, 7, and two experiments the paper lacks "
+             "(bootstrapping the active learner at truncation; hierarchies of more than two "
+             "levels). Every number below is computed "
              "from the run files under this folder (`FIG/runs/CURVE/seed-*.npz`) through "
              "`FIG/summary.json` and `FIG/analysis.json`; the verdicts follow fixed rules "
              "(`abshape.experiments.verdicts`), not the results.", ""]

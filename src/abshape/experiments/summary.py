@@ -127,6 +127,10 @@ def summarize_figure(config: ExperimentConfig, out: str | Path, runs: int | None
             "shaped": c.abstraction is not None,
             "abstraction": c.abstraction,
             "extra_edges": list(config.abstractions[c.abstraction]) if c.abstraction else [],
+            "middle": list(c.middle),
+            "middle_blocks": [config.middle[m].block for m in c.middle],
+            "potential_max": [float(np.max(a["potential"])) if "potential" in a else None
+                              for a in files],
             "end_mode": cfg.end_mode,
             "active_bootstrap_on_truncation": cfg.active_bootstrap_on_truncation,
             "passive_bootstrap_on_truncation": cfg.passive_bootstrap_on_truncation,

@@ -1,11 +1,12 @@
 """Sweep tasks: one (figure, curve, seed) run, described by self-contained JSON.
 
 A task's ``spec`` holds everything its result depends on: the map text itself (not a path, so a
-Ray worker on another machine needs no files), both levels' MDP settings, the extra edges of the
-abstraction, both learners (full :class:`~abshape.agents.config.TabularConfig` dicts) and the
-seed. Its SHA-256 is the task's ``key``, which the run file records: a sweep resumed into the same
-folder recognises a finished run by its file *and* its key, so an edited config is never silently
-mixed with old runs.
+Ray worker on another machine needs no files), every level's MDP settings (ground, rooms, and the
+middle block levels if the curve has some), the extra edges of the abstraction, every learner
+(full :class:`~abshape.agents.config.TabularConfig` dicts) and the seed. Its SHA-256 is the
+task's ``key``, which the run file records: a sweep resumed into the same folder recognises a
+finished run by its file *and* its key, so an edited config is never silently mixed with old
+runs.
 
 :func:`execute_spec` is the single worker function that every backend calls (the local pool and
 Ray alike), so backends cannot differ in what they compute.
@@ -21,13 +22,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from abshape.core import AbshapeError, FloatArray
+from abshape.core import AbshapeError, FloatArray, IntArray
 from abshape.experiments.config import ExperimentConfig, config_hash
 
 if TYPE_CHECKING:
     from abshape.agents.results import RunResult
     from abshape.envs.maps import GridMap
     from abshape.mdp import TabularMDP
+    from abshape.shaping import TabularMapping
 
 SPEC_VERSION = 1
 """Bumped whenever the meaning of a spec changes, so that old run files are not resumed."""
@@ -91,6 +93,12 @@ def make_spec(config: ExperimentConfig, curve: str, seed: int) -> dict[str, Any]
             "agent": config.abstract_config().to_dict(),
             "potential_source": c.potential_source,
         }
+        if c.middle:  # only then: the specs of two-level curves keep their keys
+            spec["shaping"]["middle"] = [
+                {"block": config.middle[m].block, **config.middle[m].level.to_dict(),
+                 "agent": config.middle_config(m).to_dict(),
+                 "potential_source": config.middle[m].potential_source}
+                for m in c.middle]
     return spec
 
 
@@ -117,6 +125,8 @@ def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTas
             steps = int(spec["agent"]["total_steps"])
             if spec["shaping"] is not None:
                 steps += int(spec["shaping"]["agent"]["total_steps"])
+                steps += sum(int(m["agent"]["total_steps"])
+                             for m in spec["shaping"].get("middle", ()))
             tasks.append(RunTask(config.name, c.name, i, seed, text, config_hash(spec), steps))
     return tasks
 
@@ -144,6 +154,16 @@ def _abstract_mdp(text: str, name: str, fail_prob: float, gamma: float,
     return room_mdp(_grid(text, name), fail_prob=fail_prob, gamma=gamma, extra_edges=edges)
 
 
+@lru_cache(maxsize=32)
+def _block_level(text: str, name: str, block: int, parent: int | None, fail_prob: float,
+                 gamma: float) -> tuple[TabularMDP, IntArray, TabularMapping]:
+    from abshape.envs.rooms import block_partition, partition_mdp
+
+    grid = _grid(text, name)
+    labels, up = block_partition(grid, block, parent)
+    return partition_mdp(grid, labels, fail_prob=fail_prob, gamma=gamma), labels, up
+
+
 def ground_model(spec: dict[str, Any]) -> TabularMDP:
     """The ground MDP of a spec (cached per process)."""
     g = spec["ground"]
@@ -152,7 +172,7 @@ def ground_model(spec: dict[str, Any]) -> TabularMDP:
 
 
 def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
-    """Train one run from its spec: the abstract level if shaped, then the ground level.
+    """Train one run from its spec, top-down: rooms and middle levels if shaped, then the ground.
 
     Returns:
         The ground level's :class:`~abshape.agents.results.RunResult` and the potential Φ over
@@ -172,18 +192,26 @@ def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
         result = train_hierarchy([Level("ground", ground, agent)], [seed], workers=1)
         return result.ground[0], None
     from abshape.envs.rooms import region_mapping
+    from abshape.shaping import TabularMapping
 
+    text, name = spec["map"]["text"], spec["map"]["name"]
     a = shaping["abstract"]
-    abstract = _abstract_mdp(spec["map"]["text"], spec["map"]["name"], float(a["fail_prob"]),
-                             float(a["gamma"]), tuple(shaping["extra_edges"]))
-    mapping = region_mapping(_grid(spec["map"]["text"], spec["map"]["name"]))
-    levels = [
-        Level("rooms", abstract, TabularConfig.from_dict(shaping["agent"])),
-        Level("grid", ground, agent, mapping=mapping,
-              potential_source=shaping["potential_source"]),
-    ]
+    abstract = _abstract_mdp(text, name, float(a["fail_prob"]), float(a["gamma"]),
+                             tuple(shaping["extra_edges"]))
+    levels = [Level("rooms", abstract, TabularConfig.from_dict(shaping["agent"]))]
+    mapping = region_mapping(_grid(text, name))  # the ground's map to the level above
+    parent = None
+    for m in shaping.get("middle", ()):
+        mdp, labels, up = _block_level(text, name, int(m["block"]), parent,
+                                       float(m["fail_prob"]), float(m["gamma"]))
+        levels.append(Level(f"blocks{m['block']}", mdp, TabularConfig.from_dict(m["agent"]),
+                            mapping=up, potential_source=m["potential_source"]))
+        mapping = TabularMapping(labels, up.n_ground)
+        parent = int(m["block"])
+    levels.append(Level("grid", ground, agent, mapping=mapping,
+                        potential_source=shaping["potential_source"]))
     result = train_hierarchy(levels, [seed], workers=1)
-    potential = result.potentials[1]
+    potential = result.potentials[-1]
     pot = None if potential is None else np.asarray(potential[0], dtype=np.float64)
     return result.ground[0], pot
 
