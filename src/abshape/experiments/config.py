@@ -93,6 +93,14 @@ def _name(where: str, value: Any) -> str:
     return value
 
 
+def _potential_source(where: str, d: Mapping[str, Any]) -> str:
+    source = d.get("potential_source", "passive")
+    if source not in POTENTIAL_SOURCES:
+        raise AbshapeError(
+            f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}")
+    return str(source)
+
+
 @dataclass(frozen=True)
 class LevelSpec:
     """The MDP settings of one level.
@@ -155,11 +163,8 @@ class MiddleLevelSpec:
             raise AbshapeError(f"{where}.agent must be a JSON object of learner fields")
         if "time_limit" in agent:
             raise AbshapeError(f"{where}.agent.time_limit: the time limit belongs to the level; "
-                               f"set {where.split(': ')[-1]}.time_limit instead")
-        source = d.get("potential_source", "passive")
-        if source not in POTENTIAL_SOURCES:
-            raise AbshapeError(
-                f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}")
+                               "set the level's own time_limit instead")
+        source = _potential_source(where, d)
         level = {k: d[k] for k in ("fail_prob", "gamma", "time_limit")}
         return cls(block=_int(f"{where}.block", d["block"], 2),
                    level=LevelSpec.from_dict(level, where), agent=dict(agent),
@@ -215,11 +220,7 @@ class CurveSpec:
                 f"{where}.agent.time_limit: the time limit belongs to the level; set "
                 "ground.time_limit instead"
             )
-        source = d.get("potential_source", "passive")
-        if source not in POTENTIAL_SOURCES:
-            raise AbshapeError(
-                f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}"
-            )
+        source = _potential_source(where, d)
         abstraction = d.get("abstraction")
         if abstraction is not None and not isinstance(abstraction, str):
             raise AbshapeError(f"{where}.abstraction must be an abstraction name or null")
@@ -230,8 +231,8 @@ class CurveSpec:
         if not isinstance(middle, list) or not all(isinstance(m, str) for m in middle):
             raise AbshapeError(f"{where}.middle must be a list of middle level names")
         if middle and abstraction is None:
-            raise AbshapeError(f"{where}: middle levels sit below an abstraction; set "
-                               f"{where.split(': ')[-1]}.abstraction")
+            raise AbshapeError(f"{where}: middle levels sit below an abstraction; give the "
+                               "curve an abstraction too")
         return cls(name=_name(f"{where} (curve name)", name), label=d["label"],
                    agent=dict(agent), abstraction=abstraction, potential_source=source,
                    color=d.get("color"), linestyle=d.get("linestyle"), middle=tuple(middle))
