@@ -21,6 +21,8 @@ PRESETS: dict[str, tuple[str, str]] = {
     "rooms8-zeroed": ("fig4a", "shaped_return_invariant"),
     "rooms8-m2b": ("fig7", "shaped_m2b"),
     "rooms8-m2c": ("fig7", "shaped_m2c"),
+    "rooms8-blocks4": ("hierarchy", "shaped_blocks4"),
+    "rooms8-blocks4-2": ("hierarchy", "shaped_blocks4_2"),
     "rooms4-shaped": ("fig3a", "shaped"),
     "rooms4-q": ("fig3a", "q_learning"),
     "rooms4-delayedq": ("fig3a", "delayed_q"),
