@@ -229,9 +229,8 @@ EVAL_COLUMNS = ("step", "episode", "length", "return", "success", "exact_return"
 
 @njit(cache=True, nogil=True)
 def _new_logs(total_steps, eval_every, n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
-    """(number of evaluations, evaluation log, episode log, evaluation scratch) of a run."""
-    n_eval = _n_evaluations(total_steps, eval_every)
-    return (n_eval, np.zeros((n_eval, len(EVAL_COLUMNS))),
+    """(evaluation log, episode log, evaluation scratch) of a run."""
+    return (np.zeros((_n_evaluations(total_steps, eval_every), len(EVAL_COLUMNS))),
             np.zeros((1024, len(EPISODE_COLUMNS))), eval_scratch(n_states, n_actions, nnz))
 
 
@@ -319,14 +318,12 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
            eval_every, eval_episodes, exact_eval):
     """The body of :func:`run_q_kernel` on its freshly allocated tables."""
     n_states, n_actions = q_b.shape
-    n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
-                                        nxt.shape[0])
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0])
     n_ep = 0
 
     model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
     ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, time_limit, eval_episodes, eval_rng,
                          scratch, exact_eval)
-    next_eval = eval_every
 
     s = sample_state(init_cum, rng)
     s0 = s
@@ -337,49 +334,46 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
     disc = 1.0
     alpha_slope = linear_slope(alpha_start, alpha_end, total_steps)
     epsilon_slope = linear_slope(epsilon_start, epsilon_end, epsilon_steps)
-    for t in range(total_steps):
-        alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, total_steps)
-        eps = linear_value(epsilon_start, epsilon_slope, epsilon_end, t, epsilon_steps)
-        a = epsilon_greedy(q_b, s, eps, rng)
-        k = sample_entry(ptr, cum, s * n_actions + a, rng)
-        s2 = nxt[k]
-        r = rew[k]
-        done = term[k]
-        t_ep += 1
-        trunc = (not done) and t_ep >= time_limit
-        end = done or trunc
-        phi_s2 = potential[s2]
-        disc_b = 0.0 if done or (trunc and not boot_behaviour) else gamma
-        if two_tables:
-            disc_p = 0.0 if done or (trunc and not boot_passive) else gamma
-            f = active_passive_update(q_b, q_p, s, a, r, s2, phi_s, phi_s2, gamma, end,
-                                      end_mode, disc_b, disc_p, alpha)
-        else:
-            f = shaped_q_update(q_b, s, a, r, s2, phi_s, phi_s2, gamma, end, end_mode, disc_b,
-                                alpha)
-        g_raw += disc * r
-        g_shaped += disc * (r + f)
-        disc *= gamma
-        if end:
-            ep = _log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
-            n_ep += 1
-            s = sample_state(init_cum, rng)
-            s0 = s
-            phi_s = potential[s]
-            t_ep = 0
-            g_raw = 0.0
-            g_shaped = 0.0
-            disc = 1.0
-        else:
-            s = s2
-            phi_s = phi_s2
-        if t + 1 == next_eval:
-            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q_p, time_limit,
-                                 eval_episodes, eval_rng, scratch, exact_eval)
-            next_eval += eval_every
-    if ei < n_eval:
-        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q_p, time_limit, eval_episodes,
-                        eval_rng, scratch, exact_eval)
+    for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
+        stop = min(block + eval_every, total_steps)
+        for t in range(block, stop):
+            alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, total_steps)
+            eps = linear_value(epsilon_start, epsilon_slope, epsilon_end, t, epsilon_steps)
+            a = epsilon_greedy(q_b, s, eps, rng)
+            k = sample_entry(ptr, cum, s * n_actions + a, rng)
+            s2 = nxt[k]
+            r = rew[k]
+            done = term[k]
+            t_ep += 1
+            trunc = (not done) and t_ep >= time_limit
+            end = done or trunc
+            phi_s2 = potential[s2]
+            disc_b = 0.0 if done or (trunc and not boot_behaviour) else gamma
+            if two_tables:
+                disc_p = 0.0 if done or (trunc and not boot_passive) else gamma
+                f = active_passive_update(q_b, q_p, s, a, r, s2, phi_s, phi_s2, gamma, end,
+                                          end_mode, disc_b, disc_p, alpha)
+            else:
+                f = shaped_q_update(q_b, s, a, r, s2, phi_s, phi_s2, gamma, end, end_mode, disc_b,
+                                    alpha)
+            g_raw += disc * r
+            g_shaped += disc * (r + f)
+            disc *= gamma
+            if end:
+                ep = _log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
+                n_ep += 1
+                s = sample_state(init_cum, rng)
+                s0 = s
+                phi_s = potential[s]
+                t_ep = 0
+                g_raw = 0.0
+                g_shaped = 0.0
+                disc = 1.0
+            else:
+                s = s2
+                phi_s = phi_s2
+        ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, time_limit, eval_episodes,
+                             eval_rng, scratch, exact_eval)
     return q_p, q_b, ev, ep, n_ep
 
 
@@ -407,55 +401,50 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     attempts = 0
     successes = 0
 
-    n_eval, ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
-                                        nxt.shape[0])
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0])
     n_ep = 0
 
     model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
     ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q, time_limit, eval_episodes, eval_rng,
                          scratch, exact_eval)
-    next_eval = eval_every
 
     s = sample_state(init_cum, rng)
     s0 = s
     t_ep = 0
     g_raw = 0.0
     disc = 1.0
-    for t in range(total_steps):
-        a = greedy_action(q, s, rng)
-        k = sample_entry(ptr, cum, s * n_actions + a, rng)
-        s2 = nxt[k]
-        r = rew[k]
-        done = term[k]
-        t_ep += 1
-        trunc = (not done) and t_ep >= time_limit
-        # one inlined copy of the update, not one per branch
-        discount = 0.0 if (done and mask_terminal) or (trunc and not boot_truncated) else gamma
-        outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, discount,
-                                           s2, t + 1, t_star, m, epsilon1)
-        if outcome >= 2 and outcome <= 4:
-            attempts += 1
-            if outcome == 2:
-                successes += 1
-        g_raw += disc * r
-        disc *= gamma
-        if done or trunc:
-            ep = _log_episode(ep, n_ep, t_ep, g_raw, g_raw, done, s0, s2)
-            n_ep += 1
-            s = sample_state(init_cum, rng)
-            s0 = s
-            t_ep = 0
-            g_raw = 0.0
-            disc = 1.0
-        else:
-            s = s2
-        if t + 1 == next_eval:
-            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q, time_limit,
-                                 eval_episodes, eval_rng, scratch, exact_eval)
-            next_eval += eval_every
-    if ei < n_eval:
-        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q, time_limit, eval_episodes,
-                        eval_rng, scratch, exact_eval)
+    for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
+        stop = min(block + eval_every, total_steps)
+        for t in range(block, stop):
+            a = greedy_action(q, s, rng)
+            k = sample_entry(ptr, cum, s * n_actions + a, rng)
+            s2 = nxt[k]
+            r = rew[k]
+            done = term[k]
+            t_ep += 1
+            trunc = (not done) and t_ep >= time_limit
+            # one inlined copy of the update, not one per branch
+            discount = 0.0 if (done and mask_terminal) or (trunc and not boot_truncated) else gamma
+            outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, discount,
+                                               s2, t + 1, t_star, m, epsilon1)
+            if outcome >= 2 and outcome <= 4:
+                attempts += 1
+                if outcome == 2:
+                    successes += 1
+            g_raw += disc * r
+            disc *= gamma
+            if done or trunc:
+                ep = _log_episode(ep, n_ep, t_ep, g_raw, g_raw, done, s0, s2)
+                n_ep += 1
+                s = sample_state(init_cum, rng)
+                s0 = s
+                t_ep = 0
+                g_raw = 0.0
+                disc = 1.0
+            else:
+                s = s2
+        ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q, time_limit, eval_episodes,
+                             eval_rng, scratch, exact_eval)
     return q, q, ev, ep, n_ep, attempts, successes
 
 

@@ -211,28 +211,34 @@ def _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end):  #
     """:func:`chain_horizon_into` for chains whose rows all hold exactly 4 entries.
 
     The same sums without the inner loop, and added pairwise, (w0 c0 + w1 c1) + (w2 c2 + w3 c3),
-    which halves the chain of dependent additions. A function of its own: inside
+    which halves the chain of dependent additions; the buffers are read as flat arrays with
+    unsigned indices, which leaves the loop without sign fix-ups and stride multiplies (49 to 45
+    µs per 100 steps on 8-rooms' chain). A function of its own: inside
     :func:`chain_horizon_into` the same loop ran 1.4x slower (measured), and adding in turn
     1.4x slower again. Rows with fewer than four real entries (the rest padded with zeros) get
     the same bits as the general loop; full rows may differ from it in rounding.
     """
     last_level = level_end.shape[0] - 1
+    one = np.uint64(1)
     for t in range(horizon - 1, -1, -1):
         m = level_end[t] if t < last_level else level_end[last_level]
+        c = cur.reshape(-1)  # flat (J, L) pairs, unsigned indices: no sign or stride fix-ups
+        o = new.reshape(-1)
         for s in range(m):
             i = 4 * s
             w0 = weight[i]
             w1 = weight[i + 1]
             w2 = weight[i + 2]
             w3 = weight[i + 3]
-            x0 = succ[i]
-            x1 = succ[i + 1]
-            x2 = succ[i + 2]
-            x3 = succ[i + 3]
-            j = (w0 * cur[x0, 0] + w1 * cur[x1, 0]) + (w2 * cur[x2, 0] + w3 * cur[x3, 0])
-            ln = (w0 * cur[x0, 1] + w1 * cur[x1, 1]) + (w2 * cur[x2, 1] + w3 * cur[x3, 1])
-            new[s, 0] = r_pi[s] + gamma * j
-            new[s, 1] = 1.0 + ln
+            x0 = np.uint64(2 * succ[i])
+            x1 = np.uint64(2 * succ[i + 1])
+            x2 = np.uint64(2 * succ[i + 2])
+            x3 = np.uint64(2 * succ[i + 3])
+            j = (w0 * c[x0] + w1 * c[x1]) + (w2 * c[x2] + w3 * c[x3])
+            ln = (w0 * c[x0 + one] + w1 * c[x1 + one]) + (w2 * c[x2 + one] + w3 * c[x3 + one])
+            y = np.uint64(2 * s)
+            o[y] = r_pi[s] + gamma * j
+            o[y + one] = 1.0 + ln
         cur, new = new, cur
     return cur
 
