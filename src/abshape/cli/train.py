@@ -164,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"{config.name}/{curve} ({cfg.algorithm}) on {config.map}: {len(seeds)} seeds x "
           f"{cfg.total_steps} steps in {wall:.2f} s ({summary['steps_per_s'] / 1e6:.1f}M "
           "ground steps/s)")
+    print(f"  levels, from the top             {' -> '.join(summary['levels'])}")
     print(f"  optimal expected episode length  {optimal:.2f}")
     print(f"  final expected length (mean)     {summary['final_expected_length']:.2f}")
     print(f"  reached the optimum (within {config.eval_tolerance:.0%}): "
