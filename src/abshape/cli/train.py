@@ -86,19 +86,11 @@ def _with_steps(config: Any, curve: str, steps: int) -> Any:
     return from_dict(d, config.source)
 
 
-def _level_names(config: Any, curve: str) -> list[str]:
-    """The curve's hierarchy from the top: rooms, its middle block levels, the grid."""
-    c = config.curve(curve)
-    if c.abstraction is None:
-        return ["grid"]
-    return ["rooms", *(f"blocks{config.middle[m].block}" for m in c.middle), "grid"]
-
-
 def run(args: argparse.Namespace) -> int:
     """Train, then print the summary."""
     from abshape.experiments.metrics import optimal_expected_length, run_metrics
     from abshape.experiments.results import atomic_write_json, save_run
-    from abshape.experiments.tasks import execute_spec, ground_model, make_spec
+    from abshape.experiments.tasks import execute_spec, ground_model, level_names, make_spec
 
     if args.seeds < 1:
         raise AbshapeError(f"--seeds is {args.seeds}; give at least 1")
@@ -150,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         "wall_s": wall,
         "workers": workers,
         "learner": cfg.to_dict(),
-        "levels": _level_names(config, curve),
+        "levels": level_names(specs[0]),
     }
     if args.out is not None:
         out = Path(args.out)

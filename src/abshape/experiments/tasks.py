@@ -171,6 +171,22 @@ def ground_model(spec: dict[str, Any]) -> TabularMDP:
                        float(g["gamma"]))
 
 
+def level_names(spec: dict[str, Any]) -> list[str]:
+    """The levels a spec trains, from the top: ``rooms``, ``blocksB`` per middle level, ``grid``.
+
+    Example:
+        >>> from abshape.experiments.config import load_config
+        >>> level_names(make_spec(load_config("hierarchy"), "shaped_blocks4_2", 0))
+        ['rooms', 'blocks4', 'blocks2', 'grid']
+        >>> level_names(make_spec(load_config("fig3b"), "q_learning", 0))
+        ['grid']
+    """
+    shaping = spec["shaping"]
+    if shaping is None:
+        return ["grid"]
+    return ["rooms", *(f"blocks{m['block']}" for m in shaping.get("middle", ())), "grid"]
+
+
 def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
     """Train one run from its spec, top-down: rooms and middle levels if shaped, then the ground.
 
@@ -188,8 +204,9 @@ def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
     agent = TabularConfig.from_dict(spec["agent"])
     seed = int(spec["seed"])
     shaping = spec["shaping"]
+    names = level_names(spec)
     if shaping is None:
-        result = train_hierarchy([Level("ground", ground, agent)], [seed], workers=1)
+        result = train_hierarchy([Level(names[0], ground, agent)], [seed], workers=1)
         return result.ground[0], None
     from abshape.envs.rooms import region_mapping
     from abshape.shaping import TabularMapping
@@ -198,17 +215,17 @@ def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
     a = shaping["abstract"]
     abstract = _abstract_mdp(text, name, float(a["fail_prob"]), float(a["gamma"]),
                              tuple(shaping["extra_edges"]))
-    levels = [Level("rooms", abstract, TabularConfig.from_dict(shaping["agent"]))]
+    levels = [Level(names[0], abstract, TabularConfig.from_dict(shaping["agent"]))]
     mapping = region_mapping(_grid(text, name))  # the ground's map to the level above
     parent = None
-    for m in shaping.get("middle", ()):
+    for level_name, m in zip(names[1:-1], shaping.get("middle", ()), strict=True):
         mdp, labels, up = _block_level(text, name, int(m["block"]), parent,
                                        float(m["fail_prob"]), float(m["gamma"]))
-        levels.append(Level(f"blocks{m['block']}", mdp, TabularConfig.from_dict(m["agent"]),
+        levels.append(Level(level_name, mdp, TabularConfig.from_dict(m["agent"]),
                             mapping=up, potential_source=m["potential_source"]))
         mapping = TabularMapping(labels, up.n_ground)
         parent = int(m["block"])
-    levels.append(Level("grid", ground, agent, mapping=mapping,
+    levels.append(Level(names[-1], ground, agent, mapping=mapping,
                         potential_source=shaping["potential_source"]))
     result = train_hierarchy(levels, [seed], workers=1)
     potential = result.potentials[-1]
