@@ -250,12 +250,6 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
     return log
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _episode_start(init_cum, rng):  # type: ignore[no-untyped-def]
-    """A new episode: (start state from the initial distribution, length, returns, discount)."""
-    return sample_state(init_cum, rng), 0, 0.0, 0.0, 1.0
-
-
 @njit(cache=True, nogil=True)
 def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, time_limit, eval_episodes,  # type: ignore[no-untyped-def]
                     eval_rng, scratch, exact):
@@ -331,9 +325,13 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
     ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, time_limit, eval_episodes, eval_rng,
                          scratch, exact_eval)
 
-    s, t_ep, g_raw, g_shaped, disc = _episode_start(init_cum, rng)
+    s = sample_state(init_cum, rng)
     s0 = s
     phi_s = potential[s]
+    t_ep = 0
+    g_raw = 0.0
+    g_shaped = 0.0
+    disc = 1.0
     alpha_slope = linear_slope(alpha_start, alpha_end, total_steps)
     epsilon_slope = linear_slope(epsilon_start, epsilon_end, epsilon_steps)
     for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
@@ -364,9 +362,13 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             if end:
                 ep = _log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
                 n_ep += 1
-                s, t_ep, g_raw, g_shaped, disc = _episode_start(init_cum, rng)
+                s = sample_state(init_cum, rng)
                 s0 = s
                 phi_s = potential[s]
+                t_ep = 0
+                g_raw = 0.0
+                g_shaped = 0.0
+                disc = 1.0
             else:
                 s = s2
                 phi_s = phi_s2
@@ -406,8 +408,13 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q, time_limit, eval_episodes, eval_rng,
                          scratch, exact_eval)
 
-    s, t_ep, g_raw, _, disc = _episode_start(init_cum, rng)
+    # The episode start is written out here and at each episode end, in both kernels: the same
+    # lines through an inlined helper returning the tuple made this kernel 25% slower (measured).
+    s = sample_state(init_cum, rng)
     s0 = s
+    t_ep = 0
+    g_raw = 0.0
+    disc = 1.0
     for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
         stop = min(block + eval_every, total_steps)
         for t in range(block, stop):
@@ -431,8 +438,11 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
             if done or trunc:
                 ep = _log_episode(ep, n_ep, t_ep, g_raw, g_raw, done, s0, s2)
                 n_ep += 1
-                s, t_ep, g_raw, _, disc = _episode_start(init_cum, rng)
+                s = sample_state(init_cum, rng)
                 s0 = s
+                t_ep = 0
+                g_raw = 0.0
+                disc = 1.0
             else:
                 s = s2
         ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q, time_limit, eval_episodes,
