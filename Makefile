@@ -3,9 +3,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,deep,ray,ltl,sb3
+EXTRAS ?= dev,docs,deep,ray,ltl,sb3,minigrid
 
-.PHONY: run test test-slow lint bench clean
+.PHONY: run test test-slow lint docs bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,11 +17,16 @@ run: $(STAMP)
 	$(BIN)/abshape reproduce all --out results
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff check src tests benchmarks examples tools
 	$(BIN)/mypy
 	$(BIN)/lint-imports
 
-test: lint
+# The documentation site (mkdocs.yml): guide, design notes and the API reference from the
+# docstrings, into site/. --strict: any warning (a broken link, a bad docstring) fails the build.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
+
+test: lint docs
 	$(BIN)/python -m pytest
 
 test-slow: $(STAMP)
@@ -32,5 +37,5 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_tabular.py --json
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache site build dist
 	find src -name "*.nb[ic]" -delete  # numba caches (they miss edits of inlined callees)

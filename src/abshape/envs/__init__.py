@@ -1,6 +1,7 @@
 """Domains: grid maps, the ground grid env, abstract room MDPs, automaton tasks, a continuous robot.
 
-Importing this package registers the Gymnasium ids of :mod:`abshape.envs.registration`.
+The Gymnasium ids of :mod:`abshape.envs.registration` are registered by ``import abshape`` (any
+import of abshape), so this package need not be imported before :func:`gymnasium.make`.
 """
 
 from abshape.envs.grid import ACTION_NAMES, MOVES, GridEnv, grid_mdp, grid_successors
@@ -24,8 +25,6 @@ from abshape.envs.rooms import (
     region_mapping,
     room_mdp,
 )
-
-register_envs()
 
 __all__ = [
     "ABSTRACT_TIME_LIMIT",

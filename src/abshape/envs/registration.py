@@ -1,4 +1,10 @@
-"""Gymnasium ids of the built-in domains, registered on import of :mod:`abshape.envs`.
+"""Gymnasium ids of the built-in domains, registered by ``import abshape``.
+
+Any import of abshape registers them (``import abshape`` runs :func:`register_envs`), so
+``gym.make("abshape/Rooms8-v0")`` works after ``import abshape``; registering imports only
+Gymnasium, the env modules load when :func:`gymnasium.make` builds an env. Gymnasium's own
+``"module:id"`` form, ``gym.make("abshape:abshape/Rooms8-v0")``, needs no import at all. The
+ids and their time limits are listed in the user guide (docs/guide.md, "Gymnasium envs").
 
 Ground grids carry the paper's time limits (:data:`abshape.envs.maps.TIME_LIMITS`); abstract room
 levels carry 30 steps [ref]. ``...AbstractB`` and ``...AbstractC`` are the modelling-error variants
@@ -18,70 +24,6 @@ learner's time on 8-rooms). A user-visible change: ``step`` before the first ``r
 
 from __future__ import annotations
 
-from typing import Any
+from abshape._registration import ENV_SPECS, register_envs
 
-import gymnasium as gym
-
-from abshape.envs.maps import ABSTRACT_TIME_LIMIT, TIME_LIMITS
-from abshape.envs.office import OFFICE_TIME_LIMITS
-
-ENV_SPECS: dict[str, dict[str, Any]] = {
-    "abshape/Rooms4-v0": {
-        "entry_point": "abshape.envs.grid:GridEnv",
-        "kwargs": {"grid": "rooms4", "fail_prob": 0.05},
-        "max_episode_steps": TIME_LIMITS["rooms4"],
-        "order_enforce": False,
-    },
-    "abshape/Rooms8-v0": {
-        "entry_point": "abshape.envs.grid:GridEnv",
-        "kwargs": {"grid": "rooms8", "fail_prob": 0.05},
-        "max_episode_steps": TIME_LIMITS["rooms8"],
-        "order_enforce": False,
-    },
-    "abshape/Rooms4Abstract-v0": {
-        "entry_point": "abshape.envs.rooms:RoomEnv",
-        "kwargs": {"grid": "rooms4", "fail_prob": 0.1},
-        "max_episode_steps": ABSTRACT_TIME_LIMIT,
-    },
-    "abshape/Rooms8Abstract-v0": {
-        "entry_point": "abshape.envs.rooms:RoomEnv",
-        "kwargs": {"grid": "rooms8", "fail_prob": 0.1},
-        "max_episode_steps": ABSTRACT_TIME_LIMIT,
-    },
-    "abshape/Rooms8AbstractB-v0": {
-        "entry_point": "abshape.envs.rooms:RoomEnv",
-        "kwargs": {"grid": "rooms8", "fail_prob": 0.1, "extra_edges": "p-G"},
-        "max_episode_steps": ABSTRACT_TIME_LIMIT,
-    },
-    "abshape/Rooms8AbstractC-v0": {
-        "entry_point": "abshape.envs.rooms:RoomEnv",
-        "kwargs": {"grid": "rooms8", "fail_prob": 0.1, "extra_edges": "p-G,b-p"},
-        "max_episode_steps": ABSTRACT_TIME_LIMIT,
-    },
-    # The interaction task (Fig. 5) at its three levels: room MDP, grid, continuous robot.
-    "abshape/OfficeRooms-v0": {"entry_point": "abshape.envs.office:make_office_rooms_env",
-                               "max_episode_steps": OFFICE_TIME_LIMITS["rooms"]},
-    "abshape/OfficeGrid-v0": {"entry_point": "abshape.envs.office:make_office_grid_env",
-                              "max_episode_steps": OFFICE_TIME_LIMITS["grid"]},
-    "abshape/OfficeRobot-v0": {"entry_point": "abshape.envs.office:make_office_robot_env",
-                               "max_episode_steps": OFFICE_TIME_LIMITS["robot"]},
-}
-"""The registered ids and their :func:`gymnasium.register` arguments (:func:`register_envs` adds
-``disable_env_checker=True`` unless a spec says otherwise)."""
-
-
-def register_envs() -> tuple[str, ...]:
-    """Register every id of :data:`ENV_SPECS` that is not registered yet; returns all ids.
-
-    Idempotent, so importing :mod:`abshape.envs` twice (or the Gymnasium plugin hook) is
-    harmless.
-
-    Example:
-        >>> import gymnasium as gym
-        >>> "abshape/Rooms8-v0" in register_envs() and "abshape/Rooms8-v0" in gym.registry
-        True
-    """
-    for env_id, spec in ENV_SPECS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, **{"disable_env_checker": True, **spec})
-    return tuple(ENV_SPECS)
+__all__ = ["ENV_SPECS", "register_envs"]
