@@ -1,11 +1,18 @@
-"""Shared vocabulary of abshape: the error type, array aliases and the transition record.
+"""Shared vocabulary of abshape: error type, array aliases, transition record, atomic writer.
+
+It also holds the paper's title (:data:`PAPER_TITLE`) and the one atomic file writer
+(:func:`atomic_path`).
 
 Everything here is dependency-free (numpy only) so that every layer can import it.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -87,6 +94,74 @@ def available_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+TIE_TOL = 1e-9
+"""Values closer than this are a tie, wherever ties of computed values (value iteration, greedy
+policies of a solved model) are resolved; learnt tables are compared exactly (tolerance 0)."""
+
+
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """``seed`` as a Python int, or a clear error for a negative or non-integer one.
+
+    Raises:
+        AbshapeError: ``seed must be a non-negative integer, got -1``.
+
+    Example:
+        >>> check_seed(np.int64(3))
+        3
+        >>> check_seed(-1)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: seed must be a non-negative integer, got -1
+    """
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise AbshapeError(f"{name} must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def seed_words(seed: int, *keys: int, n: int, dtype: Any = np.uint32) -> np.ndarray:
+    """The first ``n`` words of ``SeedSequence([seed, *keys])``: the source of derived randomness.
+
+    Without keys this is ``SeedSequence(seed)`` (numpy gives both the same words).
+
+    Raises:
+        AbshapeError: for a negative or non-integer seed or key.
+
+    Example:
+        >>> seed_words(0, n=2).tolist()
+        [2968811710, 3677149159]
+    """
+    entropy = [check_seed(seed), *(check_seed(k, "a seed key") for k in keys)]
+    return np.random.SeedSequence(entropy).generate_state(n, dtype=dtype)
+
+
+def derive_seed(seed: int, *keys: int, bits: int = 32, word: int = 0) -> int:
+    """An independent seed for the sub-stream ``keys`` of run ``seed``; the one seed scheme.
+
+    ``bits=32`` (default) gives word ``word`` of :func:`seed_words` (uint32): the DQN's episode
+    and evaluation seeds (``keys`` = (1, episode) or (2, evaluation)) and, without keys and with
+    ``word=2``, the generic path's evaluation env seed. ``bits=63`` joins the first two words
+    into a 63-bit seed (``w0 << 31 | w1 >> 1``): the seed of a hierarchy's level
+    (``keys`` = (level,)). Every seed abshape derives comes from here.
+
+    Raises:
+        AbshapeError: for a negative or non-integer seed or key, or unknown ``bits``.
+
+    Example:
+        >>> derive_seed(0, 1, 5) == derive_seed(0, 1, 5) != derive_seed(0, 1, 6)
+        True
+        >>> derive_seed(-1)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: seed must be a non-negative integer, got -1
+    """
+    if bits == 32:
+        return int(seed_words(seed, *keys, n=word + 1)[word])
+    if bits == 63 and word == 0:
+        w = seed_words(seed, *keys, n=2)
+        return int(w[0]) << 31 | int(w[1]) >> 1
+    raise AbshapeError(f"derive_seed makes 32-bit or (word 0) 63-bit seeds, not bits={bits!r}")
+
+
 LOG_REFRESH_S = 30.0
 """Seconds between progress lines when stderr is not a terminal (a log file, a batch job)."""
 
@@ -109,3 +184,122 @@ def progress_bar(total: int, desc: str, unit: str, **kwargs: Any) -> Any:
     kwargs.setdefault("mininterval", 0.1 if live else LOG_REFRESH_S)
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=live,
                 **kwargs)
+
+
+PAPER_TITLE = "Exploiting Multiple Levels of Abstractions in Episodic RL via Reward Shaping"
+"""The implemented paper's exact title (as printed on the paper); the report quotes it."""
+
+PAPER_AUTHORS = "Cipollone, De Giacomo, Favorito, Iocchi and Patrizi"
+"""The paper's authors, in its order."""
+
+TMP_SUFFIX = ".tmp"
+"""Suffix of an atomic write's temporary file (its name also starts with ``.``)."""
+
+_TMP_ATTEMPTS = 100
+
+
+def _create_temporary(final: Path) -> Path:
+    """Create an empty, new temporary file next to ``final`` and return its path.
+
+    The file is created by ``os.open(..., O_CREAT | O_EXCL, 0o666)``, so the kernel applies the
+    process umask (and any default ACL of the folder) exactly as for a plain ``open(path, "w")``:
+    under umask 022 it is ``rw-r--r--``. :func:`tempfile.mkstemp` would make it ``0600``, and
+    reading the umask to ``chmod`` afterwards is racy (``os.umask`` sets it to read it, for
+    every thread) or Linux-only (``/proc/self/status``); letting the kernel apply it is neither.
+    ``O_EXCL`` with a random name gives mkstemp's guarantee that no other file is reused.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(_TMP_ATTEMPTS):
+        tmp = final.with_name(f".{final.name}.{os.urandom(6).hex()}{TMP_SUFFIX}")
+        try:
+            fd = os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+    raise FileExistsError(f"no free temporary name next to {final} after {_TMP_ATTEMPTS} tries")
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success move it over ``path`` atomically.
+
+    The one atomic writer of abshape (run files, summaries, reports, checkpoints). The caller
+    writes the temporary file (by its path: ``torch.save``, ``np.savez``, ``open``). On leaving
+    the block without an exception the file is flushed to disk, moved over ``path`` with
+    :func:`os.replace` (atomic on POSIX) and the folder entry is flushed; on an exception the
+    temporary is deleted and ``path`` is untouched. A process killed in between leaves either
+    the old file or the new one under ``path``, and at worst a stray ``.NAME.XXXX.tmp``.
+
+    The file gets the mode a plain ``open`` would give it: ``0o666`` less the umask (so
+    collaborators can read results under the usual umask 022); see :func:`_create_temporary`.
+    Parent folders are created.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> with atomic_path(d / "sub" / "a.txt") as tmp:
+        ...     _ = tmp.write_text("hello")
+        >>> (d / "sub" / "a.txt").read_text(), [p.name for p in (d / "sub").iterdir()]
+        ('hello', ['a.txt'])
+    """
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _create_temporary(final)
+    try:
+        yield tmp
+        _fsync_path(tmp)
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    # The rename itself is durable only once the directory entry is on disk.
+    with contextlib.suppress(OSError):
+        _fsync_path(final.parent, directory=True)
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
+    """:func:`atomic_path`, opened: yield the temporary file's handle (``mode`` ``"w"``/``"wb"``).
+
+    Text is UTF-8.
+
+    Example:
+        >>> import tempfile
+        >>> p = Path(tempfile.mkdtemp()) / "b.txt"
+        >>> with atomic_file(p) as handle:
+        ...     _ = handle.write("é")
+        >>> p.read_text(encoding="utf-8")
+        'é'
+    """
+    if mode not in ("w", "wb"):
+        raise AbshapeError(f"atomic_file mode is {mode!r}; use 'w' (text) or 'wb' (binary)")
+    encoding = None if "b" in mode else "utf-8"
+    with atomic_path(path) as tmp, open(tmp, mode, encoding=encoding) as handle:
+        yield handle
+
+
+def did_you_mean(name: str, choices: Any) -> str:
+    """A hint for a misspelt name: ``"; did you mean 'x'?"``, or ``""`` without a close match.
+
+    The one helper behind every name lookup's error message (maps, presets, figures, curves).
+
+    Example:
+        >>> did_you_mean("rooms8-shapd", ["rooms8-shaped", "rooms8-q"])
+        "; did you mean 'rooms8-shaped'?"
+        >>> did_you_mean("zzz", ["rooms8-shaped"])
+        ''
+    """
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""

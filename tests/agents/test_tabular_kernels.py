@@ -17,7 +17,6 @@ from abshape.agents.kernels import (
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
-    linear_schedule,
     linear_slope,
     linear_value,
     q_update,
@@ -89,10 +88,14 @@ def test_epsilon_greedy_frequencies() -> None:
 
 
 def test_linear_schedule() -> None:
-    assert linear_schedule(1.0, 0.0, 0, 4) == 1.0
-    assert linear_schedule(1.0, 0.0, 1, 4) == 0.75
-    assert linear_schedule(1.0, 0.0, 4, 4) == 0.0
-    assert linear_schedule(0.5, 0.1, 100, 4) == 0.1
+    def schedule(start: float, end: float, step: int, duration: int) -> float:
+        return float(linear_value(start, linear_slope(start, end, duration), end, step,
+                                  duration))
+
+    assert schedule(1.0, 0.0, 0, 4) == 1.0
+    assert schedule(1.0, 0.0, 1, 4) == 0.75
+    assert schedule(1.0, 0.0, 4, 4) == 0.0
+    assert schedule(0.5, 0.1, 100, 4) == 0.1
     slope = linear_slope(0.02, 0.002, 10)
     assert linear_value(0.02, slope, 0.002, 5, 10) == pytest.approx(0.011)
     assert linear_value(0.02, slope, 0.002, 10, 10) == 0.002

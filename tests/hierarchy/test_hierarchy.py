@@ -115,3 +115,14 @@ def test_bad_chains_are_rejected_before_training():
         train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config, short)], seeds=[0])
     with pytest.raises(AbshapeError, match="seed"):
         train_hierarchy(lv, seeds=[])
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, "0"])
+def test_bad_seeds_are_rejected_before_any_level_is_trained(bad):
+    called = []
+    with pytest.raises(AbshapeError) as err:
+        train_hierarchy(two_levels(100), seeds=[0, bad], on_level=lambda k, lv: called.append(k))
+    assert str(err.value) == f"seed must be a non-negative integer, got {bad!r}"
+    assert called == []  # nothing was trained
+    with pytest.raises(AbshapeError, match="give a list of seeds"):
+        train_hierarchy(two_levels(100), seeds=3)  # type: ignore[arg-type]

@@ -12,7 +12,8 @@ The DQN learner lives in :mod:`abshape.agents.dqn` (needs torch) and is not impo
 
 from abshape.agents.config import ALGORITHMS, TabularConfig
 from abshape.agents.engine import check_potential, train_tabular
-from abshape.agents.generic import DelayedQLearner, QLearner, make_learner, run_loop, train_generic
+from abshape.agents.learners import DelayedQLearner, QLearner, make_learner
+from abshape.agents.loops import run_loop, train_generic
 from abshape.agents.results import RunResult
 
 __all__ = [

@@ -14,10 +14,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from abshape.agents.registry import LEARNERS
 from abshape.core import AbshapeError
 
 Algorithm = Literal["q_learning", "active_passive", "delayed_q"]
-ALGORITHMS: tuple[str, ...] = ("q_learning", "active_passive", "delayed_q")
+"""The registered learners' names, for type checkers (the registry is the source)."""
+ALGORITHMS: tuple[str, ...] = tuple(LEARNERS)
+"""The names of the registered learners (:data:`abshape.agents.registry.LEARNERS`)."""
 LATER_FIELDS: dict[str, Any] = {"exact_eval": True}
 """Fields added after the first release, with their defaults (see :meth:`TabularConfig.to_dict`)."""
 

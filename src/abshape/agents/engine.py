@@ -15,6 +15,12 @@ Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``:
 training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
 therefore never perturbs training, and a seed gives bit-identical results whatever ``workers``.
 
+Cost that grows with the work: a model is converted to the kernels' arrays once
+(:func:`cached_model_arrays`, kept while the model lives) and reused by every seed, level and
+call on it; a run without exact evaluation allocates no evaluation scratch; and
+:func:`train_tabular` refuses, before any allocation, a call whose logs cannot fit in memory
+(:func:`abshape.agents.memory.check_training_memory`, with the estimate).
+
 Caveat for developers: numba's disk cache keys a kernel on its own source file only. These
 kernels inline functions of :mod:`abshape.agents.kernels`, :mod:`abshape.mdp.kernels` and
 :mod:`abshape.shaping.bonus`; after editing one of those, delete the ``*.nbi``/``*.nbc`` files
@@ -23,29 +29,37 @@ in ``src/abshape/agents/__pycache__`` or the old inlined code keeps running.
 
 from __future__ import annotations
 
+import threading
 import time
+import weakref
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from abshape.agents.config import TabularConfig
 from abshape.agents.kernels import (
+    QStepParams,
     active_passive_update,
     cumulative_probs,
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
-    linear_slope,
     linear_value,
+    masked_step_discount,
+    q_step_params,
     sample_entry,
     sample_state,
     seed_state,
     shaped_q_update,
+    step_discount,
 )
+from abshape.agents.memory import check_training_memory, estimate_training_bytes
+from abshape.agents.registry import learner_spec
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, available_cores, check_finite
+from abshape.core import AbshapeError, available_cores, check_finite, check_seed
 from abshape.mdp.kernels import (
     chain_buffers,
     chain_horizon_into,
@@ -56,15 +70,105 @@ from abshape.mdp.kernels import (
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
-__all__ = ["ModelArrays", "check_potential", "eval_scratch", "exact_greedy_value",
+__all__ = ["DelayedParams", "EvalScratch", "Model", "ModelArrays", "RunSettings",
+           "cached_model_arrays", "check_potential", "eval_scratch", "exact_greedy_value",
            "model_arrays", "train_tabular"]
 
-ModelArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                    np.ndarray, np.ndarray]
+
+class Model(NamedTuple):
+    """A :class:`~abshape.mdp.TabularMDP` as the kernels sample it (a record numba takes whole).
+
+    Attributes:
+        ptr: (S·A + 1,) the entries of pair ``s * A + a`` are ``ptr[sa]:ptr[sa + 1]``.
+        cum: per entry, the running sum of its pair's probabilities (last entry exactly 1).
+        nxt: per entry, the successor.
+        prob: per entry, its probability (sorted decreasing within a pair).
+        rew: per entry, the reward.
+        term: per entry, whether it terminates.
+        init_cum: the running sums of the start distribution (last exactly 1).
+        initial: the start distribution.
+    """
+
+    ptr: np.ndarray
+    cum: np.ndarray
+    nxt: np.ndarray
+    prob: np.ndarray
+    rew: np.ndarray
+    term: np.ndarray
+    init_cum: np.ndarray
+    initial: np.ndarray
 
 
-def model_arrays(mdp: TabularMDP) -> ModelArrays:
-    """``(ptr, cum, next_state, prob, reward, terminated, initial_cum, initial)`` for kernels.
+ModelArrays = Model
+"""The former name of :class:`Model` (it unpacks as the 8-tuple it was)."""
+
+
+class RunSettings(NamedTuple):
+    """What a whole-run kernel needs besides the model and the learner's rule.
+
+    Attributes:
+        total_steps: training steps.
+        time_limit: episodes are truncated after this many steps.
+        eval_every: steps between evaluations.
+        eval_episodes: greedy rollouts per evaluation.
+        exact_eval: also evaluate the greedy policy exactly.
+    """
+
+    total_steps: int
+    time_limit: int
+    eval_every: int
+    eval_episodes: int
+    exact_eval: bool
+
+    @classmethod
+    def of(cls, config: TabularConfig) -> RunSettings:
+        """The settings of ``config``."""
+        return cls(config.total_steps, config.time_limit, config.eval_every,
+                   config.eval_episodes, config.exact_eval)
+
+
+class DelayedParams(NamedTuple):
+    """The constants of Delayed Q-learning (SPEC §2.4).
+
+    Attributes:
+        gamma: the level's γ.
+        bootstrap: a truncated (not terminated) step bootstraps.
+        mask_terminal: a terminated step uses 0 for max Q(s').
+        m: samples per attempted update.
+        epsilon1: the bonus ε1.
+    """
+
+    gamma: float
+    bootstrap: bool
+    mask_terminal: bool
+    m: int
+    epsilon1: float
+
+    @classmethod
+    def of(cls, config: TabularConfig, gamma: float) -> DelayedParams:
+        """The constants of ``config`` at discount ``gamma``."""
+        return cls(float(gamma), config.passive_bootstrap_on_truncation,
+                   config.delayed_mask_terminal, config.delayed_m,
+                   float(config.delayed_epsilon1))
+
+
+def q_params(config: TabularConfig, gamma: float) -> QStepParams:
+    """The :class:`~abshape.agents.kernels.QStepParams` of a Q-learning family ``config``.
+
+    The behaviour table is the active one (active-passive) or the only one, which bootstraps
+    at a time limit like a passive table (plain Q-learning learns the original MDP).
+    """
+    two = learner_spec(config.algorithm).two_tables
+    return q_step_params(
+        gamma, end_mode_code(config.end_mode),
+        config.active_bootstrap_on_truncation if two else config.passive_bootstrap_on_truncation,
+        config.passive_bootstrap_on_truncation,
+        (config.alpha_start, config.alpha_end, config.total_steps),
+        (config.epsilon_start, config.epsilon_end, config.epsilon_steps))
+
+
+def model_arrays(mdp: TabularMDP) -> Model:
+    """The :class:`Model` (``ptr, cum, nxt, prob, rew, term, init_cum, initial``) for kernels.
 
     The entries of each pair are reordered by decreasing probability and ``cum`` holds their
     running sums, so sampling is a scan that usually stops at the first entry: a predictable
@@ -72,13 +176,89 @@ def model_arrays(mdp: TabularMDP) -> ModelArrays:
     The order changes nothing but which uniform number picks which entry.
     """
     ptr, nxt, prob, rew, term = mdp.kernel_arrays()
-    pair = np.repeat(np.arange(ptr.shape[0] - 1), np.diff(ptr))
-    order = np.lexsort((-prob, pair))
-    nxt, prob, rew, term = nxt[order], prob[order], rew[order], term[order]
+    nxt, prob, rew, term = _sorted_entries(ptr, nxt, prob, rew, term)
     cum = cumulative_probs(ptr, prob)
     init_cum = np.cumsum(mdp.initial)
     init_cum[-1] = 1.0
-    return ptr, cum, nxt, prob, rew, term, init_cum, np.ascontiguousarray(mdp.initial)
+    return Model(ptr, cum, nxt, prob, rew, term, init_cum, np.ascontiguousarray(mdp.initial))
+
+
+@njit(cache=True, nogil=True)
+def _sorted_entries(ptr, nxt, prob, rew, term):  # type: ignore[no-untyped-def]
+    """Each pair's entries by decreasing probability, ties in their order: copies of the arrays.
+
+    The order of ``np.lexsort((-prob, pair))`` (stable), by an insertion sort per pair into the
+    new arrays: pairs hold a few entries, so this is one pass (0.4 s at 16M entries, where the
+    lexsort and the gathers took 1.5 s; most of the rest is the first touch of the new pages).
+    """
+    n = prob.shape[0]
+    nxt_s = np.empty(n, nxt.dtype)
+    prob_s = np.empty(n, prob.dtype)
+    rew_s = np.empty(n, rew.dtype)
+    term_s = np.empty(n, term.dtype)
+    for sa in range(ptr.shape[0] - 1):
+        lo = ptr[sa]
+        for k in range(lo, ptr[sa + 1]):
+            p = prob[k]
+            j = k
+            while j > lo and prob_s[j - 1] < p:  # strict: equal ones keep their order
+                prob_s[j] = prob_s[j - 1]
+                nxt_s[j] = nxt_s[j - 1]
+                rew_s[j] = rew_s[j - 1]
+                term_s[j] = term_s[j - 1]
+                j -= 1
+            prob_s[j] = p
+            nxt_s[j] = nxt[k]
+            rew_s[j] = rew[k]
+            term_s[j] = term[k]
+    return nxt_s, prob_s, rew_s, term_s
+
+
+_MODEL_CACHE: dict[tuple[int, ...], tuple[tuple[weakref.ref[np.ndarray], ...], Model]] = {}
+_MODEL_CACHE_LOCK = threading.Lock()
+
+
+def _evict(key: tuple[int, ...], refs: tuple[weakref.ref[np.ndarray], ...]) -> None:
+    """Drop the cache entry ``key`` if it is still the one made with ``refs``.
+
+    No lock: a finalizer may run inside the locked section of the same thread.
+    """
+    entry = _MODEL_CACHE.get(key)
+    if entry is not None and entry[0] is refs:
+        _MODEL_CACHE.pop(key, None)
+
+
+def cached_model_arrays(mdp: TabularMDP) -> Model:
+    """:func:`model_arrays` of ``mdp``, computed once while the model's arrays live.
+
+    Keyed by the identity of the model's arrays (``ptr, next_state, prob, reward, terminated,
+    initial``), which :class:`~abshape.mdp.TabularMDP` makes read-only, so the conversion is
+    the same whenever it is asked again: every seed, level and call on the model reuses it. An
+    entry goes when the model's ``prob`` array is garbage-collected (the entry keeps only
+    copies of it), so the cache holds nothing of models that are gone. A model whose arrays
+    are writeable is converted at each call.
+
+    Example:
+        >>> from abshape.envs import grid_mdp
+        >>> m = grid_mdp("rooms4")
+        >>> cached_model_arrays(m) is cached_model_arrays(m)
+        True
+        >>> all(np.array_equal(a, b) for a, b in zip(cached_model_arrays(m), model_arrays(m)))
+        True
+    """
+    src = (*mdp.kernel_arrays(), mdp.initial)
+    if any(a.flags.writeable for a in src):
+        return model_arrays(mdp)
+    key = tuple(id(a) for a in src)
+    with _MODEL_CACHE_LOCK:
+        entry = _MODEL_CACHE.get(key)
+        if entry is not None and all(r() is a for r, a in zip(entry[0], src, strict=True)):
+            return entry[1]
+        model = model_arrays(mdp)
+        refs = tuple(weakref.ref(a) for a in src)
+        _MODEL_CACHE[key] = (refs, model)
+        weakref.finalize(src[2], _evict, key, refs)
+        return model
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -110,8 +290,15 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
         ...                    eval_scratch(3, 1, nxt.shape[0]))
         (0.9, 2.0)
     """
-    (policy, last_policy, last_exact, n_last, last_reach, local, reach, slot, c_nxt, c_prob,
-     c_rew, c_term, row, succ, weight, r_pi, b1, b2, level_end) = scratch
+    policy = scratch.policy
+    last_policy = scratch.last_policy
+    last_exact = scratch.last_exact
+    n_last = scratch.n_last
+    last_reach = scratch.last_reach
+    reach = scratch.reach
+    row = scratch.row
+    succ = scratch.succ
+    weight = scratch.weight
     n_actions = q.shape[1]
     greedy_policy_into(q, 0.0, policy)
     same = n_last[0] >= 0
@@ -125,12 +312,13 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
             if not same:
                 break
     if not same:
-        n, n_init, n_levels = reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial,
-                                                   local, reach, slot, c_nxt, c_prob, c_rew,
-                                                   c_term, row, succ, weight, r_pi, level_end)
+        n, n_init, n_levels = reachable_chain_into(
+            ptr, nxt, prob, rew, term, policy, initial, scratch.local, reach, scratch.slot,
+            scratch.c_nxt, scratch.c_prob, scratch.c_rew, scratch.c_term, row, succ, weight,
+            scratch.r_pi, scratch.level_end)
         pad_rows(row, succ, weight, n)
-        out = chain_horizon_into(row, succ, weight, r_pi, n, gamma, time_limit, b1, b2,
-                                 level_end[:n_levels])
+        out = chain_horizon_into(row, succ, weight, scratch.r_pi, n, gamma, time_limit,
+                                 scratch.b1, scratch.b2, scratch.level_end[:n_levels])
         er = 0.0
         el = 0.0
         for i in range(n_init):
@@ -204,20 +392,45 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
     return mean_len, mean_ret, success, er, el
 
 
+class EvalScratch(NamedTuple):
+    """The buffers of :func:`exact_greedy_value`, allocated once per run (:func:`eval_scratch`).
+
+    ``policy`` the greedy policy; ``last_policy``, ``last_exact`` (return, length), ``n_last``
+    (states reached, -1 before the first) and ``last_reach`` the last evaluation; ``local`` to
+    ``r_pi`` and ``level_end`` the chain (:func:`abshape.mdp.kernels.chain_buffers`); ``b1``,
+    ``b2`` the backward-induction buffers.
+    """
+
+    policy: np.ndarray
+    last_policy: np.ndarray
+    last_exact: np.ndarray
+    n_last: np.ndarray
+    last_reach: np.ndarray
+    local: np.ndarray
+    reach: np.ndarray
+    slot: np.ndarray
+    c_nxt: np.ndarray
+    c_prob: np.ndarray
+    c_rew: np.ndarray
+    c_term: np.ndarray
+    row: np.ndarray
+    succ: np.ndarray
+    weight: np.ndarray
+    r_pi: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    level_end: np.ndarray
+
+
 @njit(cache=True, nogil=True)
 def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
-    """Buffers for :func:`evaluate_greedy`, allocated once per run.
-
-    The greedy policy, the last evaluation (its policy, result, number of reached states and
-    which), the chain (:func:`abshape.mdp.kernels.chain_buffers`) and the two backward-induction
-    buffers.
-    """
+    """The :class:`EvalScratch` of a model with ``nnz`` entries, for :func:`evaluate_greedy`."""
     (local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
      level_end) = chain_buffers(n_states, nnz)
-    return (np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0), np.zeros(2),
-            np.full(1, -1, np.int64), np.zeros(n_states, np.int64), local, reach, slot, c_nxt,
-            c_prob, c_rew, c_term, row, succ, weight, r_pi, np.zeros((n_states, 2)),
-            np.zeros((n_states, 2)), level_end)
+    return EvalScratch(np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0),
+                       np.zeros(2), np.full(1, -1, np.int64), np.zeros(n_states, np.int64),
+                       local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
+                       r_pi, np.zeros((n_states, 2)), np.zeros((n_states, 2)), level_end)
 
 
 # --------------------------------------------------------------------------- episode log
@@ -228,10 +441,15 @@ EVAL_COLUMNS = ("step", "episode", "length", "return", "success", "exact_return"
 
 
 @njit(cache=True, nogil=True)
-def _new_logs(total_steps, eval_every, n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
-    """(evaluation log, episode log, evaluation scratch) of a run."""
+def _new_logs(total_steps, eval_every, n_states, n_actions, nnz, exact):  # type: ignore[no-untyped-def]
+    """(evaluation log, episode log, evaluation scratch) of a run.
+
+    Without exact evaluation (``exact`` False) the scratch is empty: nothing reads it, and on a
+    large model it is the largest allocation before the first step (about 50 bytes per entry).
+    """
     return (np.zeros((_n_evaluations(total_steps, eval_every), len(EVAL_COLUMNS))),
-            np.zeros((1024, len(EPISODE_COLUMNS))), eval_scratch(n_states, n_actions, nnz))
+            np.zeros((1024, len(EPISODE_COLUMNS))),
+            eval_scratch(n_states if exact else 0, n_actions, nnz if exact else 0))
 
 
 @njit(cache=True, nogil=True)
@@ -251,15 +469,15 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
 
 
 @njit(cache=True, nogil=True)
-def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, time_limit, eval_episodes,  # type: ignore[no-untyped-def]
-                    eval_rng, scratch, exact):
+def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, run, eval_rng, scratch):  # type: ignore[no-untyped-def]
     """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``.
 
-    ``model`` is the tuple of :func:`model_arrays`; returns ``i + 1``, the next row.
+    ``model``: the :class:`Model`; ``run``: the :class:`RunSettings`. Returns ``i + 1``.
     """
-    ptr, cum, nxt, prob, rew, term, init_cum, initial = model
-    res = evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
-                          time_limit, eval_episodes, eval_rng, scratch, exact)
+    m = model
+    res = evaluate_greedy(m.ptr, m.cum, m.nxt, m.prob, m.rew, m.term, m.init_cum, m.initial,
+                          gamma, q, run.time_limit, run.eval_episodes, eval_rng, scratch,
+                          run.exact_eval)
     log[i, 0] = step
     log[i, 1] = n_episodes_done
     log[i, 2], log[i, 3], log[i, 4], log[i, 5], log[i, 6] = res
@@ -273,19 +491,17 @@ def _n_evaluations(total_steps, eval_every):  # type: ignore[no-untyped-def]
 
 # --------------------------------------------------------------------------- Q / active-passive
 @njit(cache=True, nogil=True)
-def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states, n_actions,  # type: ignore[no-untyped-def]
-                 potential, two_tables, rng, eval_rng, total_steps, time_limit, alpha_start,
-                 alpha_end, epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour,
-                 boot_passive, eval_every, eval_episodes, q_init, exact_eval):
+def run_q_kernel(model, potential, two_tables, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
-    The behaviour table (the active one, or the only one) learns r + F (F of Eq. 1 from
-    ``potential``, end mode ``end_mode`` at terminated and truncated ends alike) and drives
-    ε-greedy exploration; it bootstraps at a time limit iff ``boot_behaviour``. The passive table
-    learns r from the same transitions with the same α and bootstraps at a time limit iff
-    ``boot_passive``. Terminated steps never bootstrap. The evaluated table is the passive one
-    (for plain Q-learning, the only one); ``exact_eval`` False leaves the exact evaluation out
-    (NaN in its columns).
+    Each step is :func:`~abshape.agents.kernels.q_step` (its lines, written out) with ``params``
+    (:class:`~abshape.agents.kernels.QStepParams`): the behaviour table (the active one, or the
+    only one) learns r + F (F of Eq. 1 from ``potential``, its end mode at terminated and
+    truncated ends alike) and drives ε-greedy exploration; the passive table learns r from the
+    same transitions with the same α. Terminated steps never bootstrap. The evaluated table is
+    the passive one (for plain Q-learning, the only one); ``run.exact_eval`` False leaves the
+    exact evaluation out (NaN in its columns). ``model``: the :class:`Model`; ``run``: the
+    :class:`RunSettings`; tables start at ``q_init``.
 
     With 4 actions (grids) the tables are allocated with a literal width, so the compiler
     unrolls every loop over actions (argmax, max, the greedy policy): the same numbers, 1.08x
@@ -296,34 +512,48 @@ def run_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_sta
         :data:`EVAL_COLUMNS`), episode log (columns :data:`EPISODE_COLUMNS`, over-allocated and
         valid up to ``n_episodes``), n_episodes).
     """
+    n_states = potential.shape[0]
+    n_actions = (model.ptr.shape[0] - 1) // n_states
     if n_actions == 4:  # two inlined copies of the body: one sees the literal width
         q4 = np.full((n_states, 4), q_init)
-        return _q_run(q4, np.full((n_states, 4), q_init) if two_tables else q4, ptr, cum, nxt,
-                      prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
-                      eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
-                      epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
-                      eval_every, eval_episodes, exact_eval)
+        return _q_run(q4, np.full((n_states, 4), q_init) if two_tables else q4, model,
+                      potential, two_tables, rng, eval_rng, params, run)
     q = np.full((n_states, n_actions), q_init)
-    return _q_run(q, np.full((n_states, n_actions), q_init) if two_tables else q, ptr, cum, nxt,
-                  prob, rew, term, init_cum, initial, gamma, potential, two_tables, rng,
-                  eval_rng, total_steps, time_limit, alpha_start, alpha_end, epsilon_start,
-                  epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive, eval_every,
-                  eval_episodes, exact_eval)
+    return _q_run(q, np.full((n_states, n_actions), q_init) if two_tables else q, model,
+                  potential, two_tables, rng, eval_rng, params, run)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, potential,  # type: ignore[no-untyped-def]
-           two_tables, rng, eval_rng, total_steps, time_limit, alpha_start, alpha_end,
-           epsilon_start, epsilon_end, epsilon_steps, end_mode, boot_behaviour, boot_passive,
-           eval_every, eval_episodes, exact_eval):
+def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # type: ignore[no-untyped-def]
     """The body of :func:`run_q_kernel` on its freshly allocated tables."""
     n_states, n_actions = q_b.shape
-    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0])
+    ptr = model.ptr
+    cum = model.cum
+    nxt = model.nxt
+    rew = model.rew
+    term = model.term
+    init_cum = model.init_cum
+    # the record's fields as locals, read once
+    gamma = p.gamma
+    end_mode = p.end_mode
+    boot_b = p.boot_behaviour
+    boot_p = p.boot_passive
+    alpha_start = p.alpha_start
+    alpha_slope = p.alpha_slope
+    alpha_end = p.alpha_end
+    alpha_steps = p.alpha_steps
+    eps_start = p.epsilon_start
+    eps_slope = p.epsilon_slope
+    eps_end = p.epsilon_end
+    eps_steps = p.epsilon_steps
+    total_steps = run.total_steps
+    time_limit = run.time_limit
+    eval_every = run.eval_every
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0],
+                                run.exact_eval)
     n_ep = 0
 
-    model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
-    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, time_limit, eval_episodes, eval_rng,
-                         scratch, exact_eval)
+    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, run, eval_rng, scratch)
 
     s = sample_state(init_cum, rng)
     s0 = s
@@ -332,13 +562,10 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
     g_raw = 0.0
     g_shaped = 0.0
     disc = 1.0
-    alpha_slope = linear_slope(alpha_start, alpha_end, total_steps)
-    epsilon_slope = linear_slope(epsilon_start, epsilon_end, epsilon_steps)
     for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
         stop = min(block + eval_every, total_steps)
         for t in range(block, stop):
-            alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, total_steps)
-            eps = linear_value(epsilon_start, epsilon_slope, epsilon_end, t, epsilon_steps)
+            eps = linear_value(eps_start, eps_slope, eps_end, t, eps_steps)
             a = epsilon_greedy(q_b, s, eps, rng)
             k = sample_entry(ptr, cum, s * n_actions + a, rng)
             s2 = nxt[k]
@@ -346,11 +573,14 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             done = term[k]
             t_ep += 1
             trunc = (not done) and t_ep >= time_limit
-            end = done or trunc
             phi_s2 = potential[s2]
-            disc_b = 0.0 if done or (trunc and not boot_behaviour) else gamma
+            # kernels.q_step written out: inlined (numba's inline="always") it made this
+            # loop 13-16% slower, called as a plain njit function more (measured on 8-rooms)
+            alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, alpha_steps)
+            end = done or trunc
+            disc_b = step_discount(done, trunc, boot_b, gamma)
             if two_tables:
-                disc_p = 0.0 if done or (trunc and not boot_passive) else gamma
+                disc_p = step_discount(done, trunc, boot_p, gamma)
                 f = active_passive_update(q_b, q_p, s, a, r, s2, phi_s, phi_s2, gamma, end,
                                           end_mode, disc_b, disc_p, alpha)
             else:
@@ -359,7 +589,7 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             g_raw += disc * r
             g_shaped += disc * (r + f)
             disc *= gamma
-            if end:
+            if done or trunc:
                 ep = _log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
                 n_ep += 1
                 s = sample_state(init_cum, rng)
@@ -372,26 +602,40 @@ def _q_run(q_b, q_p, ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, p
             else:
                 s = s2
                 phi_s = phi_s2
-        ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, time_limit, eval_episodes,
-                             eval_rng, scratch, exact_eval)
+        ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, run, eval_rng, scratch)
     return q_p, q_b, ev, ep, n_ep
 
 
 # --------------------------------------------------------------------------- Delayed Q
 @njit(cache=True, nogil=True)
-def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, n_states,  # type: ignore[no-untyped-def]
-                         n_actions, rng, eval_rng, total_steps, time_limit, boot_truncated,
-                         mask_terminal, m, epsilon1, eval_every, eval_episodes, exact_eval):
+def run_delayed_q_kernel(model, n_states, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
     """A whole run of Delayed Q-learning (Strehl et al. 2006; SPEC §2.4).
 
-    Greedy actions (random ties) on Q initialised at 1/(1-γ). A terminated step uses 0 for
-    max Q(s') iff ``mask_terminal``; a truncated step bootstraps iff ``boot_truncated`` (the time
-    limit lies outside the MDP).
+    Greedy actions (random ties) on Q initialised at 1/(1-γ). Each step's discount is
+    :func:`~abshape.agents.kernels.masked_step_discount`: a terminated step uses 0 for max Q(s')
+    iff ``params.mask_terminal``; a truncated step bootstraps iff ``params.bootstrap`` (the time
+    limit lies outside the MDP). ``params``: the :class:`DelayedParams`; ``run``: the
+    :class:`RunSettings`.
 
     Returns:
         Like :func:`run_q_kernel` (q_active is the same table), then the counts of attempted and
         successful updates.
     """
+    ptr = model.ptr
+    cum = model.cum
+    nxt = model.nxt
+    rew = model.rew
+    term = model.term
+    init_cum = model.init_cum
+    n_actions = (ptr.shape[0] - 1) // n_states
+    gamma = params.gamma
+    mask_terminal = params.mask_terminal
+    boot_truncated = params.bootstrap
+    m = params.m
+    epsilon1 = params.epsilon1
+    total_steps = run.total_steps
+    time_limit = run.time_limit
+    eval_every = run.eval_every
     q = np.full((n_states, n_actions), 1.0 / (1.0 - gamma))
     u = np.zeros((n_states, n_actions))
     count = np.zeros((n_states, n_actions), np.int64)
@@ -401,13 +645,12 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
     attempts = 0
     successes = 0
 
-    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0])
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0],
+                                run.exact_eval)
     n_ep = 0
     n_eval = ev.shape[0]
 
-    model = (ptr, cum, nxt, prob, rew, term, init_cum, initial)
-    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q, time_limit, eval_episodes, eval_rng,
-                         scratch, exact_eval)
+    ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q, run, eval_rng, scratch)
     next_eval = eval_every
 
     # The episode start is written out here and at each episode end, in both kernels: the same
@@ -427,7 +670,7 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         t_ep += 1
         trunc = (not done) and t_ep >= time_limit
         # one inlined copy of the update, not one per branch
-        discount = 0.0 if (done and mask_terminal) or (trunc and not boot_truncated) else gamma
+        discount = masked_step_discount(done, trunc, mask_terminal, boot_truncated, gamma)
         outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, discount,
                                            s2, t + 1, t_star, m, epsilon1)
         if outcome >= 2 and outcome <= 4:
@@ -447,12 +690,10 @@ def run_delayed_q_kernel(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamm
         else:
             s = s2
         if t + 1 == next_eval:
-            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q, time_limit,
-                                 eval_episodes, eval_rng, scratch, exact_eval)
+            ei = _log_evaluation(ev, ei, t + 1, n_ep, model, gamma, q, run, eval_rng, scratch)
             next_eval += eval_every
     if ei < n_eval:
-        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q, time_limit, eval_episodes,
-                        eval_rng, scratch, exact_eval)
+        _log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q, run, eval_rng, scratch)
     return q, q, ev, ep, n_ep, attempts, successes
 
 
@@ -490,9 +731,7 @@ def _check_seeds(seeds: Iterable[int] | int) -> list[int]:
         raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. range({int(seeds)})")
     out = []
     for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0:
-            raise AbshapeError(f"seed {s!r} is not a non-negative integer")
-        out.append(int(s))
+        out.append(check_seed(s))
     if not out:
         raise AbshapeError("seeds is empty; give at least one seed")
     return out
@@ -506,58 +745,43 @@ def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> Non
             f"config must be a TabularConfig, got {type(config).__name__}; "
             "use TabularConfig.from_dict for dicts"
         )
-    if config.algorithm == "delayed_q":
-        if phi_given:
-            raise AbshapeError("delayed_q does not use a potential; pass potential=None")
-        if not mdp.gamma < 1.0:
-            raise AbshapeError(
-                f"delayed_q needs gamma < 1 (Q starts at 1/(1-gamma)); the MDP has {mdp.gamma}"
-            )
-        if mdp.nnz and (mdp.reward.min() < 0.0 or mdp.reward.max() > 1.0):
-            raise AbshapeError(
-                "delayed_q assumes rewards in [0, 1] (its optimistic start 1/(1-gamma)); "
-                f"the MDP's rewards span [{mdp.reward.min()}, {mdp.reward.max()}]"
-            )
+    spec = learner_spec(config.algorithm)
+    if phi_given and not spec.takes_potential:
+        raise AbshapeError(f"{spec.name} does not use a potential; pass potential=None")
+    if spec.check_model is not None:
+        spec.check_model(mdp)
 
 
-def _run_one(arrays: ModelArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
+def run_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
+          phi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The compiled run of the Q-learning family (:func:`run_q_kernel`): a registry runner.
+
+    Returns:
+        ``(q_passive, q_behaviour, evaluation log, episode log, n_episodes)``.
+    """
+    return run_q_kernel(model, phi, learner_spec(config.algorithm).two_tables,
+                        float(config.q_init), seed_state(seed, 0), seed_state(seed, 1),
+                        q_params(config, mdp.gamma), RunSettings.of(config))[:5]
+
+
+def run_delayed_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
+                  phi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The compiled run of Delayed Q (:func:`run_delayed_q_kernel`; ``phi`` unused).
+
+    Returns:
+        Like :func:`run_q` (the behaviour table is the evaluated one).
+    """
+    return run_delayed_q_kernel(model, mdp.n_states, seed_state(seed, 0), seed_state(seed, 1),
+                                DelayedParams.of(config, mdp.gamma), RunSettings.of(config))[:5]
+
+
+def _run_one(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
              phi: np.ndarray) -> RunResult:
-    ptr, cum, nxt, prob, rew, term, init_cum, initial = arrays
-    rng = seed_state(seed, 0)
-    eval_rng = seed_state(seed, 1)
-    S, A = mdp.n_states, mdp.n_actions
+    runner = learner_spec(config.algorithm).runner_function()
     t0 = time.perf_counter()
-    if config.algorithm == "delayed_q":
-        out = run_delayed_q_kernel(
-            ptr, cum, nxt, prob, rew, term, init_cum, initial, mdp.gamma, S, A, rng, eval_rng,
-            config.total_steps, config.time_limit, config.passive_bootstrap_on_truncation,
-            config.delayed_mask_terminal, config.delayed_m, config.delayed_epsilon1,
-            config.eval_every, config.eval_episodes, config.exact_eval)
-    else:
-        two = config.algorithm == "active_passive"
-        boot_b = (config.active_bootstrap_on_truncation if two
-                  else config.passive_bootstrap_on_truncation)
-        out = run_q_kernel(
-            ptr, cum, nxt, prob, rew, term, init_cum, initial, mdp.gamma, S, A, phi, two, rng,
-            eval_rng, config.total_steps, config.time_limit, config.alpha_start,
-            config.alpha_end, config.epsilon_start, config.epsilon_end, config.epsilon_steps,
-            end_mode_code(config.end_mode), boot_b, config.passive_bootstrap_on_truncation,
-            config.eval_every, config.eval_episodes, config.q_init, config.exact_eval)
+    q_p, q_b, ev, ep_log, n_ep = runner(model, mdp, config, seed, phi)
     wall = time.perf_counter() - t0
-    q_p, q_b, ev, ep_log, n_ep = out[:5]
-    ep = ep_log[:int(n_ep)]
-    return RunResult(
-        seed=seed, config=config, algorithm=config.algorithm, q_passive=q_p,
-        q_active=q_b if config.algorithm == "active_passive" else None,
-        eval_step=ev[:, 0].astype(np.int64), eval_episode=ev[:, 1].astype(np.int64),
-        eval_length=ev[:, 2].copy(), eval_return=ev[:, 3].copy(), eval_success=ev[:, 4].copy(),
-        exact_return=ev[:, 5].copy(), exact_length=ev[:, 6].copy(),
-        episode_length=ep[:, 0].astype(np.int64), episode_return=ep[:, 1].copy(),
-        episode_shaped_return=ep[:, 2].copy(), episode_terminated=ep[:, 3] != 0.0,
-        steps_per_s=config.total_steps / wall if wall > 0 else float("inf"), wall_s=wall,
-        episode_start_state=ep[:, 4].astype(np.int64),
-        episode_last_state=ep[:, 5].astype(np.int64),
-    )
+    return RunResult.from_logs(seed, config, q_p, q_b, ev, ep_log[:int(n_ep)], wall)
 
 
 def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
@@ -579,7 +803,10 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
         One :class:`RunResult` per seed, in the order of ``seeds``.
 
     Raises:
-        AbshapeError: for a bad model, potential, seed list or worker count, before training.
+        AbshapeError: for a bad model, potential, seed list or worker count, or a call whose
+            logs and tables cannot fit in memory (the estimate of
+            :func:`abshape.agents.memory.estimate_training_bytes`, a lower bound, above 80% of
+            the physical memory), before any allocation.
 
     Example:
         A two-state chain: the passive table learns Q(0, 0) = 1, whatever the potential.
@@ -600,7 +827,10 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
     if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
         raise AbshapeError(f"workers is {workers!r}; it must be an integer >= 1")
     workers = min(int(workers), len(seed_list))
-    arrays = model_arrays(mdp)
+    check_training_memory(estimate_training_bytes(
+        mdp.n_states, mdp.n_actions, mdp.nnz, config.total_steps, config.time_limit,
+        config.eval_every, len(seed_list), workers, config.algorithm))
+    arrays = cached_model_arrays(mdp)
     if workers == 1:
         return [_run_one(arrays, mdp, config, s, phi) for s in seed_list]
     with ThreadPoolExecutor(max_workers=workers) as pool:

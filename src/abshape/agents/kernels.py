@@ -14,10 +14,12 @@ per draw, where ``np.random`` inside numba ran at about half the speed of a C lo
 
 from __future__ import annotations
 
+from typing import NamedTuple, get_type_hints
+
 import numpy as np
 from numba import njit
 
-from abshape.core import AbshapeError
+from abshape.core import seed_words
 from abshape.shaping.bonus import shaping_bonus
 
 _U53 = 1.0 / 9007199254740992.0  # 2**-53: 53 random bits to a float in [0, 1)
@@ -42,9 +44,7 @@ def seed_state(seed: int, stream: int = 0) -> np.ndarray:
         >>> st.dtype, st.shape, bool((st == seed_state(7)).all())
         (dtype('uint64'), (4,), True)
     """
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise AbshapeError(f"seed is {seed!r}; it must be a non-negative integer")
-    words = np.random.SeedSequence(int(seed)).generate_state(4 * (stream + 1), dtype=np.uint64)
+    words = seed_words(seed, n=4 * (stream + 1), dtype=np.uint64)
     state = np.ascontiguousarray(words[4 * stream:4 * stream + 4])
     if not state.any():  # xoshiro's one forbidden state; astronomically unlikely
         state[0] = np.uint64(0x9E3779B97F4A7C15)
@@ -119,17 +119,6 @@ def linear_value(start, slope, end, step, duration):  # type: ignore[no-untyped-
     if step >= duration:
         return end
     return start + slope * step
-
-
-@njit(cache=True, nogil=True)
-def linear_schedule(start, end, step, duration):  # type: ignore[no-untyped-def]
-    """Linear interpolation from ``start`` (step 0) to ``end`` (step ``duration``), then held.
-
-    Example:
-        >>> linear_schedule(1.0, 0.0, 5, 10), linear_schedule(1.0, 0.0, 20, 10)
-        (0.5, 0.0)
-    """
-    return linear_value(start, linear_slope(start, end, duration), end, step, duration)
 
 
 # --------------------------------------------------------------------------- action selection
@@ -281,7 +270,7 @@ def step_discount(terminated, truncated, bootstrap, gamma):  # type: ignore[no-u
     """The factor on the successor's value: 0 if terminated, or truncated without bootstrap.
 
     SPEC §2.2: ``terminated`` never bootstraps; at a time limit each learner has its own
-    choice (``bootstrap``).
+    choice (``bootstrap``). The one episode-end rule of the Q-learning family, on both paths.
 
     Example:
         >>> step_discount(False, True, False, 0.9), step_discount(False, True, True, 0.9)
@@ -290,54 +279,149 @@ def step_discount(terminated, truncated, bootstrap, gamma):  # type: ignore[no-u
     return 0.0 if terminated or (truncated and not bootstrap) else gamma
 
 
-# Layout of the ``consts`` array of :func:`q_learner_step`.
-QC_GAMMA, QC_END_MODE, QC_BOOT_B, QC_BOOT_P = 0, 1, 2, 3
-QC_ALPHA = 4  # start, slope, end, duration
-QC_EPS = 8  # start, slope, end, duration
-QC_SIZE = 12
+@njit(cache=True, nogil=True, inline="always")
+def masked_step_discount(terminated, truncated, mask_terminal, bootstrap, gamma):  # type: ignore[no-untyped-def]
+    """:func:`step_discount` of Delayed Q: a terminated step is masked only if ``mask_terminal``.
+
+    The authors' unmasked variant (``mask_terminal`` False) bootstraps a terminal successor
+    from its (optimistic) table value; a truncated step that did not terminate bootstraps iff
+    ``bootstrap`` (SPEC §2.4).
+
+    Example:
+        >>> masked_step_discount(True, False, False, True, 0.9)  # unmasked terminal
+        0.9
+        >>> masked_step_discount(True, False, True, True, 0.9)  # masked terminal
+        0.0
+        >>> masked_step_discount(False, True, True, False, 0.9)  # truncated, no bootstrap
+        0.0
+    """
+    if terminated:
+        return 0.0 if mask_terminal else gamma
+    return 0.0 if truncated and not bootstrap else gamma
+
+
+class QStepParams(NamedTuple):
+    """The constants of a (active-passive) Q-learning step: a record numba passes by value.
+
+    Attributes:
+        gamma: the level's γ.
+        end_mode: ``KEPT`` or ``ZEROED`` (:func:`abshape.shaping.bonus.end_mode_code`).
+        boot_behaviour: the behaviour table (active, or the only one) bootstraps at a time limit.
+        boot_passive: the passive table bootstraps at a time limit.
+        alpha_start: α at step 0.
+        alpha_slope: α's per-step change (:func:`linear_slope`).
+        alpha_end: α from ``alpha_steps`` on.
+        alpha_steps: the steps of α's decay (the run's length).
+        epsilon_start: ε at step 0.
+        epsilon_slope: ε's per-step change.
+        epsilon_end: ε from ``epsilon_steps`` on.
+        epsilon_steps: the steps of ε's decay.
+    """
+
+    gamma: float
+    end_mode: int
+    boot_behaviour: bool
+    boot_passive: bool
+    alpha_start: float
+    alpha_slope: float
+    alpha_end: float
+    alpha_steps: int
+    epsilon_start: float
+    epsilon_slope: float
+    epsilon_end: float
+    epsilon_steps: int
+
+
+Q_STEP_DTYPE = np.dtype([(name, {float: np.float64, int: np.int64, bool: np.bool_}[kind])
+                         for name, kind in get_type_hints(QStepParams).items()])
+""":class:`QStepParams` as a numpy record (the same named fields): what :func:`q_learner_step`
+takes from Python, where converting a 12-field tuple on every call cost 5% of a generic step."""
+
+
+def q_step_record(params: QStepParams) -> np.ndarray:
+    """``params`` as a one-element array of :data:`Q_STEP_DTYPE` (for :func:`q_learner_step`).
+
+    Example:
+        >>> r = q_step_record(q_step_params(0.9, 0, False, True, (1.0, 0.0, 10), (0.5, 0.5, 4)))
+        >>> float(r[0]["gamma"]), int(r[0]["alpha_steps"]), bool(r[0]["boot_passive"])
+        (0.9, 10, True)
+    """
+    return np.array([tuple(params)], dtype=Q_STEP_DTYPE)
+
+
+def q_step_params(gamma: float, end_mode: int, boot_behaviour: bool, boot_passive: bool,
+                  alpha: tuple[float, float, int], epsilon: tuple[float, float, int]
+                  ) -> QStepParams:
+    """A :class:`QStepParams`, slopes computed (``alpha``/``epsilon``: start, end, steps).
+
+    Example:
+        >>> q_step_params(0.9, 0, False, True, (1.0, 0.0, 10), (0.5, 0.5, 4)).alpha_slope
+        -0.1
+    """
+    a0, a1, na = alpha
+    e0, e1, ne = epsilon
+    return QStepParams(float(gamma), int(end_mode), bool(boot_behaviour), bool(boot_passive),
+                       float(a0), float(linear_slope(a0, a1, na)), float(a1), int(na),
+                       float(e0), float(linear_slope(e0, e1, ne)), float(e1), int(ne))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def q_step(q_b, q_p, two_tables, s, a, reward, next_s, phi_s, phi_next, terminated,  # type: ignore[no-untyped-def]
+           truncated, alpha, gamma, end_mode, boot_behaviour, boot_passive):
+    """The update of one (active-passive) Q-learning step: the one definition.
+
+    Each table's discount (:func:`step_discount`), then :func:`active_passive_update`
+    (``two_tables``) or :func:`shaped_q_update` (the behaviour table ``q_b`` alone), with α
+    already taken from its schedule. The compiled engine's kernel and :func:`q_learner_step`
+    (the generic path) both run this function. The constants are scalars, not the
+    :class:`QStepParams` record: reading the record's fields inside the engine's inlined step
+    made it 13-18% slower (measured on 8-rooms); callers unpack the record once.
+
+    Returns:
+        The bonus F.
+    """
+    end = terminated or truncated
+    disc_b = step_discount(terminated, truncated, boot_behaviour, gamma)
+    if two_tables:
+        disc_p = step_discount(terminated, truncated, boot_passive, gamma)
+        return active_passive_update(q_b, q_p, s, a, reward, next_s, phi_s, phi_next, gamma,
+                                     end, end_mode, disc_b, disc_p, alpha)
+    return shaped_q_update(q_b, s, a, reward, next_s, phi_s, phi_next, gamma, end, end_mode,
+                           disc_b, alpha)
 
 
 @njit(cache=True, nogil=True)
 def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,  # type: ignore[no-untyped-def]
-                   terminated, truncated, step, consts, state):
+                   terminated, truncated, step, params, state):
     """One step of (active-passive) Q-learning for Python drivers, then the next action.
 
-    The update of the compiled engine's step (:func:`step_discount`, :func:`linear_value`,
-    :func:`active_passive_update` or :func:`shaped_q_update`) at time ``step`` (α at ``step``),
-    then, unless the episode ended, the ε-greedy action from ``next_s`` at time ``step + 1``:
-    what :func:`epsilon_greedy` would draw right after the update. One dispatch into numba per
-    step instead of several (each costs ~0.3 µs from Python); the constants travel in one
-    array (``QC_*`` layout: γ, end mode, the two bootstrap flags, α and ε schedules).
+    :func:`q_step` (the compiled engine's step) with α at time ``step``, then, unless the episode
+    ended, the ε-greedy action from ``next_s`` at time ``step + 1``: what
+    :func:`epsilon_greedy` would draw right after the update. One dispatch into numba per step
+    instead of several (each costs ~0.3 µs from Python); the constants travel in one
+    record, ``params``: :class:`QStepParams` as a :data:`Q_STEP_DTYPE` array
+    (:func:`q_step_record`), read by field name.
 
     Returns:
         ``(F, next action or -1)``; -1 (nothing drawn) when the episode ended.
 
     Example:
-        >>> c = np.zeros(QC_SIZE); c[QC_GAMMA] = 0.9
-        >>> c[QC_ALPHA:QC_ALPHA + 4] = [0.5, 0.0, 0.5, 10]; c[QC_EPS + 3] = 10
+        >>> p = q_step_record(q_step_params(0.9, 0, False, True, (0.5, 0.5, 10), (0.0, 0.0, 10)))
         >>> q = np.zeros((2, 2)); q[1, 1] = 1.0
-        >>> q_learner_step(q, q, False, 0, 0, 0.0, 1, 0.0, 0.0, False, False, 0, c, seed_state(0))
+        >>> q_learner_step(q, q, False, 0, 0, 0.0, 1, 0.0, 0.0, False, False, 0, p, seed_state(0))
         (0.0, 1)
         >>> float(q[0, 0])  # 0.5 * (0 + 0.9 * 1)
         0.45
     """
-    gamma = consts[QC_GAMMA]
-    end_mode = int(consts[QC_END_MODE])
-    alpha = linear_value(consts[QC_ALPHA], consts[QC_ALPHA + 1], consts[QC_ALPHA + 2], step,
-                         consts[QC_ALPHA + 3])
-    end = terminated or truncated
-    disc_b = step_discount(terminated, truncated, consts[QC_BOOT_B] != 0.0, gamma)
-    if two_tables:
-        disc_p = step_discount(terminated, truncated, consts[QC_BOOT_P] != 0.0, gamma)
-        f = active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next,
-                                  gamma, end, end_mode, disc_b, disc_p, alpha)
-    else:
-        f = shaped_q_update(q_active, s, a, reward, next_s, phi_s, phi_next, gamma, end,
-                            end_mode, disc_b, alpha)
-    if end:
+    p = params[0]
+    alpha = linear_value(p.alpha_start, p.alpha_slope, p.alpha_end, step, p.alpha_steps)
+    f = q_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,
+               terminated, truncated, alpha, p.gamma, p.end_mode, p.boot_behaviour,
+               p.boot_passive)
+    if terminated or truncated:
         return f, -1
-    eps = linear_value(consts[QC_EPS], consts[QC_EPS + 1], consts[QC_EPS + 2], step + 1,
-                       consts[QC_EPS + 3])
+    eps = linear_value(p.epsilon_start, p.epsilon_slope, p.epsilon_end, step + 1,
+                       p.epsilon_steps)
     return f, epsilon_greedy(q_active, next_s, eps, state)
 
 

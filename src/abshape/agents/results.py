@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from abshape.agents.config import TabularConfig
+from abshape.agents.registry import learner_spec
 from abshape.core import AbshapeError
 
 FORMAT = "abshape.RunResult/1"
@@ -146,6 +147,47 @@ class RunResult:
                    algorithm=str(meta["algorithm"]), q_active=q_active,
                    steps_per_s=float(meta["steps_per_s"]), wall_s=float(meta["wall_s"]),
                    **arrays)
+
+    @classmethod
+    def from_logs(cls, seed: int, config: TabularConfig, q_passive: np.ndarray,
+                  q_active: np.ndarray | None, eval_log: np.ndarray, episode_log: np.ndarray,
+                  wall_s: float) -> RunResult:
+        """The result of a run from its logs: the one builder of both execution paths.
+
+        Args:
+            seed: the run's seed.
+            config: its learner.
+            q_passive: the evaluated table (kept, not copied).
+            q_active: the behaviour table; kept only for ``active_passive`` (not copied).
+            eval_log: one row per evaluation, columns ``step, episode, length, return,
+                success, exact_return, exact_length``.
+            episode_log: one row per completed episode, columns ``length, return,
+                shaped_return, terminated, start_state, last_state`` (0/1 for terminated).
+            wall_s: the run's wall-clock seconds.
+
+        Example:
+            >>> cfg = TabularConfig("q_learning", total_steps=4, time_limit=2)
+            >>> r = RunResult.from_logs(3, cfg, np.zeros((2, 1)), None,
+            ...                         np.array([[0, 0, 2, 0.5, 1, np.nan, np.nan]]),
+            ...                         np.array([[2, 1.0, 1.0, 1, 0, 1]]), 0.5)
+            >>> r.episode_length.tolist(), r.episode_terminated.tolist(), r.steps_per_s
+            ([2], [True], 8.0)
+        """
+        ev = np.asarray(eval_log, np.float64).reshape(-1, 7)
+        ep = np.asarray(episode_log, np.float64).reshape(-1, 6)
+        return cls(
+            seed=int(seed), config=config, algorithm=config.algorithm, q_passive=q_passive,
+            q_active=q_active if learner_spec(config.algorithm).two_tables else None,
+            eval_step=ev[:, 0].astype(np.int64), eval_episode=ev[:, 1].astype(np.int64),
+            eval_length=ev[:, 2].copy(), eval_return=ev[:, 3].copy(),
+            eval_success=ev[:, 4].copy(), exact_return=ev[:, 5].copy(),
+            exact_length=ev[:, 6].copy(),
+            episode_length=ep[:, 0].astype(np.int64), episode_return=ep[:, 1].copy(),
+            episode_shaped_return=ep[:, 2].copy(), episode_terminated=ep[:, 3] != 0.0,
+            steps_per_s=config.total_steps / wall_s if wall_s > 0 else float("inf"),
+            wall_s=wall_s, episode_start_state=ep[:, 4].astype(np.int64),
+            episode_last_state=ep[:, 5].astype(np.int64),
+        )
 
     @classmethod
     def empty_for_doc(cls) -> RunResult:

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from abshape.core import TIE_TOL as CORE_TIE_TOL
 from abshape.core import AbshapeError, BoolArray, FloatArray, IntArray
 from abshape.mdp import (
     TabularMDP,
@@ -62,13 +63,13 @@ from abshape.mdp import (
     value_iteration,
 )
 from abshape.shaping import TabularMapping, end_mode_code, goal_consistency
-from abshape.shaping.bonus import KEPT
+from abshape.shaping.bonus import shaping_bonus_array
 
 VI_TOL = 1e-12
 """Value-iteration tolerance used by the analysis (ties are then resolved at ``TIE_TOL``)."""
 
-TIE_TOL = 1e-9
-"""Two Q-values closer than this count as tied."""
+TIE_TOL = CORE_TIE_TOL
+"""Two Q-values closer than this count as tied (:data:`abshape.core.TIE_TOL`, the one constant)."""
 
 EXIT_TOL = 1e-12
 """The exit recursion stops when the mass still inside the block is below this."""
@@ -430,8 +431,8 @@ def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
     mode = end_mode_code(end_mode)
     gamma = mdp.gamma
     src = _sources(mdp)
-    shaped = mdp.reward + gamma * phi[mdp.next_state] - phi[src]
-    ended = shaped if mode == KEPT else mdp.reward - phi[src]
+    shaped = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, False, mode)
+    ended = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, True, mode)
     term = mdp.terminated
     split = ~term & (h > 0)
     # Entry k becomes [continuing, truncated] when split, else one entry.

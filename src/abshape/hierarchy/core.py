@@ -13,7 +13,8 @@ import numpy as np
 from abshape.agents.config import TabularConfig
 from abshape.agents.engine import train_tabular
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, FloatArray, available_cores
+from abshape.core import AbshapeError, FloatArray, available_cores, check_seed
+from abshape.core import derive_seed as _derive_seed
 from abshape.mdp import TabularMDP, value_iteration
 from abshape.shaping import TabularMapping
 
@@ -67,12 +68,16 @@ class HierarchyResult:
 def derive_seed(seed: int, level: int) -> int:
     """The seed of level ``level`` for the user's ``seed``: independent streams per level.
 
+    :func:`abshape.core.derive_seed` (the one scheme) with the level as key, 63 bits.
+
+    Raises:
+        AbshapeError: for a negative or non-integer seed or level.
+
     Example:
         >>> derive_seed(0, 1) == derive_seed(0, 1) != derive_seed(0, 2)
         True
     """
-    state = np.random.SeedSequence([int(seed), int(level)]).generate_state(2, np.uint32)
-    return int(state[0]) << 31 | int(state[1]) >> 1
+    return _derive_seed(seed, level, bits=63)
 
 
 def validate_levels(levels: Sequence[Level]) -> None:
@@ -139,10 +144,12 @@ def train_hierarchy(
     Raises:
         AbshapeError: if the mappings do not chain the levels, or a config is invalid.
     """
-    validate_levels(levels)
-    seeds = tuple(int(s) for s in seeds)
+    if isinstance(seeds, int | np.integer):
+        raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. [{int(seeds)}]")
+    seeds = tuple(check_seed(s) for s in seeds)
     if not seeds:
         raise AbshapeError("give at least one seed")
+    validate_levels(levels)
     runs: list[tuple[RunResult, ...]] = []
     potentials: list[FloatArray | None] = []
     for k, level in enumerate(levels):

@@ -52,6 +52,23 @@ def shaping_bonus(potential_tm1: float, potential_t: float, gamma: float, episod
     return gamma * potential_t - potential_tm1
 
 
+def shaping_bonus_array(potential_tm1: Any, potential_t: Any, gamma: float,
+                        episode_end: bool, end_mode: int) -> Any:
+    """:func:`shaping_bonus` over arrays of transitions (numpy), from the very same source.
+
+    ``potential_tm1`` and ``potential_t`` are arrays (one entry per transition) and
+    ``episode_end`` one flag for all of them; the arithmetic is :func:`shaping_bonus`'s own
+    (its Python source), so a model-level computation (e.g. the biased MDP of Def. 1) adds to
+    each reward the same F, bit for bit, as the learners do per step.
+
+    Example:
+        >>> import numpy as np
+        >>> shaping_bonus_array(np.array([0.5, 1.0]), np.array([0.8, 0.0]), 0.9, False, KEPT)
+        array([ 0.22, -1.  ])
+    """
+    return shaping_bonus.py_func(potential_tm1, potential_t, gamma, episode_end, end_mode)
+
+
 def end_mode_code(mode: str) -> int:
     """Map ``"kept"``/``"zeroed"`` to the kernel constant.
 

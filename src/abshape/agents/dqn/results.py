@@ -8,15 +8,20 @@ from typing import Any
 
 import numpy as np
 
+from abshape.core import derive_seed as _derive_seed
+
 
 def derive_seed(seed: int, *keys: int) -> int:
     """A 32-bit seed for a sub-stream (episode, evaluation) of run ``seed``.
+
+    :func:`abshape.core.derive_seed` (the one scheme) with its defaults; kept here for its
+    import path.
 
     Example:
         >>> derive_seed(0, 1, 5) == derive_seed(0, 1, 5) != derive_seed(0, 1, 6)
         True
     """
-    return int(np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(1)[0])
+    return _derive_seed(seed, *keys)
 
 
 @dataclass

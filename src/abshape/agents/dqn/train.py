@@ -17,7 +17,8 @@ import numpy as np
 from abshape.agents.dqn.agent import DQNAgent, ObsEncoder
 from abshape.agents.dqn.config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult, derive_seed
-from abshape.core import AbshapeError
+from abshape.agents.episodes import EpisodeLog
+from abshape.core import AbshapeError, check_seed
 from abshape.shaping.bonus import end_mode_code, potential_value, shaping_bonus
 
 Potential = Callable[[np.ndarray], float]
@@ -102,6 +103,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         ([300], 50)
     """
     cfg = config
+    seed = check_seed(seed)
     start_wall = time.perf_counter()
     if not isinstance(env.action_space, gym.spaces.Discrete):
         raise AbshapeError(f"the action space is {env.action_space}; DQN needs Discrete actions")
@@ -164,7 +166,8 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
     feats, head = encoder(obs)
     phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
-    ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
+    # undiscounted sums (γ = 1): the generic loops' episode log
+    log = EpisodeLog(1.0)
     t0 = time.perf_counter()
     reported = step
     eps_start, eps_steps = cfg.epsilon_start, cfg.epsilon_decay_steps
@@ -185,9 +188,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         agent.buffer.add(feats, head, action, shaped_r, r, next_feats, next_head,
                          bool(terminated), bool(truncated))
         step += 1
-        ep_len += 1
-        ep_ret += r
-        ep_shaped += shaped_r
+        log.step(r, shaped_r)
         feats, head = next_feats, next_head
         if step > cfg.learning_starts and step % cfg.train_freq == 0:
             for g in range(cfg.gradient_steps):
@@ -203,15 +204,15 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
             next_eval += cfg.eval_every
             t0 = time.perf_counter()
         if ended:
+            ep_len, ep_ret, ep_shaped, ep_terminated = log.end(bool(terminated))
             hist["episode_end_step"].append(step)
             hist["episode_length"].append(ep_len)
             hist["episode_return"].append(ep_ret)
             hist["episode_shaped_return"].append(ep_shaped)
-            hist["episode_terminated"].append(bool(terminated))
+            hist["episode_terminated"].append(ep_terminated)
             if logger is not None:
                 logger("train/episode_return", ep_ret, step)
             episode += 1
-            ep_len, ep_ret, ep_shaped = 0, 0.0, 0.0
             obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
             feats, head = encoder(obs)
             phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
