@@ -220,3 +220,17 @@ def test_find_difference_returns_a_shortest_distinguishing_trace(office):
     assert diff is not None and len(diff) == 4
     assert office.accepts(diff) != variant.accepts(diff)
     assert find_difference(office, office) is None
+
+
+def test_guard_parser_lives_in_guards_and_is_re_exported():
+    from abshape.envs import automata, guards
+
+    assert automata.eval_guard is guards.eval_guard
+    assert automata.letter_text is guards.letter_text
+    # x | y & !z over (x, y, z): & binds tighter than |, ! tighter than &
+    letters = np.arange(8)
+    expected = [bool(x or (y and not z)) for x, y, z in
+                ((v & 1, v >> 1 & 1, v >> 2 & 1) for v in letters)]
+    assert guards.eval_guard("x | y & !z", ("x", "y", "z"), letters).tolist() == expected
+    with pytest.raises(AbshapeError, match="not a proposition"):
+        guards.eval_guard("w", ("x",), letters)

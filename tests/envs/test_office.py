@@ -280,3 +280,29 @@ def test_seeded_episodes_repeat():
         return [env.step(int(a))[0] for a in rng.integers(5, size=300)], env.labeller.closed
     a, b = run(5), run(5)
     assert a[0] == b[0] and np.array_equal(a[1], b[1])
+
+
+def test_split_modules_are_re_exported_from_office():
+    from abshape.envs import office, office_models, office_sims, office_task
+    from abshape.experiments import fig6
+
+    for module in (office_task, office_models, office_sims):
+        public = [n for n in vars(module) if not n.startswith("_")
+                  and getattr(getattr(module, n), "__module__", None) == module.__name__]
+        assert public and all(getattr(office, n) is getattr(module, n) for n in public)
+    assert fig6.exploring_starts is office.exploring_starts  # its import path before the move
+
+
+def test_exploring_grid_starts_uniformly_in_every_live_cell_and_state():
+    from abshape.envs.office import office_exploring_grid
+
+    task = office_task()
+    grid = office_product("grid")
+    m = office_exploring_grid()
+    q = np.arange(m.n_states) % task.n_states
+    dead = task.accepting[q] | task.rejecting[q]
+    live_count = m.n_states - int(dead.sum())
+    assert np.all(m.initial[dead] == 0.0)
+    assert np.allclose(m.initial[~dead], 1.0 / live_count)
+    # only the start distribution changes
+    assert m.n_states == grid.n_states and np.array_equal(m.reward, grid.reward)

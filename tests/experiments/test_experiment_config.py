@@ -135,6 +135,26 @@ def test_bad_json(tmp_path):
         load_config(p)
 
 
+def test_bad_json_names_line_and_column(tmp_path):
+    p = tmp_path / "x.json"
+    # the string opened on line 3, column 12 (1-based) is never closed
+    p.write_text('{\n  "name": "x",\n  "title": "no end')
+    with pytest.raises(AbshapeError) as info:
+        load_config(p)
+    assert str(info.value) == (f"{p}: invalid JSON at line 3, column 12: "
+                               "Unterminated string starting here")
+    p.write_text('{"name": "x",, "runs": 1}')
+    with pytest.raises(AbshapeError, match=r"at line 1, column 14: Expecting property name"):
+        load_config(p)
+
+
+def test_misspelt_experiment_and_curve_get_a_suggestion():
+    with pytest.raises(AbshapeError, match=r"nor a file; did you mean 'fig3b'\?$"):
+        load_config("fig3bb")
+    with pytest.raises(AbshapeError, match=r"curves: \[.*\]; did you mean 'shaped'\?$"):
+        load_config("fig3b").curve("shapd")
+
+
 def test_hash_ignores_key_order_but_not_values():
     assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
     assert config_hash({"a": 1}) != config_hash({"a": 2})

@@ -78,7 +78,7 @@ def test_fig6_grid_writes_summary_and_resumes(tmp_path) -> None:  # type: ignore
     assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
     assert again["shaped"]["final_exact_return"] == s["shaped"]["final_exact_return"]
     # Other settings over the same files: refused unless asked to rerun.
-    with pytest.raises(AbshapeError, match="other settings"):
+    with pytest.raises(AbshapeError, match="different config"):
         fig6.run_fig6_grid(tmp_path, runs=2, steps=5000, workers=2, progress=False)
 
 

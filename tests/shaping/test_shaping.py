@@ -118,3 +118,13 @@ def test_goal_consistency_reports_offenders():
     assert not res.ok and res.non_goals_inside.tolist() == [3] and res.goals_outside.size == 0
     assert "non-goal ground states" in res.message()
     assert goal_consistency(phi, [False, False, True, True], [False, True]).ok
+
+
+def test_function_mapping_potential_is_the_values_at_phi():
+    from abshape.shaping.mapping import FunctionMapping
+
+    phi = FunctionMapping(lambda obs: int(obs[0] * 3), 3)
+    potential = phi.potential([0.5, 0.25, 0.125])
+    assert [potential(np.array([x])) for x in (0.0, 0.4, 0.9)] == [0.5, 0.25, 0.125]
+    with pytest.raises(AbshapeError, match="one value each"):
+        phi.potential([1.0, 2.0])

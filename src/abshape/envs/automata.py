@@ -8,9 +8,11 @@ of a level with a task is its Goal MDP (:mod:`abshape.envs.product`).
 
 Letters are bit masks: bit ``i`` of a letter is proposition ``propositions[i]``. Transitions carry
 *guards*, boolean formulas over the propositions, compiled at construction into a dense table
-``table[q, letter]`` (so a step is one array look-up). Validation enumerates every letter: the
-automaton must be **deterministic** (two transitions out of a state whose guards both hold for
-some letter must go to the same state) and **complete** (some guard holds for every letter).
+``table[q, letter]`` (so a step is one array look-up); the guard parser is
+:mod:`abshape.envs.guards` (:func:`eval_guard` and :func:`letter_text` are re-exported here).
+Validation enumerates every letter: the automaton must be **deterministic** (two transitions out
+of a state whose guards both hold for some letter must go to the same state) and **complete**
+(some guard holds for every letter).
 
 Guard syntax: proposition names (``[A-Za-z_][A-Za-z0-9_]*``), ``true``, ``false``, ``!`` or ``~``
 or ``not`` (negation), ``&`` or ``and``, ``|`` or ``or``, and parentheses; ``!`` binds tighter
@@ -48,7 +50,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import tomllib
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
@@ -58,120 +59,19 @@ from typing import Any
 import numpy as np
 
 from abshape.core import AbshapeError, BoolArray, IntArray
+from abshape.envs.guards import NAME, RESERVED, eval_guard, letter_text
+
+__all__ = ["BUILTIN_TASKS", "DFA", "MAX_PROPOSITIONS", "Letter", "eval_guard", "find_difference",
+           "letter_text", "load_task"]
 
 MAX_PROPOSITIONS = 16
 """Largest proposition set: the transition table has 2^P columns."""
 
-_RESERVED = frozenset({"true", "false", "else", "not", "and", "or"})
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_TOKEN = re.compile(r"\s*(?:([A-Za-z_][A-Za-z0-9_]*)|(!|~|&|\||\(|\)))")
 _FILE_KEYS = frozenset({"name", "description", "propositions", "states", "initial", "accepting",
                         "rejecting", "transitions"})
 
 Letter = int | Iterable[str]
 """A letter: a bit mask over the propositions, or the set of fluents that are true."""
-
-
-# ---------------------------------------------------------------------- guards
-def _tokenize(guard: str) -> list[str]:
-    tokens: list[str] = []
-    pos = 0
-    text = guard.rstrip()
-    while pos < len(text):
-        m = _TOKEN.match(text, pos)
-        if m is None:
-            raise AbshapeError(
-                f"guard {guard!r}: unexpected character {text[pos:].lstrip()[:1]!r} at "
-                f"position {pos}; use proposition names, true, false, !, &, |, ( and )"
-            )
-        tokens.append(m.group(1) or m.group(2))
-        pos = m.end()
-    return tokens
-
-
-def eval_guard(guard: str, propositions: Sequence[str], letters: np.ndarray) -> BoolArray:
-    """Evaluate a guard on an array of letters (bit masks): True where it holds.
-
-    Raises:
-        AbshapeError: for a syntax error or a name that is not a proposition.
-
-    Example:
-        >>> eval_guard("a & !b", ("a", "b"), np.arange(4)).tolist()   # letters {}, {a}, {b}, {a,b}
-        [False, True, False, False]
-    """
-    tokens = _tokenize(guard)
-    index = {p: i for i, p in enumerate(propositions)}
-    letters = np.asarray(letters, dtype=np.int64)
-    pos = 0
-
-    def peek() -> str | None:
-        return tokens[pos] if pos < len(tokens) else None
-
-    def take() -> str:
-        nonlocal pos
-        tok = peek()
-        if tok is None:
-            raise AbshapeError(f"guard {guard!r} ends too early; complete the expression")
-        pos += 1
-        return tok
-
-    def parse_or() -> BoolArray:
-        out = parse_and()
-        while peek() in ("|", "or"):
-            take()
-            out = out | parse_and()
-        return out
-
-    def parse_and() -> BoolArray:
-        out = parse_not()
-        while peek() in ("&", "and"):
-            take()
-            out = out & parse_not()
-        return out
-
-    def parse_not() -> BoolArray:
-        if peek() in ("!", "~", "not"):
-            take()
-            return ~parse_not()
-        return parse_atom()
-
-    def parse_atom() -> BoolArray:
-        tok = take()
-        if tok == "(":
-            out = parse_or()
-            if take() != ")":
-                raise AbshapeError(f"guard {guard!r}: missing ')'")
-            return out
-        if tok == "true":
-            return np.ones(letters.shape, dtype=bool)
-        if tok == "false":
-            return np.zeros(letters.shape, dtype=bool)
-        if tok in index:
-            return ((letters >> index[tok]) & 1).astype(bool)
-        if _NAME.match(tok) and tok not in _RESERVED:
-            raise AbshapeError(
-                f"guard {guard!r} names {tok!r}, which is not a proposition of the automaton "
-                f"({', '.join(propositions) or 'none'}); add it to 'propositions' or fix the name"
-            )
-        raise AbshapeError(f"guard {guard!r}: unexpected {tok!r}")
-
-    if not tokens:
-        raise AbshapeError("a guard is empty; write 'true' for a transition taken on every letter")
-    result = parse_or()
-    if pos != len(tokens):
-        raise AbshapeError(f"guard {guard!r}: unexpected {tokens[pos]!r} after a complete "
-                           "expression; join terms with & or |")
-    return result
-
-
-def letter_text(letter: int, propositions: Sequence[str]) -> str:
-    """A letter as ``{a, b}`` (for messages).
-
-    Example:
-        >>> letter_text(5, ("a", "b", "c"))
-        '{a, c}'
-    """
-    return "{" + ", ".join(p for i, p in enumerate(propositions) if letter >> i & 1) + "}"
 
 
 # ---------------------------------------------------------------------- the automaton
@@ -231,10 +131,10 @@ class DFA:
         _check_unique(where, "state", self.state_names)
         _check_unique(where, "proposition", self.propositions)
         for p in self.propositions:
-            if not _NAME.match(p) or p in _RESERVED:
+            if not NAME.match(p) or p in RESERVED:
                 raise AbshapeError(
                     f"{where}: proposition {p!r} is not a valid name; use letters, digits and "
-                    f"'_' (not starting with a digit), other than {', '.join(sorted(_RESERVED))}"
+                    f"'_' (not starting with a digit), other than {', '.join(sorted(RESERVED))}"
                 )
         if len(self.propositions) > MAX_PROPOSITIONS:
             raise AbshapeError(

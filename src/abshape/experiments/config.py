@@ -20,13 +20,20 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from abshape.core import AbshapeError
+from abshape.core import AbshapeError, did_you_mean
+from abshape.experiments.validate import (
+    check_choice,
+    check_int,
+    check_keys,
+    check_name,
+    check_number,
+)
 
 if TYPE_CHECKING:
     from abshape.agents.config import TabularConfig
@@ -46,59 +53,21 @@ PLOTS = ("length", "returns_before_goal")
 POTENTIAL_SOURCES = ("passive", "exact")
 FIGURES = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "truncation", "hierarchy")
 """The built-in experiment configs, in report order."""
+EXTRA_CONFIGS = ("office-grid",)
+"""Packaged configs that are not among the paper's tabular figures (not in ``reproduce all``):
+``office-grid``, the office domain's grid level (``abshape reproduce --config office-grid``)."""
 
 
-def _check_keys(where: str, d: Mapping[str, Any], required: Sequence[str],
-                optional: Sequence[str]) -> None:
-    if not isinstance(d, Mapping):
-        raise AbshapeError(f"{where} must be a JSON object, got {type(d).__name__}")
-    allowed = set(required) | set(optional)
-    unknown = sorted(set(d) - allowed)
-    if unknown:
-        raise AbshapeError(
-            f"{where}: unknown key {unknown[0]!r}; allowed keys are {', '.join(sorted(allowed))}"
-        )
-    missing = [k for k in required if k not in d]
-    if missing:
-        raise AbshapeError(f"{where}: missing key {missing[0]!r}")
-
-
-def _number(where: str, value: Any, lo: float, hi: float, lo_open: bool = False,
-            hi_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise AbshapeError(f"{where} is {value!r}; it must be a number")
-    v = float(value)
-    bad_lo = v <= lo if lo_open else v < lo
-    bad_hi = v >= hi if hi_open else v > hi
-    if bad_lo or bad_hi or v != v:
-        lb = "(" if lo_open else "["
-        hb = ")" if hi_open else "]"
-        raise AbshapeError(f"{where} is {value!r}; it must lie in {lb}{lo}, {hi}{hb}")
-    return v
-
-
-def _int(where: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise AbshapeError(f"{where} is {value!r}; it must be an integer")
-    if value < lo:
-        raise AbshapeError(f"{where} is {value}; it must be >= {lo}")
-    return int(value)
-
-
-def _name(where: str, value: Any) -> str:
-    if not isinstance(value, str) or not value or not all(c.isalnum() or c in "_-" for c in value):
-        raise AbshapeError(
-            f"{where} is {value!r}; use a non-empty name of letters, digits, '_' and '-'"
-        )
-    return value
+# The shared checks (one helper for every experiment layer: abshape.experiments.validate).
+_check_keys = check_keys
+_number = check_number
+_int = check_int
+_name = check_name
 
 
 def _potential_source(where: str, d: Mapping[str, Any]) -> str:
-    source = d.get("potential_source", "passive")
-    if source not in POTENTIAL_SOURCES:
-        raise AbshapeError(
-            f"{where}.potential_source is {source!r}; use one of {POTENTIAL_SOURCES}")
-    return str(source)
+    return check_choice(f"{where}.potential_source", d.get("potential_source", "passive"),
+                        POTENTIAL_SOURCES)
 
 
 @dataclass(frozen=True)
@@ -325,6 +294,8 @@ class ExperimentConfig:
             whole run).
         eval_tolerance: relative tolerance of "at the optimum" (0.05: within 5%).
         description: free text for the report (what the figure shows, caveats).
+        domain: the registered domain that builds each run's levels
+            (:mod:`abshape.experiments.domains`: ``gridworld``, the default, or ``office``).
         source: where the config was read from (not part of the content).
     """
 
@@ -345,6 +316,7 @@ class ExperimentConfig:
     eval_tolerance: float = 0.05
     description: str = ""
     middle: Mapping[str, MiddleLevelSpec] = field(default_factory=dict)
+    domain: str = "gridworld"
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -368,6 +340,14 @@ class ExperimentConfig:
                     )
         if self.plot not in PLOTS:
             raise AbshapeError(f"{self.name}: plot is {self.plot!r}; use one of {PLOTS}")
+        from abshape.experiments.domains import get_domain
+
+        try:
+            domain = get_domain(self.domain)
+        except AbshapeError as err:
+            raise AbshapeError(f"{self.name}: domain: {err}") from err
+        if domain.check_config is not None:
+            domain.check_config(self)
         # Validate every learner now, so a bad value fails at load time, not mid-sweep.
         self.abstract_config()
         for name in self.middle:
@@ -400,7 +380,8 @@ class ExperimentConfig:
         for c in self.curves:
             if c.name == name:
                 return c
-        raise AbshapeError(f"{self.name} has no curve {name!r}; curves: {list(self.curve_names)}")
+        raise AbshapeError(f"{self.name} has no curve {name!r}; curves: {list(self.curve_names)}"
+                           f"{did_you_mean(name, self.curve_names)}")
 
     def abstract_config(self) -> TabularConfig:
         """The abstract level's validated learner config."""
@@ -448,6 +429,8 @@ class ExperimentConfig:
             out["plot_max_episodes"] = self.plot_max_episodes
         if self.middle:  # left out when empty: the configs that predate it keep their hashes
             out["middle"] = {k: v.to_dict() for k, v in self.middle.items()}
+        if self.domain != "gridworld":  # likewise
+            out["domain"] = self.domain
         return out
 
     def content_hash(self) -> str:
@@ -464,6 +447,20 @@ def config_hash(obj: Any) -> str:
     """
     text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def short_hash(obj: Any) -> str:
+    """The first 16 hex digits of the SHA-256 of ``json.dumps(obj, sort_keys=True, default=str)``.
+
+    The settings hash that fig6's and fig6-grid's run files record (``settings_hash``): its
+    form is kept, so that their saved runs resume; the tabular pipeline keys runs by
+    :func:`config_hash`.
+
+    Example:
+        >>> short_hash({"b": 1, "a": 2}) == short_hash({"a": 2, "b": 1}), len(short_hash([]))
+        (True, 16)
+    """
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def _tabular_config(d: Mapping[str, Any], where: str) -> TabularConfig:
@@ -485,7 +482,7 @@ def _tabular_config(d: Mapping[str, Any], where: str) -> TabularConfig:
 _TOP_REQUIRED = ("name", "title", "map", "runs", "seed", "ground", "abstract", "abstract_agent",
                  "abstractions", "defaults", "curves")
 _TOP_OPTIONAL = ("claims", "plot", "plot_max_episodes", "eval_tolerance", "description",
-                 "middle")
+                 "middle", "domain")
 
 
 def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConfig:
@@ -569,6 +566,7 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
                                1.0, lo_open=True, hi_open=True),
         description=description,
         middle=middle,
+        domain=_name(f"{name}: domain", d.get("domain", "gridworld")),
         source=source,
     )
 
@@ -584,9 +582,11 @@ def builtin_names() -> tuple[str, ...]:
 
 
 def builtin_path(name: str) -> Path:
-    """The packaged JSON file of a built-in config."""
-    if name not in FIGURES:
-        raise AbshapeError(f"no built-in experiment {name!r}; choose one of {', '.join(FIGURES)}")
+    """The packaged JSON file of a built-in config (a figure or one of :data:`EXTRA_CONFIGS`)."""
+    known = (*FIGURES, *EXTRA_CONFIGS)
+    if name not in known:
+        raise AbshapeError(f"no built-in experiment {name!r}; choose one of {', '.join(known)}"
+                           f"{did_you_mean(name, known)}")
     return Path(str(resources.files("abshape.experiments") / "configs" / f"{name}.json"))
 
 
@@ -604,15 +604,21 @@ def load_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig:
         (('shaped_m2', 'shaped_m2b', 'shaped_m2c'), ('p-G', 'b-p'), 500000)
     """
     text_name = os.fspath(name_or_path)
-    path = builtin_path(text_name) if text_name in FIGURES else Path(text_name)
+    builtin = text_name in FIGURES or text_name in EXTRA_CONFIGS
+    path = builtin_path(text_name) if builtin else Path(text_name)
     if not path.is_file():
         raise AbshapeError(
             f"{text_name} is neither a built-in experiment ({', '.join(FIGURES)}) nor a file"
+            f"{did_you_mean(text_name, FIGURES)}"
         )
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
-        raise AbshapeError(f"{path}: invalid JSON at line {err.lineno}: {err.msg}") from err
+        # json's messages "Unterminated string starting at" and others end in " at": the
+        # position follows, which we give as line and column.
+        msg = err.msg[:-3] + " here" if err.msg.endswith(" at") else err.msg
+        raise AbshapeError(f"{path}: invalid JSON at line {err.lineno}, column {err.colno}: "
+                           f"{msg}") from err
     if isinstance(data, dict) and isinstance(data.get("map"), str):
         m = data["map"]
         if ("/" in m or m.endswith(".txt")) and not os.path.isabs(m):

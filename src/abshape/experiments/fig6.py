@@ -16,16 +16,21 @@ active-passive Q-learning shaped by the room level ("shaped").
 
 Per-run files (``OUT/FIG/runs/*.npz``) are written atomically through
 :func:`abshape.experiments.results.save_run`; a rerun skips the runs already on disk whose
-settings match (``on_change="rerun"`` retrains the others, ``"error"`` refuses). The summary is
-``OUT/FIG/summary.json``; the plot ``OUT/FIG/fig6.png`` and ``.svg``.
+settings match (``on_change="rerun"`` retrains the others, ``"error"`` refuses): the tabular
+sweeps' rule, :func:`abshape.experiments.runner.finished`, on the ``settings_hash``
+(:func:`abshape.experiments.config.short_hash`) that fig6's run files have always recorded.
+The summary is ``OUT/FIG/summary.json``, one
+:class:`~abshape.experiments.success.SuccessCurveSummary` per curve (DQN and tabular curves
+alike), its verdict a rule of
+:data:`abshape.experiments.verdicts.SUCCESS_CHECKS`; the plot ``OUT/FIG/fig6.png`` and ``.svg``.
+The exploring-starts grid level is :func:`abshape.envs.office.office_exploring_grid`, the
+potential Φ = V_grid ∘ φ0 :meth:`abshape.shaping.FunctionMapping.potential`.
 
 torch is imported only through :mod:`abshape.agents.dqn`, inside the functions that train.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import multiprocessing
 import os
 import time
@@ -46,21 +51,25 @@ from abshape.core import AbshapeError, progress_bar
 from abshape.envs.office import (
     OFFICE_GAMMAS,
     OFFICE_TIME_LIMITS,
+    exploring_starts,  # noqa: F401 (re-exported: its import path before envs.office)
     grid_to_rooms_mapping,
     make_office_env,
+    office_exploring_grid,
     office_product,
     office_task,
 )
+from abshape.experiments.config import short_hash
 from abshape.experiments.results import (
     META_KEY,
     atomic_write_json,
     load_arrays,
-    load_run_meta,
     save_run,
 )
-from abshape.experiments.stats import curve_mean_std
+from abshape.experiments.runner import ON_CHANGE, finished
+from abshape.experiments.success import success_summary
+from abshape.experiments.validate import check_choice, check_int
+from abshape.experiments.verdicts import median_steps, success_verdict
 from abshape.hierarchy import Level, train_hierarchy
-from abshape.mdp import TabularMDP
 
 ROOMS_CONFIG = TabularConfig(
     "q_learning", total_steps=10_000, time_limit=OFFICE_TIME_LIMITS["rooms"], alpha_start=0.1,
@@ -183,23 +192,10 @@ def robot_potential(v_grid: np.ndarray, time_scale: float | None = None,
     if values.shape != (phi.n_abstract,):
         raise AbshapeError(f"V_grid has shape {values.shape}; the grid product has "
                            f"{phi.n_abstract} states")
-    table = values.tolist()
-    return lambda obs: table[phi(obs)]
+    return phi.potential(values)
 
 
 GRID_STARTS = ("start", "uniform")
-
-
-def exploring_starts(mdp: TabularMDP, n_q: int, absorbing: Sequence[int]) -> TabularMDP:
-    """The product ``mdp`` (states s * n_q + q) started uniformly in every (s, q), q live.
-
-    Example:
-        >>> m = exploring_starts(office_product("grid"), 10, (8, 9))
-        >>> int((m.initial > 0).sum()) == 152 * 8, float(m.initial.sum())
-        (True, 1.0)
-    """
-    live = ~np.isin(np.arange(mdp.n_states) % n_q, np.asarray(absorbing))
-    return mdp.with_initial(live / live.sum())
 
 
 def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CONFIG,
@@ -213,14 +209,9 @@ def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CO
     :func:`exploring_starts`), so that the grid level learns values where the robot goes and
     not only along its own path (see :func:`run_fig6`).
     """
-    if grid_starts not in GRID_STARTS:
-        raise AbshapeError(f"grid_starts is {grid_starts!r}; use 'start' or 'uniform'")
+    check_choice("grid_starts", grid_starts, GRID_STARTS)
     rooms = office_product("rooms")
-    grid = office_product("grid")
-    if grid_starts == "uniform":
-        task = office_task()
-        absorbing = np.flatnonzero(task.accepting | task.rejecting).tolist()
-        grid = exploring_starts(grid, task.n_states, absorbing)
+    grid = office_exploring_grid() if grid_starts == "uniform" else office_product("grid")
     levels = [Level("rooms", rooms, rooms_config),
               Level("grid", grid, grid_config, mapping=grid_to_rooms_mapping())]
     result = train_hierarchy(levels, seeds, workers=workers)
@@ -228,23 +219,12 @@ def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CO
 
 
 def _hash(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return short_hash(obj)
 
 
 def _existing(path: Path, key: str, on_change: str, also: Sequence[str] = ()) -> bool:
     """Whether a finished run with settings hash ``key`` (or one of ``also``) is on disk."""
-    if not path.exists():
-        return False
-    try:
-        meta = load_run_meta(path)
-    except AbshapeError:
-        return False
-    if meta.get("settings_hash") == key or meta.get("settings_hash") in also:
-        return True
-    if on_change == "rerun":
-        return False
-    raise AbshapeError(f"{path} was made with other settings; delete it or pass "
-                       "on_change='rerun' (--on-change rerun)")
+    return finished(path, (key, *also), on_change, key_field="settings_hash")
 
 
 CHECKPOINT_EVERY = 20_000
@@ -323,66 +303,29 @@ def _dqn_curve_summary(runs: list[DQNRunResult], passive: bool = False) -> dict[
     success = "eval_success_passive" if passive else "eval_success"
     ret = "eval_return_passive" if passive else "eval_return"
     steps = runs[0].eval_step
-    succ = np.stack([getattr(r, success) for r in runs])
-    rets = np.stack([getattr(r, ret) for r in runs])
-    m, s = curve_mean_std(succ)
-    rm, rs = curve_mean_std(rets)
     # Cumulative raw training reward (the paper's y-axis) at each evaluation step.
     cum = np.stack([np.array([r.episode_return[r.episode_end_step <= x].sum() for x in steps])
                     for r in runs])
-    cm, cs = curve_mean_std(cum)
-    to80: list[int | None] = []
-    for r in runs:
-        hit = np.flatnonzero(getattr(r, success) >= 0.8)
-        to80.append(int(r.eval_step[hit[0]]) if hit.size else None)
-    train_rate = [r.training_success_rate() for r in runs]
-    finals = [float(getattr(r, success)[-1]) for r in runs]
-    return {
-        "runs": len(runs),
-        "seeds": [r.seed for r in runs],
-        "final_success_rate": float(np.mean(finals)),
-        "final_success_rate_per_run": finals,
-        "steps_to_80pct_success": to80,
-        "training_success_rate": float(np.mean(train_rate)),
-        "training_success_rate_per_run": train_rate,
-        "final_cumulative_reward": cum[:, -1].tolist(),
-        "curves": {"eval_step": steps.tolist(), "success_mean": m.tolist(),
-                   "success_std": s.tolist(), "return_mean": rm.tolist(),
-                   "return_std": rs.tolist(), "cumulative_reward_mean": cm.tolist(),
-                   "cumulative_reward_std": cs.tolist()},
-        "steps_per_s": [r.steps_per_s for r in runs],
-        "wall_s": [r.wall_s for r in runs],
-    }
+    return success_summary(
+        [r.eval_step for r in runs], [getattr(r, success) for r in runs], cum,
+        [r.training_success_rate() for r in runs], [r.wall_s for r in runs],
+        {"return": np.stack([getattr(r, ret) for r in runs])},
+        seeds=[r.seed for r in runs], steps_per_s=[r.steps_per_s for r in runs]).to_dict()
 
 
 def _median_steps(values: list[int | None], never: float) -> float:
-    return float(np.median([never if v is None else v for v in values]))
+    return median_steps(values, never)
 
 
 def fig6_verdict(summary: dict[str, Any], total_steps: int) -> dict[str, Any]:
     """Does shaping speed up Dueling DQN (the paper's claim for Fig. 6)?
 
     Compares the median steps to 80% greedy success (never reaching it counts as beyond the
-    budget) and the reward collected during training.
+    budget) and the reward collected during training
+    (:func:`abshape.experiments.verdicts.check_faster_to_success`).
     """
-    never = 2.0 * total_steps
-    base, ours = summary["dqn"], summary["dqn_shaped"]
-    t_base = _median_steps(base["steps_to_80pct_success"], never)
-    t_ours = _median_steps(ours["steps_to_80pct_success"], never)
-    c_base = float(np.mean(base["final_cumulative_reward"]))
-    c_ours = float(np.mean(ours["final_cumulative_reward"]))
-    faster = t_ours < t_base or (t_ours == t_base and c_ours > c_base)
-    holds = bool(faster and c_ours >= c_base)
-
-    def fmt(t: float) -> str:
-        return "never" if t >= never else f"{t:.0f}"
-
-    text = (f"median steps to 80% greedy success: shaped {fmt(t_ours)} vs plain {fmt(t_base)}; "
-            f"mean cumulative training reward: shaped {c_ours:.1f} vs plain {c_base:.1f}; "
-            f"final greedy success: shaped {ours['final_success_rate']:.2f} vs plain "
-            f"{base['final_success_rate']:.2f}")
-    return {"claim": "6: shaping speeds up Dueling DQN", "holds": holds,
-            "verdict": "holds" if holds else "does not hold", "text": text}
+    return success_verdict("faster_to_success", "6: shaping speeds up Dueling DQN", summary,
+                           ("dqn_shaped", "dqn"), total_steps)
 
 
 def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
@@ -470,13 +413,11 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
     """
     t_start = time.perf_counter()
     out_path = Path(out_dir if out_dir is not None else out)
-    if runs < 1 or steps < 1 or workers < 1:
-        raise AbshapeError(f"runs, steps and workers must be >= 1 (got {runs}, {steps}, "
-                           f"{workers})")
-    if on_change not in ("error", "rerun"):
-        raise AbshapeError(f"on_change is {on_change!r}; use 'error' or 'rerun'")
-    if potential_values not in ("learned", "exact"):
-        raise AbshapeError(f"potential_values is {potential_values!r}; use 'learned' or 'exact'")
+    for name, value in (("runs", runs), ("steps", steps), ("workers", workers)):
+        check_int(f"run_fig6: {name}", value, 1)
+    check_choice("on_change", on_change, ON_CHANGE)
+    check_choice("potential_values", potential_values, ("learned", "exact"))
+    check_choice("grid_starts", grid_starts, GRID_STARTS)
     fig_dir = out_path / "fig6"
     seeds = list(range(runs))
     changes = dict(dqn_changes or {})
@@ -568,39 +509,41 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
 # ------------------------------------------------------------------------------- fig6-grid
 def _tabular_curve_summary(runs: list[RunResult]) -> dict[str, Any]:
     steps = runs[0].eval_step
-    succ = np.stack([r.eval_success for r in runs])
-    exact = np.stack([r.exact_return for r in runs])
-    m, s = curve_mean_std(succ)
-    em, es = curve_mean_std(exact)
     # Goal reward 1: the cumulative training reward at step x is the number of successful
     # training episodes that ended by x.
     ends = [np.cumsum(r.episode_length) for r in runs]
     cum_reward = np.stack([
         np.array([r.episode_terminated[e <= x].sum() for x in steps], dtype=float)
         for r, e in zip(runs, ends, strict=True)])
-    cm, cs = curve_mean_std(cum_reward)
-    to80: list[int | None] = []
-    for r in runs:
-        hit = np.flatnonzero(r.eval_success >= 0.8)
-        to80.append(int(r.eval_step[hit[0]]) if hit.size else None)
     train_rate = [float(np.mean(r.episode_terminated)) if r.n_episodes else float("nan")
                   for r in runs]
-    finals = [float(r.eval_success[-1]) for r in runs]
-    return {
-        "runs": len(runs),
-        "final_success_rate": float(np.mean(finals)),
-        "final_success_rate_per_run": finals,
-        "final_exact_return": [float(r.exact_return[-1]) for r in runs],
-        "steps_to_80pct_success": to80,
-        "training_success_rate": float(np.mean(train_rate)),
-        "training_success_rate_per_run": train_rate,
-        "final_cumulative_reward": cum_reward[:, -1].tolist(),
-        "curves": {"eval_step": steps.tolist(), "success_mean": m.tolist(),
-                   "success_std": s.tolist(), "exact_return_mean": em.tolist(),
-                   "exact_return_std": es.tolist(), "cumulative_reward_mean": cm.tolist(),
-                   "cumulative_reward_std": cs.tolist()},
-        "wall_s": [r.wall_s for r in runs],
-    }
+    return success_summary(
+        [r.eval_step for r in runs], [r.eval_success for r in runs], cum_reward, train_rate,
+        [r.wall_s for r in runs], {"exact_return": np.stack([r.exact_return for r in runs])},
+        final_exact_return=[float(r.exact_return[-1]) for r in runs]).to_dict()
+
+
+def fig6_grid_configs(steps: int = GRID_CONFIG.total_steps) -> dict[str, TabularConfig]:
+    """The learners of fig6-grid's curves at a budget of ``steps``.
+
+    :data:`GRID_CONFIG`'s schedule (ε decays over at most ``steps``); ``shaped`` is
+    active-passive, the baselines are Q-learning and Delayed Q.
+
+    Example:
+        >>> {k: (c.algorithm, c.epsilon_decay_steps) for k, c in fig6_grid_configs(50_000).items()}
+        {'shaped': ('active_passive', 50000), 'q_learning': ('q_learning', 50000), \
+'delayed_q': ('delayed_q', 50000)}
+    """
+    shaped = GRID_CONFIG.replace(total_steps=int(steps),
+                                 epsilon_decay_steps=min(GRID_CONFIG.epsilon_steps, int(steps)))
+    return {"shaped": shaped, "q_learning": shaped.replace(algorithm="q_learning"),
+            "delayed_q": shaped.replace(algorithm="delayed_q")}
+
+
+def fig6_grid_keys(steps: int = GRID_CONFIG.total_steps) -> dict[str, str]:
+    """The settings hash per curve that fig6-grid's run files record (their resume key)."""
+    return {v: _hash({"config": c.to_dict(), "rooms": ROOMS_CONFIG.to_dict()})
+            for v, c in fig6_grid_configs(steps).items()}
 
 
 def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
@@ -616,22 +559,16 @@ def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
     """
     t_start = time.perf_counter()
     out_path = Path(out_dir if out_dir is not None else out)
-    if runs < 1 or steps < 1:
-        raise AbshapeError(f"runs and steps must be >= 1 (got {runs}, {steps})")
-    if on_change not in ("error", "rerun"):
-        raise AbshapeError(f"on_change is {on_change!r}; use 'error' or 'rerun'")
+    for name, value in (("runs", runs), ("steps", steps)):
+        check_int(f"run_fig6_grid: {name}", value, 1)
+    check_choice("on_change", on_change, ON_CHANGE)
     fig_dir = out_path / "fig6-grid"
     seeds = list(range(runs))
-    shaped_cfg = GRID_CONFIG.replace(total_steps=int(steps),
-                                     epsilon_decay_steps=min(GRID_CONFIG.epsilon_steps,
-                                                             int(steps)))
-    configs = {"shaped": shaped_cfg,
-               "q_learning": shaped_cfg.replace(algorithm="q_learning"),
-               "delayed_q": shaped_cfg.replace(algorithm="delayed_q")}
+    configs = fig6_grid_configs(steps)
+    shaped_cfg = configs["shaped"]
     results: dict[str, list[RunResult]] = {}
     paths = {v: [fig_dir / "runs" / f"{v}_seed{s}.npz" for s in seeds] for v in GRID_VARIANTS}
-    keys = {v: _hash({"config": configs[v].to_dict(), "rooms": ROOMS_CONFIG.to_dict()})
-            for v in GRID_VARIANTS}
+    keys = fig6_grid_keys(steps)
     todo = {v: [i for i, s in enumerate(seeds) if not _existing(paths[v][i], keys[v], on_change)]
             for v in GRID_VARIANTS}
     if todo["shaped"]:
@@ -655,21 +592,10 @@ def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
     for v in GRID_VARIANTS:
         results[v] = [load_run(p) for p in paths[v]]
     summary: dict[str, Any] = {v: _tabular_curve_summary(results[v]) for v in GRID_VARIANTS}
-    never = 2.0 * steps
-    med = {v: _median_steps(summary[v]["steps_to_80pct_success"], never) for v in GRID_VARIANTS}
-    holds = med["shaped"] <= min(med["q_learning"], med["delayed_q"]) and \
-        summary["shaped"]["final_success_rate"] >= max(summary["q_learning"]["final_success_rate"],
-                                                       summary["delayed_q"]["final_success_rate"])
-
-    def fmt(t: float) -> str:
-        return "never" if t >= never else f"{t:.0f}"
-
-    summary["verdict"] = {
-        "claim": "fig6-grid: shaping from the room level speeds up learning at the grid level",
-        "holds": bool(holds), "verdict": "holds" if holds else "does not hold",
-        "text": "median steps to 80% greedy success: " + ", ".join(
-            f"{v} {fmt(med[v])}" for v in GRID_VARIANTS) + "; final greedy success: " +
-        ", ".join(f"{v} {summary[v]['final_success_rate']:.2f}" for v in GRID_VARIANTS)}
+    summary["verdict"] = success_verdict(
+        "fastest_and_best",
+        "fig6-grid: shaping from the room level speeds up learning at the grid level", summary,
+        ("shaped", "q_learning", "delayed_q"), steps)
     summary["settings"] = {"runs": runs, "steps": steps,
                            **{v: configs[v].to_dict() for v in GRID_VARIANTS},
                            "rooms": ROOMS_CONFIG.to_dict()}

@@ -16,15 +16,19 @@ Definitions (the report states them too):
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from abshape.core import TIE_TOL as CORE_TIE_TOL
 from abshape.core import AbshapeError, FloatArray
 from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, value_iteration
 
-TIE_TOL = 1e-9
-"""Actions whose Q* is within this of the best count as tied (uniform among them)."""
+TIE_TOL = CORE_TIE_TOL
+"""Actions whose Q* is within this of the best count as tied (uniform among them): the one
+constant, :data:`abshape.core.TIE_TOL`."""
 
 
 def optimal_expected_length(mdp: TabularMDP, time_limit: int) -> float:
@@ -120,22 +124,70 @@ def returns_before_first_goal(run: Any) -> FloatArray:
     return shaped.copy() if k is None else shaped[:k].copy()
 
 
+@dataclass(frozen=True)
+class RunMetrics:
+    """The per-run metrics (the definitions above), between the run files and the summary.
+
+    Attributes:
+        seed: the run's seed.
+        episodes_to_optimum: training episodes at the first evaluation from which the run stays
+            at the optimum (None: not at the end).
+        steps_to_optimum: env steps at that evaluation (None: not at the end).
+        final_expected_length: the last evaluation's exact expected length.
+        final_rollout_length: the last evaluation's mean rollout length.
+        final_expected_return: the last evaluation's exact expected return.
+        auc_expected_length: the mean exact expected length over the run (:func:`area_under_curve`).
+        training_episodes: training episodes completed.
+        goal_episodes: training episodes that reached the goal.
+        final_gap: final expected length relative to the optimum, minus 1.
+        first_goal_episode: the first training episode that reached the goal (None: never).
+        returns_before_first_goal: the shaped returns of the episodes before it.
+    """
+
+    seed: int
+    episodes_to_optimum: int | None
+    steps_to_optimum: int | None
+    final_expected_length: float
+    final_rollout_length: float
+    final_expected_return: float
+    auc_expected_length: float
+    training_episodes: int
+    goal_episodes: int
+    final_gap: float
+    first_goal_episode: int | None
+    returns_before_first_goal: list[float]
+
+    @classmethod
+    def of(cls, run: Any, optimal_length: float, tol: float = 0.05) -> RunMetrics:
+        """Measure one :class:`~abshape.agents.results.RunResult` against the optimum."""
+        i = first_stable_index(run.exact_length, optimal_length, tol)
+        before = returns_before_first_goal(run)
+        return cls(
+            seed=int(run.seed),
+            episodes_to_optimum=None if i is None else int(run.eval_episode[i]),
+            steps_to_optimum=None if i is None else int(run.eval_step[i]),
+            final_expected_length=float(run.exact_length[-1]),
+            final_rollout_length=float(run.eval_length[-1]),
+            final_expected_return=float(run.exact_return[-1]),
+            auc_expected_length=area_under_curve(run.eval_step, run.exact_length),
+            training_episodes=len(run.episode_length),
+            goal_episodes=int(np.count_nonzero(run.episode_terminated)),
+            final_gap=float(run.exact_length[-1] / optimal_length - 1.0),
+            first_goal_episode=first_goal_episode(run.episode_terminated),
+            returns_before_first_goal=[float(x) for x in before],
+        )
+
+    @property
+    def returns_before_first_goal_range(self) -> float | None:
+        """The span (max - min) of the returns before the first goal; None without any."""
+        r = self.returns_before_first_goal
+        return (max(r) - min(r)) if r else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-ready dict (field order)."""
+        return dataclasses.asdict(self)
+
+
 def run_metrics(run: Any, optimal_length: float, tol: float = 0.05) -> dict[str, Any]:
-    """The per-run metrics as a JSON-ready dict."""
-    i = first_stable_index(run.exact_length, optimal_length, tol)
-    before = returns_before_first_goal(run)
-    k = first_goal_episode(run.episode_terminated)
-    return {
-        "seed": int(run.seed),
-        "episodes_to_optimum": None if i is None else int(run.eval_episode[i]),
-        "steps_to_optimum": None if i is None else int(run.eval_step[i]),
-        "final_expected_length": float(run.exact_length[-1]),
-        "final_rollout_length": float(run.eval_length[-1]),
-        "final_expected_return": float(run.exact_return[-1]),
-        "auc_expected_length": area_under_curve(run.eval_step, run.exact_length),
-        "training_episodes": len(run.episode_length),
-        "goal_episodes": int(np.count_nonzero(run.episode_terminated)),
-        "final_gap": float(run.exact_length[-1] / optimal_length - 1.0),
-        "first_goal_episode": k,
-        "returns_before_first_goal": [float(x) for x in before],
-    }
+    """The per-run metrics as a JSON-ready dict (:meth:`RunMetrics.to_dict`)."""
+    return RunMetrics.of(run, optimal_length, tol).to_dict()

@@ -1,28 +1,63 @@
-"""The reproduction report: ``OUT/report.md`` and ``OUT/report.html`` (images embedded).
+"""The report: ``OUT/report.md`` and ``OUT/report.html`` (images embedded).
 
-The report is rendered from the figures' ``summary.json`` and ``analysis.json`` only, so what it
-says is exactly what those files (and, through them, the run files) say. The HTML is converted
-from the markdown by a small converter that knows the subset used here (headings, paragraphs,
-bullet lists, pipe tables, images, ``**bold**`` and ``code``), with every PNG inlined as base64.
+The report is rendered from the figures' ``summary.json`` and ``analysis.json`` only (and fig6's
+``summary.json``), so what it says is exactly what those files (and, through them, the run
+files) say. The built-in experiments make the paper's reproduction report, with its verdict
+table; a config of your own (``--config FILE``, anything that differs from the built-in config
+of its name beyond ``runs``) makes a report of its own, titled from the config, without the
+paper's verdicts. Every report ends with its provenance (:mod:`abshape.experiments.provenance`).
+
+The HTML is converted from the markdown by :func:`abshape.experiments.report_html.markdown_to_html`
+(re-exported here), with every PNG inlined as base64.
 """
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from abshape.agents.registry import learner_spec
+from abshape.core import PAPER_AUTHORS, PAPER_TITLE
+from abshape.experiments import provenance as prov
 from abshape.experiments import stats
-from abshape.experiments.config import ExperimentConfig
-from abshape.experiments.results import atomic_write_text
+from abshape.experiments.config import FIGURES, ExperimentConfig, load_config
+from abshape.experiments.report_html import markdown_to_html
+from abshape.experiments.results import atomic_write_json, atomic_write_text
+
+__all__ = ["DEEP_FIGURES", "PAPER_TITLE", "VERDICT_MARK", "curve_table", "deep_sections",
+           "figure_section", "fmt_iqm", "fmt_num", "is_builtin", "markdown_to_html",
+           "render_markdown", "write_report"]
 
 VERDICT_MARK = {"reproduced": "✅ reproduced", "partly reproduced": "🟡 partly reproduced",
-                "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive"}
+                "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive",
+                "holds": "✅ holds", "does not hold": "❌ does not hold"}
+
+
+def is_builtin(config: ExperimentConfig) -> bool:
+    """Whether ``config`` is a built-in experiment (its number of runs aside).
+
+    A copy of a built-in config edited in anything but ``runs`` is a user experiment, even under
+    the built-in name: its results are not the paper's reproduction.
+
+    Example:
+        >>> from abshape.experiments.config import from_dict
+        >>> c = load_config("fig3a")
+        >>> is_builtin(c), is_builtin(c.with_runs(3))
+        (True, True)
+        >>> is_builtin(from_dict({**c.to_dict(), "seed": 7}))
+        False
+    """
+    if config.name not in FIGURES:
+        return False
+    mine, ref = config.to_dict(), load_config(config.name).to_dict()
+    mine.pop("runs", None)
+    ref.pop("runs", None)
+    return mine == ref
 
 
 def fmt_num(x: Any, digits: int = 0) -> str:
@@ -79,12 +114,7 @@ def semantics_table(config: ExperimentConfig, summary: dict[str, Any]) -> list[s
     for name in config.curve_names:
         s = summary[name]
         a = s["agent"]
-        learner = a["algorithm"]
-        if a["algorithm"] == "delayed_q":
-            learner += f" (m {a['delayed_m']}, ε1 {a['delayed_epsilon1']}, δ {a['delayed_delta']})"
-        else:
-            learner += (f" (α {a['alpha_start']}→{a['alpha_end']}, ε {a['epsilon_start']}→"
-                        f"{a['epsilon_end']})")
+        learner = learner_spec(a["algorithm"]).describe(a)  # the learner's registered wording
         if s["shaped"]:
             edges = ", ".join(s["extra_edges"]) or "none"
             learner += f"; shaped from `{s['abstraction']}` (extra edges: {edges})"
@@ -95,11 +125,14 @@ def semantics_table(config: ExperimentConfig, summary: dict[str, Any]) -> list[s
     return lines
 
 
-def claims_table(analysis: dict[str, Any]) -> list[str]:
-    """Markdown table: paper's claim | measured | verdict."""
+def claims_table(analysis: dict[str, Any], user: bool = False) -> list[str]:
+    """Markdown table: claim | measured | verdict (the config's claims for a user experiment)."""
     if not analysis["claims"]:
+        if user:
+            return ["(The config states no claim.)"]
         return ["(No claim of the paper: this experiment is not in the paper.)"]
-    lines = ["| the paper's claim | measured here | verdict |", "|---|---|---|"]
+    who = "the config's claim" if user else "the paper's claim"
+    lines = [f"| {who} | measured here | verdict |", "|---|---|---|"]
     for c in analysis["claims"]:
         lines.append(f"| {c['text']} | {c['measured']} | {VERDICT_MARK[c['verdict']]} |")
     return lines
@@ -146,9 +179,11 @@ DEFINITIONS = """\
   active (shaped) learner, by default, does not bootstrap at truncation, and the last potential
   is either kept (the paper's biased shaping) or zeroed (return-invariant); each figure's table
   says which curve uses what.
-- **Plots**: mean across runs with ± one standard deviation shaded (the paper's style). On the
-  episode axis each run is a step function of its training episodes, averaged while at least half
-  the runs have reached that many episodes.
+- **Plots**: mean across runs with ± one standard deviation shaded (the paper's style), the
+  band clipped to the length's range [0, T]. On the episode axis each run is a step function of
+  its training episodes, averaged while at least half the runs have reached that many episodes;
+  where the fast curves converge within a small part of that axis, a second row zooms on the
+  first episodes (with the episode bound of a claim, such as Fig. 3b's 500, dotted).
 """
 
 
@@ -158,15 +193,21 @@ def _image(fig_dir: Path, out: Path, png: str) -> str | None:
 
 
 def figure_section(config: ExperimentConfig, summary: dict[str, Any], analysis: dict[str, Any],
-                   out: Path) -> list[str]:
-    """The markdown of one figure."""
+                   out: Path, user: bool = False) -> list[str]:
+    """The markdown of one figure (``user``: a user experiment, not the paper's)."""
     fig_dir = out / config.name
-    lines = [f"## {config.title}", "", config.description, ""]
+    lines = [f"## {config.title}", ""]
+    if user:
+        where = f" (config `{config.source}`)" if config.source else ""
+        lines += [f"*A user experiment{where}, named `{config.name}`: not one of the paper's "
+                  "figures, so no verdict of the paper applies to it.*", ""]
+    lines += [config.description, ""]
     for png in (f"{config.name}_returns.png", f"{config.name}_episodes.png"):
         img = _image(fig_dir, out, png)
         if img:
             lines += [img, ""]
-    lines += ["**Claims**", "", *claims_table(analysis), "",
+    lines += ["**Claims of the config**" if user else "**Claims**", "",
+              *claims_table(analysis, user), "",
               "**Episodes to optimum** (optimum E[min(τ, T)] = "
               f"{analysis['optimal_expected_length']:.2f} steps)", "",
               *curve_table(config, summary), "",
@@ -236,9 +277,92 @@ def hierarchy_note(summary: dict[str, Any]) -> str:
 DEEP_FIGURES = ("fig6", "fig6-grid")
 """Figures written by :mod:`abshape.experiments.fig6` (their own summary format)."""
 
+DEEP_TITLES = {
+    "fig6": "Fig. 6: interaction task, continuous robot (Dueling DQN ± shaping)",
+    "fig6-grid": "Interaction task at the grid level (tabular; not a figure of the paper)",
+}
+
+DEEP_CURVES = {
+    "fig6": (("dqn", "Dueling DQN"), ("dqn_shaped", "Dueling DQN + shaping (ours)"),
+             ("dqn_shaped_passive", "ours, passive network (same runs)")),
+    "fig6-grid": (("q_learning", "Q-learning"), ("delayed_q", "Delayed Q"),
+                  ("shaped", "ours (active-passive, shaped from the rooms)")),
+}
+
+
+def _median_text(values: list[int | None]) -> str:
+    """The median of steps where None is "never" (worse than any number)."""
+    if not values:
+        return "-"
+    x = stats.censored(values)
+    med = float(np.median(x))
+    return "never" if med >= stats.NEVER_THRESHOLD else f"{med:.0f}"
+
+
+def deep_table(name: str, summary: dict[str, Any]) -> list[str]:
+    """Markdown table of a fig6 / fig6-grid ``summary.json``: one row per curve.
+
+    Example:
+        >>> s = {"dqn": {"runs": 2, "final_success_rate": 0.5,
+        ...              "final_success_rate_per_run": [0.0, 1.0],
+        ...              "steps_to_80pct_success": [None, 4000], "training_success_rate": 0.25,
+        ...              "final_cumulative_reward": [1.0, 3.0]}}
+        >>> deep_table("fig6", s)[2]
+        '| Dueling DQN (`dqn`) | 2 | 0.50 (0.00, 1.00) | never (never, 4000) | 0.25 | 2.0 ± 1.0 |'
+    """
+    grid = name == "fig6-grid"
+    head = ["curve", "runs", "final greedy success: mean (per run)",
+            "env steps to 80% greedy success: median (per run)", "training success rate",
+            "cumulative training reward: mean ± std"]
+    if grid:
+        head.append("final exact return: mean ± std")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for curve, label in DEEP_CURVES.get(name, ()):
+        s = summary.get(curve)
+        if not isinstance(s, dict):
+            continue
+        per_run = ", ".join(f"{v:.2f}" for v in s.get("final_success_rate_per_run", []))
+        steps = s.get("steps_to_80pct_success", [])
+        steps_runs = ", ".join("never" if v is None else f"{v}" for v in steps)
+        cum = _mean_std(stats.mean_std(s.get("final_cumulative_reward", [])), 1)
+        if curve.endswith("_passive"):
+            cum = "(the active network's episodes)"
+        row = [f"{label} (`{curve}`)", str(s.get("runs", "-")),
+               f"{s.get('final_success_rate', float('nan')):.2f} ({per_run})",
+               f"{_median_text(steps)} ({steps_runs})",
+               f"{s.get('training_success_rate', float('nan')):.2f}", cum]
+        if grid:
+            row.append(_mean_std(stats.mean_std(s.get("final_exact_return", [])), 3))
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _deep_settings(name: str, summary: dict[str, Any]) -> str:
+    st = summary.get("settings") or {}
+    parts = [f"{st.get('runs', '?')} runs per curve", f"{st.get('steps', '?')} env steps each"]
+    if name == "fig6":
+        for key, text in (("grid_starts", "grid level's starts"),
+                          ("potential_values", "potential values"),
+                          ("evaluated_network", "evaluated network")):
+            if key in st:
+                parts.append(f"{text}: {st[key]}")
+        g = summary.get("grid_level") or {}
+        succ = g.get("final_eval_success") or []
+        if succ:
+            parts.append(f"grid level (the potential): final greedy success "
+                         f"{float(np.mean(succ)):.2f} over {len(succ)} runs")
+    wall = (summary.get("timing") or {}).get("total_wall_s")
+    if isinstance(wall, (int, float)):
+        parts.append(f"wall time {wall:.0f} s")
+    return "Settings: " + "; ".join(parts) + "."
+
 
 def deep_sections(out: Path) -> list[tuple[str, dict[str, Any], list[str]]]:
-    """(name, verdict dict, markdown lines) for each fig6 result present under ``out``."""
+    """(name, verdict dict, markdown lines) for each fig6 result present under ``out``.
+
+    Each section has the claim and verdict, the plot, a table of the numbers of its
+    ``summary.json`` (:func:`deep_table`) and its settings.
+    """
     found = []
     for name in DEEP_FIGURES:
         path = out / name / "summary.json"
@@ -246,21 +370,18 @@ def deep_sections(out: Path) -> list[tuple[str, dict[str, Any], list[str]]]:
             continue
         summary = json.loads(path.read_text())
         verdict = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else {}
-        lines = [f"## {name} (written by `abshape reproduce {name}`)", ""]
+        lines = [f"## {DEEP_TITLES[name]}", "", f"Written by `abshape reproduce {name}`.", ""]
         if verdict:
+            mark = VERDICT_MARK.get(str(verdict.get("verdict", "")), verdict.get("verdict", ""))
             lines += [f"**Claim**: {verdict.get('claim', '')}", "",
                       f"**Measured**: {verdict.get('text', '')}", "",
-                      f"**Verdict**: {verdict.get('verdict', '')}", ""]
-        plots = summary.get("plot") or []
-        for p in plots if isinstance(plots, list) else [plots]:
-            pp = Path(str(p))
-            if pp.suffix == ".png" and pp.exists():
-                try:
-                    rel = pp.resolve().relative_to(out.resolve()).as_posix()
-                except ValueError:
-                    continue
-                lines += [f"![{name}]({rel})", ""]
-        lines += [f"Details: `{name}/summary.json`.", ""]
+                      f"**Verdict**: {mark}", ""]
+        png = out / name / f"{name}.png"
+        if png.exists():
+            lines += [f"![{name}]({png.relative_to(out).as_posix()})", ""]
+        lines += ["**Numbers**", "", *deep_table(name, summary), "",
+                  _deep_settings(name, summary), "",
+                  f"Details: `{name}/summary.json`.", ""]
         found.append((name, verdict, lines))
     return found
 
@@ -382,150 +503,125 @@ def _load(fig_dir: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
     return json.loads(s.read_text()), json.loads(a.read_text())
 
 
+def _timing_line(timing: dict[str, Any]) -> list[str]:
+    return [f"Produced by `{timing.get('command', 'abshape reproduce')}`: "
+            f"{timing.get('runs_trained', 0)} runs trained, "
+            f"{timing.get('runs_skipped', 0)} resumed from disk, "
+            f"{int(timing.get('env_steps_trained', 0)):,} env steps trained, training wall "
+            f"time {timing.get('train_wall_s', 0.0):.1f} s on {timing.get('workers')} workers "
+            f"({timing.get('backend')} backend); total wall time "
+            f"{timing.get('total_wall_s', 0.0):.1f} s (`timing.json`).", ""]
+
+
+def report_title(configs: Sequence[ExperimentConfig], out: Path) -> str:
+    """The report's title: the paper's reproduction, or the user experiments' own titles.
+
+    Example:
+        >>> report_title([load_config("fig3a")], Path("/nonexistent"))
+        'abshape: reproduction of the tabular validation'
+    """
+    user = [c for c in configs if not is_builtin(c)]
+    if (not user or len(user) < len(configs)
+            or any((out / n / "summary.json").exists() for n in DEEP_FIGURES)):
+        return "abshape: reproduction of the tabular validation"
+    if len(user) == 1:
+        return f"abshape experiment: {user[0].title}"
+    return "abshape experiments: " + "; ".join(c.title for c in user)
+
+
 def render_markdown(configs: Sequence[ExperimentConfig], out: Path,
                     timing: dict[str, Any] | None = None, extra_sections: Sequence[str] = (),
-                    ) -> str:
-    """The whole report as markdown (figures without a summary are skipped)."""
+                    provenance: dict[str, Any] | None = None) -> str:
+    """The whole report as markdown (figures without a summary are skipped).
+
+    The built-in experiments (:func:`is_builtin`) and fig6 make the paper's reproduction, with
+    the verdict table; a user experiment gets its own section, marked as such, and a report of
+    only user experiments is titled from them and has no verdict table. ``provenance`` (a
+    :func:`abshape.experiments.provenance.collect` dict) ends the report.
+    """
     loaded = [(c, *ld) for c in configs if (ld := _load(out / c.name)) is not None]
-    lines = ["# abshape: reproduction of the tabular validation", "",
-             "Cipollone et al., *Exploiting Multiple Abstractions in Episodic RL via Reward "
-             "Shaping*: Fig. 3a, 3b, 4a, 4b, 7, and two experiments the paper lacks "
-             "(bootstrapping the active learner at truncation; hierarchies of more than two "
-             "levels). Every number below is computed "
-             "from the run files under this folder (`FIG/runs/CURVE/seed-*.npz`) through "
-             "`FIG/summary.json` and `FIG/analysis.json`; the verdicts follow fixed rules "
-             "(`abshape.experiments.verdicts`), not the results.", ""]
-    if timing:
-        lines += [f"Produced by `{timing.get('command', 'abshape reproduce')}`: "
-                  f"{timing.get('runs_trained', 0)} runs trained, "
-                  f"{timing.get('runs_skipped', 0)} resumed from disk, training wall time "
-                  f"{timing.get('train_wall_s', 0.0):.1f} s on {timing.get('workers')} workers "
-                  f"({timing.get('backend')} backend); total wall time "
-                  f"{timing.get('total_wall_s', 0.0):.1f} s.", ""]
-    lines += ["## Verdicts", "", "| figure | the paper's claim | measured here | verdict |",
-              "|---|---|---|---|"]
-    for c, _, a in loaded:
-        for cl in a["claims"]:
-            lines.append(f"| {c.name} | {cl['text']} | {cl['measured']} | "
-                         f"{VERDICT_MARK[cl['verdict']]} |")
+    paper = [(c, s, a) for c, s, a in loaded if is_builtin(c)]
+    user = [(c, s, a) for c, s, a in loaded if not is_builtin(c)]
     deep = deep_sections(out)
-    for name, verdict, _ in deep:
-        lines.append(f"| {name} | {verdict.get('claim', '')} | {verdict.get('text', '')} | "
-                     f"{verdict.get('verdict', '')} |")
-    lines += ["", DEFINITIONS]
-    for c, s, a in loaded:
+    citation = f"{PAPER_AUTHORS}, *{PAPER_TITLE}*"
+    lines = [f"# {report_title([c for c, _, _ in loaded] or list(configs), out)}", ""]
+    if paper or deep or not user:
+        lines += [f"{citation}: Fig. 3a, 3b, 4a, 4b, 7 (and 6, once `abshape reproduce fig6` "
+                  "has written into this folder), and experiments the paper lacks "
+                  "(bootstrapping the active learner at truncation; hierarchies of more than "
+                  "two levels). Every number below is computed "
+                  "from the run files under this folder (`FIG/runs/CURVE/seed-*.npz`) through "
+                  "`FIG/summary.json` and `FIG/analysis.json`; the verdicts follow fixed rules "
+                  "(`abshape.experiments.verdicts`), not the results.", ""]
+        if user:
+            lines += ["Also here: user experiments (" + ", ".join(f"`{c.name}`" for c, _, _
+                                                                in user)
+                      + "), from configs of their own; the paper's verdicts do not cover them.",
+                      ""]
+    else:
+        lines += ["A user experiment: " + ", ".join(f"`{c.name}`" + (f" (config `{c.source}`)"
+                                                                   if c.source else "")
+                                                  for c, _, _ in user)
+                  + f", not one of the paper's figures. It uses the method of {citation}. "
+                  "Every number below is computed from the run files under this folder "
+                  "(`FIG/runs/CURVE/seed-*.npz`) through `FIG/summary.json` and "
+                  "`FIG/analysis.json`.", ""]
+    if timing:
+        lines += _timing_line(timing)
+    if paper or deep:
+        lines += ["## Verdicts", "", "| figure | the paper's claim | measured here | verdict |",
+                  "|---|---|---|---|"]
+        for c, _, a in paper:
+            for cl in a["claims"]:
+                lines.append(f"| {c.name} | {cl['text']} | {cl['measured']} | "
+                             f"{VERDICT_MARK[cl['verdict']]} |")
+        for name, verdict, _ in deep:
+            mark = VERDICT_MARK.get(str(verdict.get("verdict", "")), verdict.get("verdict", ""))
+            lines.append(f"| {name} | {verdict.get('claim', '')} | {verdict.get('text', '')} | "
+                         f"{mark} |")
+        lines.append("")
+    lines += [DEFINITIONS]
+    for c, s, a in paper:
         lines += figure_section(c, s, a, out)
-    section = analysis_section(configs, {c.name: s for c, s, _ in loaded})
+    section = analysis_section([c for c, _, _ in paper], {c.name: s for c, s, _ in paper})
     if section:
         lines += [section, ""]
     for _, _, section_lines in deep:
         lines += section_lines
+    for c, s, a in user:
+        lines += figure_section(c, s, a, out, user=True)
     for sec in extra_sections:
         lines += [sec, ""]
+    if provenance is not None:
+        lines += prov.markdown(provenance)
     return "\n".join(lines).rstrip() + "\n"
-
-
-_INLINE = [
-    (re.compile(r"\*\*(.+?)\*\*"), r"<strong>\1</strong>"),
-    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
-    (re.compile(r"(?<![\w*])\*([^*\s][^*]*?)\*(?![\w*])"), r"<em>\1</em>"),
-]
-
-
-def _inline(text: str) -> str:
-    out = html.escape(text, quote=False)
-    for pat, rep in _INLINE:
-        out = pat.sub(rep, out)
-    return out
-
-
-def _cells(line: str) -> list[str]:
-    return [c.strip() for c in line.strip().strip("|").split("|")]
-
-
-def markdown_to_html(md: str, base: Path, title: str = "abshape report") -> str:
-    r"""Convert the report's markdown subset to a standalone HTML page, PNGs inlined (base64).
-
-    Example:
-        >>> md = "# T\n\n| a | b |\n|---|---|\n| **1** | `x` |\n"
-        >>> page = markdown_to_html(md, Path("."))
-        >>> "<h1>T</h1>" in page, "<td><strong>1</strong></td><td><code>x</code></td>" in page
-        (True, True)
-    """
-    body: list[str] = []
-    lines = md.splitlines()
-    i = 0
-    para: list[str] = []
-
-    def flush() -> None:
-        if para:
-            body.append(f"<p>{_inline(' '.join(para))}</p>")
-            para.clear()
-
-    while i < len(lines):
-        line = lines[i]
-        img = re.fullmatch(r"!\[(.*?)\]\((.+?)\)", line.strip())
-        if not line.strip():
-            flush()
-        elif line.startswith("#"):
-            flush()
-            level = len(line) - len(line.lstrip("#"))
-            body.append(f"<h{level}>{_inline(line[level:].strip())}</h{level}>")
-        elif img:
-            flush()
-            path = base / img.group(2)
-            if path.exists() and path.suffix == ".png":
-                data = base64.b64encode(path.read_bytes()).decode()
-                body.append(f'<p><img alt="{html.escape(img.group(1))}" '
-                            f'src="data:image/png;base64,{data}"></p>')
-            else:
-                body.append(f"<p>[missing image {html.escape(img.group(2))}]</p>")
-        elif line.lstrip().startswith("|"):
-            flush()
-            rows = []
-            while i < len(lines) and lines[i].lstrip().startswith("|"):
-                rows.append(lines[i])
-                i += 1
-            head = _cells(rows[0])
-            body.append("<table><thead><tr>" + "".join(f"<th>{_inline(c)}</th>" for c in head)
-                        + "</tr></thead><tbody>")
-            for r in rows[2:]:
-                body.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in _cells(r))
-                            + "</tr>")
-            body.append("</tbody></table>")
-            continue
-        elif line.startswith("- "):
-            flush()
-            items = []
-            while i < len(lines) and lines[i].startswith("- "):
-                item = [lines[i][2:].strip()]
-                i += 1
-                while i < len(lines) and lines[i].startswith("  ") and lines[i].strip():
-                    item.append(lines[i].strip())
-                    i += 1
-                items.append(" ".join(item))
-            body.append("<ul>" + "".join(f"<li>{_inline(t)}</li>" for t in items) + "</ul>")
-            continue
-        else:
-            para.append(line.strip())
-        i += 1
-    flush()
-    style = ("body{font-family:sans-serif;max-width:1150px;margin:2em auto;line-height:1.45}"
-             "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
-             "td,th{border:1px solid #bbb;padding:4px 8px;vertical-align:top}"
-             "th{background:#eee}img{max-width:100%}code{background:#f4f4f4;padding:0 3px}")
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}"
-            f"</title><style>{style}</style></head><body>\n" + "\n".join(body)
-            + "\n</body></html>\n")
 
 
 def write_report(configs: Sequence[ExperimentConfig], out: str | Path,
                  timing: dict[str, Any] | None = None, extra_sections: Sequence[str] = (),
-                 ) -> tuple[Path, Path]:
-    """Write ``OUT/report.md`` and ``OUT/report.html``; returns their paths."""
+                 provenance: dict[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write ``OUT/report.md``, ``OUT/report.html`` and ``OUT/provenance.json``.
+
+    Args:
+        configs: the experiments to report (those without a summary under ``out`` are
+            skipped).
+        out: the result folder.
+        timing: ``timing.json``'s content, quoted in the introduction.
+        extra_sections: markdown appended before the provenance.
+        provenance: a :func:`abshape.experiments.provenance.collect` dict; by default collected
+            now, with this process's command line (``abshape reproduce fig6`` adding its
+            section to an earlier sweep's report records itself, not the sweep).
+
+    Returns:
+        The paths of the markdown and HTML reports.
+    """
     out = Path(out)
-    md = render_markdown(configs, out, timing, extra_sections)
+    if provenance is None:
+        provenance = prov.collect()
+    md = render_markdown(configs, out, timing, extra_sections, provenance)
     md_path, html_path = out / "report.md", out / "report.html"
+    title = md.splitlines()[0].lstrip("# ").strip() if md.startswith("# ") else "abshape report"
+    atomic_write_json(out / "provenance.json", provenance)
     atomic_write_text(md_path, md)
-    atomic_write_text(html_path, markdown_to_html(md, out))
+    atomic_write_text(html_path, markdown_to_html(md, out, title=title))
     return md_path, html_path

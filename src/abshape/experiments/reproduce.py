@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from abshape.core import AbshapeError, available_cores
+from abshape.experiments import provenance as prov
 from abshape.experiments.backends import DEFAULT_POOL
 from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.plots import plot_figure
@@ -35,8 +36,12 @@ def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
               command: str = "abshape reproduce", report: bool = True) -> dict[str, Any]:
     """Train what is missing, then write every summary, plot and the report.
 
+    Besides the figures' folders it writes ``OUT/timing.json`` and ``OUT/provenance.json``
+    (versions, git commit, machine, command line: :mod:`abshape.experiments.provenance`).
+
     Returns:
-        A JSON-ready dict: timing, per-figure summary paths and verdicts, report paths.
+        A JSON-ready dict: timing, per-figure summary paths and verdicts, report paths, and the
+        provenance.
     """
     if not configs:
         raise AbshapeError("nothing to reproduce: give at least one experiment")
@@ -50,6 +55,7 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
                workers: int | None, pool: str, address: str | None, progress: bool,
                on_change: str, command: str, report: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
+    provenance = prov.collect(command)
     stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress, on_change)
     t_train = time.perf_counter()
     summaries: dict[str, dict[str, Any]] = {}
@@ -81,10 +87,13 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
     }
     timing["summaries_plots_s"] = time.perf_counter() - t_train
     timing["total_wall_s"] = time.perf_counter() - t0
-    result: dict[str, Any] = {"out": str(out), "timing": timing, "figures": figures}
+    result: dict[str, Any] = {"out": str(out), "timing": timing, "figures": figures,
+                              "provenance": provenance}
     if report:
-        md, html_path = write_report(configs, out, timing)
+        md, html_path = write_report(configs, out, timing, provenance=provenance)
         timing["total_wall_s"] = time.perf_counter() - t0
         result["report"] = {"markdown": str(md), "html": str(html_path)}
+    else:
+        atomic_write_json(out / "provenance.json", provenance)
     atomic_write_json(out / "timing.json", timing)
     return result

@@ -1,9 +1,11 @@
 """Results on disk: one NPZ file per run, every write atomic.
 
 A file is written to a temporary name in the same directory, flushed to disk, then moved over
-its final name with :func:`os.replace` (atomic on POSIX). A sweep killed at any moment (Ctrl-C,
-SIGKILL, power loss after the flush) thus leaves either no file or a complete one under the final
-name; stray temporaries start with ``.`` and end with ``.tmp`` and are never read as runs.
+its final name with :func:`os.replace` (atomic on POSIX), by :func:`abshape.core.atomic_path`. A
+sweep killed at any moment (Ctrl-C, SIGKILL, power loss after the flush) thus leaves either no
+file or a complete one under the final name; stray temporaries start with ``.`` and end with
+``.tmp`` and are never read as runs. Files get the mode a plain ``open`` gives (0o666 less the
+umask: ``rw-r--r--`` under umask 022), so collaborators can read them.
 
 Everything a user loads is plain data: NPZ read with ``allow_pickle=False``, JSON, text. Run
 metadata that is not an array (the experiment's config hash, the figure, the curve) travels as a
@@ -15,48 +17,20 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from abshape.core import AbshapeError
+from abshape.core import TMP_SUFFIX, AbshapeError, atomic_file
 
 if TYPE_CHECKING:
     from abshape.agents.results import RunResult
 
 META_KEY = "experiment_meta"
 """Name of the array that holds an experiment's metadata (JSON) inside a run file."""
-
-TMP_SUFFIX = ".tmp"
-
-
-@contextlib.contextmanager
-def _atomic_file(path: str | os.PathLike[str], mode: str) -> Iterator[IO[Any]]:
-    """Yield a temporary file next to ``path``; on success move it over ``path`` atomically."""
-    final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=final.parent, prefix=f".{final.name}.", suffix=TMP_SUFFIX)
-    try:
-        with os.fdopen(fd, mode) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    # The rename itself is durable only once the directory entry is on disk.
-    with contextlib.suppress(OSError):
-        dir_fd = os.open(final.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -69,7 +43,7 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         >>> (d / "a" / "note.txt").read_text(), sorted(p.name for p in (d / "a").iterdir())
         ('hello', ['note.txt'])
     """
-    with _atomic_file(path, "w") as handle:
+    with atomic_file(path, "w") as handle:
         handle.write(text)
 
 
@@ -126,7 +100,7 @@ def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) 
                 "booleans or strings (JSON text for structured metadata)"
             )
         clean[key] = arr
-    with _atomic_file(path, "wb") as handle:
+    with atomic_file(path, "wb") as handle:
         np.savez(handle, **clean)  # type: ignore[arg-type]
 
 

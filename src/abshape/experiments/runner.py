@@ -35,6 +35,7 @@ from abshape.experiments.results import (
     save_run,
 )
 from abshape.experiments.tasks import RunTask, make_tasks
+from abshape.experiments.validate import check_choice
 
 ON_CHANGE = ("error", "rerun")
 
@@ -86,7 +87,24 @@ def run_path(out: Path, task: RunTask) -> Path:
     return out / task.figure / task.relpath()
 
 
-def _finished(path: Path, task: RunTask, on_change: str) -> bool:
+def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: str = "key"
+             ) -> bool:
+    """Whether ``path`` holds a finished run made with one of ``keys``: the one resume rule.
+
+    Every pipeline resumes by it: the tabular sweeps with ``key`` (the task spec's SHA-256),
+    fig6 and fig6-grid with ``settings_hash`` (:func:`abshape.experiments.config.short_hash`).
+
+    Args:
+        path: the run file.
+        keys: the key (or keys) a finished run of the current config may record.
+        on_change: ``"error"``: a file with another key, or an unreadable one, is an error
+            naming it; ``"rerun"``: such a file is not finished (it is retrained, overwritten).
+        key_field: the metadata field that holds the key.
+
+    Raises:
+        AbshapeError: with ``on_change="error"``, for a file of another config.
+    """
+    accepted = (keys,) if isinstance(keys, str) else tuple(keys)
     if not path.exists():
         return False
     try:
@@ -96,15 +114,19 @@ def _finished(path: Path, task: RunTask, on_change: str) -> bool:
         if on_change == "rerun":
             return False
         raise
-    if meta.get("key") == task.key:
+    if meta.get(key_field) in accepted:
         return True
     if on_change == "rerun":
         return False
     raise AbshapeError(
-        f"{path} was trained with a different config (key {str(meta.get('key'))[:12]}..., the "
-        f"current config gives {task.key[:12]}...); use a fresh --out, delete the old runs, or "
-        "pass --on-change rerun to retrain the changed runs"
+        f"{path} was trained with a different config (key {str(meta.get(key_field))[:12]}..., "
+        f"the current config gives {accepted[0][:12]}...); use a fresh --out, delete the old "
+        "runs, or pass --on-change rerun to retrain the changed runs"
     )
+
+
+def _finished(path: Path, task: RunTask, on_change: str) -> bool:
+    return finished(path, task.key, on_change)
 
 
 def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
@@ -129,8 +151,7 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     Returns:
         The :class:`SweepStats`.
     """
-    if on_change not in ON_CHANGE:
-        raise AbshapeError(f"on_change is {on_change!r}; use one of {ON_CHANGE}")
+    check_choice("on_change", on_change, ON_CHANGE)
     out = Path(out)
     stats = SweepStats()
     pending: list[RunTask] = []

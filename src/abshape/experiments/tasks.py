@@ -16,20 +16,22 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
-from abshape.core import AbshapeError, FloatArray, IntArray
-from abshape.experiments.config import ExperimentConfig, config_hash
+from abshape.core import AbshapeError, FloatArray
+from abshape.experiments.config import ExperimentConfig, LevelSpec, config_hash
+from abshape.experiments.domains import DEFAULT_DOMAIN, get_domain
 
 if TYPE_CHECKING:
+    from abshape.agents.config import TabularConfig
     from abshape.agents.results import RunResult
-    from abshape.envs.maps import GridMap
     from abshape.mdp import TabularMDP
-    from abshape.shaping import TabularMapping
+
+PotentialSource = Literal["passive", "exact"]
+"""Where a level's potential comes from (:data:`abshape.experiments.config.POTENTIAL_SOURCES`)."""
 
 SPEC_VERSION = 1
 """Bumped whenever the meaning of a spec changes, so that old run files are not resumed."""
@@ -72,34 +74,209 @@ def run_relpath(curve: str, index: int) -> Path:
     return Path("runs") / curve / f"seed-{index:04d}.npz"
 
 
-def make_spec(config: ExperimentConfig, curve: str, seed: int) -> dict[str, Any]:
-    """The self-contained description of one run of ``curve`` with ``seed``."""
+@dataclass(frozen=True)
+class MiddleTaskLevel:
+    """One middle (block) level of a task: its tiles, MDP settings, learner and potential source.
+
+    Attributes:
+        block: the tile size.
+        level: the level's MDP settings.
+        agent: its learner (the time limit is the level's).
+        potential_source: ``"passive"`` or ``"exact"`` (where its potential comes from).
+    """
+
+    block: int
+    level: LevelSpec
+    agent: TabularConfig
+    potential_source: PotentialSource
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec's JSON object of this level."""
+        return {"block": self.block, **self.level.to_dict(), "agent": self.agent.to_dict(),
+                "potential_source": self.potential_source}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> MiddleTaskLevel:
+        """Read back :meth:`to_dict`."""
+        from abshape.agents.config import TabularConfig
+
+        level = {k: d[k] for k in ("fail_prob", "gamma", "time_limit")}
+        return cls(int(d["block"]), LevelSpec.from_dict(level, "task spec middle level"),
+                   TabularConfig.from_dict(dict(d["agent"])),
+                   _source(d["potential_source"]))
+
+
+@dataclass(frozen=True)
+class ShapingTaskSpec:
+    """The levels above the ground of a shaped task.
+
+    Attributes:
+        abstract: the room level's MDP settings.
+        extra_edges: the abstraction's extra edges (``"p-G"``...).
+        agent: the room level's learner.
+        potential_source: where the ground's potential comes from (``"passive"``/``"exact"``).
+        middle: the middle levels, from the top (empty for two-level curves).
+    """
+
+    abstract: LevelSpec
+    extra_edges: tuple[str, ...]
+    agent: TabularConfig
+    potential_source: PotentialSource
+    middle: tuple[MiddleTaskLevel, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec's ``shaping`` object.
+
+        ``middle`` only when there are middle levels, so that the specs of two-level curves keep
+        their keys.
+        """
+        out: dict[str, Any] = {"abstract": self.abstract.to_dict(),
+                               "extra_edges": list(self.extra_edges),
+                               "agent": self.agent.to_dict(),
+                               "potential_source": self.potential_source}
+        if self.middle:
+            out["middle"] = [m.to_dict() for m in self.middle]
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ShapingTaskSpec:
+        """Read back :meth:`to_dict`."""
+        from abshape.agents.config import TabularConfig
+
+        return cls(LevelSpec.from_dict(d["abstract"], "task spec shaping.abstract"),
+                   tuple(d["extra_edges"]), TabularConfig.from_dict(dict(d["agent"])),
+                   _source(d["potential_source"]),
+                   tuple(MiddleTaskLevel.from_dict(m) for m in d.get("middle", ())))
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Everything one run depends on, typed.
+
+    It serialises to the canonical JSON whose SHA-256 is the task's key (:meth:`to_json`,
+    :meth:`key`): a public contract, the keys of saved runs.
+
+    Attributes:
+        map_name: the map's name.
+        map_text: the map itself (text, so that a worker elsewhere needs no file).
+        ground: the ground level's MDP settings.
+        agent: the ground level's learner.
+        seed: the run's seed.
+        shaping: the levels above, or None for an unshaped curve.
+        version: :data:`SPEC_VERSION`.
+        domain: the registered domain that builds the levels
+            (:mod:`abshape.experiments.domains`); recorded only when not ``gridworld``.
+    """
+
+    map_name: str
+    map_text: str
+    ground: LevelSpec
+    agent: TabularConfig
+    seed: int
+    shaping: ShapingTaskSpec | None = None
+    version: int = SPEC_VERSION
+    domain: str = "gridworld"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (the same keys as ever; ``domain`` only when not ``gridworld``)."""
+        out: dict[str, Any] = {
+            "version": self.version, "map": {"name": self.map_name, "text": self.map_text},
+            "ground": self.ground.to_dict(), "agent": self.agent.to_dict(),
+            "seed": int(self.seed),
+            "shaping": None if self.shaping is None else self.shaping.to_dict()}
+        if self.domain != DEFAULT_DOMAIN:
+            out["domain"] = self.domain
+        return out
+
+    def to_json(self) -> str:
+        """The canonical JSON (sorted keys, no spaces): what the run file records."""
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    def key(self) -> str:
+        """SHA-256 of the canonical JSON: the task's key."""
+        return config_hash(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TaskSpec:
+        """Read back :meth:`to_dict`.
+
+        Raises:
+            AbshapeError: for a spec of another :data:`SPEC_VERSION`.
+        """
+        from abshape.agents.config import TabularConfig
+
+        if d.get("version") != SPEC_VERSION:
+            raise AbshapeError(f"task spec version {d.get('version')}, expected {SPEC_VERSION}")
+        shaping = d.get("shaping")
+        return cls(str(d["map"]["name"]), str(d["map"]["text"]),
+                   LevelSpec.from_dict(d["ground"], "task spec ground"),
+                   TabularConfig.from_dict(dict(d["agent"])), int(d["seed"]),
+                   None if shaping is None else ShapingTaskSpec.from_dict(shaping),
+                   int(d["version"]), str(d.get("domain", DEFAULT_DOMAIN)))
+
+    @classmethod
+    def from_json(cls, text: str) -> TaskSpec:
+        """Read back :meth:`to_json`."""
+        return cls.from_dict(json.loads(text))
+
+    @property
+    def total_steps(self) -> int:
+        """Env steps of all the task's levels."""
+        steps = self.agent.total_steps
+        if self.shaping is not None:
+            steps += self.shaping.agent.total_steps
+            steps += sum(m.agent.total_steps for m in self.shaping.middle)
+        return int(steps)
+
+    def level_names(self) -> list[str]:
+        """The levels it trains, from the top (:func:`level_names`)."""
+        if self.shaping is None:
+            return ["grid"]
+        return ["rooms", *(f"blocks{m.block}" for m in self.shaping.middle), "grid"]
+
+
+def _source(value: Any) -> PotentialSource:
+    if value not in ("passive", "exact"):
+        raise AbshapeError(f"task spec potential_source is {value!r}; use 'passive' or 'exact'")
+    return cast(PotentialSource, value)
+
+
+def _as_spec(spec: TaskSpec | dict[str, Any]) -> TaskSpec:
+    return spec if isinstance(spec, TaskSpec) else TaskSpec.from_dict(spec)
+
+
+def make_task_spec(config: ExperimentConfig, curve: str, seed: int) -> TaskSpec:
+    """The typed, self-contained description of one run of ``curve`` with ``seed``.
+
+    Example:
+        >>> from abshape.experiments.config import load_config
+        >>> s = make_task_spec(load_config("fig7"), "shaped_m2b", 3)
+        >>> s.seed, s.shaping.extra_edges, s.total_steps, TaskSpec.from_json(s.to_json()) == s
+        (3, ('p-G',), 550000, True)
+    """
     from abshape.envs.maps import load_map
 
     c = config.curve(curve)
     grid = load_map(config.map)
-    spec: dict[str, Any] = {
-        "version": SPEC_VERSION,
-        "map": {"name": grid.name, "text": grid.to_text()},
-        "ground": config.ground.to_dict(),
-        "agent": config.curve_config(curve).to_dict(),
-        "seed": int(seed),
-        "shaping": None,
-    }
+    shaping = None
     if c.abstraction is not None:
-        spec["shaping"] = {
-            "abstract": config.abstract.to_dict(),
-            "extra_edges": list(config.abstractions[c.abstraction]),
-            "agent": config.abstract_config().to_dict(),
-            "potential_source": c.potential_source,
-        }
-        if c.middle:  # only then: the specs of two-level curves keep their keys
-            spec["shaping"]["middle"] = [
-                {"block": config.middle[m].block, **config.middle[m].level.to_dict(),
-                 "agent": config.middle_config(m).to_dict(),
-                 "potential_source": config.middle[m].potential_source}
-                for m in c.middle]
-    return spec
+        middle = tuple(MiddleTaskLevel(config.middle[m].block, config.middle[m].level,
+                                       config.middle_config(m),
+                                       _source(config.middle[m].potential_source))
+                       for m in c.middle)
+        shaping = ShapingTaskSpec(config.abstract, tuple(config.abstractions[c.abstraction]),
+                                  config.abstract_config(), _source(c.potential_source),
+                                  middle)
+    return TaskSpec(grid.name, grid.to_text(), config.ground, config.curve_config(curve),
+                    int(seed), shaping, domain=config.domain)
+
+
+def make_spec(config: ExperimentConfig, curve: str, seed: int) -> dict[str, Any]:
+    """The self-contained description of one run of ``curve`` with ``seed``, as a JSON dict.
+
+    The dict is :meth:`TaskSpec.to_dict` of :func:`make_task_spec`.
+    """
+    return make_task_spec(config, curve, seed).to_dict()
 
 
 def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTask]:
@@ -120,58 +297,19 @@ def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTas
     for c in config.curves:
         for i in range(n):
             seed = config.seed + i
-            spec = make_spec(config, c.name, seed)
-            text = json.dumps(spec, sort_keys=True, separators=(",", ":"))
-            steps = int(spec["agent"]["total_steps"])
-            if spec["shaping"] is not None:
-                steps += int(spec["shaping"]["agent"]["total_steps"])
-                steps += sum(int(m["agent"]["total_steps"])
-                             for m in spec["shaping"].get("middle", ()))
-            tasks.append(RunTask(config.name, c.name, i, seed, text, config_hash(spec), steps))
+            spec = make_task_spec(config, c.name, seed)
+            tasks.append(RunTask(config.name, c.name, i, seed, spec.to_json(), spec.key(),
+                                 spec.total_steps))
     return tasks
 
 
-@lru_cache(maxsize=16)
-def _grid(text: str, name: str) -> GridMap:
-    from abshape.envs.maps import parse_map
-
-    return parse_map(text, name)
-
-
-@lru_cache(maxsize=32)
-def _ground_mdp(text: str, name: str, fail_prob: float, gamma: float) -> TabularMDP:
-    from abshape.envs.grid import grid_mdp
-
-    return grid_mdp(_grid(text, name), fail_prob=fail_prob, gamma=gamma)
+def ground_model(spec: TaskSpec | dict[str, Any]) -> TabularMDP:
+    """The ground MDP of a spec, built by its domain (cached per process)."""
+    t = _as_spec(spec)
+    return get_domain(t.domain).ground(t)
 
 
-@lru_cache(maxsize=32)
-def _abstract_mdp(text: str, name: str, fail_prob: float, gamma: float,
-                  extra_edges: tuple[str, ...]) -> TabularMDP:
-    from abshape.envs.rooms import parse_edges, room_mdp
-
-    edges = parse_edges(list(extra_edges)) if extra_edges else ()
-    return room_mdp(_grid(text, name), fail_prob=fail_prob, gamma=gamma, extra_edges=edges)
-
-
-@lru_cache(maxsize=32)
-def _block_level(text: str, name: str, block: int, parent: int | None, fail_prob: float,
-                 gamma: float) -> tuple[TabularMDP, IntArray, TabularMapping]:
-    from abshape.envs.rooms import block_partition, partition_mdp
-
-    grid = _grid(text, name)
-    labels, up = block_partition(grid, block, parent)
-    return partition_mdp(grid, labels, fail_prob=fail_prob, gamma=gamma), labels, up
-
-
-def ground_model(spec: dict[str, Any]) -> TabularMDP:
-    """The ground MDP of a spec (cached per process)."""
-    g = spec["ground"]
-    return _ground_mdp(spec["map"]["text"], spec["map"]["name"], float(g["fail_prob"]),
-                       float(g["gamma"]))
-
-
-def level_names(spec: dict[str, Any]) -> list[str]:
+def level_names(spec: TaskSpec | dict[str, Any]) -> list[str]:
     """The levels a spec trains, from the top: ``rooms``, ``blocksB`` per middle level, ``grid``.
 
     Example:
@@ -181,53 +319,21 @@ def level_names(spec: dict[str, Any]) -> list[str]:
         >>> level_names(make_spec(load_config("fig3b"), "q_learning", 0))
         ['grid']
     """
-    shaping = spec["shaping"]
-    if shaping is None:
-        return ["grid"]
-    return ["rooms", *(f"blocks{m['block']}" for m in shaping.get("middle", ())), "grid"]
+    return _as_spec(spec).level_names()
 
 
 def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
-    """Train one run from its spec, top-down: rooms and middle levels if shaped, then the ground.
+    """Train one run from its spec, top-down: the levels its domain builds, the ground last.
 
     Returns:
         The ground level's :class:`~abshape.agents.results.RunResult` and the potential Φ over
         ground states that shaped it (None when unshaped).
     """
-    from abshape.agents.config import TabularConfig
-    from abshape.hierarchy import Level, train_hierarchy
+    from abshape.hierarchy import train_hierarchy
 
-    spec = json.loads(spec_json)
-    if spec.get("version") != SPEC_VERSION:
-        raise AbshapeError(f"task spec version {spec.get('version')}, expected {SPEC_VERSION}")
-    ground = ground_model(spec)
-    agent = TabularConfig.from_dict(spec["agent"])
-    seed = int(spec["seed"])
-    shaping = spec["shaping"]
-    names = level_names(spec)
-    if shaping is None:
-        result = train_hierarchy([Level(names[0], ground, agent)], [seed], workers=1)
-        return result.ground[0], None
-    from abshape.envs.rooms import region_mapping
-    from abshape.shaping import TabularMapping
-
-    text, name = spec["map"]["text"], spec["map"]["name"]
-    a = shaping["abstract"]
-    abstract = _abstract_mdp(text, name, float(a["fail_prob"]), float(a["gamma"]),
-                             tuple(shaping["extra_edges"]))
-    levels = [Level(names[0], abstract, TabularConfig.from_dict(shaping["agent"]))]
-    mapping = region_mapping(_grid(text, name))  # the ground's map to the level above
-    parent = None
-    for level_name, m in zip(names[1:-1], shaping.get("middle", ()), strict=True):
-        mdp, labels, up = _block_level(text, name, int(m["block"]), parent,
-                                       float(m["fail_prob"]), float(m["gamma"]))
-        levels.append(Level(level_name, mdp, TabularConfig.from_dict(m["agent"]),
-                            mapping=up, potential_source=m["potential_source"]))
-        mapping = TabularMapping(labels, up.n_ground)
-        parent = int(m["block"])
-    levels.append(Level(names[-1], ground, agent, mapping=mapping,
-                        potential_source=shaping["potential_source"]))
-    result = train_hierarchy(levels, [seed], workers=1)
+    spec = TaskSpec.from_json(spec_json)
+    levels = get_domain(spec.domain).levels(spec)
+    result = train_hierarchy(levels, [spec.seed], workers=1)
     potential = result.potentials[-1]
     pot = None if potential is None else np.asarray(potential[0], dtype=np.float64)
     return result.ground[0], pot

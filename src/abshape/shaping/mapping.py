@@ -126,6 +126,28 @@ class FunctionMapping:
             )
         return FunctionMapping(lambda obs: outer(self(obs)), outer.n_abstract)
 
+    def potential(self, values: Any) -> Callable[[Any], float]:
+        """Φ(obs) = V(φ(obs)) (Eq. 3): the abstract level's values as a potential on observations.
+
+        Args:
+            values: one value per abstract state (e.g. max_a Q_passive of the level above).
+
+        Raises:
+            AbshapeError: if there is not one value per abstract state.
+
+        Example:
+            >>> phi = FunctionMapping(lambda obs: int(obs[0] > 0.5), 2)
+            >>> potential = phi.potential(np.array([0.25, 0.75]))
+            >>> potential(np.array([0.7])), potential(np.array([0.1]))
+            (0.75, 0.25)
+        """
+        table_values = np.asarray(values, dtype=np.float64)
+        if table_values.shape != (self.n_abstract,):
+            raise AbshapeError(f"the values have shape {table_values.shape}; the mapping reaches "
+                               f"{self.n_abstract} abstract states, so give one value each")
+        table = table_values.tolist()  # Python floats: the lookup of a step is a list index
+        return lambda obs: table[self(obs)]
+
 
 Mapping = TabularMapping | FunctionMapping
 
