@@ -99,3 +99,23 @@ def test_errors_exit_2_without_traceback(capsys, argv, message):
     assert status == 2 and out == ""
     assert message in err and "Traceback" not in err
     assert err.startswith(f"abshape {argv[0]}: error:")
+
+
+def test_solve_uses_and_prints_the_maps_time_limit(tmp_path, capsys):
+    # a corridor: the goal is 5 moves away; without failures the expected length is min(T, 5)
+    path = tmp_path / "corridor.txt"
+    path.write_text("start: 1 1\ngoal: G\ntime_limit: 3\n\n########\n#aaaaaG#\n########\n")
+    status, out, _ = run(capsys, "solve", str(path), "--fail-prob", "0", "--json")
+    res = json.loads(out)
+    assert status == 0 and res["optimal_expected_steps"] == pytest.approx(5.0)
+    assert res["time_limit"] == 3 and res["time_limit_source"] == "the map's time_limit: header"
+    assert res["expected_steps_with_time_limit"] == pytest.approx(3.0)
+    status, out, _ = run(capsys, "solve", str(path), "--fail-prob", "0")
+    assert "with the time limit 3 (the map's time_limit: header): 3.0000" in out
+    path.write_text("start: 1 1\ngoal: G\n\n########\n#aaaaaG#\n########\n")
+    status, out, _ = run(capsys, "solve", str(path), "--fail-prob", "0")
+    assert "with the time limit 100 (the default: the map has no time_limit: header): 5.0000" in out
+    status, out, _ = run(capsys, "show", str(path))
+    assert "time limit: 100 (the default: the map has no time_limit: header)" in out
+    status, out, _ = run(capsys, "show", "rooms8")
+    assert "time limit: 100 (the paper's, for this built-in map)" in out

@@ -187,3 +187,101 @@ def test_tiled_rooms_map_errors():
         tiled_rooms_map(1, 1)
     with pytest.raises(AbshapeError):
         tiled_rooms_map(0, 3)
+
+
+# --------------------------------------------------------------- time_limit header, split regions
+TWO_ROOMS = ("% a comment\nstart: 1 1\n% another\ngoal: b\ntime_limit: 12\n\n"
+             "######\n#aa#b#\n#aaab#\n######\n")
+
+
+def test_time_limit_header_parses_roundtrips_and_feeds_map_time_limit():
+    from abshape.envs.maps import DEFAULT_TIME_LIMIT, map_time_limit
+
+    m = parse_map(TWO_ROOMS, "two")
+    assert m.time_limit == 12 and map_time_limit(m) == 12
+    assert parse_map(m.to_text(), "two") == m          # the header survives to_text
+    plain = parse_map(TWO_ROOMS.replace("time_limit: 12\n", ""), "two")
+    assert plain.time_limit is None and "time_limit" not in plain.to_text()
+    assert map_time_limit(plain) == DEFAULT_TIME_LIMIT == 100
+    assert map_time_limit(load_map("rooms4")) == TIME_LIMITS["rooms4"] == 50
+    # a built-in map's text has no header: its to_text (hashed into run specs) is unchanged
+    assert load_map("rooms8").time_limit is None
+    assert "time_limit" not in load_map("rooms8").to_text()
+    # the analysis of a map uses its header too
+    from abshape.analysis import map_time_limit as analysis_limit
+
+    assert analysis_limit(m) == 12 and analysis_limit(plain) == 100
+
+
+@pytest.mark.parametrize(("value", "line"), [("0", 5), ("-3", 5), ("ten", 5), ("1.5", 5)])
+def test_bad_time_limit_header_names_line_and_fix(value, line):
+    with pytest.raises(AbshapeError) as info:
+        parse_map(TWO_ROOMS.replace("time_limit: 12", f"time_limit: {value}"), "two")
+    msg = str(info.value)
+    assert f"line {line}: time_limit is {value!r}" in msg and "integer T >= 1" in msg
+
+
+def test_time_limit_header_given_twice_and_gridmap_validation():
+    with pytest.raises(AbshapeError, match="repeats the 'time_limit' header"):
+        parse_map(TWO_ROOMS.replace("time_limit: 12", "time_limit: 12\ntime_limit: 9"))
+    with pytest.raises(AbshapeError, match="time_limit is 0"):
+        GridMap("x", ("####", "#ab#", "####"), (1, 1), ("b",), 0)
+
+
+def test_misspelt_header_key_and_map_name_get_a_suggestion():
+    with pytest.raises(AbshapeError, match=r"'time_limit: T'; did you mean 'time_limit'\?$"):
+        parse_map(TWO_ROOMS.replace("time_limit: 12", "time_limt: 12"))
+    with pytest.raises(AbshapeError, match=r"rooms4, rooms8, office.*did you mean 'rooms8'\?$"):
+        load_map("room8")
+    with pytest.raises(AbshapeError) as info:
+        load_map("zzz-not-a-map")
+    assert "did you mean" not in str(info.value)
+
+
+def test_split_region_warns_with_its_parts():
+    # region a: the 4-cell room on the left and 1 stray cell right of room b
+    text = "start: 1 1\ngoal: b\n\n#######\n#aa#ba#\n#aabbb#\n#######\n"
+    with pytest.warns(Warning) as caught:
+        m = parse_map(text, "stray")
+    from abshape.envs.maps import MapWarning
+
+    (w,) = [w for w in caught if issubclass(w.category, MapWarning)]
+    msg = str(w.message)
+    assert "map 'stray': region 'a' is split into 2 disconnected parts" in msg
+    assert "4 cells from (1, 1), 1 cell from (5, 1)" in msg
+    assert m.split_regions() == {"a": ((4, (1, 1)), (1, (5, 1)))}
+    # it is accepted: the room MDP has one state for both parts
+    assert m.regions == ("a", "b") and m.n_cells == 9
+
+
+def test_split_regions_match_a_flood_fill_and_builtins_are_whole():
+    import warnings
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        inner = rng.choice(list("ab#"), size=(6, 8), p=[0.4, 0.4, 0.2])
+        inner[0, 0] = "a"
+        rows = ["#" * 10] + ["#" + "".join(r) + "#" for r in inner] + ["#" * 10]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = GridMap("r", tuple(rows), (1, 1))
+        expected = {}
+        for ch in m.regions:
+            cells = {(x, y) for y, row in enumerate(rows) for x, c in enumerate(row) if c == ch}
+            parts = []
+            while cells:
+                seed = min(cells, key=lambda c: (c[1], c[0]))
+                todo, part = [seed], set()
+                while todo:
+                    c = todo.pop()
+                    if c in cells:
+                        cells.discard(c)
+                        part.add(c)
+                        todo += [(c[0] + dx, c[1] + dy)
+                                 for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+                parts.append((len(part), seed))
+            if len(parts) > 1:
+                expected[ch] = tuple(sorted(parts, key=lambda p: (-p[0], p[1][1], p[1][0])))
+        assert m.split_regions() == expected
+    for name in BUILTIN_MAPS:
+        assert load_map(name).split_regions() == {}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,6 +45,8 @@ def map_texts(draw):
     return "\n".join(head) + sep + "\n".join(rows) + draw(st.sampled_from(["", "\n", "\n\n"]))
 
 
+# random regions are often split: the MapWarning is expected and tested in test_maps.py
+@pytest.mark.filterwarnings("ignore::abshape.envs.maps.MapWarning")
 @SETTINGS
 @given(map_texts())
 def test_structured_map_texts_build_or_raise_abshape_error(text):
@@ -65,6 +68,7 @@ def test_structured_map_texts_build_or_raise_abshape_error(text):
     assert mdp.n_states == grid.n_cells and rooms.n_states == grid.n_regions
 
 
+@pytest.mark.filterwarnings("ignore::abshape.envs.maps.MapWarning")
 @SETTINGS
 @given(st.text(max_size=80))
 def test_arbitrary_text_builds_or_raises_abshape_error(text):

@@ -22,12 +22,14 @@ DEFAULT_TIME_LIMIT = 100
 
 
 def map_time_limit(grid: GridMap) -> int:
-    """The ground episodes' time limit of a map: its [ref] value, else 100.
+    """The ground time limit of a map: its ``time_limit:`` header, its [ref] value, else 100.
 
     Example:
         >>> map_time_limit(load_map("rooms4"))
         50
     """
+    if grid.time_limit is not None:
+        return grid.time_limit
     return TIME_LIMITS.get(grid.name, DEFAULT_TIME_LIMIT)
 
 

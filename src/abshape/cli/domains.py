@@ -1,7 +1,8 @@
 """Commands on the domains: ``abshape maps``, ``abshape show MAP``, ``abshape solve MAP``.
 
 Wherever a command takes ``MAP``, a built-in name (``rooms4``, ``rooms8``, ``office``) or a path to
-a map file works.
+a map file works. ``solve`` uses (and prints) the map's time limit: its ``time_limit:`` header, the
+paper's value of a built-in map, else 100; the room level's is 30.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from abshape.cli.common import check_output_file
 from abshape.core import AbshapeError
 from abshape.envs import (
     ABSTRACT_TIME_LIMIT,
@@ -25,6 +27,7 @@ from abshape.envs import (
     parse_edges,
     room_mdp,
 )
+from abshape.envs.maps import map_time_limit
 from abshape.mdp import expected_steps, finite_horizon_evaluation, value_iteration
 
 DEFAULTS = {"ground": {"gamma": 0.95, "fail_prob": 0.05},
@@ -37,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("maps", help="list the built-in maps")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_maps)
+    from abshape.cli.generate import register_generate
+
+    register_generate(p)  # ``abshape maps generate ...``
 
     p = subparsers.add_parser("show", help="print a map with its regions; optionally draw a PNG")
     p.add_argument("map", metavar="MAP", help="built-in map name or path to a map file")
@@ -71,7 +77,8 @@ def _map_summary(grid: GridMap) -> dict[str, Any]:
         "goal_cells": int(grid.goal_cells.size),
         "regions": {r: int(c) for r, c in zip(grid.regions, counts.tolist(), strict=True)},
         "edges": list(grid.region_edge_names()),
-        "time_limit": TIME_LIMITS.get(grid.name),
+        "time_limit": grid.time_limit if grid.time_limit is not None
+        else TIME_LIMITS.get(grid.name),
     }
 
 
@@ -92,6 +99,8 @@ def cmd_maps(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     """Print a map, its regions and connectivity; draw it as a PNG with ``--png``."""
+    if args.png:
+        check_output_file(args.png, "--png", "PNG")
     grid = load_map(args.map)
     s = _map_summary(grid)
     # Draw first, so that an unwritable path fails before anything is printed.
@@ -110,9 +119,19 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"goal regions: {goal} ({s['goal_cells']} cells)")
     print("regions: " + ", ".join(f"{r} ({c} cells)" for r, c in s["regions"].items()))
     print("connectivity: " + (" ".join(s["edges"]) or "none"))
+    print(f"time limit: {map_time_limit(grid)} ({_limit_source(grid)})")
     if args.png:
         print(f"wrote {os.fspath(args.png)}")
     return 0
+
+
+def _limit_source(grid: GridMap) -> str:
+    """Where the ground time limit of :func:`map_time_limit` comes from, in words."""
+    if grid.time_limit is not None:
+        return "the map's time_limit: header"
+    if grid.name in TIME_LIMITS:
+        return "the paper's, for this built-in map"
+    return "the default: the map has no time_limit: header"
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -147,11 +166,12 @@ def solve_level(grid: GridMap, level: str, gamma: float, fail_prob: float,
         "v_start": float(sol.values[start]),
         "optimal_expected_steps": _finite_or_none(steps[start]),
     }
-    limit = TIME_LIMITS.get(grid.name) if level == "ground" else ABSTRACT_TIME_LIMIT
-    if limit is not None:
-        _, length = finite_horizon_evaluation(mdp, sol.policy, limit)
-        out["time_limit"] = limit
-        out["expected_steps_with_time_limit"] = float(length[start])
+    limit = map_time_limit(grid) if level == "ground" else ABSTRACT_TIME_LIMIT
+    _, length = finite_horizon_evaluation(mdp, sol.policy, limit)
+    out["time_limit"] = limit
+    out["time_limit_source"] = (_limit_source(grid) if level == "ground"
+                                else "the paper's, for the room level")
+    out["expected_steps_with_time_limit"] = float(length[start])
     if level == "abstract":
         names = mdp.state_names or ()
         out["extra_edges"] = [f"{a}-{b}" for a, b in parse_edges(extra_edges)]
@@ -190,8 +210,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     steps = out["optimal_expected_steps"]
     print("expected steps to the goal (greedy optimal policy, no time limit): "
           + ("never reached" if steps is None else f"{steps:.4f}"))
-    if "time_limit" in out:
-        print(f"  with the time limit {out['time_limit']}: "
-              f"{out['expected_steps_with_time_limit']:.4f}")
+    print(f"  with the time limit {out['time_limit']} ({out['time_limit_source']}): "
+          f"{out['expected_steps_with_time_limit']:.4f}")
     print(f"value iteration: {out['iterations']} sweeps, {out['solve_s']:.3f} s")
     return 0

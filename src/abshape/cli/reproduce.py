@@ -18,7 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from abshape.core import AbshapeError
+from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_file
+from abshape.core import AbshapeError, did_you_mean
 from abshape.experiments.config import FIGURES as TABULAR
 
 DEEP = {"fig6": "run_fig6", "fig6-grid": "run_fig6_grid"}
@@ -37,13 +38,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("figures", nargs="*", metavar="FIG",
                    help=f"one or more of {', '.join(CHOICES)} ('all' = the tabular figures)")
     p.add_argument("--config", action="append", default=[], metavar="FILE",
-                   help="an experiment config JSON file (copy one from "
-                   "abshape/experiments/configs/); repeatable")
-    p.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="an experiment config JSON file (copy one with 'abshape config show "
+                   "FIG > mine.json'); repeatable")
+    p.add_argument("--runs", type=int_at_least(1, "--runs"), default=None, metavar="N",
                    help="seeds per curve (default: the config's, 10)")
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (results)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--workers", type=int, default=None, metavar="K",
+    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None, metavar="K",
                    help="parallel runs (default: all cores)")
     p.add_argument("--pool", choices=("thread", "process"), default=None,
                    help="local backend: threads (default; the kernels release the GIL) or "
@@ -95,7 +96,14 @@ def handle(args: argparse.Namespace) -> int:
         raise AbshapeError("name a figure (" + ", ".join(CHOICES) + ") or give --config FILE")
     for f in args.figures:
         if f not in CHOICES:
-            raise AbshapeError(f"unknown figure {f!r}; choose from {', '.join(CHOICES)}")
+            raise AbshapeError(f"unknown figure {f!r}; choose from {', '.join(CHOICES)}"
+                               f"{did_you_mean(f, CHOICES)}")
+    for c in args.config:
+        if looks_like_map_file(c):
+            raise AbshapeError(f"--config {c} looks like a map file, not an experiment config; "
+                               "set it as the \"map\" of a config (abshape config show fig3b), "
+                               f"or train on it with abshape train --map {c}")
+    check_output_dir(args.out, "--out")
     deep = [f for f in args.figures if f in DEEP]
     if deep and (len(deep) != len(args.figures) or len(deep) > 1 or args.config):
         raise AbshapeError(f"run {deep[0]} on its own (no other figure, no --config)")

@@ -2,17 +2,30 @@
 
 A map file is plain text::
 
-    start: X Y
-    goal: R [R ...]
+    % two rooms; the goal is room b
+    start: 1 1
+    goal: b
+    time_limit: 20
 
     #######
     #aa#bb#
     #aaabb#
     #######
 
-Header lines come first (``start:`` is required, ``goal:`` is optional: a map without goal regions,
-such as ``office``, takes its goal from a task automaton), then a blank line, then the grid.
-Coordinates are x = column, y = row, 0-based from the top-left character, border walls included.
+Header lines come first, then a blank line, then the grid. The header keys:
+
+- ``start: X Y`` (required): the start cell.
+- ``goal: R [R ...]`` (optional): the goal regions. A map without goal regions, such as
+  ``office``, takes its goal from a task automaton.
+- ``time_limit: T`` (optional, an integer >= 1): the ground episodes' time limit. ``abshape
+  solve``, ``abshape analyze`` and ``abshape train --map`` use it; without it they use
+  :func:`map_time_limit`'s fallback (the paper's limit of a built-in map, else
+  :data:`DEFAULT_TIME_LIMIT`). Experiment configs keep their own ``ground.time_limit``.
+- A line starting with ``%`` is a comment. Comments may appear anywhere in the header (before
+  the blank line), not inside the grid, where ``%`` is a region character.
+
+Keys are case-insensitive and each may be given once. Coordinates are x = column, y = row,
+0-based from the top-left character, border walls included.
 
 The grid conventions, decided here:
 
@@ -26,6 +39,14 @@ The grid conventions, decided here:
 - The start must be a free cell outside the goal regions; each goal region must have cells and
   some goal cell must be reachable from the start through 4-neighbouring free cells.
 - Free cells unreachable from the start are allowed (they are states nobody visits).
+- A region split into disconnected parts (4-neighbour connectivity) is **accepted with a
+  warning** (:class:`MapWarning`, naming the region and the size and first cell of each part),
+  not refused. Nothing breaks: φ may be any map from cells to regions, the shaping stays
+  potential-based, so the ground's optimal policy is unchanged, and ``abshape analyze``
+  measures what the abstraction costs (δ, ε, the value loss). What suffers is the room MDP as a
+  model: it has one state for all parts, with an edge to every room that touches any part, so
+  "go to room b" may be impossible from the part the agent is in. A split region is mostly a
+  typo (one stray character); give each part its own character if it is not meant.
 
 Every error is an :class:`~abshape.core.AbshapeError` naming the line, row or column and the fix.
 Header errors name the 1-based line of the text; grid errors name the 0-based row (y) and column
@@ -36,14 +57,17 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from functools import cached_property
 from importlib import resources
 
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
-from abshape.core import AbshapeError, BoolArray, IntArray
+from abshape.core import AbshapeError, BoolArray, IntArray, did_you_mean
 
 WALL = "#"
 
@@ -52,6 +76,17 @@ TIME_LIMITS: dict[str, int] = {"rooms4": 50, "rooms8": 100}
 
 ABSTRACT_TIME_LIMIT = 30
 """Time limit of the abstract (room) level episodes [ref]."""
+
+DEFAULT_TIME_LIMIT = 100
+"""The ground time limit of a map with neither a ``time_limit:`` header nor a built-in value
+(8-rooms' [ref])."""
+
+HEADER_KEYS = ("start", "goal", "time_limit")
+"""The keys of a map file's header lines."""
+
+
+class MapWarning(UserWarning):
+    """A map that loads but is probably not what was meant (a region in disconnected parts)."""
 
 _BUILTIN_NAMES = ("rooms4", "rooms8", "office")
 
@@ -83,11 +118,13 @@ class GridMap:
         rows: the grid text, one string per row, all of the same length.
         start: start cell (x, y).
         goal_regions: the region characters whose cells are goals (may be empty).
+        time_limit: the ground episodes' time limit of the map's ``time_limit:`` header, or
+            None (then :func:`map_time_limit` falls back to the built-in or default value).
 
     Raises:
         AbshapeError: for ragged rows, a bad character, a map not enclosed by walls, a start off
-            the map, on a wall or in a goal, a goal region with no cells, or goals unreachable
-            from the start.
+            the map, on a wall or in a goal, a goal region with no cells, goals unreachable
+            from the start, or a time limit that is not an integer >= 1.
 
     Example:
         >>> m = GridMap("tiny", ("#####", "#a.b#", "#####"), (1, 1), ("b",))
@@ -101,8 +138,16 @@ class GridMap:
     rows: tuple[str, ...]
     start: tuple[int, int]
     goal_regions: tuple[str, ...] = ()
+    time_limit: int | None = None
 
     def __post_init__(self) -> None:
+        limit = self.time_limit
+        if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int | np.integer)
+                                  or limit < 1):
+            raise AbshapeError(
+                f"map {self.name!r}: time_limit is {limit!r}; give an integer >= 1 (or None)"
+            )
+        object.__setattr__(self, "time_limit", None if limit is None else int(limit))
         object.__setattr__(self, "rows", tuple(str(r) for r in self.rows))
         object.__setattr__(self, "goal_regions", tuple(str(g) for g in self.goal_regions))
         try:
@@ -344,20 +389,91 @@ class GridMap:
         """:meth:`region_edges` as sorted ``"a-b"`` strings (regions in order of appearance)."""
         return tuple(f"{self.regions[i]}-{self.regions[j]}" for i, j in sorted(self.region_edges()))
 
+    def split_regions(self) -> dict[str, tuple[tuple[int, tuple[int, int]], ...]]:
+        """The regions made of several disconnected parts (4-neighbour connectivity).
+
+        Returns:
+            region character -> its parts as ``(cells, (x, y))``, the part's size and its first
+            cell in row-major order, largest part first; regions in one piece are left out.
+
+        Example:
+            >>> m = GridMap("split", ("#######", "#a#bba#", "#######"), (1, 1))
+            >>> m.split_regions()
+            {'a': ((1, (1, 1)), (1, (5, 1)))}
+        """
+        n = self.n_cells
+        src = np.concatenate([np.arange(n), np.arange(n)])
+        dst = np.concatenate([self.neighbours[:, 2], self.neighbours[:, 3]])
+        keep = dst >= 0
+        src, dst = src[keep], dst[keep]
+        same = self.cell_region[src] == self.cell_region[dst]
+        graph = coo_matrix((np.ones(int(same.sum()), dtype=np.int8), (src[same], dst[same])),
+                           shape=(n, n))
+        n_parts, part = connected_components(graph, directed=False)
+        part_region = np.zeros(n_parts, dtype=np.int64)
+        part_region[part] = self.cell_region
+        per_region = np.bincount(part_region, minlength=self.n_regions)
+        out: dict[str, tuple[tuple[int, tuple[int, int]], ...]] = {}
+        if n_parts == self.n_regions:
+            return out
+        sizes = np.bincount(part, minlength=n_parts)
+        first = np.full(n_parts, n, dtype=np.int64)
+        np.minimum.at(first, part, np.arange(n))
+        for r in np.flatnonzero(per_region > 1):
+            parts = np.flatnonzero(part_region == r)
+            rows = sorted(((int(sizes[p]), int(first[p])) for p in parts),
+                          key=lambda t: (-t[0], t[1]))
+            out[self.regions[int(r)]] = tuple(
+                (size, (int(self.cells[c, 0]), int(self.cells[c, 1]))) for size, c in rows)
+        return out
+
     def to_text(self) -> str:
         """The map in the file format (round-trips through :func:`parse_map`)."""
         head = f"start: {self.start[0]} {self.start[1]}\n"
         if self.goal_regions:
             head += "goal: " + " ".join(self.goal_regions) + "\n"
+        if self.time_limit is not None:  # only then: the texts of other maps keep their hashes
+            head += f"time_limit: {self.time_limit}\n"
         return head + "\n" + "\n".join(self.rows) + "\n"
+
+
+def map_time_limit(grid: GridMap) -> int:
+    r"""The ground episodes' time limit of a map.
+
+    Its ``time_limit:`` header, else the paper's limit of a built-in map
+    (:data:`TIME_LIMITS`), else :data:`DEFAULT_TIME_LIMIT`.
+
+    Example:
+        >>> map_time_limit(load_map("rooms4")), map_time_limit(load_map("office"))
+        (50, 100)
+        >>> map_time_limit(parse_map("time_limit: 7\nstart: 1 1\n\n####\n#ab#\n####\n"))
+        7
+    """
+    if grid.time_limit is not None:
+        return grid.time_limit
+    return TIME_LIMITS.get(grid.name, DEFAULT_TIME_LIMIT)
+
+
+def warn_split_regions(grid: GridMap, stacklevel: int = 2) -> None:
+    """Warn (:class:`MapWarning`) about each region of ``grid`` made of disconnected parts."""
+    for region, parts in grid.split_regions().items():
+        shown = ", ".join(f"{size} cell{'s' if size != 1 else ''} from ({x}, {y})"
+                          for size, (x, y) in parts[:4])
+        more = f" and {len(parts) - 4} more" if len(parts) > 4 else ""
+        warnings.warn(
+            f"map {grid.name!r}: region {region!r} is split into {len(parts)} disconnected "
+            f"parts ({shown}{more}); the room MDP treats them as one room, so its moves may "
+            "not exist from every part. Give each part its own character if that is not meant",
+            MapWarning, stacklevel=stacklevel + 1)
 
 
 def parse_map(text: str, name: str = "custom") -> GridMap:
     r"""Parse a map in the file format: header lines, a blank line, the grid.
 
-    Header lines are ``key: value``; keys are ``start`` (``X Y``, required) and ``goal``
-    (region characters separated by spaces, optional). Lines starting with ``%`` in the header
-    are comments.
+    Header lines are ``key: value``; keys are ``start`` (``X Y``, required), ``goal``
+    (region characters separated by spaces, optional) and ``time_limit`` (an integer >= 1,
+    optional). Lines starting with ``%`` in the header are comments. A region in disconnected
+    parts is accepted with a :class:`MapWarning` (see the module docstring).
 
     Raises:
         AbshapeError: naming the line (headers) or the row and column (grid) and the fix.
@@ -375,6 +491,7 @@ def parse_map(text: str, name: str = "custom") -> GridMap:
         i += 1
     start: tuple[int, int] | None = None
     goals: tuple[str, ...] = ()
+    time_limit: int | None = None
     seen: set[str] = set()
     while i < len(lines) and lines[i].strip():
         line = lines[i].strip()
@@ -384,10 +501,11 @@ def parse_map(text: str, name: str = "custom") -> GridMap:
             continue
         key, sep, value = line.partition(":")
         key = key.strip().lower()
-        if not sep or key not in ("start", "goal"):
+        if not sep or key not in HEADER_KEYS:
             hint = ("put a blank line between the header lines and the grid"
                     if set(line) <= set(WALL) or WALL in line
-                    else "use 'start: X Y' or 'goal: R [R ...]'")
+                    else "use 'start: X Y', 'goal: R [R ...]' or 'time_limit: T'"
+                    + (did_you_mean(key, HEADER_KEYS) if sep else ""))
             raise AbshapeError(f"map {name!r}: line {lineno} {line!r} is not a header; {hint}")
         if key in seen:
             raise AbshapeError(
@@ -404,6 +522,16 @@ def parse_map(text: str, name: str = "custom") -> GridMap:
                 raise AbshapeError(
                     f"map {name!r}: line {lineno}: start is {value.strip()!r}; write "
                     "'start: X Y' with two integers (x = column, y = row, from 0)"
+                ) from None
+        elif key == "time_limit":
+            try:
+                time_limit = int(value.strip())
+                if time_limit < 1:
+                    raise ValueError
+            except ValueError:
+                raise AbshapeError(
+                    f"map {name!r}: line {lineno}: time_limit is {value.strip()!r}; write "
+                    "'time_limit: T' with an integer T >= 1 (steps per ground episode)"
                 ) from None
         else:
             goals = tuple(value.split())
@@ -431,7 +559,9 @@ def parse_map(text: str, name: str = "custom") -> GridMap:
             raise AbshapeError(
                 f"map {name!r}: row {y} of the grid is blank; remove blank lines inside the grid"
             )
-    return GridMap(name, tuple(grid), start, goals)
+    grid_map = GridMap(name, tuple(grid), start, goals, time_limit)
+    warn_split_regions(grid_map)
+    return grid_map
 
 
 def load_map(name_or_path: str | os.PathLike[str] | GridMap) -> GridMap:
@@ -455,7 +585,8 @@ def load_map(name_or_path: str | os.PathLike[str] | GridMap) -> GridMap:
     if not os.path.exists(key):
         raise AbshapeError(
             f"map {key!r} is neither a built-in map ({', '.join(BUILTIN_MAPS)}) nor an "
-            "existing file; give a built-in name or a path to a map file"
+            f"existing file; give a built-in name or a path to a map file"
+            f"{did_you_mean(key, BUILTIN_MAPS)}"
         )
     try:
         with open(key, encoding="utf-8") as fh:

@@ -1,0 +1,144 @@
+"""What the commands share: one-line usage errors, integer flags, output paths checked up front.
+
+Every command validates its output paths with :func:`check_output_dir` or
+:func:`check_output_file` before any work, so that a bad ``--out`` fails in a second, not after
+the training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import NoReturn
+
+from abshape.core import AbshapeError
+
+
+class UsageError(Exception):
+    """A command line that argparse refused; :func:`abshape.cli.main` prints it as one line."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (and ``--help`` pointer), not a usage dump.
+
+    The subcommands' parsers are of this class too (argparse makes them with the class of the
+    parser that owns them).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Raise :class:`UsageError` with ``PROG: error: MESSAGE (see PROG --help)``."""
+        # The types below name their flag; drop argparse's "argument --x: " in front of it.
+        message = re.sub(r"^argument (\S+): \1 ", r"\1 ", message)
+        raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
+
+
+def int_at_least(lo: int, flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer flag ``>= lo``, naming ``flag`` in its error.
+
+    Example:
+        >>> seeds = int_at_least(1, "--seeds")
+        >>> seeds("3")
+        3
+        >>> seeds("0")
+        Traceback (most recent call last):
+        ...
+        argparse.ArgumentTypeError: --seeds is 0; give an integer >= 1
+    """
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{flag} is {text!r}; give an integer >= {lo}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{flag} is {value}; give an integer >= {lo}")
+        return value
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], flag: str = "--out") -> None:
+    """Refuse an output folder that cannot be written or created, before any work.
+
+    The folder itself is not created (the command does that when it writes).
+
+    Raises:
+        AbshapeError: if ``path`` is a file, or a folder that is not writable, or cannot be made
+            because its nearest existing parent is a file or is not writable.
+
+    Example:
+        >>> check_output_dir("/dev/null/x")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: --out '/dev/null/x': ...: /dev/null is not a folder...
+    """
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise AbshapeError(f"{flag} {os.fspath(path)!r} is a file, not a folder; check the "
+                               "path or choose another")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise AbshapeError(f"{flag} {os.fspath(path)!r}: the folder is not writable; check "
+                               "the path and its permissions")
+        return
+    base = _nearest_existing(p)
+    if not base.is_dir():
+        raise AbshapeError(f"{flag} {os.fspath(path)!r}: cannot create this folder: {base} is "
+                           "not a folder; check the path")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise AbshapeError(f"{flag} {os.fspath(path)!r}: cannot create this folder: {base} is "
+                           "not writable; check the path and its permissions")
+
+
+def check_output_file(path: str | os.PathLike[str], flag: str, what: str = "file") -> None:
+    """Refuse an output file that cannot be written, before any work.
+
+    Its folder must exist (files are written where they are asked for; folders are not made).
+
+    Raises:
+        AbshapeError: ``cannot write WHAT PATH (FLAG): ...`` for a path that is a folder, a
+            missing folder, or one that is not writable.
+    """
+    p = Path(path)
+    head = f"cannot write {what} {os.fspath(path)!r} ({flag})"
+    if p.is_dir():
+        raise AbshapeError(f"{head}: it is a folder; give a file name")
+    parent = p.absolute().parent
+    if not parent.is_dir():
+        reason = "is not a folder" if parent.exists() else "does not exist"
+        raise AbshapeError(f"{head}: {parent} {reason}; create the folder or choose another "
+                           "path")
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise AbshapeError(f"{head}: not writable; check the path and its permissions")
+
+
+_MAP_HEADER = re.compile(r"\s*(start|goal|time_limit)\s*:", re.IGNORECASE)
+
+
+def looks_like_map_file(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a file whose first meaningful line is a map header (``start:``...).
+
+    ``%`` comment lines and blank lines are skipped; JSON never starts with such a line.
+    """
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            head = fh.read(65536)
+    except OSError:
+        return False
+    for line in head.splitlines():
+        if not line.strip() or line.lstrip().startswith("%"):
+            continue
+        return bool(_MAP_HEADER.match(line))
+    return False
