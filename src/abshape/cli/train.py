@@ -1,9 +1,30 @@
-"""``abshape train PRESET|CONFIG``: one configuration through its whole hierarchy, N seeds."""
+"""``abshape train PRESET|CONFIG``: one configuration through its whole hierarchy, N seeds.
+
+``abshape train --map FILE`` trains on your own map with the settings of preset
+``rooms8-shaped`` (Fig. 3b, 8-rooms: ground γ 0.98, failure 0.05, 500k steps, active-passive
+Q-learning shaped by the room MDP; room MDP γ 0.9, failure 0.1, time limit 30, Q-learning for 50k
+steps). The ground time limit is the map's: its ``time_limit:`` header, else 100 (8-rooms').
+``abshape train --map FILE --curve q_learning`` trains another curve of fig3b, ``abshape train
+PRESET --map FILE`` takes another preset's settings (and ``CONFIG --map FILE`` a config file's);
+``--steps`` and the seed flags apply as usual. The map must have goal regions that the ground
+episode can reach within its time limit (checked before any training).
+
+``abshape train --map FILE --levels auto|K`` trains the map's automatic hierarchy instead of its
+regions (:func:`abshape.abstraction.load_abstraction`: the levels file beside ``FILE`` written by
+``abshape abstract --out``, else rooms found from the walls and coarser groups of rooms), top-down
+(:func:`abshape.hierarchy.auto.abstraction_levels`): every abstract level with the preset's
+abstract learner and its failure and discount, each with a time limit that can reach its goal
+block (:func:`level_time_limit`); the ground with the curve's learner. The JSON has the keys of
+``abshape train`` (``levels``: the level names from the top) plus ``levels_detail``: per level,
+its states, hops, time limit, steps, wall time, and δ and the exact value loss of the level
+taken as the abstraction of the ground (for ground models up to :data:`QUALITY_MAX_STATES`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -11,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from abshape.core import AbshapeError, available_cores, progress_bar
+from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_file
+from abshape.core import AbshapeError, available_cores, did_you_mean, progress_bar
 
 PRESETS: dict[str, tuple[str, str]] = {
     "rooms8-shaped": ("fig3b", "shaped"),
@@ -29,6 +51,29 @@ PRESETS: dict[str, tuple[str, str]] = {
 }
 """Preset name → (experiment config, curve): the paper's settings for one curve."""
 
+MAP_PRESET = "rooms8-shaped"
+"""The preset whose settings ``abshape train --map FILE`` uses when no preset or config is named."""
+
+HOPS_FACTOR = 3
+"""An abstract level's time limit is at least this many times its hops (start block to goal)."""
+
+QUALITY_MAX_STATES = 50_000
+"""``--levels``: δ and the value loss per level (value iterations on the ground) up to this many
+ground states; above, ``levels_detail`` has None for them (seconds per level from ~100k cells)."""
+
+
+def level_time_limit(configured: int, hops: int) -> int:
+    """An abstract level's time limit: the configured one, raised to reach its goal block.
+
+    An episode needs ``hops`` moves from the start's block to a goal block, more with failures
+    and exploration; the limit is ``max(configured, HOPS_FACTOR * hops)``.
+
+    Example:
+        >>> level_time_limit(30, 2), level_time_limit(30, 18)
+        (30, 54)
+    """
+    return max(int(configured), HOPS_FACTOR * int(hops))
+
 
 def register(sub: Any) -> None:
     """Add the ``train`` command."""
@@ -38,16 +83,33 @@ def register(sub: Any) -> None:
         description="Train one curve of an experiment (a preset, or a config file and --curve) "
                     "through its whole hierarchy: the abstract level first, then any middle "
                     "levels, then the ground, each shaped by the passive values of the level "
-                    "above. Presets: " + ", ".join(PRESETS),
+                    "above. Presets: " + ", ".join(PRESETS) + ". Your own map: --map FILE "
+                    f"(the settings of {MAP_PRESET}: Fig. 3b, 8-rooms, 500k steps; the ground "
+                    "time limit from the map's time_limit: header, else a built-in map's, else "
+                    "100). See "
+                    "'abshape config list' and 'abshape config show NAME' for the configs.",
     )
-    p.add_argument("config", metavar="PRESET|CONFIG",
-                   help="a preset name, a built-in experiment (fig3b) or an experiment JSON file")
-    p.add_argument("--curve", help="the curve of the experiment config (not needed for presets)")
-    p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="first seed (default: the config's); run i uses seed + i")
-    p.add_argument("--steps", type=int, default=None, help="ground-level env steps per seed")
-    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    p.add_argument("config", metavar="PRESET|CONFIG", nargs="?", default=None,
+                   help="a preset name, a built-in experiment (fig3b) or an experiment JSON file "
+                        f"(optional with --map: then {MAP_PRESET})")
+    p.add_argument("--map", metavar="FILE", default=None,
+                   help="train on this map file (or built-in map) instead of the config's, with "
+                        f"the settings of PRESET|CONFIG (default {MAP_PRESET}: Fig. 3b's) and "
+                        "the map's time limit (its time_limit: header, else 100)")
+    p.add_argument("--levels", metavar="auto|K", default=None,
+                   help="with --map: train the map's automatic hierarchy (its levels file "
+                        "beside FILE, else rooms from the walls and coarser groups of rooms): "
+                        "auto or K abstract levels (1: the rooms only)")
+    p.add_argument("--curve", help="the curve of the experiment config (not needed for presets; "
+                                   "with --map alone, a curve of fig3b: default shaped)")
+    p.add_argument("--seeds", type=int_at_least(1, "--seeds"), default=10,
+                   help="number of seeds (default 10)")
+    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=None,
+                   help="first seed, >= 0 (default: the config's); run i uses seed + i")
+    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=None,
+                   help="ground-level env steps per seed")
+    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
+                   help="threads (default: all cores)")
     p.add_argument("--out", type=Path, default=None,
                    help="also save each run as OUT/seed-NNNN.npz and OUT/train.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -55,13 +117,21 @@ def register(sub: Any) -> None:
 
 
 def _resolve(config_arg: str, curve: str | None) -> tuple[Any, str]:
-    from abshape.experiments.config import load_config
+    from abshape.experiments.config import FIGURES, load_config
 
     if config_arg in PRESETS:
         fig, preset_curve = PRESETS[config_arg]
         if curve is not None and curve != preset_curve:
             raise AbshapeError(f"preset {config_arg!r} is curve {preset_curve!r}; drop --curve")
         return load_config(fig), preset_curve
+    if os.path.isfile(config_arg) and looks_like_map_file(config_arg):
+        raise AbshapeError(f"{config_arg} looks like a map file, not an experiment config; use "
+                           f"--map FILE: abshape train --map {config_arg}")
+    if config_arg not in FIGURES and not os.path.exists(config_arg):
+        raise AbshapeError(
+            f"{config_arg!r} is neither a preset, a built-in experiment nor a file; presets: "
+            f"{', '.join(PRESETS)}; experiments: {', '.join(FIGURES)}"
+            f"{did_you_mean(config_arg, [*PRESETS, *FIGURES])}")
     config = load_config(config_arg)
     if curve is None:
         if len(config.curves) != 1:
@@ -86,6 +156,166 @@ def _with_steps(config: Any, curve: str, steps: int) -> Any:
     return from_dict(d, config.source)
 
 
+def _shortest(n: int, src: Any, dst: Any, start: int) -> Any:
+    """Unweighted shortest-path lengths from ``start`` in an undirected graph (inf: unreached)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    graph = coo_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
+    return shortest_path(graph, directed=False, unweighted=True, indices=start)
+
+
+def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True) -> Any:
+    """``config`` narrowed to ``curve``, on the map ``map_arg`` with the map's time limit.
+
+    Refuses, before any training, a map without goals, a goal the ground episode cannot reach
+    within its time limit, or (``room_level``: the config's room level over the map's regions is
+    trained) a goal room the room level cannot reach within its own.
+    """
+    from abshape.envs.maps import BUILTIN_MAPS, load_map, map_time_limit
+    from abshape.envs.rooms import parse_edges, room_mdp
+    from abshape.experiments.config import from_dict
+
+    grid = load_map(map_arg)
+    if not grid.goal_regions:
+        raise AbshapeError(f"map {grid.name!r} has no goal regions; add a header line "
+                           "'goal: R' naming the goal region(s)")
+    limit = map_time_limit(grid)
+    src = np.concatenate([np.arange(grid.n_cells)] * 2)
+    dst = np.concatenate([grid.neighbours[:, 2], grid.neighbours[:, 3]])
+    dist = _shortest(grid.n_cells, src[dst >= 0], dst[dst >= 0], grid.start_cell)
+    nearest = float(dist[grid.goal_cells].min())
+    if nearest >= limit:
+        raise AbshapeError(
+            f"map {grid.name!r}: the nearest goal cell is {nearest:.0f} moves from the start, but "
+            f"the ground time limit is {limit}; add a header line 'time_limit: T' with T above "
+            f"{nearest:.0f} (e.g. {int(3 * nearest)}) to the map file")
+    c = config.curve(curve)
+    edges = () if c.abstraction is None else config.abstractions[c.abstraction]
+    if not room_level:
+        edges = ()
+    room_mdp(grid, config.abstract.fail_prob, config.abstract.gamma, edges)  # edges exist?
+    pairs = [*grid.region_edges(),
+             *((grid.region_index(a), grid.region_index(b)) for a, b in parse_edges(edges))]
+    rooms = _shortest(grid.n_regions, [i for i, _ in pairs], [j for _, j in pairs],
+                      int(grid.cell_region[grid.start_cell]))
+    hops = float(rooms[grid.is_goal_region].min())
+    if room_level and c.abstraction is not None and hops >= config.abstract.time_limit:
+        raise AbshapeError(
+            f"map {grid.name!r}: the goal room is {hops:.0f} rooms from the start, but the room "
+            f"level's time limit is {config.abstract.time_limit}; copy the settings with "
+            "'abshape config show fig3b > mine.json', raise abstract.time_limit, set map, and "
+            "train mine.json")
+    d = config.to_dict()
+    d["map"] = grid.name if map_arg in BUILTIN_MAPS else os.path.abspath(map_arg)
+    d["ground"]["time_limit"] = limit
+    d["curves"] = {curve: d["curves"][curve]}
+    d["claims"] = []
+    return from_dict(d, config.source)
+
+
+def _check_levels(args: argparse.Namespace, config: Any, curve: str) -> None:
+    """Refuse, before any work, ``--levels`` where it cannot apply (one line, with the fix)."""
+    from abshape.abstraction import parse_levels
+
+    parse_levels(args.levels)
+    if args.map is None:
+        raise AbshapeError(f"--levels {args.levels} needs --map FILE (the map whose hierarchy "
+                           f"is trained), e.g. abshape train --map FILE --levels {args.levels}")
+    c = config.curve(curve)
+    if c.abstraction is None:
+        raise AbshapeError(f"--levels trains a shaped hierarchy, but curve {curve!r} of "
+                           f"{config.name} has no abstraction; use a shaped curve (e.g. --curve "
+                           "shaped) or drop --levels")
+    if c.middle or config.abstractions[c.abstraction]:
+        raise AbshapeError(f"curve {curve!r} of {config.name} has its own extra edges or middle "
+                           "levels, which --levels replaces; use curve shaped (e.g. preset "
+                           "rooms8-shaped) or drop --levels")
+
+
+def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any) -> Any:
+    """The levels of the automatic hierarchy (abstract ones first) and their facts.
+
+    Returns ``(abstraction, levels, facts)``: the
+    :class:`~abshape.abstraction.MapAbstraction`, the :class:`~abshape.hierarchy.Level` list and,
+    per level in the same order, a dict with ``name``, ``states``, ``blocks`` (None for the
+    ground), ``hops``, ``time_limit``, ``steps`` and ``algorithm``. Refuses, before any
+    training, a level whose goal block the start's cannot reach.
+    """
+    import dataclasses
+
+    from abshape.abstraction import load_abstraction
+    from abshape.hierarchy.auto import abstraction_levels
+
+    a = load_abstraction(args.map, args.levels)
+    n = a.n_levels
+    cfg = config.curve_config(curve)
+    top = config.abstract_config()
+    # Shaped levels below the top learn by active-passive (as the hierarchy experiment's middle
+    # levels): their passive table learns the unshaped values that shape the level below. A
+    # shaped Q-learning table would pass V - Φ down, whose negative potential pays for staying.
+    middle = dataclasses.replace(top, algorithm="active_passive",
+                                 epsilon_start=cfg.epsilon_start, epsilon_end=cfg.epsilon_end,
+                                 end_mode=cfg.end_mode)
+    configs = []
+    facts: list[dict[str, Any]] = []
+    for k in range(n - 1, -1, -1):  # most abstract first
+        hops = a.hops(k)
+        if hops is None:
+            raise AbshapeError(f"map {a.grid.name!r}: at level {a.names[k]!r} no goal block is "
+                               "reachable from the start's block; check the map's doors and goal")
+        limit = level_time_limit(config.abstract.time_limit, hops)
+        base = top if k == n - 1 else middle
+        configs.append(base if limit == base.time_limit
+                       else dataclasses.replace(base, time_limit=limit))
+        facts.append({"name": a.names[k], "states": a.n_blocks(k), "blocks": a.n_blocks(k),
+                      "hops": hops, "time_limit": limit, "steps": base.total_steps,
+                      "algorithm": base.algorithm})
+    levels = abstraction_levels(a, ground, cfg, configs, fail_prob=config.abstract.fail_prob,
+                                gamma=config.abstract.gamma,
+                                potential_source=config.curve(curve).potential_source)
+    facts.append({"name": levels[-1].name, "states": ground.n_states, "blocks": None,
+                  "hops": None, "time_limit": cfg.time_limit, "steps": cfg.total_steps,
+                  "algorithm": cfg.algorithm})
+    return a, levels, facts
+
+
+def _level_quality(a: Any, levels: Any, facts: list[dict[str, Any]], ground: Any,
+                   time_limit: int, end_mode: str) -> str | None:
+    """Add ``delta``, ``value_loss`` and ``goal_consistent`` to each abstract level's facts.
+
+    Returns a note when δ and the loss are skipped (a ground model over
+    :data:`QUALITY_MAX_STATES` states), else None.
+    """
+    from abshape.analysis.levels import level_quality
+
+    n = a.n_levels
+    big = ground.n_states > QUALITY_MAX_STATES
+    for i, k in enumerate(range(n - 1, -1, -1)):
+        facts[i]["goal_consistent"] = a.goal_consistency(k).ok
+        facts[i]["delta"] = facts[i]["value_loss"] = None
+        if not big:
+            q = level_quality(ground, levels[i].mdp, a.cell_mapping(k), time_limit, end_mode,
+                              a.names[k])
+            facts[i]["delta"], facts[i]["value_loss"] = q.delta, q.value_loss
+    for key in ("goal_consistent", "delta", "value_loss"):
+        facts[-1][key] = None
+    if big:
+        return (f"delta and value_loss skipped: the ground has {ground.n_states} states, more "
+                f"than {QUALITY_MAX_STATES} (abshape abstract MAP computes them)")
+    return None
+
+
+def _seed_meta(config: Any, curve: str, index: int, seed: int, spec: str) -> dict[str, Any]:
+    """What a saved run records beside its arrays, as the runner's: enough for ``analyze --run``.
+
+    ``spec`` is the run's task spec as canonical JSON text, as :mod:`abshape.experiments.runner`
+    stores it.
+    """
+    return {"figure": config.name, "curve": curve, "index": index, "seed": seed, "spec": spec,
+            "command": "abshape train"}
+
+
 def run(args: argparse.Namespace) -> int:
     """Train, then print the summary."""
     from abshape.experiments.metrics import optimal_expected_length, run_metrics
@@ -96,7 +326,20 @@ def run(args: argparse.Namespace) -> int:
         raise AbshapeError(f"--seeds is {args.seeds}; give at least 1")
     if args.workers is not None and args.workers < 1:
         raise AbshapeError(f"--workers is {args.workers}; it must be >= 1")
-    config, curve = _resolve(args.config, args.curve)
+    if args.seed is not None and args.seed < 0:
+        raise AbshapeError(f"--seed is {args.seed}; give an integer >= 0")
+    if args.out is not None:
+        check_output_dir(args.out, "--out")
+    if args.config is None and args.map is None:
+        raise AbshapeError("name a preset or config (e.g. rooms8-shaped), or give --map FILE")
+    if args.config is None:  # --map alone: Fig. 3b's settings, curve shaped unless --curve
+        config, curve = _resolve(PRESETS[MAP_PRESET][0], args.curve or PRESETS[MAP_PRESET][1])
+    else:
+        config, curve = _resolve(args.config, args.curve)
+    if args.levels is not None:
+        _check_levels(args, config, curve)
+    if args.map is not None:
+        config = _with_map(config, curve, args.map, room_level=args.levels is None)
     if args.steps is not None:
         config = _with_steps(config, curve, args.steps)
     first = config.seed if args.seed is None else args.seed
@@ -105,28 +348,60 @@ def run(args: argparse.Namespace) -> int:
     texts = [json.dumps(s, sort_keys=True, separators=(",", ":")) for s in specs]
     ground = ground_model(specs[0])
     time_limit = config.ground.time_limit
+    cfg = config.curve_config(curve)
+    names = level_names(specs[0])
+    facts: list[dict[str, Any]] | None = None
+    quality_note = None
+    if args.levels is not None:
+        abstraction, levels, facts = _auto_levels(args, config, curve, ground)
+        names = [lv.name for lv in levels]
     optimal = optimal_expected_length(ground, time_limit)
 
     workers = args.workers or min(len(seeds), available_cores())
     progress = None
     if not args.json:
-        progress = progress_bar(len(seeds), f"train {curve}", "run", leave=False)
+        if facts is None:
+            progress = progress_bar(len(seeds), f"train {curve}", "run", leave=False)
+        else:
+            progress = progress_bar(len(facts), f"train {curve}", "level", leave=False)
     t0 = time.perf_counter()
-    results = []
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        for res in pool.map(execute_spec, texts):
-            results.append(res)
-            if progress is not None:
+    results: list[Any] = []
+    if facts is None:
+        with ThreadPoolExecutor(max(1, workers)) as pool:
+            for res in pool.map(execute_spec, texts):
+                results.append(res)
+                if progress is not None:
+                    progress.update(1)
+    else:
+        from abshape.hierarchy import train_hierarchy
+
+        started: list[float] = []
+
+        def on_level(k: int, level: Any) -> None:
+            started.append(time.perf_counter())
+            if progress is not None and k:
                 progress.update(1)
+
+        hres = train_hierarchy(levels, seeds, workers=workers, on_level=on_level)
+        ends = [*started[1:], time.perf_counter()]
+        for f, begin, end in zip(facts, started, ends, strict=True):
+            f["wall_s"] = end - begin
+        potentials = hres.potentials[-1]
+        assert potentials is not None  # the ground is shaped
+        results = [(run, potentials[i]) for i, run in enumerate(hres.ground)]
+        if progress is not None:
+            progress.update(1)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress.close()
+    if facts is not None:
+        quality_note = _level_quality(abstraction, levels, facts, ground, time_limit,
+                                      cfg.end_mode)
 
-    cfg = config.curve_config(curve)
     ground_steps = cfg.total_steps * len(seeds)
     metrics = [run_metrics(run, optimal, config.eval_tolerance) for run, _ in results]
     summary: dict[str, Any] = {
-        "config": args.config,
+        "config": args.config if args.config is not None else PRESETS[MAP_PRESET][0],
         "experiment": config.name,
         "curve": curve,
         "algorithm": cfg.algorithm,
@@ -142,12 +417,22 @@ def run(args: argparse.Namespace) -> int:
         "wall_s": wall,
         "workers": workers,
         "learner": cfg.to_dict(),
-        "levels": level_names(specs[0]),
+        "levels": names,
+        "ground": config.ground.to_dict(),
+        "map_file": args.map,
+        "levels_detail": facts,
     }
+    if facts is not None:
+        summary["levels_arg"] = str(args.levels)
+        summary["quality_note"] = quality_note
     if args.out is not None:
         out = Path(args.out)
         for i, (run_result, _) in enumerate(results):
-            save_run(out / f"seed-{i:04d}.npz", run_result)
+            meta = _seed_meta(config, curve, i, seeds[i], texts[i])
+            if facts is not None:  # the spec's shaping is the regions'; the hierarchy trained:
+                meta["hierarchy"] = names
+                meta["levels_arg"] = str(args.levels)
+            save_run(out / f"seed-{i:04d}.npz", run_result, meta)
         atomic_write_json(out / "train.json", summary)
     if args.json:
         print(json.dumps(summary))
@@ -157,6 +442,13 @@ def run(args: argparse.Namespace) -> int:
           f"{cfg.total_steps} steps in {wall:.2f} s ({summary['steps_per_s'] / 1e6:.1f}M "
           "ground steps/s)")
     print(f"  levels, from the top             {' -> '.join(summary['levels'])}")
+    for f in facts or []:
+        q = ("" if f.get("delta") is None else
+             f", δ {f['delta']:.3g}, value loss {f['value_loss']:.3g}")
+        print(f"    {f['name']:10s} {f['states']:>8d} states, time limit {f['time_limit']}, "
+              f"{f['steps']} steps, {f['wall_s']:.2f} s{q}")
+    print(f"  ground γ, failure, time limit    {config.ground.gamma}, {config.ground.fail_prob}, "
+          f"{config.ground.time_limit}")
     print(f"  optimal expected episode length  {optimal:.2f}")
     print(f"  final expected length (mean)     {summary['final_expected_length']:.2f}")
     print(f"  reached the optimum (within {config.eval_tolerance:.0%}): "

@@ -143,6 +143,60 @@ def check_goal_blocks(grid: GridMap, labels: Sequence[int] | np.ndarray) -> Goal
     return goal_consistency(TabularMapping(lab, n_blocks), grid.is_goal_cell, goal_blocks)
 
 
+def block_graph_mdp(adjacency: np.ndarray, goal_blocks: np.ndarray, initial: np.ndarray,
+                    fail_prob: float = 0.1, gamma: float = 0.9,
+                    state_names: Sequence[str] | None = None) -> TabularMDP:
+    """The "go to block j" MDP of a block graph (module docstring).
+
+    Args:
+        adjacency: (B, B) bool, ``[i, j]``: block i can move to block j.
+        goal_blocks: (B,) bool.
+        initial: (B,) start distribution over blocks.
+        fail_prob: probability that a possible move stays instead (paper: 0.1).
+        gamma: discount γ (paper: 0.9).
+        state_names: optional block names (actions are then named ``go <name>``).
+
+    Example:
+        Two blocks, 0 → 1 (goal): V*(0) = 0.9 + 0.1 γ V*(0).
+
+        >>> from abshape.mdp import value_iteration
+        >>> m = block_graph_mdp(np.array([[0, 1], [1, 0]], bool), np.array([False, True]),
+        ...                     np.array([1.0, 0.0]))
+        >>> round(float(value_iteration(m).values[0]), 6)        # 0.9 / 0.91
+        0.989011
+    """
+    f = check_fail_prob(fail_prob)
+    adj = np.array(adjacency, dtype=bool)
+    B = adj.shape[0]
+    if adj.shape != (B, B):
+        raise AbshapeError(f"adjacency has shape {adj.shape}; it must be square (B, B)")
+    if B > MAX_BLOCKS:
+        raise AbshapeError(
+            f"the partition has {B} blocks; the abstract MDP has one action per block and "
+            f"accepts at most {MAX_BLOCKS}: use larger blocks (a coarser level)")
+    goal = np.asarray(goal_blocks, dtype=bool)
+    np.fill_diagonal(adj, False)
+    adj[goal] = False  # goal blocks only self-loop
+    move_p = np.where(adj, 1.0 - f, 0.0)
+    stay_p = 1.0 - move_p
+    i_idx = np.broadcast_to(np.arange(B)[:, None], (B, B))
+    j_idx = np.broadcast_to(np.arange(B)[None, :], (B, B))
+    nxt = np.stack([j_idx, i_idx], axis=-1)
+    prob = np.stack([move_p, stay_p], axis=-1)
+    keep = prob > 0.0
+    counts = keep.reshape(B * B, 2).sum(axis=1)
+    ptr = np.zeros(B * B + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    next_state = nxt[keep]
+    from_goal = np.broadcast_to(goal[:, None, None], keep.shape)[keep]
+    enters = goal[next_state] & ~from_goal
+    names = None if state_names is None else list(state_names)
+    actions = None if names is None else [f"go {n}" for n in names]
+    return TabularMDP(B, B, ptr, next_state, prob[keep], enters.astype(np.float64),
+                      enters | from_goal, np.asarray(initial, dtype=np.float64), gamma,
+                      state_names=names, action_names=actions)
+
+
 def partition_mdp(
     grid: GridMap | str,
     labels: Sequence[int] | np.ndarray,
@@ -200,28 +254,10 @@ def partition_mdp(
         )
     goal = np.zeros(B, dtype=bool)
     goal[lab[grid.is_goal_cell]] = True
-    adj = partition_adjacency(grid, lab, extra_edges)
-    adj[goal] = False  # goal blocks only self-loop
-    # Per pair (i, j): slot 0 = reach j (prob 1 - f if connected), slot 1 = stay.
-    move_p = np.where(adj, 1.0 - f, 0.0)
-    stay_p = 1.0 - move_p
-    i_idx = np.broadcast_to(np.arange(B)[:, None], (B, B))
-    j_idx = np.broadcast_to(np.arange(B)[None, :], (B, B))
-    nxt = np.stack([j_idx, i_idx], axis=-1)
-    prob = np.stack([move_p, stay_p], axis=-1)
-    keep = prob > 0.0
-    counts = keep.reshape(B * B, 2).sum(axis=1)
-    ptr = np.zeros(B * B + 1, dtype=np.int64)
-    np.cumsum(counts, out=ptr[1:])
-    next_state = nxt[keep]
-    from_goal = np.broadcast_to(goal[:, None, None], keep.shape)[keep]
-    enters = goal[next_state] & ~from_goal
     initial = np.zeros(B)
     initial[lab[grid.start_cell]] = 1.0
-    action_names = None if state_names is None else [f"go {n}" for n in state_names]
-    return TabularMDP(B, B, ptr, next_state, prob[keep], enters.astype(np.float64),
-                      enters | from_goal, initial, gamma, state_names=state_names,
-                      action_names=action_names)
+    return block_graph_mdp(partition_adjacency(grid, lab, extra_edges), goal, initial, f, gamma,
+                           state_names=state_names)
 
 
 def _region_edge_indices(grid: GridMap, extra_edges: EdgeSpec) -> tuple[tuple[int, int], ...]:
