@@ -10,7 +10,7 @@ from abshape.mdp.solvers import (
     q_from_values,
     value_iteration,
 )
-from abshape.mdp.tabular import TabularMDP
+from abshape.mdp.tabular import TabularMDP, goal_entries
 
 __all__ = [
     "Solution",
@@ -18,6 +18,7 @@ __all__ = [
     "as_stochastic",
     "expected_steps",
     "finite_horizon_evaluation",
+    "goal_entries",
     "greedy_policy",
     "policy_evaluation",
     "q_from_values",

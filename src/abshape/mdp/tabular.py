@@ -9,6 +9,7 @@ dead end, Def. 2): its successor is never bootstrapped. Time limits are not part
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -258,6 +259,82 @@ class TabularMDP:
         return cls(S, A, ptr, cols, flat[rows, cols], R.reshape(S * A, S)[rows, cols],
                    term_states[cols], initial, gamma)
 
+    @classmethod
+    def from_gymnasium(
+        cls,
+        env: Any,
+        gamma: float,
+        initial: Sequence[float] | np.ndarray | None = None,
+    ) -> TabularMDP:
+        """The exact model of an env that publishes it, as Gymnasium's toy-text envs do.
+
+        FrozenLake, Taxi and CliffWalking keep their dynamics in ``env.unwrapped.P``:
+        ``P[s][a]`` is a list of ``(prob, next_state, reward, terminated)``, exactly what their
+        ``step`` samples from, and ``initial_state_distrib`` is what ``reset`` samples from.
+        Entries of one pair with the same ``(next_state, reward, terminated)`` are merged.
+        Observations are the state indices, so the model's states are the env's observations.
+
+        A termination here is any end inside the env: FrozenLake's holes terminate with reward 0
+        as its goal does with reward 1 (see :func:`goal_entries` to tell them apart).
+
+        Args:
+            env: a Gymnasium env (wrapped or not) whose ``unwrapped`` has ``P``.
+            gamma: the discount of the model (the env has none of its own).
+            initial: the initial distribution; default: the env's ``initial_state_distrib``.
+
+        Raises:
+            AbshapeError: if the env publishes no ``P``, if ``P`` misses a state or an action, or
+                if the env's ``step`` does more than ``P`` says (Taxi's ``fickle_passenger``).
+
+        Example:
+            Deterministic 4x4 FrozenLake: the goal is 6 moves away and pays 1 on arrival, so
+            V*(start) = γ^5 (Def. 2 and Eq. 2 on a shortest path).
+
+            >>> import gymnasium as gym
+            >>> from abshape.mdp.solvers import value_iteration
+            >>> m = TabularMDP.from_gymnasium(gym.make("FrozenLake-v1", is_slippery=False), 0.9)
+            >>> m.n_states, m.n_actions
+            (16, 4)
+            >>> round(float(value_iteration(m).values[0]), 6) == round(0.9 ** 5, 6)
+            True
+        """
+        base = getattr(env, "unwrapped", env)
+        P = getattr(base, "P", None)
+        name = getattr(getattr(base, "spec", None), "id", None) or type(base).__name__
+        if not isinstance(P, dict) or not P:
+            raise AbshapeError(
+                f"{name} publishes no model (env.unwrapped.P); from_gymnasium supports envs "
+                "that do, such as FrozenLake, Taxi and CliffWalking"
+            )
+        if getattr(base, "fickle_passenger", False):
+            raise AbshapeError(
+                f"{name} has fickle_passenger=True, which changes the destination outside P; "
+                "make it with fickle_passenger=False to get an exact model"
+            )
+        n_states = len(P)
+        if sorted(P) != list(range(n_states)):
+            raise AbshapeError(f"{name}: P's states must be 0..{n_states - 1}")
+        n_actions = len(P[0])
+        rows: list[tuple[int, int, int, float, float, bool]] = []
+        for s in range(n_states):
+            if sorted(P[s]) != list(range(n_actions)):
+                raise AbshapeError(
+                    f"{name}: P[{s}] has actions {sorted(P[s])}, expected 0..{n_actions - 1}"
+                )
+            for a in range(n_actions):
+                merged: dict[tuple[int, float, bool], float] = {}
+                for entry in P[s][a]:
+                    p, s2, r, done = entry
+                    key = (int(s2), float(r), bool(done))
+                    merged[key] = merged.get(key, 0.0) + float(p)
+                rows.extend((s, a, s2, p, r, done) for (s2, r, done), p in merged.items()
+                            if p > 0.0)
+        if initial is None:
+            initial = getattr(base, "initial_state_distrib", None)
+            if initial is None:
+                raise AbshapeError(f"{name} has no initial_state_distrib; pass initial=")
+        return cls.from_transitions(n_states, n_actions, rows, initial, gamma)
+
     # ------------------------------------------------------------------ views
     @property
     def nnz(self) -> int:
@@ -345,3 +422,20 @@ def _as_int_array(name: str, values: Sequence[int] | np.ndarray) -> IntArray:
             raise AbshapeError(f"{name} must hold integers, got dtype {raw.dtype}")
     return np.ascontiguousarray(raw.astype(np.int64, copy=False))
 
+
+
+def goal_entries(mdp: TabularMDP) -> BoolArray:
+    """Which transitions end the episode at a goal: terminated with a positive reward.
+
+    The paper's ground MDPs are goal MDPs (Def. 2), where every termination is a goal. Envs users
+    bring also terminate in failure (FrozenLake's holes, MiniGrid's lava), with reward 0 or less;
+    those entries are ``terminated`` but not goals.
+
+    Example:
+        >>> m = TabularMDP.from_transitions(3, 1, [(0, 0, 1, .5, 1.0, True),
+        ...     (0, 0, 2, .5, 0.0, True), (1, 0, 1, 1., 0., True), (2, 0, 2, 1., 0., True)],
+        ...     initial=[1, 0, 0])
+        >>> goal_entries(m).tolist()
+        [True, False, False, False]
+    """
+    return np.asarray(mdp.terminated & (mdp.reward > 0.0))

@@ -1,0 +1,166 @@
+"""Speed of MiniGrid as a simulator and as an exact model (issue 11), one thread.
+
+Per env (FourRooms, MultiRoom-N4-S5, DoorKey-8x8, LavaGapS7; layout seed 0):
+- ``n_states``, ``state_bound`` and ``enumerate_s``: :func:`abshape.envs.minigrid.minigrid_model`
+  (the bound is what is checked against ``max_states`` before the search);
+- ``render_steps_per_s``: ``gym.make(id)`` stepped as is (MiniGrid renders its partial view,
+  ``gen_obs``, at every step), random actions, ``reset(seed=0)`` at each episode end;
+- ``raw_steps_per_s``: MiniGrid's own ``step`` on the unwrapped env with ``gen_obs`` switched off
+  (what the learner needs when it ignores the view), same actions, same resets;
+- ``index_env_steps_per_s``: :class:`abshape.envs.minigrid.MiniGridIndexEnv` (no view, the state
+  index read from the env as the observation, resets into the start state).
+
+Top level, on DoorKey-8x8: ``minigrid_raw_steps_per_s``, ``minigrid_render_steps_per_s``,
+``minigrid_index_env_steps_per_s``, and ``compiled_minigrid_steps_per_s``: ``train_tabular`` on
+the exact model (Q-learning, time limit = MiniGrid's ``max_steps`` 640, ``exact_eval=False``, 10
+greedy rollouts every 500k steps), one seed in this thread (one core);
+``compiled_minigrid_active_passive_steps_per_s`` the same for active-passive with Φ = V*.
+``*_cpu_steps_per_s`` use thread CPU time, robust to other processes on a shared machine.
+Rates are the best of 3.
+
+``generic_minigrid_steps_per_s`` (the generic learner on the env) is not measured here yet: the
+generic path's ``obs_index`` sees only observations, and MiniGrid's hold no position.
+
+Usage: python benchmarks/bench_envs.py [--json] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import time
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from abshape.agents import TabularConfig, train_tabular
+from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
+from abshape.mdp import value_iteration
+
+ENVS = ("MiniGrid-FourRooms-v0", "MiniGrid-MultiRoom-N4-S5-v0", "MiniGrid-DoorKey-8x8-v0",
+        "MiniGrid-LavaGapS7-v0")
+COMPILED_ENV = "MiniGrid-DoorKey-8x8-v0"
+LAYOUT_SEED = 0
+
+
+def _none() -> None:
+    return None
+
+
+def _best_rate(fn: Any, steps: int) -> tuple[float, float]:
+    """Best of 3 (wall, thread-CPU) steps per second of ``fn()``."""
+    wall = cpu = np.inf
+    for _ in range(3):
+        t, tc = time.perf_counter(), time.thread_time()
+        fn()
+        wall = min(wall, time.perf_counter() - t)
+        cpu = min(cpu, time.thread_time() - tc)
+    return steps / wall, steps / cpu
+
+
+def _loop_plain(env: gym.Env, actions: np.ndarray) -> None:
+    env.reset(seed=LAYOUT_SEED)
+    for a in actions:
+        _, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            env.reset(seed=LAYOUT_SEED)
+
+
+def _loop_raw(env: gym.Env, actions: np.ndarray) -> None:
+    base = env.unwrapped
+    base.gen_obs = _none  # MiniGrid's view, which the learner ignores, switched off
+    try:
+        base.reset(seed=LAYOUT_SEED)
+        for a in actions:
+            _, _, term, trunc, _ = base.step(int(a))
+            if term or trunc:
+                base.reset(seed=LAYOUT_SEED)
+    finally:
+        del base.gen_obs
+
+
+def _loop_index(env: MiniGridIndexEnv, actions: np.ndarray) -> None:
+    env.reset()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            env.reset()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    args = ap.parse_args()
+    warnings.filterwarnings("ignore", category=DeprecationWarning)  # MultiRoom-N4-S5-v0
+    import minigrid
+
+    render_steps = 1_000 if args.quick else 5_000
+    raw_steps = 5_000 if args.quick else 50_000
+    out: dict[str, Any] = {"layout_seed": LAYOUT_SEED, "minigrid": minigrid.__version__,
+                           "render_steps": render_steps, "raw_steps": raw_steps,
+                           "python": platform.python_version(), "cpu_count": os.cpu_count()}
+    per_env: dict[str, dict[str, Any]] = {}
+    models = {}
+    rng = np.random.default_rng(0)
+    for env_id in ENVS:
+        t = time.perf_counter()
+        model = minigrid_model(gym.make(env_id), LAYOUT_SEED, gamma=0.99)
+        total_s = time.perf_counter() - t
+        models[env_id] = model
+        row: dict[str, Any] = {"n_states": model.mdp.n_states, "state_bound": model.estimate,
+                               "enumerate_s": round(model.enumerate_s, 4),
+                               "enumerate_total_s": round(total_s, 4)}
+        actions = rng.integers(0, 7, size=raw_steps)
+        plain = gym.make(env_id)
+        fast = MiniGridIndexEnv(gym.make(env_id), model.index)
+        for tag, loop, env, n in (("render", _loop_plain, plain, render_steps),
+                                  ("raw", _loop_raw, plain, raw_steps),
+                                  ("index_env", _loop_index, fast, raw_steps)):
+            wall, cpu = _best_rate(lambda f=loop, e=env, a=actions[:n]: f(e, a), n)
+            row[f"{tag}_steps_per_s"] = round(wall)
+            row[f"{tag}_cpu_steps_per_s"] = round(cpu)
+        per_env[env_id] = row
+    out["per_env"] = per_env
+    top = per_env[COMPILED_ENV]
+    for tag in ("raw", "render", "index_env"):
+        out[f"minigrid_{tag}_steps_per_s"] = top[f"{tag}_steps_per_s"]
+        out[f"minigrid_{tag}_cpu_steps_per_s"] = top[f"{tag}_cpu_steps_per_s"]
+    out["minigrid_env"] = COMPILED_ENV
+
+    mdp = models[COMPILED_ENV].mdp
+    steps = 1_000_000 if args.quick else 5_000_000
+    phi = value_iteration(mdp).values
+    for name, alg, pot in (("", "q_learning", None), ("_active_passive", "active_passive", phi)):
+        cfg = TabularConfig(alg, steps, time_limit=models[COMPILED_ENV].index.max_steps,
+                            eval_every=500_000, eval_episodes=10, exact_eval=False)
+        train_tabular(mdp, cfg.replace(total_steps=2000, eval_every=1000), [0], potential=pot,
+                      workers=1)  # compile
+        wall, cpu = _best_rate(lambda c=cfg, p=pot: train_tabular(mdp, c, [0], potential=p,
+                                                                  workers=1), steps)
+        out[f"compiled_minigrid{name}_steps_per_s"] = round(wall)
+        out[f"compiled_minigrid{name}_cpu_steps_per_s"] = round(cpu)
+    out["compiled_steps"] = steps
+    out["compiled_states"] = mdp.n_states
+    with contextlib.suppress(OSError):
+        out["load_average"] = [round(x, 2) for x in os.getloadavg()]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            if k == "per_env":
+                for env_id, row in v.items():
+                    print(env_id)
+                    for kk, vv in row.items():
+                        print(f"    {kk:44s} {vv}")
+            else:
+                print(f"{k:48s} {v}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""``abshape env ENV_ID``: the method, or a baseline, on a Gymnasium env you already use.
+
+Toy-text (FrozenLake, Taxi, CliffWalking), abshape's grids and MiniGrid layouts have exact
+models, so the greedy policy's success (reaching a goal, never any termination) is computed
+exactly at every evaluation, and ``optimal_success_rate`` says what is reachable within the time
+limit. The work is :func:`abshape.experiments.envs.train_on_env`; this module parses arguments
+and prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from abshape.cli.common import int_at_least
+
+
+def _gamma(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gamma is {text!r}; give a number in (0, 1)"
+                                         ) from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"--gamma is {value}; give a number in (0, 1)")
+    return value
+
+
+def register(sub: Any) -> None:
+    """Add the ``env`` command."""
+    from abshape.experiments.envs import LEARNERS, SUPPORTED
+
+    p = sub.add_parser(
+        "env",
+        help="train on a Gymnasium env (toy-text, abshape, MiniGrid) and measure success",
+        description="Train a learner on a Gymnasium env with an exact model: " + SUPPORTED
+                    + ". 'ours' learns the abstract MDP of the abstraction first, then shapes "
+                    "active-passive Q-learning on the env with its values. Success is reaching "
+                    "a goal within the time limit, computed exactly on the model for the greedy "
+                    "policy; optimal_success_rate is the best any policy reaches. Checks of the "
+                    "paper's assumptions (failure terminations, goal reward below the "
+                    "potential) are printed as warnings before training.",
+    )
+    p.add_argument("env_id", metavar="ENV_ID", help="a Gymnasium id, e.g. FrozenLake-v1, "
+                   "Taxi-v4, abshape/Rooms8-v0, MiniGrid-DoorKey-8x8-v0")
+    p.add_argument("--env-kwargs", metavar="JSON", default=None,
+                   help="keyword arguments of gym.make, a JSON object, e.g. "
+                        "'{\"map_name\": \"8x8\"}'")
+    p.add_argument("--layout-seed", type=int_at_least(0, "--layout-seed"), default=None,
+                   help="MiniGrid: the seed of the layout (default 0)")
+    p.add_argument("--abstraction", metavar="rooms|quadrants|FILE", default=None,
+                   help="rooms (from the walls), quadrants (of the grid; Taxi: taxi quadrant x "
+                        "passenger), or a file with one block per state (JSON list or "
+                        "integers); default rooms where the env has walls, else quadrants")
+    p.add_argument("--learner", choices=LEARNERS, default="ours",
+                   help="ours (default), q_learning, delayed_q, sb3-dqn, sb3-ppo (the SB3 ones "
+                        "shaped with ours' potential)")
+    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=200_000,
+                   help="env steps per seed (default 200000)")
+    p.add_argument("--seeds", type=int_at_least(1, "--seeds"), default=5,
+                   help="number of seeds (default 5)")
+    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=0,
+                   help="first seed (default 0); run i uses seed + i")
+    p.add_argument("--gamma", type=_gamma, default=0.99, help="ground discount (default 0.99)")
+    p.add_argument("--time-limit", type=int_at_least(1, "--time-limit"), default=None,
+                   help="episode time limit (default: the env's; 200 where it has none)")
+    p.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=None,
+                   help="steps between evaluations (default: steps / 50)")
+    p.add_argument("--end-mode", choices=("kept", "zeroed"), default="kept",
+                   help="the potential at episode ends for shaped learners (default kept, the "
+                        "paper's)")
+    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
+                   help="threads (default: all cores)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate, warn, train, print."""
+    from abshape.experiments.envs import parse_env_kwargs, plan_env_run, train_on_env
+
+    plan = plan_env_run(
+        args.env_id, env_kwargs=parse_env_kwargs(args.env_kwargs), layout_seed=args.layout_seed,
+        abstraction=args.abstraction, learner=args.learner, steps=args.steps,
+        seeds=range(args.seed, args.seed + args.seeds), gamma=args.gamma,
+        time_limit=args.time_limit, eval_every=args.eval_every, end_mode=args.end_mode,
+        workers=args.workers)
+    result = train_on_env(plan)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+        return 0
+    r = result
+    reached = [s for s in r.steps_to_90pct_success if s is not None]
+    out = sys.stdout
+    print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}, abstraction "
+          f"{r.abstraction} ({r.abstract_states} blocks): {len(r.seeds)} seeds x {r.steps} "
+          f"steps in {r.wall_s:.2f} s ({r.steps_per_s / 1e6:.2f}M steps/s)", file=out)
+    print(f"  success within {r.time_limit} steps (greedy, exact)  {r.success_rate:.3f} "
+          f"(per seed {', '.join(f'{x:.3f}' for x in r.success_rate_per_seed)})", file=out)
+    if r.optimal_success_rate is not None:
+        print(f"  optimal success within {r.time_limit} steps      {r.optimal_success_rate:.3f}",
+              file=out)
+    print(f"  stays >= 90% success: {len(reached)}/{len(r.seeds)} seeds"
+          + (f", from step {min(reached)} to {max(reached)}" if reached else ""), file=out)
+    return 0

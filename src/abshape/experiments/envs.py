@@ -1,0 +1,1150 @@
+"""``abshape env``: the method (and its baselines) on an env a user brings, measured exactly.
+
+One path from an env id to a result (:func:`train_on_env`):
+
+1. **The exact model** (:func:`load_env_model`): Gymnasium's toy-text envs publish theirs
+   (:meth:`TabularMDP.from_gymnasium <abshape.mdp.TabularMDP.from_gymnasium>`: FrozenLake,
+   Taxi, CliffWalking), abshape's grids have theirs (``abshape/Rooms4-v0``,
+   ``abshape/Rooms8-v0``) and a MiniGrid layout, pinned by its layout seed, is enumerated
+   (:func:`abshape.envs.minigrid.minigrid_model`). Every env's observation is then the model's
+   state index (MiniGrid through :class:`~abshape.envs.minigrid.MiniGridIndexEnv`).
+2. **The abstraction** (:func:`build_abstraction`): a partition of the model's states, and its
+   "go to a neighbouring block" MDP (:func:`abshape.abstraction.partition_abstract_mdp`, failure
+   0.1, γ 0.9, the paper's room MDP). ``rooms``: the map's rooms (abshape grids: the map's own
+   regions, the paper's; MiniGrid: rooms segmented from the grid by
+   :func:`abshape.abstraction.find_rooms`, doors being doorways and lava walls, split at doors,
+   times the events: the state of each door locked at the start and whether a key is carried).
+   ``quadrants``: the four quadrants of the free cells, with the goal cells a block of their own
+   (Assumption 4); Taxi: the taxi's quadrant x the passenger's phase (waiting, in the taxi),
+   plus one block for a delivered passenger. ``FILE``: a partition of the model's states.
+3. **Checks** (:func:`model_checks`), before training, of the paper's assumptions the env may
+   break, on the model and the potential Φ = V*_abstract ∘ φ (value iteration on the abstract
+   MDP: what the abstract level's learnt values converge to): failure terminations (terminated
+   with reward <= 0) while the potential is kept at episode ends, and a goal reward below the
+   potential of the state before the goal (the last step's shaped reward r + γΦ(s') − Φ(s) < 0).
+4. **Training**: ``ours`` (the abstract level learnt by Q-learning, then active-passive on the
+   ground shaped by its passive values: :func:`abshape.hierarchy.train_hierarchy`),
+   ``q_learning`` and ``delayed_q`` (the compiled engine), ``sb3-dqn`` and ``sb3-ppo``
+   (Stable-Baselines3 through :class:`~abshape.shaping.PotentialShaping` with the potential of
+   ``ours``' abstract level).
+5. **Success, exactly.** Success is reaching a goal (a goal entry: terminated with a positive
+   reward; CliffWalking: reaching its goal cell, which pays -1), never any termination. The
+   greedy policy's probability of success within the time limit is computed on the model by
+   :func:`abshape.mdp.finite_horizon_evaluation` of the *success model* (the same transitions,
+   reward 1 on goal entries and 0 elsewhere, γ = 1), the greedy policy uniform over exact ties
+   as the engine's exact evaluation; ``optimal_success_rate`` is its maximum over policies, by
+   finite-horizon value iteration on the success model (:func:`optimal_success_probability`).
+
+The success curve of a tabular learner needs its Q table at every evaluation; the compiled runs
+keep only the last one. Each evaluation's table is recomputed by replaying the seed's run up to
+that step (:func:`replay_q`): the engine's kernels draw training randomness from their own
+stream and their learning-rate and exploration schedules are set by the full run's length, so a
+run stopped at step t holds, bit for bit, the full run's table at step t (checked at the end:
+the replay to the last step must equal the run's final table).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from abshape.core import (
+    AbshapeError,
+    BoolArray,
+    FloatArray,
+    IntArray,
+    available_cores,
+    did_you_mean,
+)
+from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, value_iteration
+
+LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
+"""The learners of ``abshape env``."""
+
+ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants")
+"""The built-in abstractions (besides a partition FILE)."""
+
+ABSHAPE_IDS: tuple[str, ...] = ("abshape/Rooms4-v0", "abshape/Rooms8-v0")
+"""The abshape ids with an exact model (the ground grids)."""
+
+TOY_TEXT_IDS: tuple[str, ...] = ("FrozenLake-v1", "FrozenLake8x8-v1", "Taxi-v4", "CliffWalking-v1",
+                                 "CliffWalkingSlippery-v1")
+"""Gymnasium's toy-text ids whose env publishes its model (``env.unwrapped.P``)."""
+
+SUPPORTED = ("toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1), abshape "
+             "(abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. "
+             "MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])")
+"""The supported families, as error messages name them."""
+
+DEFAULT_TIME_LIMIT = 200
+"""The ground time limit of an env registered without one (CliffWalking)."""
+
+ABSTRACT_FAIL_PROB = 0.1
+ABSTRACT_GAMMA = 0.9
+ABSTRACT_TIME_LIMIT = 30
+ABSTRACT_STEPS = 50_000
+"""The abstract level: the paper's room MDP (failure 0.1, γ 0.9, time limit 30), learnt by
+Q-learning for 50k steps (Fig. 3b's)."""
+
+DEFAULT_EVALUATIONS = 50
+"""Evaluations per run when no evaluation interval is given."""
+
+SUCCESS_THRESHOLD = 0.9
+
+
+# ----------------------------------------------------------------------------- the model
+@dataclass(frozen=True, eq=False)
+class EnvModel:
+    """An env with its exact model, ready for abstractions and training.
+
+    Attributes:
+        env_id: the Gymnasium id.
+        family: ``"toy-text"``, ``"abshape"`` or ``"minigrid"``.
+        env_kwargs: the keyword arguments of ``gym.make``.
+        layout_seed: MiniGrid's layout seed (None elsewhere).
+        mdp: the exact model (γ the ground learner's).
+        goal: per transition of ``mdp``, whether it reaches a goal (success).
+        goal_states: per state, whether a goal transition enters it.
+        time_limit: the ground episodes' time limit.
+        positions: (S, 2) the (x, y) grid cell of each state, or None for envs without one.
+        grid: the grid map of the env (abshape: its map; MiniGrid: its walls, doors open,
+            lava as walls), or None; ``rooms`` segments it.
+        cell_of_state: per state, its cell index in ``grid`` (-1: no cell), with ``grid``.
+        make_env: a fresh Gymnasium env whose observations are the model's state indices (for
+            Stable-Baselines3), time limit applied.
+        taxi_phase: Taxi only: per state, 0 passenger waiting, 1 in the taxi, 2 delivered.
+        door_cells: MiniGrid only: per cell of ``grid``, whether it holds a door.
+        carrying: MiniGrid only: per state, 1 if the agent carries an object (a key), else 0.
+        event: MiniGrid only: per state, the class of its door states and carried object.
+    """
+
+    env_id: str
+    family: str
+    env_kwargs: dict[str, Any]
+    layout_seed: int | None
+    mdp: TabularMDP
+    goal: BoolArray
+    goal_states: BoolArray
+    time_limit: int
+    positions: IntArray | None
+    grid: Any
+    cell_of_state: IntArray | None
+    make_env: Callable[[], Any] = field(repr=False)
+    taxi_phase: IntArray | None = None
+    door_cells: BoolArray | None = None
+    carrying: IntArray | None = None
+    event: IntArray | None = None
+
+
+def parse_env_kwargs(text: str | None) -> dict[str, Any]:
+    """The ``--env-kwargs`` JSON object.
+
+    Raises:
+        AbshapeError: for text that is not JSON (naming the line, column and character
+            position) or JSON that is not an object.
+
+    Example:
+        >>> parse_env_kwargs('{"map_name": "8x8"}')
+        {'map_name': '8x8'}
+        >>> parse_env_kwargs('{"map_name": 8x8}')
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: --env-kwargs is not valid JSON: Expecting ',' delimiter at \
+line 1, column 15 (char 14); give an object such as '{"map_name": "8x8", "is_slippery": false}'
+    """
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise AbshapeError(
+            f"--env-kwargs is not valid JSON: {err.msg} at line {err.lineno}, column "
+            f"{err.colno} (char {err.pos}); give an object such as "
+            "'{\"map_name\": \"8x8\", \"is_slippery\": false}'") from None
+    if not isinstance(value, dict):
+        raise AbshapeError(f"--env-kwargs must be a JSON object ({{...}}), got "
+                           f"{type(value).__name__}: {text}")
+    return value
+
+
+def goal_transitions(mdp: TabularMDP, env_id: str = "") -> BoolArray:
+    """Which transitions reach a goal: :func:`abshape.mdp.goal_entries`, or CliffWalking's.
+
+    A goal entry terminates with a positive reward; CliffWalking's goal pays -1 like every
+    step, and every termination there is its goal.
+    """
+    from abshape.mdp import goal_entries
+
+    if env_id.startswith("CliffWalking"):
+        return np.asarray(mdp.terminated.copy())
+    return goal_entries(mdp)
+
+
+def _entered(mdp: TabularMDP, entries: BoolArray) -> BoolArray:
+    out = np.zeros(mdp.n_states, dtype=bool)
+    out[mdp.next_state[entries & (mdp.prob > 0)]] = True
+    return out
+
+
+def _registered_ids() -> list[str]:
+    import gymnasium as gym
+
+    with contextlib.suppress(ImportError):  # MiniGrid registers its ids on import
+        import minigrid  # noqa: F401
+    return sorted(str(k) for k in gym.registry)
+
+
+def _is_minigrid_id(env_id: str) -> bool:
+    return env_id.startswith(("MiniGrid-", "BabyAI-"))
+
+
+def _check_kwargs(env_id: str, env_kwargs: dict[str, Any], layout_seed: int | None,
+                  family: str) -> None:
+    if layout_seed is not None and family != "minigrid":
+        raise AbshapeError(f"--layout-seed is for MiniGrid layouts; {env_id} has a fixed layout: "
+                           "drop it")
+
+
+def _make(env_id: str, env_kwargs: dict[str, Any], **extra: Any) -> Any:
+    import gymnasium as gym
+
+    try:
+        return gym.make(env_id, **env_kwargs, **extra)
+    except (TypeError, ValueError, gym.error.Error) as err:
+        raise AbshapeError(f"cannot make {env_id} with --env-kwargs {json.dumps(env_kwargs)}: "
+                           f"{err}") from None
+
+
+def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
+                   layout_seed: int | None = None, gamma: float = 0.99,
+                   time_limit: int | None = None) -> EnvModel:
+    """The exact model of a supported env id (module docstring, step 1).
+
+    Args:
+        env_id: a toy-text, abshape or MiniGrid id.
+        env_kwargs: keyword arguments of ``gym.make`` (e.g. ``{"map_name": "8x8"}``).
+        layout_seed: MiniGrid's layout seed (default 0); refused for other envs.
+        gamma: the model's (the ground learner's) discount.
+        time_limit: the episodes' time limit (default: the env's registered one, MiniGrid's
+            ``max_steps``, else :data:`DEFAULT_TIME_LIMIT`).
+
+    Raises:
+        AbshapeError: for an unknown id (with the closest one), a registered env without an
+            exact model or an index, MiniGrid without minigrid installed, or bad kwargs.
+
+    Example:
+        >>> m = load_env_model("FrozenLake-v1", {"is_slippery": False})
+        >>> m.mdp.n_states, m.time_limit, int(m.goal.sum())
+        (16, 100, 1)
+        >>> load_env_model("CartPole-v1")
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: CartPole-v1 has no exact model and no index: supported are \
+toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1), abshape \
+(abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. \
+MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
+    """
+    import gymnasium as gym
+
+    import abshape  # noqa: F401  (registers the abshape ids)
+
+    env_kwargs = dict(env_kwargs or {})
+    if time_limit is not None and (isinstance(time_limit, bool) or int(time_limit) < 1):
+        raise AbshapeError(f"--time-limit is {time_limit}; give an integer >= 1")
+    if _is_minigrid_id(env_id):
+        try:
+            import minigrid  # noqa: F401
+        except ImportError:
+            raise AbshapeError(f"{env_id} is a MiniGrid id, but MiniGrid is not installed; "
+                               "install abshape[minigrid] (pip install 'abshape[minigrid]')"
+                               ) from None
+    if env_id not in gym.registry:
+        raise AbshapeError(f"unknown env id {env_id!r}{did_you_mean(env_id, _registered_ids())}"
+                           f"; supported are {SUPPORTED}")
+    if _is_minigrid_id(env_id):
+        return _minigrid_model(env_id, env_kwargs, 0 if layout_seed is None else layout_seed,
+                               gamma, time_limit)
+    if env_id.startswith("abshape/"):
+        if env_id not in ABSHAPE_IDS:
+            raise AbshapeError(f"{env_id} is an abstract level, not a ground env; supported "
+                               f"abshape ids: {', '.join(ABSHAPE_IDS)}")
+        _check_kwargs(env_id, env_kwargs, layout_seed, "abshape")
+        return _abshape_model(env_id, env_kwargs, gamma, time_limit)
+    _check_kwargs(env_id, env_kwargs, layout_seed, "toy-text")
+    env = _make(env_id, env_kwargs)
+    base = env.unwrapped
+    if not isinstance(getattr(base, "P", None), dict):
+        raise AbshapeError(f"{env_id} has no exact model and no index: supported are "
+                           f"{SUPPORTED}")
+    return _toy_text_model(env_id, env_kwargs, env, gamma, time_limit)
+
+
+def _limit(env: Any, given: int | None) -> int:
+    if given is not None:
+        return int(given)
+    spec = getattr(env, "spec", None)
+    steps = getattr(spec, "max_episode_steps", None)
+    return int(steps) if steps else DEFAULT_TIME_LIMIT
+
+
+def _toy_text_model(env_id: str, env_kwargs: dict[str, Any], env: Any, gamma: float,
+                    time_limit: int | None) -> EnvModel:
+    mdp = TabularMDP.from_gymnasium(env, gamma)
+    goal = goal_transitions(mdp, env_id)
+    if not goal.any():
+        raise AbshapeError(f"{env_id} has no goal: no transition terminates with a positive "
+                           "reward, so success cannot be measured")
+    T = _limit(env, time_limit)
+    base = env.unwrapped
+    positions = None
+    phase = None
+    goal_states = _entered(mdp, goal)
+    if hasattr(base, "nrow") and hasattr(base, "ncol"):  # FrozenLake
+        s = np.arange(mdp.n_states)
+        positions = np.stack([s % base.ncol, s // base.ncol], axis=1)
+    elif hasattr(base, "shape") and len(base.shape) == 2:  # CliffWalking
+        s = np.arange(mdp.n_states)
+        positions = np.stack([s % base.shape[1], s // base.shape[1]], axis=1)
+    elif hasattr(base, "decode") and hasattr(base, "locs"):  # Taxi
+        decoded = np.array([list(base.decode(s)) for s in range(mdp.n_states)])
+        row, col, pas, dest = decoded.T
+        positions = np.stack([col, row], axis=1)
+        phase = np.where(pas == 4, 1, np.where(pas == dest, 2, 0)).astype(np.int64)
+        goal_states = phase == 2  # every delivered state (the others cannot be reached)
+
+    def make() -> Any:
+        return _make(env_id, env_kwargs, max_episode_steps=T)
+
+    return EnvModel(env_id, "toy-text", env_kwargs, None, mdp, goal, goal_states, T, positions,
+                    None, None, make, phase)
+
+
+def _abshape_model(env_id: str, env_kwargs: dict[str, Any], gamma: float,
+                   time_limit: int | None) -> EnvModel:
+    env = _make(env_id, env_kwargs)
+    base = env.unwrapped
+    mdp = base.to_mdp(gamma)
+    goal = goal_transitions(mdp, env_id)
+    T = _limit(env, time_limit)
+    grid = base.grid
+
+    def make() -> Any:
+        return _make(env_id, env_kwargs, max_episode_steps=T)
+
+    # the goal cells: a goal region's inner cells are entered from its other cells only
+    return EnvModel(env_id, "abshape", env_kwargs, None, mdp, goal,
+                    np.asarray(grid.is_goal_cell, dtype=bool), T,
+                    np.asarray(grid.cells, dtype=np.int64), grid,
+                    np.arange(mdp.n_states, dtype=np.int64), make)
+
+
+def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
+                    time_limit: int | None) -> EnvModel:
+    from abshape.envs.maps import GridMap
+    from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
+
+    if isinstance(layout_seed, bool) or int(layout_seed) < 0:
+        raise AbshapeError(f"--layout-seed is {layout_seed}; give an integer >= 0")
+    env = _make(env_id, env_kwargs)
+    model = minigrid_model(env, layout_seed, gamma)
+    mdp = model.mdp
+    index = model.index
+    goal = goal_transitions(mdp, env_id)
+    if not goal.any():
+        raise AbshapeError(f"{env_id} (layout seed {layout_seed}) has no reachable goal tile, "
+                           "so success cannot be measured")
+    T = int(time_limit) if time_limit is not None else int(index.max_steps)
+    W, H = index.width, index.height
+    cells = np.array([k[0] for k in index.keys], dtype=np.int64)
+    positions = np.stack([cells % W, cells // W], axis=1)
+    # the grid as a map: the cells the agent can stand on are free ('G' the goal cells), the
+    # rest (walls, lava, space outside the rooms, objects never moved) are walls '#'
+    base = env.unwrapped
+    base.reset(seed=layout_seed)
+    kinds = [[None if base.grid.get(x, y) is None else base.grid.get(x, y).type
+              for x in range(W)] for y in range(H)]
+    lava = np.array([[k == "lava" for k in row] for row in kinds], dtype=bool)
+    doors = np.array([[k == "door" for k in row] for row in kinds], dtype=bool)
+    stand = np.zeros((H, W), dtype=bool)
+    stand[positions[:, 1], positions[:, 0]] = True
+    stand &= ~lava
+    rows = ["".join("#" if not stand[y, x] else "G" if kinds[y][x] == "goal" else "a"
+                    for x in range(W)) for y in range(H)]
+    start = (int(base.agent_pos[0]), int(base.agent_pos[1]))
+    n_doors = len(index.door_cells)
+    carrying = np.array([int(-1 in k[2 + n_doors:]) for k in index.keys], dtype=np.int64)
+    # the events of a state: the state (open, closed, locked) of each door locked at the start
+    # (it needs a key), and whether a key is carried
+    locked = [2 + i for i in range(n_doors) if index.keys[0][2 + i] == 2]
+    events = np.array([[*(k[i] for i in locked), c] for k, c in zip(index.keys, carrying,
+                                                                    strict=True)], np.int64)
+    event = np.unique(events, axis=0, return_inverse=True)[1].ravel().astype(np.int64)
+    grid = GridMap(f"{env_id}#{layout_seed}", tuple(rows), start, ("G",))
+    cell_of_state = grid.cell_index[positions[:, 1], positions[:, 0]].astype(np.int64)
+
+    def make() -> Any:
+        from gymnasium.wrappers import TimeLimit
+
+        return TimeLimit(MiniGridIndexEnv(_make(env_id, env_kwargs), index), T)
+
+    return EnvModel(env_id, "minigrid", env_kwargs, layout_seed, mdp, goal,
+                    _entered(mdp, goal), T, positions, grid, cell_of_state, make,
+                    door_cells=doors[grid.free_mask], carrying=carrying, event=event)
+
+
+# ----------------------------------------------------------------------------- abstractions
+@dataclass(frozen=True, eq=False)
+class EnvAbstraction:
+    """A partition of the model's states and its abstract MDP.
+
+    Attributes:
+        name: ``rooms``, ``quadrants`` or the partition file's path.
+        labels: the block of each ground state.
+        mdp: the "go to a neighbouring block" MDP (failure 0.1, γ 0.9).
+        potential: Φ = V* of ``mdp`` ∘ φ over the ground states (the checks' potential).
+    """
+
+    name: str
+    labels: IntArray
+    mdp: TabularMDP
+    potential: FloatArray
+
+    @property
+    def n_blocks(self) -> int:
+        """Abstract states."""
+        return self.mdp.n_states
+
+
+def _compact(labels: np.ndarray) -> IntArray:
+    _, inv = np.unique(labels, return_inverse=True)
+    return np.asarray(inv.ravel(), dtype=np.int64)
+
+
+def _quadrant_labels(model: EnvModel) -> IntArray:
+    if model.positions is None:
+        raise AbshapeError(f"quadrants need a grid; {model.env_id} has none: give a partition "
+                           "FILE (one block per state)")
+    pos = model.positions
+    goal = model.goal_states
+    free = pos[~goal] if (~goal).any() else pos
+    xmid = (free[:, 0].min() + free[:, 0].max() + 1) / 2.0
+    ymid = (free[:, 1].min() + free[:, 1].max() + 1) / 2.0
+    quad = (pos[:, 0] >= xmid).astype(np.int64) + 2 * (pos[:, 1] >= ymid)
+    if model.taxi_phase is not None:  # the taxi's quadrant x waiting / in the taxi; delivered
+        lab = np.where(model.taxi_phase == 2, 8, quad + 4 * model.taxi_phase)
+    else:
+        lab = np.where(goal, 4, quad)
+    return _compact(lab)
+
+
+def _split_at_doors(grid: Any, cell_labels: IntArray, doors: BoolArray | None) -> IntArray:
+    """Rooms split where a door separates them; each door joins a neighbouring room.
+
+    A room narrower than 3 cells has no core, so :func:`~abshape.abstraction.find_rooms` joins it
+    to the room behind its door. A door joins the room of its first free neighbour (left, up,
+    right, down).
+    """
+    from scipy import ndimage
+
+    if doors is None or not doors.any():
+        return cell_labels
+    idx = grid.cell_index
+    lab2d = np.full(idx.shape, -1, dtype=np.int64)
+    lab2d[grid.free_mask] = cell_labels
+    door2d = np.zeros(idx.shape, dtype=bool)
+    door2d[grid.free_mask] = doors
+    out = np.full(idx.shape, -1, dtype=np.int64)
+    nxt = 0
+    for b in range(int(cell_labels.max()) + 1):
+        comp, n = ndimage.label((lab2d == b) & ~door2d)
+        out[comp > 0] = comp[comp > 0] - 1 + nxt
+        nxt += n
+    for y, x in zip(*np.nonzero(door2d), strict=True):
+        for dx, dy in ((-1, 0), (0, -1), (1, 0), (0, 1)):
+            if out[y + dy, x + dx] >= 0:
+                out[y, x] = out[y + dy, x + dx]
+                break
+        else:
+            out[y, x] = nxt
+            nxt += 1
+    return _compact(out[grid.free_mask])
+
+
+def _room_labels(model: EnvModel) -> IntArray:
+    from abshape.abstraction import find_rooms
+
+    if model.grid is None or model.cell_of_state is None:
+        raise AbshapeError(f"rooms need walls; {model.env_id} has none to find rooms in: use "
+                           "--abstraction quadrants or a partition FILE")
+    grid = model.grid
+    if model.family == "abshape":
+        cell_labels = np.asarray(grid.cell_region, dtype=np.int64)  # the paper's rooms
+    else:
+        cell_labels = _split_at_doors(grid, find_rooms(grid), model.door_cells)
+    cells = model.cell_of_state
+    # states off the map's cells (on lava): the room of the nearest cell, goal rooms excluded
+    idx = grid.cell_index
+    lab2d = np.full(idx.shape, -1, dtype=np.int64)
+    ok = grid.free_mask.copy()
+    ok[grid.free_mask] = ~grid.is_goal_cell
+    lab2d[ok] = cell_labels[idx[ok]]
+    while True:
+        todo = (lab2d < 0) & ~grid.free_mask
+        grown = lab2d.copy()
+        for dy, dx in ((0, -1), (-1, 0), (0, 1), (1, 0)):
+            shifted = np.full_like(lab2d, -1)
+            ys = slice(max(dy, 0), lab2d.shape[0] + min(dy, 0))
+            yd = slice(max(-dy, 0), lab2d.shape[0] + min(-dy, 0))
+            xs = slice(max(dx, 0), lab2d.shape[1] + min(dx, 0))
+            xd = slice(max(-dx, 0), lab2d.shape[1] + min(-dx, 0))
+            shifted[yd, xd] = lab2d[ys, xs]
+            take = todo & (grown < 0) & (shifted >= 0)
+            grown[take] = shifted[take]
+        if np.array_equal(grown, lab2d):
+            break
+        lab2d = grown
+    pos = model.positions
+    assert pos is not None
+    lab = np.where(cells >= 0, cell_labels[np.maximum(cells, 0)], lab2d[pos[:, 1], pos[:, 0]])
+    lab = np.maximum(lab, 0)
+    if model.event is not None:  # MiniGrid: the room x locked doors' states x key carried
+        lab = lab * (int(model.event.max()) + 1) + model.event
+    return _compact(lab)
+
+
+def _file_labels(model: EnvModel, path: str) -> IntArray:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as err:
+        raise AbshapeError(f"--abstraction {path!r}: cannot read it ({err.strerror}); give "
+                           f"{' or '.join(ABSTRACTIONS)} or a partition file") from None
+    try:
+        data = json.loads(text)
+        values = data.get("labels") if isinstance(data, dict) else data
+    except json.JSONDecodeError:
+        values = text.split()
+    try:
+        lab = np.array([int(v) for v in values], dtype=np.int64)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise AbshapeError(f"--abstraction {path!r}: a partition file holds one integer block "
+                           "per state (a JSON list, {\"labels\": [...]}, or whitespace-separated"
+                           " integers)") from None
+    S = model.mdp.n_states
+    if lab.shape != (S,):
+        raise AbshapeError(f"--abstraction {path!r} has {lab.size} labels, but {model.env_id} "
+                           f"has {S} states: give one block per state")
+    if (lab < 0).any():
+        raise AbshapeError(f"--abstraction {path!r}: label {int(lab.min())} is negative; "
+                           "blocks are 0, 1, ...")
+    return _compact(lab)
+
+
+def build_abstraction(model: EnvModel, spec: str) -> EnvAbstraction:
+    """The abstraction ``spec`` (``rooms``, ``quadrants`` or a partition file) of ``model``.
+
+    Raises:
+        AbshapeError: for an abstraction the env does not fit (rooms without walls, quadrants
+            without a grid), a file with the wrong number of states, or a partition that mixes
+            goal and non-goal states (Assumption 4).
+
+    Example:
+        FrozenLake 4x4: four quadrants and the goal cell.
+
+        >>> a = build_abstraction(load_env_model("FrozenLake-v1"), "quadrants")
+        >>> a.n_blocks, a.labels.reshape(4, 4).tolist()
+        (5, [[0, 0, 1, 1], [0, 0, 1, 1], [2, 2, 3, 3], [2, 2, 3, 4]])
+    """
+    from abshape.abstraction import partition_abstract_mdp
+
+    if spec == "quadrants":
+        labels = _quadrant_labels(model)
+    elif spec == "rooms":
+        labels = _room_labels(model)
+    elif os.path.exists(spec):
+        labels = _file_labels(model, spec)
+    else:
+        raise AbshapeError(f"--abstraction {spec!r} is neither {' nor '.join(ABSTRACTIONS)} "
+                           f"nor a file{did_you_mean(spec, ABSTRACTIONS)}")
+    try:
+        amdp = partition_abstract_mdp(model.mdp, labels, ABSTRACT_FAIL_PROB, ABSTRACT_GAMMA,
+                                      goals=model.goal_states)
+    except AbshapeError as err:
+        raise AbshapeError(f"--abstraction {spec}: {err}") from None
+    values = value_iteration(amdp).values
+    return EnvAbstraction(spec, labels, amdp, np.asarray(values[labels], dtype=np.float64))
+
+
+# ----------------------------------------------------------------------------- checks
+@dataclass(frozen=True)
+class ModelChecks:
+    """The paper's assumptions an env breaks, measured on the model and the potential.
+
+    Attributes:
+        failure_terminations: terminating transitions with reward <= 0 out of states an
+            episode can reach (holes, lava): ends that are not goals.
+        failure_potential_max: the largest Φ(s') at such an end (None without one): with the
+            potential kept there, dying in s' earns γ Φ(s') more than with it zeroed.
+        goal_reward_min: the smallest reward of a goal transition.
+        potential_before_goal_max: the largest Φ(s) of a state a goal transition leaves.
+        last_step_shaped_min: the smallest shaped reward r + γ Φ(s') − Φ(s) of a goal
+            transition (the potential kept): negative means reaching the goal is punished.
+        warnings: one line per broken assumption.
+    """
+
+    failure_terminations: int
+    failure_potential_max: float | None
+    goal_reward_min: float
+    potential_before_goal_max: float
+    last_step_shaped_min: float
+    warnings: tuple[str, ...]
+
+
+def _reachable(mdp: TabularMDP) -> BoolArray:
+    """States an episode can be in: reached from the start by non-terminating transitions."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    src = np.repeat(np.arange(mdp.n_states), np.diff(mdp.ptr).reshape(mdp.n_states, -1).sum(1))
+    keep = ~mdp.terminated & (mdp.prob > 0)
+    graph = csr_matrix((np.ones(int(keep.sum())), (src[keep], mdp.next_state[keep])),
+                       shape=(mdp.n_states, mdp.n_states))
+    seen = np.zeros(mdp.n_states, dtype=bool)
+    for s in np.flatnonzero(mdp.initial > 0):
+        if not seen[s]:
+            seen[breadth_first_order(graph, int(s), directed=True,
+                                     return_predecessors=False)] = True
+    return seen
+
+
+def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode: str,
+                 shaped: bool = True) -> ModelChecks:
+    """Measure failure terminations and the goal reward against Φ (module docstring, step 3).
+
+    Example:
+        FrozenLake 4x4 has holes; its goal pays 1 against Φ <= 0.989 before it.
+
+        >>> m = load_env_model("FrozenLake-v1")
+        >>> c = model_checks(m, build_abstraction(m, "quadrants").potential, 0.99, "kept")
+        >>> c.failure_terminations > 0, round(c.last_step_shaped_min, 4), len(c.warnings)
+        (True, 0.011, 1)
+    """
+    mdp = model.mdp
+    src = np.repeat(np.arange(mdp.n_states), np.diff(mdp.ptr).reshape(mdp.n_states, -1).sum(1))
+    live = _reachable(mdp)[src] & (mdp.prob > 0)
+    fail = live & mdp.terminated & ~model.goal & (mdp.reward <= 0)
+    goal = live & model.goal
+    phi = np.asarray(potential, dtype=np.float64)
+    n_fail = int(fail.sum())
+    fail_phi = float(phi[mdp.next_state[fail]].max()) if n_fail else None
+    r_goal = mdp.reward[goal]
+    shaped_last = r_goal + gamma * phi[mdp.next_state[goal]] - phi[src[goal]]
+    checks_min = float(shaped_last.min()) if goal.any() else math.nan
+    out: list[str] = []
+    if shaped and n_fail and end_mode == "kept" and fail_phi is not None and fail_phi > 0:
+        out.append(
+            f"{model.env_id} terminates in failure ({n_fail} transitions end with reward <= 0, "
+            "e.g. holes or lava) while the shaping keeps the potential at episode ends: dying "
+            f"in a valuable block is rewarded (up to γΦ = {gamma * fail_phi:.3g}); consider "
+            "--end-mode zeroed")
+    if shaped and goal.any() and checks_min < 0:
+        out.append(
+            f"{model.env_id}'s goal reward (min {float(r_goal.min()):.3g}) is below the "
+            f"potential before the goal (max Φ {float(phi[src[goal]].max()):.3g}): the last "
+            f"step into the goal is shaped to {checks_min:.3g} < 0, so reaching the goal is "
+            "punished")
+    return ModelChecks(n_fail, fail_phi, float(r_goal.min()) if goal.any() else math.nan,
+                       float(phi[src[goal]].max()) if goal.any() else math.nan, checks_min,
+                       tuple(out))
+
+
+# ----------------------------------------------------------------------------- success
+def success_mdp(model: EnvModel) -> TabularMDP:
+    """The success model: ``model``'s transitions, reward 1 on goal transitions, 0 elsewhere.
+
+    Its γ is 1: its value within T steps is the probability of reaching a goal within T.
+    """
+    m = model.mdp
+    return TabularMDP(m.n_states, m.n_actions, m.ptr, m.next_state, m.prob,
+                      model.goal.astype(np.float64), m.terminated, m.initial, 1.0)
+
+
+def policy_success(success: TabularMDP, policy: np.ndarray, time_limit: int) -> float:
+    """P(goal within ``time_limit`` steps) of ``policy`` from the start distribution.
+
+    ``policy``: (S,) actions or (S, A) probabilities; evaluated by
+    :func:`abshape.mdp.finite_horizon_evaluation` on the success model.
+    """
+    ret, _ = finite_horizon_evaluation(success, policy, time_limit)
+    return float(success.initial @ ret)
+
+
+def greedy_success(success: TabularMDP, q: np.ndarray, time_limit: int) -> float:
+    """:func:`policy_success` of the greedy policy of ``q``, uniform over exact ties.
+
+    The policy of the engine's exact evaluation: :func:`abshape.mdp.greedy_policy` with tol 0.
+    """
+    return policy_success(success, greedy_policy(q), time_limit)
+
+
+def optimal_success_probability(success: TabularMDP, time_limit: int) -> float:
+    """The maximum over policies of P(goal within ``time_limit`` steps) from the start distribution.
+
+    Finite-horizon value iteration on the success model (γ = 1): V_0 = 0 and
+    V_{k+1}(s) = max_a Σ_s' T(s, a, s') (g(s, a, s') + [not terminated] V_k(s')), k < T; the
+    optimal policy may depend on the time left, as the time limit makes it.
+
+    Example:
+        A coin flip per step (heads: goal): within 3 steps, 1 - 1/8.
+
+        >>> m = TabularMDP.from_transitions(2, 1, [(0, 0, 1, .5, 1., True),
+        ...     (0, 0, 0, .5, 0., False), (1, 0, 1, 1., 0., True)], initial=[1, 0], gamma=1.0)
+        >>> optimal_success_probability(m, 3)
+        0.875
+    """
+    S, A = success.n_states, success.n_actions
+    cont = np.where(success.terminated, 0.0, 1.0) * success.prob
+    gain = success.prob * success.reward
+    starts = success.ptr[:-1]
+    v = np.zeros(S)
+    for _ in range(int(time_limit)):
+        q = np.add.reduceat(gain + cont * v[success.next_state], starts).reshape(S, A)
+        v = q.max(axis=1)
+    return float(success.initial @ v)
+
+
+def steps_to_success(steps: Sequence[int], success: Sequence[float],
+                     threshold: float = SUCCESS_THRESHOLD) -> int | None:
+    """The first evaluation step from which success stays >= ``threshold`` to the end.
+
+    Example:
+        >>> steps_to_success([0, 10, 20, 30], [0.0, 0.95, 0.5, 0.92]), \
+steps_to_success([0, 10], [1.0, 0.5])
+        (30, None)
+    """
+    ok = np.asarray(success) >= threshold
+    if not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    first = 0 if bad.size == 0 else int(bad[-1]) + 1
+    return int(steps[first])
+
+
+# ----------------------------------------------------------------------------- replays
+def replay_q(mdp: TabularMDP, config: Any, seed: int, potential: np.ndarray | None,
+             steps: int, arrays: Any = None) -> np.ndarray:
+    """The evaluated table of the engine's run (``config``, ``seed``) after ``steps`` steps.
+
+    The run's kernel stopped at ``steps``, its schedules those of the full run
+    (``config.total_steps``): bit for bit the full run's table at that step (module
+    docstring), without any evaluation.
+    """
+    from abshape.agents.engine import (
+        DelayedParams,
+        RunSettings,
+        model_arrays,
+        q_params,
+        run_delayed_q_kernel,
+        run_q_kernel,
+    )
+    from abshape.agents.kernels import seed_state
+    from abshape.agents.registry import learner_spec
+
+    model = model_arrays(mdp) if arrays is None else arrays
+    run = RunSettings(int(steps), config.time_limit, max(1, int(steps)), 0, False)
+    if steps == 0:
+        init = 1.0 / (1.0 - mdp.gamma) if config.algorithm == "delayed_q" else config.q_init
+        return np.full((mdp.n_states, mdp.n_actions), float(init))
+    if config.algorithm == "delayed_q":
+        out = run_delayed_q_kernel(model, mdp.n_states, seed_state(seed, 0), seed_state(seed, 1),
+                                   DelayedParams.of(config, mdp.gamma), run)
+    else:
+        phi = np.zeros(mdp.n_states) if potential is None else np.asarray(potential, np.float64)
+        out = run_q_kernel(model, phi, learner_spec(config.algorithm).two_tables,
+                           float(config.q_init), seed_state(seed, 0), seed_state(seed, 1),
+                           q_params(config, mdp.gamma), run)
+    return np.asarray(out[0])
+
+
+# ----------------------------------------------------------------------------- the run
+@dataclass(frozen=True)
+class EnvResult:
+    """What :func:`train_on_env` returns; :meth:`to_dict` is ``abshape env --json``.
+
+    Attributes:
+        env: the env id.
+        env_kwargs: its ``gym.make`` keyword arguments.
+        layout_seed: MiniGrid's layout seed (None elsewhere).
+        learner: the learner's name (:data:`LEARNERS`).
+        abstraction: the abstraction's name (its potential shapes ``ours`` and SB3).
+        seeds: the seeds, one run each.
+        steps: ground env steps per seed.
+        time_limit: the ground time limit.
+        gamma: the ground learner's discount.
+        end_mode: the potential at episode ends (shaped learners).
+        n_states: the exact model's states.
+        n_actions: its actions.
+        abstract_states: the abstract MDP's states.
+        eval_steps: the steps of the evaluations.
+        success_curves: per seed, the greedy policy's exact success at each evaluation.
+        success_rate: the final success, mean over seeds.
+        success_rate_per_seed: the final success of each seed.
+        steps_to_90pct_success: per seed, the first evaluation from which success stays >= 0.9
+            to the end (None: never).
+        steps_to_90pct_of_optimal: the same for success >= 0.9 x ``optimal_success_rate`` (for
+            envs where no policy reaches 0.9, such as slippery FrozenLake).
+        optimal_success_rate: the best success any policy reaches within the time limit.
+        steps_per_s: ground training steps per second (all seeds; evaluation excluded).
+        wall_s: seconds of the training.
+        eval_s: seconds of the evaluation (replays included).
+        warnings: the broken assumptions (:class:`ModelChecks`).
+        checks: the measured checks.
+        success_definition: what counts as success.
+    """
+
+    env: str
+    env_kwargs: dict[str, Any]
+    layout_seed: int | None
+    learner: str
+    abstraction: str
+    seeds: tuple[int, ...]
+    steps: int
+    time_limit: int
+    gamma: float
+    end_mode: str
+    n_states: int | None
+    n_actions: int
+    abstract_states: int
+    eval_steps: tuple[int, ...]
+    success_curves: tuple[tuple[float, ...], ...]
+    success_rate: float
+    success_rate_per_seed: tuple[float, ...]
+    steps_to_90pct_success: tuple[int | None, ...]
+    steps_to_90pct_of_optimal: tuple[int | None, ...]
+    optimal_success_rate: float | None
+    steps_per_s: float
+    wall_s: float
+    eval_s: float
+    warnings: tuple[str, ...]
+    checks: ModelChecks
+    success_definition: str
+
+    TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``abshape env --json``."""
+        c = self.checks
+        return {
+            "env": self.env, "env_kwargs": self.env_kwargs, "layout_seed": self.layout_seed,
+            "learner": self.learner, "abstraction": self.abstraction,
+            "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
+            "gamma": self.gamma, "end_mode": self.end_mode, "n_states": self.n_states,
+            "n_actions": self.n_actions, "abstract_states": self.abstract_states,
+            "success_rate": self.success_rate,
+            "success_rate_per_seed": list(self.success_rate_per_seed),
+            "steps_to_90pct_success": list(self.steps_to_90pct_success),
+            "steps_to_90pct_of_optimal": list(self.steps_to_90pct_of_optimal),
+            "optimal_success_rate": self.optimal_success_rate,
+            "steps_per_s": self.steps_per_s, "wall_s": self.wall_s, "eval_s": self.eval_s,
+            "warnings": list(self.warnings),
+            "failure_terminations": {"transitions": c.failure_terminations,
+                                     "max_potential_at_failure": c.failure_potential_max},
+            "goal_reward_vs_potential": {
+                "min_goal_reward": c.goal_reward_min,
+                "max_potential_before_goal": c.potential_before_goal_max,
+                "min_last_step_shaped_reward": c.last_step_shaped_min},
+            "success_definition": self.success_definition,
+            "eval_steps": list(self.eval_steps),
+            "success_curves": [list(c) for c in self.success_curves],
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class EnvPlan:
+    """Everything :func:`train_on_env` checked before training (:func:`plan_env_run`)."""
+
+    model: EnvModel
+    abstraction: EnvAbstraction
+    checks: ModelChecks
+    learner: str
+    steps: int
+    seeds: tuple[int, ...]
+    eval_every: int
+    gamma: float
+    end_mode: str
+    workers: int
+
+
+def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
+                 layout_seed: int | None = None, abstraction: str | None = None,
+                 learner: str = "ours", steps: int = 200_000, seeds: Sequence[int] = range(5),
+                 gamma: float = 0.99, time_limit: int | None = None,
+                 eval_every: int | None = None, end_mode: str = "kept",
+                 workers: int | None = None) -> EnvPlan:
+    """Validate everything and build the model, abstraction and checks; no training.
+
+    ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
+    ``quadrants``.
+
+    Raises:
+        AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
+    """
+    if learner not in LEARNERS:
+        raise AbshapeError(f"--learner {learner!r} is not one of {', '.join(LEARNERS)}"
+                           f"{did_you_mean(learner, LEARNERS)}")
+    if end_mode not in ("kept", "zeroed"):
+        raise AbshapeError(f"--end-mode {end_mode!r}: use kept (the paper's) or zeroed")
+    if not 0.0 < gamma < 1.0:
+        raise AbshapeError(f"--gamma is {gamma}; it must be in (0, 1)")
+    if isinstance(steps, bool) or int(steps) < 1:
+        raise AbshapeError(f"--steps is {steps}; give an integer >= 1")
+    seed_list = tuple(int(s) for s in seeds)
+    if not seed_list or min(seed_list) < 0:
+        raise AbshapeError("give at least one seed, each >= 0")
+    if learner.startswith("sb3-"):
+        try:
+            import stable_baselines3  # noqa: F401
+            import torch  # noqa: F401
+        except ImportError:
+            raise AbshapeError(f"--learner {learner} needs Stable-Baselines3; install "
+                               "abshape[sb3]") from None
+    model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit)
+    if learner == "delayed_q" and (model.mdp.reward.min() < 0 or model.mdp.reward.max() > 1):
+        raise AbshapeError(f"--learner delayed_q assumes rewards in [0, 1]; {env_id}'s span "
+                           f"[{model.mdp.reward.min():g}, {model.mdp.reward.max():g}]: use "
+                           "another learner")
+    if abstraction is None:
+        abstraction = "rooms" if model.grid is not None else "quadrants"
+    abst = build_abstraction(model, abstraction)
+    shaped = learner in ("ours", "sb3-dqn", "sb3-ppo")
+    checks = model_checks(model, abst.potential, gamma, end_mode, shaped)
+    every = max(1, math.ceil(steps / DEFAULT_EVALUATIONS)) if eval_every is None else eval_every
+    if isinstance(every, bool) or int(every) < 1:
+        raise AbshapeError(f"--eval-every is {every}; give an integer >= 1")
+    n_workers = workers or available_cores()
+    return EnvPlan(model, abst, checks, learner, int(steps), seed_list, int(every), gamma,
+                   end_mode, int(n_workers))
+
+
+def _eval_points(steps: int, every: int) -> list[int]:
+    pts = list(range(0, steps + 1, every))
+    if pts[-1] != steps:
+        pts.append(steps)
+    return pts
+
+
+def _tabular_configs(plan: EnvPlan) -> tuple[Any, Any]:
+    from abshape.agents.config import TabularConfig
+
+    T = plan.model.time_limit
+    abstract = TabularConfig("q_learning", ABSTRACT_STEPS, ABSTRACT_TIME_LIMIT,
+                             eval_every=1000, eval_episodes=0, exact_eval=False)
+    # no evaluation inside the runs: the success curve comes from the replays
+    ground = TabularConfig("q_learning", plan.steps, T, eval_every=plan.eval_every,
+                           eval_episodes=0, exact_eval=False)
+    if plan.learner == "ours":
+        ground = ground.replace(algorithm="active_passive", epsilon_start=0.5,
+                                end_mode=plan.end_mode)
+    elif plan.learner == "delayed_q":
+        ground = ground.replace(algorithm="delayed_q", delayed_epsilon1=0.005)
+    return abstract, ground
+
+
+def _abstract_values(plan: EnvPlan, config: Any) -> list[FloatArray]:
+    """Per seed, the abstract level's passive values (the top level of the hierarchy)."""
+    from abshape.agents.engine import train_tabular
+    from abshape.hierarchy import derive_seed
+
+    runs = train_tabular(plan.abstraction.mdp, config, [derive_seed(s, 0) for s in plan.seeds],
+                         workers=min(plan.workers, len(plan.seeds)))
+    return [np.asarray(r.q_passive.max(axis=1)) for r in runs]
+
+
+def _train_tabular(plan: EnvPlan) -> tuple[list[np.ndarray], list[int], list[Any], float, Any]:
+    """(final tables, run seeds, potentials, training seconds, ground config)."""
+    from abshape.agents.engine import train_tabular
+    from abshape.hierarchy import Level, train_hierarchy
+    from abshape.shaping import TabularMapping
+
+    abstract_cfg, ground_cfg = _tabular_configs(plan)
+    mdp = plan.model.mdp
+    t0 = time.perf_counter()
+    if plan.learner == "ours":
+        a = plan.abstraction
+        levels = [Level("abstract", a.mdp, abstract_cfg),
+                  Level("ground", mdp, ground_cfg,
+                        mapping=TabularMapping(a.labels, a.n_blocks, require_surjective=True))]
+        res = train_hierarchy(levels, plan.seeds, workers=plan.workers)
+        runs = list(res.ground)
+        pots = res.potentials[1]
+        assert pots is not None
+        potentials: list[Any] = [pots[i] for i in range(len(runs))]
+    else:
+        runs = train_tabular(mdp, ground_cfg, plan.seeds, workers=plan.workers)
+        potentials = [None] * len(runs)
+    wall = time.perf_counter() - t0
+    return [r.q_passive for r in runs], [r.seed for r in runs], potentials, wall, ground_cfg
+
+
+def _tabular_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
+    from abshape.agents.engine import model_arrays
+
+    finals, run_seeds, potentials, wall, cfg = _train_tabular(plan)
+    t0 = time.perf_counter()
+    mdp = plan.model.mdp
+    arrays = model_arrays(mdp)
+    points = _eval_points(plan.steps, plan.eval_every)
+    T = plan.model.time_limit
+    jobs = [(i, t) for i in range(len(finals)) for t in points]
+
+    def one(job: tuple[int, int]) -> float:
+        i, t = job
+        q = finals[i] if t == plan.steps else replay_q(mdp, cfg, run_seeds[i], potentials[i], t,
+                                                       arrays)
+        return greedy_success(success, q, T)
+
+    with ThreadPoolExecutor(max(1, plan.workers)) as pool:
+        values = list(pool.map(one, jobs))
+    # the replays' promise, checked where it is cheapest: the replay to the end is the run
+    if len(points) > 1:
+        q_end = replay_q(mdp, cfg, run_seeds[0], potentials[0], plan.steps, arrays)
+        if not np.array_equal(q_end, finals[0]):
+            raise AbshapeError("internal: replaying the engine's run did not reproduce it; the "
+                               "success curve cannot be computed (please report this)")
+    curves = [values[i * len(points):(i + 1) * len(points)] for i in range(len(finals))]
+    return curves, wall, time.perf_counter() - t0
+
+
+def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
+    import torch
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from abshape.shaping import PotentialShaping
+
+    abstract_cfg, _ = _tabular_configs(plan)
+    values = _abstract_values(plan, abstract_cfg)
+    T = plan.model.time_limit
+    S = plan.model.mdp.n_states
+    points = _eval_points(plan.steps, plan.eval_every)
+    states = np.arange(S)
+    torch.set_num_threads(1)
+    curves: list[list[float]] = []
+    train_s = 0.0
+    eval_s = 0.0
+
+    def evaluate(agent: Any) -> float:
+        actions, _ = agent.predict(states, deterministic=True)
+        return policy_success(success, np.asarray(actions, dtype=np.int64).reshape(S), T)
+
+    for seed, v in zip(plan.seeds, values, strict=True):
+        env = PotentialShaping(plan.model.make_env(), potential=v[plan.abstraction.labels],
+                               gamma=plan.gamma, end_mode=plan.end_mode)
+        curve: list[float] = []
+        spent = [0.0]
+
+        class Evaluations(BaseCallback):
+            def __init__(self, curve: list[float], spent: list[float]) -> None:
+                super().__init__()
+                self.curve = curve
+                self.spent = spent
+
+            def _on_step(self) -> bool:
+                c = self.curve
+                if len(c) < len(points) and self.num_timesteps >= points[len(c)]:
+                    t = time.perf_counter()
+                    c.append(evaluate(self.model))
+                    self.spent[0] += time.perf_counter() - t
+                return True
+
+        if plan.learner == "sb3-dqn":
+            agent: Any = DQN("MlpPolicy", env, gamma=plan.gamma, learning_rate=1e-3,
+                             buffer_size=min(50_000, plan.steps), learning_starts=min(
+                                 1000, plan.steps // 10), batch_size=64, train_freq=4,
+                             target_update_interval=500, exploration_fraction=0.5,
+                             exploration_final_eps=0.05, policy_kwargs={"net_arch": [64, 64]},
+                             seed=seed, device="cpu", verbose=0)
+        else:
+            n_steps = max(8, min(512, plan.steps))
+            agent = PPO("MlpPolicy", env, gamma=plan.gamma, n_steps=n_steps,
+                        batch_size=min(64, n_steps), policy_kwargs={"net_arch": [64, 64]},
+                        seed=seed, device="cpu", verbose=0)
+        t0 = time.perf_counter()
+        curve.append(evaluate(agent))
+        spent[0] = time.perf_counter() - t0
+        agent.learn(total_timesteps=plan.steps, callback=Evaluations(curve, spent))
+        total = time.perf_counter() - t0
+        while len(curve) < len(points):  # PPO collects whole rollouts: evaluate what is left
+            curve.append(evaluate(agent))
+        curves.append(curve)
+        eval_s += spent[0]
+        train_s += total - spent[0]
+    return curves, train_s, eval_s
+
+
+def _success_definition(model: EnvModel) -> str:
+    what = ("entering the goal cell (every termination of CliffWalking)"
+            if model.env_id.startswith("CliffWalking")
+            else "a goal transition: terminated with a positive reward")
+    return (f"P(reaching a goal within {model.time_limit} steps) of the greedy policy (ties "
+            f"uniform), exact on the model; a goal is {what}, never any termination")
+
+
+def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
+    """Train a learner on an env and measure its greedy success exactly (module docstring).
+
+    Args:
+        plan_or_id: an :class:`EnvPlan` (from :func:`plan_env_run`) or an env id.
+        **kwargs: with an env id, :func:`plan_env_run`'s keyword arguments.
+
+    Returns:
+        The :class:`EnvResult`. The plan's warnings are issued (:func:`warnings.warn`, one
+        each) before training.
+
+    Example:
+        Deterministic FrozenLake 4x4: Q-learning finds the 6-step path within 5k steps.
+
+        >>> r = train_on_env("FrozenLake-v1", env_kwargs={"is_slippery": False},
+        ...                  learner="q_learning", steps=5000, seeds=[0, 1])
+        >>> r.success_rate, r.optimal_success_rate, r.n_states, r.abstract_states
+        (1.0, 1.0, 16, 5)
+    """
+    plan = plan_or_id if isinstance(plan_or_id, EnvPlan) else plan_env_run(plan_or_id, **kwargs)
+    for message in plan.checks.warnings:
+        warnings.warn(message, stacklevel=2)
+    model = plan.model
+    success = success_mdp(model)
+    if plan.learner.startswith("sb3-"):
+        curves, wall, eval_s = _sb3_curves(plan, success)
+    else:
+        curves, wall, eval_s = _tabular_curves(plan, success)
+    points = _eval_points(plan.steps, plan.eval_every)
+    finals = tuple(float(c[-1]) for c in curves)
+    shaped = plan.learner != "q_learning" and plan.learner != "delayed_q"
+    optimal = optimal_success_probability(success, model.time_limit)
+    return EnvResult(
+        env=model.env_id, env_kwargs=model.env_kwargs, layout_seed=model.layout_seed,
+        learner=plan.learner, abstraction=plan.abstraction.name, seeds=plan.seeds,
+        steps=plan.steps, time_limit=model.time_limit, gamma=plan.gamma,
+        end_mode=plan.end_mode if shaped else "none", n_states=model.mdp.n_states,
+        n_actions=model.mdp.n_actions, abstract_states=plan.abstraction.n_blocks,
+        eval_steps=tuple(points), success_curves=tuple(tuple(float(x) for x in c)
+                                                       for c in curves),
+        success_rate=float(np.mean(finals)), success_rate_per_seed=finals,
+        steps_to_90pct_success=tuple(steps_to_success(points, c) for c in curves),
+        steps_to_90pct_of_optimal=tuple(
+            steps_to_success(points, c, SUCCESS_THRESHOLD * optimal - 1e-12) for c in curves),
+        optimal_success_rate=optimal,
+        steps_per_s=plan.steps * len(plan.seeds) / wall if wall > 0 else math.inf,
+        wall_s=wall, eval_s=eval_s, warnings=plan.checks.warnings, checks=plan.checks,
+        success_definition=_success_definition(model))

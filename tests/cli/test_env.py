@@ -1,0 +1,324 @@
+"""``abshape env``: exact success on envs users bring, checks, errors, determinism.
+
+The expectations are computed independently of :mod:`abshape.experiments.envs`: backward
+induction in plain Python on the env's own ``P``, Monte Carlo in the real env, hand-computed
+potentials.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from abshape.agents.config import TabularConfig
+from abshape.agents.engine import train_tabular
+from abshape.cli import main
+from abshape.core import AbshapeError
+from abshape.experiments import envs
+from abshape.mdp import finite_horizon_evaluation, greedy_policy
+
+TIMING = envs.EnvResult.TIMING_KEYS
+ABSTRACT_NEXT_TO_GOAL = 0.9 / (1 - 0.1 * 0.9)  # V* of a block one move from the goal block
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
+    assert main(["env", *args, "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    # every warning is one line on stderr, printed before training (and in the JSON)
+    assert captured.err.splitlines() == [f"abshape env: warning: {w}" for w in out["warnings"]]
+    return out
+
+
+def success_by_hand(P: dict, policy, horizon: int, start: int = 0) -> float:
+    """P(goal within ``horizon``) by backward induction on the env's own P, in plain Python.
+
+    ``policy(s, k)`` gives action probabilities with k steps left (None: the optimal policy,
+    maximising over actions). A goal is a terminating entry with reward > 0.
+    """
+    n_states, n_actions = len(P), len(P[0])
+    v = [0.0] * n_states
+    for k in range(1, horizon + 1):
+        new = []
+        for s in range(n_states):
+            qs = [sum(p * ((1.0 if done and r > 0 else 0.0) + (0.0 if done else v[s2]))
+                      for p, s2, r, done in P[s][a]) for a in range(n_actions)]
+            new.append(max(qs) if policy is None else
+                       sum(w * q for w, q in zip(policy(s, k), qs, strict=True)))
+        v = new
+    return v[start]
+
+
+# ----------------------------------------------------------------------------- success
+def test_frozenlake_4x4_deterministic_q_learning_reaches_the_goal(capsys):
+    out = run_json(capsys, "FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}',
+                   "--learner", "q_learning", "--steps", "5000", "--seeds", "2")
+    # a deterministic 6-move path exists, so the best policy succeeds surely
+    assert out["optimal_success_rate"] == 1.0
+    assert out["success_rate"] == 1.0 and out["success_rate_per_seed"] == [1.0, 1.0]
+    assert all(s is not None and s <= 5000 for s in out["steps_to_90pct_success"])
+    for key in ("env", "learner", "n_states", "abstract_states", "success_rate",
+                "success_rate_per_seed", "steps_to_90pct_success", "steps_per_s",
+                "optimal_success_rate", "warnings", "failure_terminations",
+                "goal_reward_vs_potential", "steps_to_90pct_of_optimal"):
+        assert key in out
+    assert (out["env"], out["learner"], out["n_states"], out["abstract_states"]) == (
+        "FrozenLake-v1", "q_learning", 16, 5)
+    assert out["warnings"] == []  # nothing is shaped
+    # each curve's last point is the final success, and steps_to_90pct is read off the curve
+    for curve, final, first in zip(out["success_curves"], out["success_rate_per_seed"],
+                                   out["steps_to_90pct_success"], strict=True):
+        assert curve[-1] == final
+        k = out["eval_steps"].index(first)
+        assert min(curve[k:]) >= 0.9 and (k == 0 or curve[k - 1] < 0.9)
+
+
+def test_optimal_success_of_frozenlake_8x8_slippery_matches_an_independent_computation():
+    env = gym.make("FrozenLake8x8-v1")
+    model = envs.load_env_model("FrozenLake8x8-v1")
+    assert model.time_limit == 200
+    ours = envs.optimal_success_probability(envs.success_mdp(model), model.time_limit)
+    by_hand = success_by_hand(env.unwrapped.P, None, model.time_limit)
+    assert ours == pytest.approx(by_hand, abs=1e-12)
+    assert 0.5 < ours < 1.0  # slippery: some start moves may slide into a hole
+
+
+def test_optimal_success_is_what_the_optimal_policy_scores_in_the_real_env():
+    # FrozenLake-v1 with the 8x8 map keeps FrozenLake-v1's time limit, 100 steps.
+    env = gym.make("FrozenLake-v1", map_name="8x8")
+    P = env.unwrapped.P
+    model = envs.load_env_model("FrozenLake-v1", {"map_name": "8x8"})
+    assert model.time_limit == 100
+    p = envs.optimal_success_probability(envs.success_mdp(model), 100)
+    # the optimal (time-dependent) policy by hand, then rolled out in the env itself
+    n = len(P)
+    best = np.zeros((101, n), dtype=int)
+    v = [0.0] * n
+    for k in range(1, 101):
+        qs = [[sum(q * ((r > 0 and d) + (0.0 if d else v[s2])) for q, s2, r, d in P[s][a])
+               for a in range(4)] for s in range(n)]
+        best[k] = [int(np.argmax(q)) for q in qs]
+        v = [max(q) for q in qs]
+    episodes, wins = 2000, 0
+    obs, _ = env.reset(seed=7)
+    for _ in range(episodes):
+        obs, _ = env.reset()
+        for t in range(100):
+            obs, r, terminated, truncated, _ = env.step(int(best[100 - t, obs]))
+            if terminated or truncated:
+                break
+        wins += r > 0
+    sigma = np.sqrt(p * (1 - p) / episodes)
+    assert abs(wins / episodes - p) < 5 * sigma
+
+
+def test_success_is_reaching_a_goal_not_any_termination():
+    # An untrained table (all zero: ties everywhere) acts uniformly at random: on slippery 8x8
+    # FrozenLake it nearly always ends in a hole, which is no success.
+    env = gym.make("FrozenLake-v1", map_name="8x8")
+    model = envs.load_env_model("FrozenLake-v1", {"map_name": "8x8"})
+    success = envs.greedy_success(envs.success_mdp(model), np.zeros((64, 4)), 100)
+    by_hand = success_by_hand(env.unwrapped.P, lambda s, k: [0.25] * 4, 100)
+    assert success == pytest.approx(by_hand, abs=1e-12)
+    assert success < 0.01
+    _, length = finite_horizon_evaluation(model.mdp, greedy_policy(np.zeros((64, 4))), 100)
+    assert length[0] < 50  # the random walk does terminate, early: in holes
+
+
+def test_replays_reproduce_the_engine_run_at_every_evaluation():
+    model = envs.load_env_model("FrozenLake-v1", {"map_name": "8x8"})
+    mdp = model.mdp
+    phi = np.linspace(0.0, 1.0, 64)
+    for algorithm, pot in (("q_learning", None), ("active_passive", phi), ("delayed_q", None)):
+        cfg = TabularConfig(algorithm, 6000, 100, eval_every=1000, eval_episodes=0,
+                            delayed_m=5)
+        [run] = train_tabular(mdp, cfg, [3], potential=pot, workers=1)
+        assert np.array_equal(envs.replay_q(mdp, cfg, 3, pot, 6000), run.q_passive)
+        # the engine's own exact evaluation at step t is that of the table replayed to t
+        for k, t in enumerate(run.eval_step.tolist()):
+            q = envs.replay_q(mdp, cfg, 3, pot, t)
+            ret, _ = finite_horizon_evaluation(mdp, greedy_policy(q), 100)
+            assert ret[0] == pytest.approx(run.exact_return[k], abs=1e-9), (algorithm, t)
+
+
+# ----------------------------------------------------------------------------- abstractions
+def test_quadrants_keep_the_goal_apart_and_a_file_gives_the_same_abstraction(tmp_path):
+    model = envs.load_env_model("FrozenLake-v1", {"map_name": "8x8"})
+    q = envs.build_abstraction(model, "quadrants")
+    grid = q.labels.reshape(8, 8)
+    assert grid[7, 7] == 4 and (q.labels == 4).sum() == 1  # the goal cell alone
+    assert grid[0, 0] == 0 and grid[0, 7] == 1 and grid[7, 0] == 2 and grid[6, 6] == 3
+    assert q.potential[63] == 0.0
+    assert q.potential[62] == pytest.approx(ABSTRACT_NEXT_TO_GOAL)  # quadrant 3 borders the goal
+    path = tmp_path / "quadrants.json"
+    path.write_text(json.dumps(q.labels.tolist()))
+    f = envs.build_abstraction(model, str(path))
+    assert np.array_equal(f.labels, q.labels) and np.array_equal(f.potential, q.potential)
+
+
+def test_taxi_quadrants_are_taxi_quadrant_times_passenger_phase():
+    model = envs.load_env_model("Taxi-v4")
+    a = envs.build_abstraction(model, "quadrants")
+    assert a.n_blocks == 9  # 4 quadrants x (waiting, in the taxi) + delivered
+    base = gym.make("Taxi-v4").unwrapped
+    delivered = [s for s in range(500) if (lambda r, c, p, d: p == d)(*base.decode(s))]
+    assert len(set(a.labels[delivered].tolist())) == 1
+    # the goal (a drop-off) is entered only from the taxi phase: potentials before it are the
+    # in-taxi blocks next to the delivered block
+    out = envs.model_checks(model, a.potential, 0.99, "kept")
+    assert out.failure_terminations == 0 and out.warnings == ()
+    assert out.potential_before_goal_max == pytest.approx(ABSTRACT_NEXT_TO_GOAL)
+
+
+def test_abshape_rooms_are_the_maps_rooms():
+    model = envs.load_env_model("abshape/Rooms8-v0")
+    a = envs.build_abstraction(model, "rooms")
+    assert a.n_blocks == 8
+    assert np.array_equal(a.labels, np.asarray(model.grid.cell_region))
+
+
+# ----------------------------------------------------------------------------- checks
+def test_failure_terminations_are_counted_and_warned_about(capsys):
+    model = envs.load_env_model("FrozenLake-v1", {"is_slippery": False})
+    desc = ["".join(c.decode() for c in row) for row in gym.make("FrozenLake-v1").unwrapped.desc]
+    moves = ((-1, 0), (0, 1), (1, 0), (0, -1))  # left, down, right, up as (dx, dy)
+    into_holes = 0
+    for y in range(4):
+        for x in range(4):
+            if desc[y][x] in "HG":
+                continue
+            for dx, dy in moves:
+                x2, y2 = min(max(x + dx, 0), 3), min(max(y + dy, 0), 3)
+                into_holes += desc[y2][x2] == "H"
+    a = envs.build_abstraction(model, "quadrants")
+    checks = envs.model_checks(model, a.potential, 0.99, "kept")
+    assert checks.failure_terminations == into_holes == 9
+    assert len(checks.warnings) == 1 and "failure" in checks.warnings[0]
+    assert envs.model_checks(model, a.potential, 0.99, "zeroed").warnings == ()
+    # and the command prints it before training, one line, and puts it in the JSON
+    out = run_json(capsys, "FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}',
+                   "--learner", "ours", "--steps", "2000", "--seeds", "1")
+    assert out["warnings"] == list(checks.warnings)
+    assert out["failure_terminations"]["transitions"] == 9
+
+
+def test_a_goal_reward_below_the_potential_is_measured_and_warned_about():
+    # CliffWalking pays -1 on every step, its goal included: the last step into the goal is
+    # shaped to -1 + γ Φ(goal) - Φ(before) = -1 - 0.9 / 0.91.
+    model = envs.load_env_model("CliffWalking-v1")
+    assert model.time_limit == envs.DEFAULT_TIME_LIMIT and model.goal.sum() > 0
+    a = envs.build_abstraction(model, "quadrants")
+    checks = envs.model_checks(model, a.potential, 0.99, "kept")
+    assert checks.goal_reward_min == -1.0
+    assert checks.last_step_shaped_min == pytest.approx(-1 - ABSTRACT_NEXT_TO_GOAL)
+    assert checks.failure_terminations == 0
+    assert len(checks.warnings) == 1 and "below the potential" in checks.warnings[0]
+
+
+# ----------------------------------------------------------------------------- errors
+@pytest.mark.parametrize(("args", "needle"), [
+    (["FrozenLak-v1"], "did you mean 'FrozenLake-v1'"),
+    (["CartPole-v1"], "no exact model and no index: supported are toy-text"),
+    (["FrozenLake-v1", "--env-kwargs", '{"map_name": 8x8}'], "line 1, column 15 (char 14)"),
+    (["FrozenLake-v1", "--env-kwargs", "[1]"], "must be a JSON object"),
+    (["FrozenLake-v1", "--env-kwargs", '{"colour": 1}'], "cannot make FrozenLake-v1"),
+    (["FrozenLake-v1", "--abstraction", "rooms"], "has none to find rooms in"),
+    (["FrozenLake-v1", "--abstraction", "quadrant"], "did you mean 'quadrants'"),
+    (["FrozenLake-v1", "--layout-seed", "2"], "--layout-seed is for MiniGrid"),
+    (["Taxi-v4", "--learner", "delayed_q"], "rewards in [0, 1]"),
+    (["abshape/Rooms8Abstract-v0"], "supported abshape ids"),
+])
+def test_bad_input_is_one_line_before_any_work(args, needle, capsys, monkeypatch):
+    def no_training(*a, **k):
+        raise AssertionError("trained despite bad input")
+
+    monkeypatch.setattr(envs, "_tabular_curves", no_training)
+    assert main(["env", *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1 and err.startswith("abshape env: error:")
+
+
+def test_a_partition_file_with_the_wrong_number_of_states_is_refused(tmp_path, capsys):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([0] * 15))
+    assert main(["env", "FrozenLake-v1", "--abstraction", str(path)]) == 2
+    assert "has 15 labels, but FrozenLake-v1 has 16 states" in capsys.readouterr().err
+    path.write_text(json.dumps([0] * 16))  # the goal with the other cells: Assumption 4
+    assert main(["env", "FrozenLake-v1", "--abstraction", str(path)]) == 2
+    assert "Assumption 4" in capsys.readouterr().err
+
+
+def test_quadrants_need_a_grid():
+    model = dataclasses.replace(envs.load_env_model("FrozenLake-v1"), positions=None)
+    with pytest.raises(AbshapeError, match="quadrants need a grid"):
+        envs.build_abstraction(model, "quadrants")
+
+
+def test_minigrid_without_minigrid_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "minigrid", None)  # import minigrid now fails
+    with pytest.raises(AbshapeError, match=r"install abshape\[minigrid\]"):
+        envs.load_env_model("MiniGrid-FourRooms-v0")
+
+
+# ----------------------------------------------------------------------------- determinism
+def test_the_same_command_twice_gives_the_same_json(capsys):
+    args = ("FrozenLake-v1", "--env-kwargs", '{"map_name": "8x8"}', "--learner", "ours",
+            "--steps", "20000", "--seeds", "2")
+    a, b = run_json(capsys, *args), run_json(capsys, *args)
+    for key in TIMING:
+        a.pop(key), b.pop(key)
+    assert a == b
+    assert a["time_limit"] == 100 and len(a["success_curves"]) == 2
+
+
+# ----------------------------------------------------------------------------- MiniGrid
+def test_minigrid_rooms_and_a_short_run(capsys):
+    pytest.importorskip("minigrid")
+    model = envs.load_env_model("MiniGrid-FourRooms-v0", layout_seed=0)
+    a = envs.build_abstraction(model, "rooms")
+    assert a.n_blocks == 5  # four rooms and the goal
+    goal_blocks = set(a.labels[model.goal_states].tolist())
+    assert len(goal_blocks) == 1 and not np.isin(a.labels[~model.goal_states],
+                                                 list(goal_blocks)).any()
+    out = run_json(capsys, "MiniGrid-FourRooms-v0", "--steps", "20000", "--seeds", "1")
+    assert (out["n_states"], out["abstract_states"], out["layout_seed"]) == (
+        model.mdp.n_states, 5, 0)
+    assert out["optimal_success_rate"] == 1.0  # deterministic, goal within MiniGrid's limit
+
+
+@pytest.mark.slow
+def test_minigrid_doorkey_rooms_carry_the_key_and_the_locked_door(capsys):
+    pytest.importorskip("minigrid")
+    from abshape.envs.minigrid import minigrid_model
+
+    model = envs.load_env_model("MiniGrid-DoorKey-8x8-v0", layout_seed=0)
+    a = envs.build_abstraction(model, "rooms")
+    keys = minigrid_model("MiniGrid-DoorKey-8x8-v0", 0, 0.99).index.keys
+    n_doors = 1
+    for b in range(a.n_blocks):  # a block never mixes door states or key carried / not
+        inside = [keys[s] for s in np.flatnonzero(a.labels == b)]
+        assert len({k[2] for k in inside}) == 1
+        assert len({-1 in k[2 + n_doors:] for k in inside}) == 1
+    out = run_json(capsys, "MiniGrid-DoorKey-8x8-v0", "--seeds", "2")
+    assert out["success_rate_per_seed"] == [1.0, 1.0]
+
+
+# ----------------------------------------------------------------------------- SB3
+@pytest.mark.slow
+@pytest.mark.deep
+@pytest.mark.parametrize("learner", ["sb3-dqn", "sb3-ppo"])
+def test_sb3_learners_run_and_reproduce(learner, capsys):
+    pytest.importorskip("stable_baselines3")
+    args = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--learner", learner,
+            "--steps", "600", "--eval-every", "200", "--seeds", "1")
+    a, b = run_json(capsys, *args), run_json(capsys, *args)
+    for key in TIMING:
+        a.pop(key), b.pop(key)
+    assert a == b
+    assert a["eval_steps"] == [0, 200, 400, 600] and len(a["success_curves"][0]) == 4
+    assert 0.0 <= a["success_rate"] <= a["optimal_success_rate"] == 1.0
