@@ -126,3 +126,25 @@ def test_bad_seeds_are_rejected_before_any_level_is_trained(bad):
     assert called == []  # nothing was trained
     with pytest.raises(AbshapeError, match="give a list of seeds"):
         train_hierarchy(two_levels(100), seeds=3)  # type: ignore[arg-type]
+
+
+def test_a_shaped_one_table_middle_level_is_refused_before_training(monkeypatch):
+    """A shaped Q-learner learns V - Φ (Eq. 4), which must not become the next potential."""
+    import abshape.hierarchy.core as core
+
+    labels, blocks_to_rooms = block_partition(GRID, block=2)
+    blocks = partition_mdp(GRID, labels, 0.1, 0.9)
+    ground = Level("cells", grid_mdp(GRID, 0.05, 0.95), _ground_cfg(1000),
+                   mapping=TabularMapping(labels, blocks_to_rooms.n_ground))
+    middle = Level("blocks", blocks, _abstract_cfg(), mapping=blocks_to_rooms)
+    top = Level("rooms", room_mdp(GRID, 0.1, 0.9), _abstract_cfg())
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained before the check")
+
+    monkeypatch.setattr(core, "train_tabular", no_training)
+    with pytest.raises(AbshapeError, match="learns the shaped values V - Φ; use active_passive"):
+        train_hierarchy([top, middle, ground], seeds=[0])
+    # the values of an exact level below do not come from the middle table: allowed
+    exact_below = Level("cells", ground.mdp, ground.config, ground.mapping, "exact")
+    core.validate_levels([top, middle, exact_below])

@@ -12,6 +12,7 @@ import numpy as np
 
 from abshape.agents.config import TabularConfig
 from abshape.agents.engine import train_tabular
+from abshape.agents.registry import learner_spec
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, FloatArray, available_cores, check_seed
 from abshape.core import derive_seed as _derive_seed
@@ -113,6 +114,18 @@ def validate_levels(levels: Sequence[Level]) -> None:
             raise AbshapeError(
                 f"potential_source of level {level.name!r} is {level.potential_source!r}; use "
                 "'passive' or 'exact'"
+            )
+    # A shaped level whose learner keeps one table learns the shaped values, V - Φ (Eq. 4), not
+    # V: passed down as the next potential, they pay the level below for standing still.
+    for k in range(1, len(levels) - 1):
+        level, below = levels[k], levels[k + 1]
+        spec = learner_spec(level.config.algorithm)
+        if spec.takes_potential and not spec.two_tables and below.potential_source == "passive":
+            raise AbshapeError(
+                f"level {level.name!r} is shaped by the level above and its values become the "
+                f"potential of {below.name!r}, but {level.config.algorithm} keeps one table, "
+                "which learns the shaped values V - Φ; use active_passive there (its passive "
+                f"table learns V), or potential_source='exact' for {below.name!r}"
             )
 
 
