@@ -200,11 +200,20 @@ def test_failure_terminations_are_counted_and_warned_about(capsys):
     assert checks.failure_terminations == into_holes == 9
     assert len(checks.warnings) == 1 and "failure" in checks.warnings[0]
     assert envs.model_checks(model, a.potential, 0.99, "zeroed").warnings == ()
-    # and the command prints it before training, one line, and puts it in the JSON
+    # and with the paper's rule (--failure-end-mode kept) the command prints it before
+    # training, one line, and puts it in the JSON
     out = run_json(capsys, "FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}',
-                   "--learner", "ours", "--steps", "2000", "--seeds", "1")
+                   "--learner", "ours", "--steps", "2000", "--seeds", "1",
+                   "--failure-end-mode", "kept")
     assert out["warnings"] == list(checks.warnings)
     assert out["failure_terminations"]["transitions"] == 9
+    assert (out["failure_end_mode"], out["failure_states"]) == ("kept", 0)
+    # by default the four holes (cells 5, 7, 11, 12) get Φ = 0: dying is never paid for
+    out = run_json(capsys, "FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}',
+                   "--learner", "ours", "--steps", "2000", "--seeds", "1")
+    assert out["warnings"] == []
+    assert (out["failure_end_mode"], out["failure_states"]) == ("zeroed", 4)
+    assert out["failure_terminations"] == {"transitions": 9, "max_potential_at_failure": 0.0}
 
 
 def test_a_goal_reward_below_the_potential_is_measured_and_warned_about():

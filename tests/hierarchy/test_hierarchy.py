@@ -148,3 +148,19 @@ def test_a_shaped_one_table_middle_level_is_refused_before_training(monkeypatch)
     # the values of an exact level below do not come from the middle table: allowed
     exact_below = Level("cells", ground.mdp, ground.config, ground.mapping, "exact")
     core.validate_levels([top, middle, exact_below])
+
+
+def test_failure_states_get_a_zero_potential_and_nothing_else_changes():
+    lv = two_levels(ground_steps=2000)
+    holes = (3, 7, 20)
+    with_holes = Level("grid", lv[1].mdp, lv[1].config, lv[1].mapping, failure_states=holes)
+    plain = train_hierarchy(lv, seeds=[0, 1])
+    zeroed = train_hierarchy([lv[0], with_holes], seeds=[0, 1])
+    expected = plain.potentials[1].copy()
+    expected[:, list(holes)] = 0.0
+    np.testing.assert_array_equal(zeroed.potentials[1], expected)
+    for a, b in zip(plain.runs[0], zeroed.runs[0], strict=True):  # the level above is untouched
+        np.testing.assert_array_equal(a.q_passive, b.q_passive)
+    with pytest.raises(AbshapeError, match="failure_states of level 'grid' holds 999"):
+        train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config, lv[1].mapping,
+                                      failure_states=(999,))], seeds=[0])

@@ -95,3 +95,14 @@ def test_errors() -> None:
         TabularMDP.from_gymnasium(gym.make("CartPole-v1"), gamma=0.9)
     with pytest.raises(AbshapeError, match="fickle_passenger"):
         TabularMDP.from_gymnasium(gym.make("Taxi-v4", fickle_passenger=True), gamma=0.9)
+
+
+def test_failure_states_are_the_holes_of_the_map() -> None:
+    from abshape.mdp import failure_states
+
+    env = gym.make("FrozenLake-v1", map_name="8x8")
+    holes = [i for i, c in enumerate(b"".join(env.unwrapped.desc.ravel())) if c == ord("H")]
+    m = TabularMDP.from_gymnasium(env, gamma=0.99)
+    assert np.flatnonzero(failure_states(m)).tolist() == holes
+    # the goal is entered by a goal transition, never a failure one: not a failure state
+    assert not failure_states(m)[63]

@@ -71,6 +71,11 @@ def register(sub: Any) -> None:
     p.add_argument("--end-mode", choices=("kept", "zeroed"), default="kept",
                    help="the potential at episode ends for shaped learners (default kept, the "
                         "paper's)")
+    p.add_argument("--failure-end-mode", choices=("zeroed", "kept"), default="zeroed",
+                   help="the potential at failure ends (holes, lava) when --end-mode is kept: "
+                        "zeroed (default: Φ = 0 at the states only failures enter, so dying is "
+                        "never paid for) or kept (the paper's rule, which assumes every "
+                        "termination is a goal)")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -86,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         abstraction=args.abstraction, learner=args.learner, steps=args.steps,
         seeds=range(args.seed, args.seed + args.seeds), gamma=args.gamma,
         time_limit=args.time_limit, eval_every=args.eval_every, end_mode=args.end_mode,
-        workers=args.workers)
+        workers=args.workers, failure_end_mode=args.failure_end_mode)
     result = train_on_env(plan)
     if args.json:
         print(json.dumps(result.to_dict()))

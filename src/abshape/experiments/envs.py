@@ -655,8 +655,8 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
         out.append(
             f"{model.env_id} terminates in failure ({n_fail} transitions end with reward <= 0, "
             "e.g. holes or lava) while the shaping keeps the potential at episode ends: dying "
-            f"in a valuable block is rewarded (up to γΦ = {gamma * fail_phi:.3g}); consider "
-            "--end-mode zeroed")
+            f"in a valuable block is rewarded (up to γΦ = {gamma * fail_phi:.3g}); use "
+            "--failure-end-mode zeroed (the default), or --end-mode zeroed")
     if shaped and goal.any() and checks_min < 0:
         out.append(
             f"{model.env_id}'s goal reward (min {float(r_goal.min()):.3g}) is below the "
@@ -792,6 +792,9 @@ class EnvResult:
         time_limit: the ground time limit.
         gamma: the ground learner's discount.
         end_mode: the potential at episode ends (shaped learners).
+        failure_end_mode: the potential at failure ends (``zeroed``: Φ = 0 at the states only
+            failures enter, :func:`abshape.mdp.failure_states`; ``kept``; ``none`` unshaped).
+        failure_states: how many states got Φ = 0 for it.
         n_states: the exact model's states.
         n_actions: its actions.
         abstract_states: the abstract MDP's states.
@@ -838,6 +841,8 @@ class EnvResult:
     warnings: tuple[str, ...]
     checks: ModelChecks
     success_definition: str
+    failure_end_mode: str = "none"
+    failure_states: int = 0
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -848,7 +853,9 @@ class EnvResult:
             "env": self.env, "env_kwargs": self.env_kwargs, "layout_seed": self.layout_seed,
             "learner": self.learner, "abstraction": self.abstraction,
             "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
-            "gamma": self.gamma, "end_mode": self.end_mode, "n_states": self.n_states,
+            "gamma": self.gamma, "end_mode": self.end_mode,
+            "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
+            "n_states": self.n_states,
             "n_actions": self.n_actions, "abstract_states": self.abstract_states,
             "success_rate": self.success_rate,
             "success_rate_per_seed": list(self.success_rate_per_seed),
@@ -883,6 +890,8 @@ class EnvPlan:
     gamma: float
     end_mode: str
     workers: int
+    failure_end_mode: str = "zeroed"
+    failure_states: tuple[int, ...] = ()
 
 
 def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
@@ -890,7 +899,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  learner: str = "ours", steps: int = 200_000, seeds: Sequence[int] = range(5),
                  gamma: float = 0.99, time_limit: int | None = None,
                  eval_every: int | None = None, end_mode: str = "kept",
-                 workers: int | None = None) -> EnvPlan:
+                 workers: int | None = None, failure_end_mode: str = "zeroed") -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -904,6 +913,9 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                            f"{did_you_mean(learner, LEARNERS)}")
     if end_mode not in ("kept", "zeroed"):
         raise AbshapeError(f"--end-mode {end_mode!r}: use kept (the paper's) or zeroed")
+    if failure_end_mode not in ("kept", "zeroed"):
+        raise AbshapeError(f"--failure-end-mode {failure_end_mode!r}: use zeroed (the "
+                           "default) or kept")
     if not 0.0 < gamma < 1.0:
         raise AbshapeError(f"--gamma is {gamma}; it must be in (0, 1)")
     if isinstance(steps, bool) or int(steps) < 1:
@@ -927,13 +939,22 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         abstraction = "rooms" if model.grid is not None else "quadrants"
     abst = build_abstraction(model, abstraction)
     shaped = learner in ("ours", "sb3-dqn", "sb3-ppo")
-    checks = model_checks(model, abst.potential, gamma, end_mode, shaped)
+    failing: tuple[int, ...] = ()
+    if shaped and end_mode == "kept" and failure_end_mode == "zeroed":
+        from abshape.mdp import failure_states
+
+        failing = tuple(int(x) for x in np.flatnonzero(failure_states(model.mdp, model.goal)))
+    potential = abst.potential.copy()
+    potential[list(failing)] = 0.0
+    checks = model_checks(model, potential, gamma, end_mode, shaped)
     every = max(1, math.ceil(steps / DEFAULT_EVALUATIONS)) if eval_every is None else eval_every
     if isinstance(every, bool) or int(every) < 1:
         raise AbshapeError(f"--eval-every is {every}; give an integer >= 1")
     n_workers = workers or available_cores()
     return EnvPlan(model, abst, checks, learner, int(steps), seed_list, int(every), gamma,
-                   end_mode, int(n_workers))
+                   end_mode, int(n_workers),
+                   "none" if not shaped else "zeroed" if end_mode == "zeroed" else failure_end_mode,
+                   failing)
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -983,7 +1004,8 @@ def _train_tabular(plan: EnvPlan) -> tuple[list[np.ndarray], list[int], list[Any
         a = plan.abstraction
         levels = [Level("abstract", a.mdp, abstract_cfg),
                   Level("ground", mdp, ground_cfg,
-                        mapping=TabularMapping(a.labels, a.n_blocks, require_surjective=True))]
+                        mapping=TabularMapping(a.labels, a.n_blocks, require_surjective=True),
+                        failure_states=plan.failure_states)]
         res = train_hierarchy(levels, plan.seeds, workers=plan.workers)
         runs = list(res.ground)
         pots = res.potentials[1]
@@ -1048,7 +1070,9 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
         return policy_success(success, np.asarray(actions, dtype=np.int64).reshape(S), T)
 
     for seed, v in zip(plan.seeds, values, strict=True):
-        env = PotentialShaping(plan.model.make_env(), potential=v[plan.abstraction.labels],
+        phi = v[plan.abstraction.labels]
+        phi[list(plan.failure_states)] = 0.0
+        env = PotentialShaping(plan.model.make_env(), potential=phi,
                                gamma=plan.gamma, end_mode=plan.end_mode)
         curve: list[float] = []
         spent = [0.0]
@@ -1147,4 +1171,6 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         optimal_success_rate=optimal,
         steps_per_s=plan.steps * len(plan.seeds) / wall if wall > 0 else math.inf,
         wall_s=wall, eval_s=eval_s, warnings=plan.checks.warnings, checks=plan.checks,
-        success_definition=_success_definition(model))
+        success_definition=_success_definition(model),
+        failure_end_mode=plan.failure_end_mode,
+        failure_states=len(plan.failure_states))

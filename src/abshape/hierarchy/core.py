@@ -35,6 +35,10 @@ class Level:
             most abstract level.
         potential_source: ``"passive"`` (V of the passive table learnt above: the paper's
             method) or ``"exact"`` (V* by value iteration on the level above's model).
+        failure_states: states whose potential is set to 0, for the failure ends of envs that
+            are not goal MDPs (:func:`abshape.mdp.failure_states`: holes, lava): with the
+            potential kept at episode ends, a failure's end is then zeroed, so the shaping never
+            pays for dying in a valuable block, while goal and truncation ends keep it.
     """
 
     name: str
@@ -42,6 +46,7 @@ class Level:
     config: TabularConfig
     mapping: TabularMapping | None = None
     potential_source: PotentialSource = "passive"
+    failure_states: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -109,6 +114,12 @@ def validate_levels(levels: Sequence[Level]) -> None:
             raise AbshapeError(
                 f"the mapping of level {level.name!r} targets {phi.n_abstract} states, but the "
                 f"level above ({above.name!r}) has {above.mdp.n_states}"
+            )
+        bad = [s for s in level.failure_states if not 0 <= int(s) < level.mdp.n_states]
+        if bad:
+            raise AbshapeError(
+                f"failure_states of level {level.name!r} holds {bad[0]}, out of range "
+                f"[0, {level.mdp.n_states})"
             )
         if level.potential_source not in ("passive", "exact"):
             raise AbshapeError(
@@ -178,6 +189,8 @@ def train_hierarchy(
         assert phi is not None  # checked by validate_levels
         values = _values_above(level, levels[k - 1], runs[k - 1])
         pots = np.stack([phi.potential(v) for v in values])
+        if level.failure_states:
+            pots[:, list(level.failure_states)] = 0.0
         potentials.append(pots)
 
         def one(i: int, level: Level = level, pots: FloatArray = pots,

@@ -10,13 +10,14 @@ from abshape.mdp.solvers import (
     q_from_values,
     value_iteration,
 )
-from abshape.mdp.tabular import TabularMDP, goal_entries
+from abshape.mdp.tabular import TabularMDP, failure_states, goal_entries
 
 __all__ = [
     "Solution",
     "TabularMDP",
     "as_stochastic",
     "expected_steps",
+    "failure_states",
     "finite_horizon_evaluation",
     "goal_entries",
     "greedy_policy",

@@ -439,3 +439,36 @@ def goal_entries(mdp: TabularMDP) -> BoolArray:
         [True, False, False, False]
     """
     return np.asarray(mdp.terminated & (mdp.reward > 0.0))
+
+
+def failure_states(mdp: TabularMDP, goal: BoolArray | None = None) -> BoolArray:
+    """States entered only by failure terminations: terminated, not a goal (a hole, lava).
+
+    An episode never goes on from such a state, so its potential Φ appears only as Φ(s') at a
+    failure end. Setting Φ = 0 there zeroes the potential at failure ends (the return-invariant
+    end, Grzes 2017) and keeps it at goal and truncation ends (the paper's biased MDP): the
+    potential of a hole then never pays for falling into it. A state also entered by a goal or a
+    non-terminating transition is not one (its Φ is needed there).
+
+    Args:
+        mdp: the model.
+        goal: which transitions reach a goal (default :func:`goal_entries`).
+
+    Example:
+        From 0, a hole (state 1, reward 0) or the goal (state 2, reward 1):
+
+        >>> m = TabularMDP.from_transitions(3, 1, [(0, 0, 1, .5, 0.0, True),
+        ...     (0, 0, 2, .5, 1.0, True), (1, 0, 1, 1., 0., True), (2, 0, 2, 1., 0., True)],
+        ...     initial=[1, 0, 0])
+        >>> failure_states(m).tolist()
+        [False, True, False]
+    """
+    is_goal = goal_entries(mdp) if goal is None else np.asarray(goal, dtype=bool)
+    live = mdp.prob > 0.0
+    failure = live & mdp.terminated & ~is_goal
+    entered_failing = np.zeros(mdp.n_states, dtype=bool)
+    entered_failing[mdp.next_state[failure]] = True
+    entered_otherwise = np.zeros(mdp.n_states, dtype=bool)
+    entered_otherwise[mdp.next_state[live & ~failure]] = True
+    # the episode's start may also be such a state's only entry: keep it out
+    return np.asarray(entered_failing & ~entered_otherwise & ~(mdp.initial > 0))
