@@ -331,3 +331,21 @@ def test_sb3_learners_run_and_reproduce(learner, capsys):
     assert a == b
     assert a["eval_steps"] == [0, 200, 400, 600] and len(a["success_curves"][0]) == 4
     assert 0.0 <= a["success_rate"] <= a["optimal_success_rate"] == 1.0
+
+
+def test_the_potential_is_scaled_to_a_goal_reward_below_one():
+    pytest.importorskip("minigrid")
+    # the room before the goal is worth 0.9 / 0.91 in the abstract MDP (one move, failure 0.1,
+    # γ 0.9): against a goal reward of 0.1 the last step is shaped to 0.1 - 0.989 < 0; scaled by
+    # the goal reward, to 0.1 (1 - 0.989) > 0
+    v_before = 0.9 / 0.91
+    plain = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward=0.1, potential_scale="none")
+    scaled = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward=0.1)
+    assert (plain.potential_scale, scaled.potential_scale) == (1.0, 0.1)
+    assert plain.checks.last_step_shaped_min == pytest.approx(0.1 - v_before, abs=1e-9)
+    assert scaled.checks.last_step_shaped_min == pytest.approx(0.1 * (1 - v_before), abs=1e-9)
+    assert any("punished" in w for w in plain.checks.warnings)
+    assert scaled.checks.warnings == ()
+    np.testing.assert_allclose(scaled.abstraction.potential, 0.1 * plain.abstraction.potential)
+    with pytest.raises(AbshapeError, match="--goal-reward is for MiniGrid ids"):
+        envs.plan_env_run("FrozenLake-v1", goal_reward=0.5)

@@ -76,6 +76,13 @@ def register(sub: Any) -> None:
                         "zeroed (default: Φ = 0 at the states only failures enter, so dying is "
                         "never paid for) or kept (the paper's rule, which assumes every "
                         "termination is a goal)")
+    p.add_argument("--potential-scale", choices=("auto", "none"), default="auto",
+                   help="auto (default): Φ times the ground's goal reward where it is below 1, so "
+                        "the last step into the goal is never shaped below 0; none: Φ as the "
+                        "abstract MDP's goal reward of 1 gives it")
+    p.add_argument("--goal-reward", type=float, default=None, metavar="R",
+                   help="MiniGrid: the model's goal reward (default 1; MiniGrid pays "
+                        "1 - 0.9 t / max_steps, which no stationary model has)")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -91,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
         abstraction=args.abstraction, learner=args.learner, steps=args.steps,
         seeds=range(args.seed, args.seed + args.seeds), gamma=args.gamma,
         time_limit=args.time_limit, eval_every=args.eval_every, end_mode=args.end_mode,
-        workers=args.workers, failure_end_mode=args.failure_end_mode)
+        workers=args.workers, failure_end_mode=args.failure_end_mode,
+        goal_reward=args.goal_reward, potential_scale=args.potential_scale)
     result = train_on_env(plan)
     if args.json:
         print(json.dumps(result.to_dict()))

@@ -227,7 +227,7 @@ def _make(env_id: str, env_kwargs: dict[str, Any], **extra: Any) -> Any:
 
 def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
                    layout_seed: int | None = None, gamma: float = 0.99,
-                   time_limit: int | None = None) -> EnvModel:
+                   time_limit: int | None = None, goal_reward: float | None = None) -> EnvModel:
     """The exact model of a supported env id (module docstring, step 1).
 
     Args:
@@ -237,6 +237,8 @@ def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
         gamma: the model's (the ground learner's) discount.
         time_limit: the episodes' time limit (default: the env's registered one, MiniGrid's
             ``max_steps``, else :data:`DEFAULT_TIME_LIMIT`).
+        goal_reward: MiniGrid only: the model's reward on reaching the goal (default 1; MiniGrid
+            itself pays 1 - 0.9 t / max_steps, between 0.1 and 1, which no stationary model has).
 
     Raises:
         AbshapeError: for an unknown id (with the closest one), a registered env without an
@@ -271,9 +273,13 @@ MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
     if env_id not in gym.registry:
         raise AbshapeError(f"unknown env id {env_id!r}{did_you_mean(env_id, _registered_ids())}"
                            f"; supported are {SUPPORTED}")
+    if goal_reward is not None and not _is_minigrid_id(env_id):
+        raise AbshapeError(f"--goal-reward is for MiniGrid ids; {env_id}'s rewards are its own")
+    if goal_reward is not None and not goal_reward > 0:
+        raise AbshapeError(f"--goal-reward is {goal_reward}; give a number > 0")
     if _is_minigrid_id(env_id):
         return _minigrid_model(env_id, env_kwargs, 0 if layout_seed is None else layout_seed,
-                               gamma, time_limit)
+                               gamma, time_limit, 1.0 if goal_reward is None else goal_reward)
     if env_id.startswith("abshape/"):
         if env_id not in ABSHAPE_IDS:
             raise AbshapeError(f"{env_id} is an abstract level, not a ground env; supported "
@@ -349,14 +355,14 @@ def _abshape_model(env_id: str, env_kwargs: dict[str, Any], gamma: float,
 
 
 def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
-                    time_limit: int | None) -> EnvModel:
+                    time_limit: int | None, goal_reward: float = 1.0) -> EnvModel:
     from abshape.envs.maps import GridMap
     from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
 
     if isinstance(layout_seed, bool) or int(layout_seed) < 0:
         raise AbshapeError(f"--layout-seed is {layout_seed}; give an integer >= 0")
     env = _make(env_id, env_kwargs)
-    model = minigrid_model(env, layout_seed, gamma)
+    model = minigrid_model(env, layout_seed, gamma, goal_reward=goal_reward)
     mdp = model.mdp
     index = model.index
     goal = goal_transitions(mdp, env_id)
@@ -550,13 +556,16 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
     return _compact(lab)
 
 
-def build_abstraction(model: EnvModel, spec: str) -> EnvAbstraction:
+def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0) -> EnvAbstraction:
     """The abstraction ``spec`` (``rooms``, ``quadrants`` or a partition file) of ``model``.
 
     Raises:
         AbshapeError: for an abstraction the env does not fit (rooms without walls, quadrants
             without a grid), a file with the wrong number of states, or a partition that mixes
             goal and non-goal states (Assumption 4).
+
+    ``scale`` multiplies the abstract MDP's goal reward, so its values and Φ
+    (:func:`potential_scale_for`).
 
     Example:
         FrozenLake 4x4: four quadrants and the goal cell.
@@ -581,6 +590,10 @@ def build_abstraction(model: EnvModel, spec: str) -> EnvAbstraction:
                                       goals=model.goal_states)
     except AbshapeError as err:
         raise AbshapeError(f"--abstraction {spec}: {err}") from None
+    if scale != 1.0:
+        amdp = TabularMDP(amdp.n_states, amdp.n_actions, amdp.ptr, amdp.next_state, amdp.prob,
+                          amdp.reward * scale, amdp.terminated, amdp.initial, amdp.gamma,
+                          amdp.state_names, amdp.action_names)
     values = value_iteration(amdp).values
     return EnvAbstraction(spec, labels, amdp, np.asarray(values[labels], dtype=np.float64))
 
@@ -795,6 +808,7 @@ class EnvResult:
         failure_end_mode: the potential at failure ends (``zeroed``: Φ = 0 at the states only
             failures enter, :func:`abshape.mdp.failure_states`; ``kept``; ``none`` unshaped).
         failure_states: how many states got Φ = 0 for it.
+        potential_scale: the factor of Φ (:func:`potential_scale_for`).
         n_states: the exact model's states.
         n_actions: its actions.
         abstract_states: the abstract MDP's states.
@@ -843,6 +857,7 @@ class EnvResult:
     success_definition: str
     failure_end_mode: str = "none"
     failure_states: int = 0
+    potential_scale: float = 1.0
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -855,6 +870,7 @@ class EnvResult:
             "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
             "gamma": self.gamma, "end_mode": self.end_mode,
             "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
+            "potential_scale": self.potential_scale,
             "n_states": self.n_states,
             "n_actions": self.n_actions, "abstract_states": self.abstract_states,
             "success_rate": self.success_rate,
@@ -892,6 +908,29 @@ class EnvPlan:
     workers: int
     failure_end_mode: str = "zeroed"
     failure_states: tuple[int, ...] = ()
+    potential_scale: float = 1.0
+
+
+def potential_scale_for(model: EnvModel, spec: str) -> float:
+    """The factor of Φ: ``auto`` = the ground's smallest goal reward (when it is in (0, 1)).
+
+    The abstract MDP pays 1 at its goal (Def. 2), so Φ = V*_abstract ∘ φ is on the scale of a
+    goal worth 1. Where the ground's goal pays r < 1, the last step into the goal is shaped to
+    r - Φ(s) < 0 once Φ(s) > r, and the active learner learns to stay out of the goal. Scaled by
+    r, Φ(s) = r V*_abstract(φ(s)) < r, since V*_abstract < 1 with γ < 1, so that step keeps a
+    positive shaped reward. Goal rewards of 1 or more leave Φ as it is, ``none`` always does.
+
+    Example:
+        >>> potential_scale_for(load_env_model("FrozenLake-v1"), "auto")
+        1.0
+    """
+    if spec == "none":
+        return 1.0
+    if spec != "auto":
+        raise AbshapeError(f"--potential-scale {spec!r}: use auto (the default) or none")
+    r_goal = model.mdp.reward[model.goal & (model.mdp.prob > 0)]
+    low = float(r_goal.min()) if r_goal.size else 1.0
+    return low if 0.0 < low < 1.0 else 1.0
 
 
 def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
@@ -899,7 +938,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  learner: str = "ours", steps: int = 200_000, seeds: Sequence[int] = range(5),
                  gamma: float = 0.99, time_limit: int | None = None,
                  eval_every: int | None = None, end_mode: str = "kept",
-                 workers: int | None = None, failure_end_mode: str = "zeroed") -> EnvPlan:
+                 workers: int | None = None, failure_end_mode: str = "zeroed",
+                 goal_reward: float | None = None, potential_scale: str = "auto") -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -930,14 +970,15 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         except ImportError:
             raise AbshapeError(f"--learner {learner} needs Stable-Baselines3; install "
                                "abshape[sb3]") from None
-    model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit)
+    model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit, goal_reward)
+    scale = potential_scale_for(model, potential_scale)
     if learner == "delayed_q" and (model.mdp.reward.min() < 0 or model.mdp.reward.max() > 1):
         raise AbshapeError(f"--learner delayed_q assumes rewards in [0, 1]; {env_id}'s span "
                            f"[{model.mdp.reward.min():g}, {model.mdp.reward.max():g}]: use "
                            "another learner")
     if abstraction is None:
         abstraction = "rooms" if model.grid is not None else "quadrants"
-    abst = build_abstraction(model, abstraction)
+    abst = build_abstraction(model, abstraction, scale)
     shaped = learner in ("ours", "sb3-dqn", "sb3-ppo")
     failing: tuple[int, ...] = ()
     if shaped and end_mode == "kept" and failure_end_mode == "zeroed":
@@ -954,7 +995,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     return EnvPlan(model, abst, checks, learner, int(steps), seed_list, int(every), gamma,
                    end_mode, int(n_workers),
                    "none" if not shaped else "zeroed" if end_mode == "zeroed" else failure_end_mode,
-                   failing)
+                   failing, scale)
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -1172,5 +1213,5 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         steps_per_s=plan.steps * len(plan.seeds) / wall if wall > 0 else math.inf,
         wall_s=wall, eval_s=eval_s, warnings=plan.checks.warnings, checks=plan.checks,
         success_definition=_success_definition(model),
-        failure_end_mode=plan.failure_end_mode,
+        failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
         failure_states=len(plan.failure_states))
