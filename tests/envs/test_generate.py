@@ -151,3 +151,26 @@ def test_cli_generate(capsys, tmp_path):
                        "is a folder")):
         status, out, err = run(capsys, "maps", "generate", *argv)
         assert status == 2 and out == "" and len(err.strip().splitlines()) == 1 and msg in err
+
+
+def test_generated_maps_get_a_time_limit_the_goal_fits_in(tmp_path, capsys):
+    from abshape.envs.maps import goal_distance
+
+    out = tmp_path / "row.txt"
+    assert main(["maps", "generate", "--rooms", "10x1", "--room-size", "3", "--out",
+                 str(out)]) == 0
+    grid = load_map(str(out))
+    # one move down to the doorway row, then 36 to the right, into the last room's first cell
+    assert goal_distance(grid) == 37
+    assert grid.time_limit == 3 * 37
+    # short mazes keep the default limit of 100; an explicit limit is written as given
+    assert main(["maps", "generate", "--rooms", "2x2", "--room-size", "3", "--out",
+                 str(out)]) == 0
+    assert load_map(str(out)).time_limit == 100
+    assert main(["maps", "generate", "--rooms", "2x2", "--room-size", "3", "--time-limit",
+                 "40", "--out", str(out)]) == 0
+    assert load_map(str(out)).time_limit == 40
+    capsys.readouterr()
+    assert main(["maps", "generate", "--rooms", "2x2", "--room-size", "3", "--time-limit",
+                 "soon"]) == 2
+    assert "--time-limit is 'soon'; give an integer >= 1 or auto" in capsys.readouterr().err

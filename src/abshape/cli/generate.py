@@ -8,6 +8,7 @@ generated map (:func:`abshape.envs.generate.generate_rooms_map`): to ``FILE``, e
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 from typing import Any
@@ -33,12 +34,27 @@ def register_generate(maps_parser: argparse.ArgumentParser) -> None:
                    help="random doors: fraction of the walls off the tree that get a door too "
                         "(default 0.1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random doors (default 0)")
+    p.add_argument("--time-limit", default="auto", metavar="T|auto",
+                   help="the map's time_limit: header: an integer >= 1, or auto (default): three "
+                        "times the moves from the start to the goal, at least 100")
     p.add_argument("--name", default=None, help="the map's name (default: from the arguments)")
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write the map file here (default: print it)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (with the map text unless --out)")
     p.set_defaults(func=cmd_generate)
+
+
+def auto_time_limit(grid: Any) -> int:
+    """Three times the moves from the start to the nearest goal, at least the default 100.
+
+    With failures and exploration an episode needs more than the shortest path; the default
+    limit of 100 alone is too short for large generated mazes (a 4x4-room map of 9x9 rooms is
+    67 moves across).
+    """
+    from abshape.envs.maps import DEFAULT_TIME_LIMIT, goal_distance
+
+    return max(DEFAULT_TIME_LIMIT, 3 * int(goal_distance(grid)))
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -53,6 +69,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
     w, h = parse_rooms(args.rooms)
     check_generate_args(w, h, args.room_size, args.doors, args.extra_doors)
+    limit_arg = str(args.time_limit)
+    if limit_arg != "auto" and not (limit_arg.isdigit() and int(limit_arg) >= 1):
+        raise AbshapeError(f"--time-limit is {limit_arg!r}; give an integer >= 1 or auto")
     if args.out is not None:
         if os.path.isdir(args.out):
             raise AbshapeError(f"--out {args.out!r} is a folder; give a file name")
@@ -63,6 +82,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     grid = generate_rooms_map(w, h, args.room_size, args.doors, args.seed, args.extra_doors,
                               name=args.name)
     layout = room_layout(w, h, args.room_size, args.doors, args.seed, args.extra_doors)
+    grid = dataclasses.replace(grid, time_limit=auto_time_limit(grid) if limit_arg == "auto"
+                               else int(limit_arg))
     text = grid.to_text()
     summary: dict[str, Any] = {
         "name": grid.name, "rooms": [w, h], "room_size": args.room_size, "doors": args.doors,
@@ -71,7 +92,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         "n_rooms": layout.n_rooms, "n_doors": int(layout.doors.shape[0]),
         "tree_doors": layout.tree_doors, "rooms_are_regions": grid.n_regions > 2 or
         layout.n_rooms == 2, "estimated_model_bytes": estimate_map_bytes(grid.n_cells),
-        "out": args.out,
+        "out": args.out, "time_limit": grid.time_limit,
     }
     if args.out is not None:
         with open(args.out, "w", encoding="utf-8") as fh:

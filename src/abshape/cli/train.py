@@ -172,7 +172,7 @@ def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True) ->
     within its time limit, or (``room_level``: the config's room level over the map's regions is
     trained) a goal room the room level cannot reach within its own.
     """
-    from abshape.envs.maps import BUILTIN_MAPS, load_map, map_time_limit
+    from abshape.envs.maps import BUILTIN_MAPS, goal_distance, load_map, map_time_limit
     from abshape.envs.rooms import parse_edges, room_mdp
     from abshape.experiments.config import from_dict
 
@@ -181,10 +181,7 @@ def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True) ->
         raise AbshapeError(f"map {grid.name!r} has no goal regions; add a header line "
                            "'goal: R' naming the goal region(s)")
     limit = map_time_limit(grid)
-    src = np.concatenate([np.arange(grid.n_cells)] * 2)
-    dst = np.concatenate([grid.neighbours[:, 2], grid.neighbours[:, 3]])
-    dist = _shortest(grid.n_cells, src[dst >= 0], dst[dst >= 0], grid.start_cell)
-    nearest = float(dist[grid.goal_cells].min())
+    nearest = goal_distance(grid)
     if nearest >= limit:
         raise AbshapeError(
             f"map {grid.name!r}: the nearest goal cell is {nearest:.0f} moves from the start, but "

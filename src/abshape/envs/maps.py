@@ -56,6 +56,7 @@ Header errors name the 1-based line of the text; grid errors name the 0-based ro
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import warnings
 from functools import cached_property
@@ -452,6 +453,28 @@ def map_time_limit(grid: GridMap) -> int:
     if grid.time_limit is not None:
         return grid.time_limit
     return TIME_LIMITS.get(grid.name, DEFAULT_TIME_LIMIT)
+
+
+def goal_distance(grid: GridMap) -> float:
+    r"""Moves from the start cell to the nearest goal cell (inf if none can be reached).
+
+    Breadth-first over the 4-neighbour cell graph, without failures: a lower bound on any
+    episode that reaches a goal.
+
+    Example:
+        >>> goal_distance(load_map("rooms4")), goal_distance(load_map("rooms8"))
+        (11.0, 26.0)
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    src = np.concatenate([np.arange(grid.n_cells)] * 2)
+    dst = np.concatenate([grid.neighbours[:, 2], grid.neighbours[:, 3]])
+    keep = dst >= 0
+    graph = coo_matrix((np.ones(int(keep.sum())), (src[keep], dst[keep])),
+                       shape=(grid.n_cells, grid.n_cells))
+    dist = shortest_path(graph, directed=False, unweighted=True, indices=grid.start_cell)
+    return float(dist[grid.goal_cells].min()) if grid.goal_cells.size else math.inf
 
 
 def warn_split_regions(grid: GridMap, stacklevel: int = 2) -> None:
