@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from abshape.core import AbshapeError, BoolArray, FloatArray, IntArray
-from abshape.envs.rooms import block_graph_mdp
+from abshape.envs.rooms import block_graph_mdp, check_labels
 from abshape.mdp import TabularMDP
 from abshape.shaping import TabularMapping, goal_consistency
 
@@ -37,43 +37,6 @@ DEFAULT_TOP = 8
 
 DEFAULT_FACTOR = 4
 """Each coarser level aims at this many times fewer blocks than the one below."""
-
-
-def check_labels(labels: Sequence[int] | np.ndarray, n_states: int,
-                 what: str = "state") -> tuple[IntArray, int]:
-    """Validate a partition: one block per state, blocks numbered 0..B-1 without gaps.
-
-    Returns:
-        ``(labels as int64, B)``.
-
-    Raises:
-        AbshapeError: naming the bad shape, type, negative label or empty block.
-
-    Example:
-        >>> check_labels([0, 1, 1], 3)[1]
-        2
-        >>> check_labels([0, 2], 2)
-        Traceback (most recent call last):
-        ...
-        abshape.core.AbshapeError: block 1 has no state; number the blocks 0..B-1 without gaps
-    """
-    lab = np.asarray(labels)
-    if lab.shape != (n_states,):
-        raise AbshapeError(
-            f"the partition has shape {lab.shape}, expected ({n_states},): one block per {what}")
-    if lab.size and not np.issubdtype(lab.dtype, np.integer):
-        raise AbshapeError(f"the partition must hold integer block indices, got {lab.dtype}")
-    lab = lab.astype(np.int64)
-    if lab.size == 0:
-        raise AbshapeError("the partition is empty; give one block per state")
-    if lab.min() < 0:
-        raise AbshapeError(f"label[{int(np.argmin(lab))}] is {lab.min()}; blocks are >= 0")
-    n_blocks = int(lab.max()) + 1
-    missing = np.setdiff1d(np.arange(n_blocks), lab)
-    if missing.size:
-        raise AbshapeError(
-            f"block {int(missing[0])} has no {what}; number the blocks 0..B-1 without gaps")
-    return lab, n_blocks
 
 
 def transition_adjacency(mdp: TabularMDP, labels: Sequence[int] | np.ndarray) -> BoolArray:

@@ -160,15 +160,7 @@ def find_rooms(grid: GridMap | str) -> IntArray:
     cls = grid.is_goal_cell.astype(np.int64)
     # Room cores: erosion by a 3x3 square inside each class, components by 4-neighbourhood.
     seeds = np.full(S, -1, dtype=np.int64)
-    n_cores = 0
-    for c in (0, 1):
-        mask = np.zeros(grid.free_mask.shape, dtype=bool)
-        mask[grid.free_mask] = cls == c
-        core = ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool), border_value=0)
-        comp, n = ndimage.label(core)
-        if n:
-            seeds[grid.cell_index[core]] = comp[core] - 1 + n_cores
-            n_cores += n
+    n_cores = _label_components(grid, np.ones(S, dtype=bool), cls, seeds, 0, erode=True)
     # Rank of each core by its first cell (row-major): ties of the growth go to the first.
     has = np.flatnonzero(seeds >= 0)
     first_cell = np.full(n_cores, np.iinfo(np.int64).max, dtype=np.int64)
@@ -186,6 +178,27 @@ def find_rooms(grid: GridMap | str) -> IntArray:
     return renumber_by_first_cell(lab)
 
 
+def _label_components(grid: GridMap, select: BoolArray, cls: IntArray, out: IntArray,
+                      first: int, erode: bool = False) -> int:
+    """Number the 4-connected components of the selected cells, class by class, from ``first``.
+
+    Each class (non-goal 0, goal 1) is labelled on its own, so no component mixes them;
+    ``erode`` first erodes each class by a 3x3 square (room cores). Writes ``out`` in place and
+    returns the next free number.
+    """
+    nxt = first
+    for c in (0, 1):
+        mask = np.zeros(grid.free_mask.shape, dtype=bool)
+        mask[grid.free_mask] = select & (cls == c)
+        if erode:
+            mask = ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool), border_value=0)
+        comp, n = ndimage.label(mask)
+        if n:
+            out[grid.cell_index[mask]] = comp[mask] - 1 + nxt
+            nxt += n
+    return nxt
+
+
 def _assign_doorways(grid: GridMap, lab: IntArray, cls: IntArray, key: IntArray) -> IntArray:
     """Give each doorway to the block of lowest ``key`` among the blocks of its class it touches.
 
@@ -197,14 +210,7 @@ def _assign_doorways(grid: GridMap, lab: IntArray, cls: IntArray, key: IntArray)
         return lab
     # Doorways: components of gap cells joined through 4-neighbours of the same class.
     seg = np.full(lab.size, -1, dtype=np.int64)
-    n_seg = 0
-    for c in (0, 1):
-        mask = np.zeros(grid.free_mask.shape, dtype=bool)
-        mask[grid.free_mask] = gap & (cls == c)
-        comp, n = ndimage.label(mask)
-        if n:
-            seg[grid.cell_index[mask]] = comp[mask] - 1 + n_seg
-            n_seg += n
+    n_seg = _label_components(grid, gap, cls, seg, 0)
     cells = np.flatnonzero(seg >= 0)
     src = np.repeat(cells, 4)
     dst = grid.neighbours[cells].ravel()
@@ -258,14 +264,7 @@ def _finish(lab: IntArray, grid: GridMap, cls: IntArray, n_cores: int) -> IntArr
     rest = lab < 0
     if not rest.any():
         return lab
-    nxt = n_cores
-    for c in (0, 1):
-        mask = np.zeros(grid.free_mask.shape, dtype=bool)
-        mask[grid.free_mask] = rest & (cls == c)
-        comp, n = ndimage.label(mask)
-        if n:
-            lab[grid.cell_index[mask]] = comp[mask] - 1 + nxt
-            nxt += n
+    _label_components(grid, rest, cls, lab, n_cores)
     return lab
 
 

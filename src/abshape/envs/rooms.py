@@ -88,25 +88,46 @@ def region_mapping(grid: GridMap | str) -> TabularMapping:
     return TabularMapping(grid.cell_region, grid.n_regions, require_surjective=True)
 
 
-def _check_labels(grid: GridMap, labels: Sequence[int] | np.ndarray) -> tuple[IntArray, int]:
+def check_labels(labels: Sequence[int] | np.ndarray, n_states: int,
+                 what: str = "state", where: str = "") -> tuple[IntArray, int]:
+    """Validate a partition: one block per state, blocks numbered 0..B-1 without gaps.
+
+    Returns:
+        ``(labels as int64, B)``.
+
+    Raises:
+        AbshapeError: naming the bad shape, type, negative label or empty block.
+
+    Example:
+        >>> check_labels([0, 1, 1], 3)[1]
+        2
+        >>> check_labels([0, 2], 2)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: block 1 has no states; number the blocks 0..B-1 without gaps
+    """
     lab = np.asarray(labels)
-    if lab.shape != (grid.n_cells,):
+    if lab.shape != (n_states,):
         raise AbshapeError(
-            f"labels has shape {lab.shape}, expected ({grid.n_cells},): one block per cell of "
-            f"map {grid.name!r}"
-        )
+            f"the partition has shape {lab.shape}, expected ({n_states},): one block per {what}"
+            f"{where}")
     if lab.size and not np.issubdtype(lab.dtype, np.integer):
-        raise AbshapeError(f"labels must hold integer block indices, got dtype {lab.dtype}")
+        raise AbshapeError(f"the partition must hold integer block indices, got {lab.dtype}")
     lab = lab.astype(np.int64)
+    if lab.size == 0:
+        raise AbshapeError("the partition is empty; give one block per state")
     if lab.min() < 0:
-        raise AbshapeError(f"labels[{int(np.argmin(lab))}] is {lab.min()}; blocks are >= 0")
+        raise AbshapeError(f"label[{int(np.argmin(lab))}] is {lab.min()}; blocks are >= 0")
     n_blocks = int(lab.max()) + 1
     missing = np.setdiff1d(np.arange(n_blocks), lab)
     if missing.size:
         raise AbshapeError(
-            f"block {int(missing[0])} has no cells; number the blocks 0..B-1 without gaps"
-        )
+            f"block {int(missing[0])} has no {what}s; number the blocks 0..B-1 without gaps")
     return lab, n_blocks
+
+
+def _check_labels(grid: GridMap, labels: Sequence[int] | np.ndarray) -> tuple[IntArray, int]:
+    return check_labels(labels, grid.n_cells, "cell", f" of map {grid.name!r}")
 
 
 def partition_adjacency(grid: GridMap, labels: Sequence[int] | np.ndarray,
