@@ -22,8 +22,15 @@ from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_fi
 from abshape.core import AbshapeError, did_you_mean
 from abshape.experiments.config import FIGURES as TABULAR
 
-DEEP = {"fig6": "run_fig6", "fig6-grid": "run_fig6_grid"}
-CHOICES = (*TABULAR, *DEEP, "all")
+EXTRA: dict[str, tuple[str, str, str]] = {
+    "fig6": ("abshape.experiments.fig6", "run_fig6", "abshape[deep]"),
+    "fig6-grid": ("abshape.experiments.fig6", "run_fig6_grid", "abshape[deep]"),
+}
+"""Experiments with their own driver, not in ``all``: name -> (module, function, extra to
+install). The function takes any of ``out``, ``runs``, ``workers``, ``progress`` and
+``on_change`` and returns a JSON-able result; a new one is one entry here."""
+DEEP = {name: fn for name, (_, fn, _) in EXTRA.items()}
+CHOICES = (*TABULAR, *EXTRA, "all")
 
 
 def register(subparsers: Any) -> None:
@@ -60,16 +67,16 @@ def register(subparsers: Any) -> None:
 
 
 def _deep(name: str) -> Any:
+    module_name, fn_name, extra = EXTRA[name]
     try:
-        module = importlib.import_module("abshape.experiments.fig6")
+        module = importlib.import_module(module_name)
     except ImportError as err:
         raise AbshapeError(
-            f"{name} needs the deep part (abshape.experiments.fig6 and torch: "
-            f"pip install 'abshape[deep]'): {err}"
+            f"{name} needs {module_name} and its dependencies (pip install '{extra}'): {err}"
         ) from err
-    fn = getattr(module, DEEP[name], None)
+    fn = getattr(module, fn_name, None)
     if fn is None:
-        raise AbshapeError(f"abshape.experiments.fig6 has no {DEEP[name]}(); cannot run {name}")
+        raise AbshapeError(f"{module_name} has no {fn_name}(); cannot run {name}")
     return fn
 
 
@@ -104,7 +111,7 @@ def handle(args: argparse.Namespace) -> int:
                                "set it as the \"map\" of a config (abshape config show fig3b), "
                                f"or train on it with abshape train --map {c}")
     check_output_dir(args.out, "--out")
-    deep = [f for f in args.figures if f in DEEP]
+    deep = [f for f in args.figures if f in EXTRA]
     if deep and (len(deep) != len(args.figures) or len(deep) > 1 or args.config):
         raise AbshapeError(f"run {deep[0]} on its own (no other figure, no --config)")
     if deep:
