@@ -18,6 +18,7 @@ theme:
 nav:
   - Home: index.md
   - User guide: guide.md
+  - Your own environment: envs.md
   - Experiments: experiments.md
   - Abstraction quality: analysis.md
   - Design notes: design.md

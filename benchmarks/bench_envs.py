@@ -18,8 +18,19 @@ greedy rollouts every 500k steps), one seed in this thread (one core);
 ``*_cpu_steps_per_s`` use thread CPU time, robust to other processes on a shared machine.
 Rates are the best of 3.
 
-``generic_minigrid_steps_per_s`` (the generic learner on the env) is not measured here yet: the
-generic path's ``obs_index`` sees only observations, and MiniGrid's hold no position.
+``generic_minigrid_steps_per_s``: the generic learner (:func:`abshape.agents.train_generic`,
+Q-learning, its fused loop) on the same DoorKey-8x8 layout as a Gymnasium env
+(:func:`abshape.envs.minigrid.minigrid_layout_env`: ``gym.make`` pinned to the layout) with the
+exact model's ``obs_index(obs, env)``, so that the rendering of the view is skipped; ε held at 1
+so that it acts as the raw loop does (uniformly random actions, the same episode lengths and
+resets), ``exact_eval=False``, no rollouts: what is timed is the training steps. It is measured
+in rounds interleaved with the raw loop (``generic_minigrid_raw_steps_per_s``, the same 3
+rounds), and ``generic_minigrid_vs_raw`` is the ratio of the two bests (target >= 0.7).
+``generic_minigrid_rendered_steps_per_s``: the same run with ``skip_render=False``;
+``generic_minigrid_cell_index_steps_per_s`` (and ``_vs_raw``, same rounds): with the cheapest
+index a user could write instead, agent cell x direction read from ``env.unwrapped`` (not the
+layout's full state: door and key are left out), to separate the learner's cost from the exact
+index's.
 
 Usage: python benchmarks/bench_envs.py [--json] [--quick]
 """
@@ -38,8 +49,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from abshape.agents import TabularConfig, train_tabular
-from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
+from abshape.agents import TabularConfig, train_generic, train_tabular
+from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_layout_env, minigrid_model
 from abshape.mdp import value_iteration
 
 ENVS = ("MiniGrid-FourRooms-v0", "MiniGrid-MultiRoom-N4-S5-v0", "MiniGrid-DoorKey-8x8-v0",
@@ -92,6 +103,68 @@ def _loop_index(env: MiniGridIndexEnv, actions: np.ndarray) -> None:
             env.reset()
 
 
+def _cell_dir(obs: Any, env: Any) -> int:
+    """Agent cell x direction, read from the env (the observation is None: not rendered)."""
+    base = env.unwrapped
+    pos = base.agent_pos
+    return (int(pos[0]) + base.width * int(pos[1])) * 4 + int(base.agent_dir)
+
+
+def _generic(out: dict[str, Any], model: Any, steps: int, rng: np.random.Generator) -> None:
+    """``generic_minigrid_*``: train_generic on the layout, rounds interleaved with raw."""
+    cfg = TabularConfig("q_learning", steps, time_limit=model.index.max_steps,
+                        epsilon_start=1.0, epsilon_end=1.0, eval_every=steps, eval_episodes=0,
+                        exact_eval=False)
+    actions = rng.integers(0, 7, size=steps)
+    plain = gym.make(COMPILED_ENV)
+
+    def generic(skip: bool | None, lean: bool = False) -> tuple[float, float]:
+        """(wall of the training loop, thread-CPU of the whole call) steps per second."""
+        env = minigrid_layout_env(COMPILED_ENV, LAYOUT_SEED)
+        tc = time.thread_time()
+        if lean:
+            w, h = env.unwrapped.width, env.unwrapped.height
+            run = train_generic(env, cfg, 0, obs_index=_cell_dir, n_states=w * h * 4,
+                                gamma=model.mdp.gamma, skip_render=skip)
+        else:
+            run = train_generic(env, cfg, 0, obs_index=model.index.obs_index, mdp=model.mdp,
+                                skip_render=skip)
+        return steps / run.wall_s, steps / (time.thread_time() - tc)
+
+    generic(None)  # warm up (numba entry points)
+    best: dict[str, tuple[float, float]] = {}
+    for _ in range(3):
+        for tag in ("raw", "generic", "cell"):
+            wall, cpu = (_once(plain, actions, steps) if tag == "raw"
+                         else generic(None, lean=tag == "cell"))
+            b = best.get(tag, (0.0, 0.0))
+            best[tag] = (max(b[0], wall), max(b[1], cpu))
+    n_rendered = min(steps, 20_000)
+    cfg = cfg.replace(total_steps=n_rendered, eval_every=n_rendered)
+    rendered = max(n_rendered / train_generic(minigrid_layout_env(COMPILED_ENV, LAYOUT_SEED), cfg,
+                                              0, obs_index=model.index.obs_index,
+                                              mdp=model.mdp, skip_render=False).wall_s
+                   for _ in range(3))
+    out["generic_minigrid_steps_per_s"] = round(best["generic"][0])
+    out["generic_minigrid_cpu_steps_per_s"] = round(best["generic"][1])
+    out["generic_minigrid_raw_steps_per_s"] = round(best["raw"][0])
+    out["generic_minigrid_raw_cpu_steps_per_s"] = round(best["raw"][1])
+    out["generic_minigrid_vs_raw"] = round(best["generic"][0] / best["raw"][0], 3)
+    out["generic_minigrid_cpu_vs_raw"] = round(best["generic"][1] / best["raw"][1], 3)
+    out["generic_minigrid_rendered_steps_per_s"] = round(rendered)
+    out["generic_minigrid_cell_index_steps_per_s"] = round(best["cell"][0])
+    out["generic_minigrid_cell_index_vs_raw"] = round(best["cell"][0] / best["raw"][0], 3)
+    out["generic_minigrid_cell_index_cpu_vs_raw"] = round(best["cell"][1] / best["raw"][1], 3)
+    out["generic_steps"] = steps
+
+
+def _once(env: gym.Env, actions: np.ndarray, steps: int) -> tuple[float, float]:
+    """(wall, thread-CPU) steps per second of one raw loop."""
+    t, tc = time.perf_counter(), time.thread_time()
+    _loop_raw(env, actions)
+    return steps / (time.perf_counter() - t), steps / (time.thread_time() - tc)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -132,6 +205,8 @@ def main() -> None:
         out[f"minigrid_{tag}_steps_per_s"] = top[f"{tag}_steps_per_s"]
         out[f"minigrid_{tag}_cpu_steps_per_s"] = top[f"{tag}_cpu_steps_per_s"]
     out["minigrid_env"] = COMPILED_ENV
+
+    _generic(out, models[COMPILED_ENV], 20_000 if args.quick else 200_000, rng)
 
     mdp = models[COMPILED_ENV].mdp
     steps = 1_000_000 if args.quick else 5_000_000

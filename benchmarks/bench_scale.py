@@ -25,7 +25,12 @@ Per size:
 - ``exact_eval_s``: one exact evaluation of the greedy policy of Q* (from ``vi_s``'s Q values)
   over T steps from the start, as the engine does it every ``eval_every`` steps
   (:func:`abshape.agents.engine.exact_greedy_value`, fresh scratch: no reuse of a previous
-  evaluation), scratch allocation not counted; best of 2 where one takes under 5 s.
+  evaluation), scratch allocation not counted; best of 2 where one takes under 5 s. The
+  greedy policy of Q* reaches the goal from everywhere, so its backward induction stops at a
+  bitwise fixed point (:func:`abshape.mdp.kernels.chain_horizon_into`) long before T steps.
+  ``exact_eval_learnt_s``: the same for the greedy policy of the table the rate run learnt
+  (``STEPS`` steps: far from the goal it is still uniform over untried actions, so its chain
+  loops and the backward induction runs all T steps, the worst case); one evaluation.
 - ``peak_rss_mb``: the subprocess's peak resident memory (``ru_maxrss``) at its end.
 - ``*_cpu``: the same from thread CPU time (``time.thread_time``; the calls run in this thread),
   robust to other processes on a shared machine.
@@ -152,6 +157,8 @@ def measure(cells: int, steps: int) -> dict[str, Any]:
     exact_eval_s = one_eval()
     if exact_eval_s < 5.0:
         exact_eval_s = min(exact_eval_s, one_eval())
+    q = np.ascontiguousarray(run.q_passive, dtype=np.float64)
+    exact_eval_learnt_s = one_eval()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
     return {
         "target_cells": cells, "cells": grid.n_cells, "rooms": [w, h], "room_size": ROOM_SIZE,
@@ -162,7 +169,8 @@ def measure(cells: int, steps: int) -> dict[str, Any]:
         "train_wall_s": wall, "train_cpu_s": cpu, "episodes": int(run.n_episodes),
         "steps_per_s": steps / max(wall - again_s, 1e-9), "steps_per_s_with_setup": steps / wall,
         "steps_per_s_cpu": steps / max(cpu - again_cpu, 1e-9),
-        "exact_eval_s": exact_eval_s, "peak_rss_mb": peak,
+        "exact_eval_s": exact_eval_s, "exact_eval_learnt_s": exact_eval_learnt_s,
+        "peak_rss_mb": peak,
     }
 
 
@@ -213,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"setup {r['setup_s']:.3f} s (again {r['setup_again_s']:.3f}, model_arrays "
                   f"{r['model_arrays_s']:.3f}), "
                   f"{r['steps_per_s'] / 1e6:.1f}M steps/s, exact eval {r['exact_eval_s']:.3f} "
-                  f"s, peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
+                  f"s (learnt table {r['exact_eval_learnt_s']:.3f} s), peak RSS "
+                  f"{r['peak_rss_mb']:.0f} MB", flush=True)
     out: dict[str, Any] = {"machine": platform.machine(), "python": platform.python_version(),
                            "cpu_count": os.cpu_count(), "sizes": rows, "targets": targets(rows)}
     if args.json:

@@ -89,6 +89,65 @@ def test_rooms8_same_rooms_up_to_the_doorways():
     assert moved.sum() == 4 and door[moved].all()   # 4 of the 8 doorways drawn the other way
 
 
+def doorway_owners(m) -> list[tuple[str, str]]:
+    """(room the doorway is drawn in, the other room it joins), for each free-choice doorway."""
+    xs, ys = m.cells[:, 0], m.cells[:, 1]
+    wall = ~m.free_mask
+    door = (wall[ys, xs - 1] & wall[ys, xs + 1]) | (wall[ys - 1, xs] & wall[ys + 1, xs])
+    hand = m.cell_region
+    out = []
+    for c in np.flatnonzero(door):
+        joined = {int(hand[n]) for n in m.neighbours[c] if n >= 0 and not door[n]
+                  and m.is_goal_cell[n] == m.is_goal_cell[c]}
+        if len(joined) == 2:  # a doorway beside a goal room has one room of its class: forced
+            other = (joined - {int(hand[c])}).pop()
+            out.append((m.regions[hand[c]], m.regions[other]))
+    return out
+
+
+def has_cycle(edges: list[tuple[str, str]]) -> list[str] | None:
+    """A directed cycle of the graph (depth-first search), or None."""
+    nbrs: dict[str, list[str]] = {}
+    for a, b in edges:
+        nbrs.setdefault(a, []).append(b)
+    state: dict[str, int] = {}
+
+    def visit(u: str, path: list[str]) -> list[str] | None:
+        state[u] = 1
+        for v in nbrs.get(u, []):
+            if state.get(v) == 1:
+                return [*path[path.index(v):], u]
+            if v not in state and (cyc := visit(v, [*path, u])) is not None:
+                return cyc
+        state[u] = 2
+        return None
+
+    for u in list(nbrs):
+        if u not in state and (cyc := visit(u, [])) is not None:
+            return cyc
+    return None
+
+
+def test_no_rule_ranking_the_rooms_draws_rooms8s_doorways():
+    """Why find_rooms cannot equal rooms8's hand drawing by any rule that ranks the rooms.
+
+    Orient each doorway from the room it is drawn in to the other room it joins. A rule of the
+    form "a doorway joins the better of its two rooms", for any score of a room (goal or start
+    distance, size, letter, value...), orients every edge down one total order: no cycle. The
+    hand-drawn rooms8 has one (o owns the o|B door, B the p|B door, p the p|o door); rooms4 has
+    none, and find_rooms' rule (fewer rooms from a goal room, then the first) reproduces it.
+    """
+    m8 = load_map("rooms8")
+    owners = doorway_owners(m8)
+    assert len(owners) == 7                     # the B|G door is forced (G holds goal cells)
+    cycle = has_cycle(owners)
+    assert cycle is not None and set(cycle) == {"o", "p", "B"}
+    assert {("o", "B"), ("B", "p"), ("p", "o")} <= set(owners)
+    m4 = load_map("rooms4")
+    assert has_cycle(doorway_owners(m4)) is None
+    assert np.array_equal(find_rooms(m4), m4.cell_region)
+
+
 def test_rooms_of_generated_mazes_are_connected_and_goal_consistent():
     for seed in range(4):
         m = generate_rooms_map(5, 4, 3 + seed, "random", seed=seed)

@@ -9,6 +9,7 @@ from tabular_models import ModelEnv, slippery_chain
 
 from abshape.agents import TabularConfig, make_learner, run_loop, train_generic, train_tabular
 from abshape.agents.kernels import DELAYED_SUCCESS
+from abshape.agents.loops import EnvFactory
 from abshape.core import AbshapeError, Transition
 from abshape.mdp import finite_horizon_evaluation, greedy_policy, value_iteration
 
@@ -138,3 +139,165 @@ def test_generic_exact_evaluation_follows_the_config() -> None:
     assert not np.isnan(on.exact_length).any() and np.isnan(off.exact_length).all()
     assert np.array_equal(on.q_passive, off.q_passive)
     assert np.array_equal(on.eval_length, off.eval_length)
+
+
+# --- issue 11: many seeds in processes, an index that reads the env, an evaluation env of its
+# own, Φ per episode
+
+
+def _same_run(a, b) -> None:
+    for name in ("q_passive", "q_active", "eval_step", "eval_episode", "eval_length",
+                 "eval_return", "eval_success", "exact_return", "exact_length",
+                 "episode_length", "episode_return", "episode_shaped_return",
+                 "episode_terminated", "episode_start_state", "episode_last_state"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.seed == b.seed
+
+
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_many_seeds_in_processes_equal_sequential_runs_seed_by_seed(workers: int) -> None:
+    """workers=2: two processes (their start-up, ~4 s on 2 shared cores, makes it slow)."""
+    mdp = slippery_chain(n=6, slip=0.2, gamma=0.9)
+    phi = value_iteration(mdp).values * 0.5
+    cfg = TabularConfig("active_passive", total_steps=3000, time_limit=15, epsilon_start=0.6,
+                        eval_every=1000, eval_episodes=2)
+    factory = EnvFactory(ModelEnv, {"mdp": mdp})
+    seeds = [3, 11, 12]
+    par = train_generic(factory, cfg, seeds, potential=phi, mdp=mdp, workers=workers)
+    assert isinstance(par, tuple) and len(par) == 3
+    for s, run in zip(seeds, par, strict=True):
+        _same_run(run, train_generic(ModelEnv(mdp), cfg, s, potential=phi, mdp=mdp))
+    # different seeds are different runs
+    assert not np.array_equal(par[0].q_passive, par[1].q_passive)
+    # an env instance runs the seeds in turn, each on a copy: the same runs
+    for a, b in zip(par, train_generic(ModelEnv(mdp), cfg, seeds, potential=phi, mdp=mdp),
+                    strict=True):
+        _same_run(a, b)
+
+
+def test_many_seeds_refusals_come_before_training() -> None:
+    mdp = slippery_chain(n=4)
+    cfg = TabularConfig("q_learning", total_steps=100, time_limit=10)
+    factory = EnvFactory(ModelEnv, {"mdp": mdp})
+    with pytest.raises(AbshapeError, match="cannot go to worker processes"):
+        train_generic(factory, cfg, [0, 1], potential=lambda obs: 0.0, gamma=0.9, workers=2)
+    with pytest.raises(AbshapeError, match="not an env instance"):
+        train_generic(ModelEnv(mdp), cfg, [0, 1], gamma=0.9, workers=2)
+    with pytest.raises(AbshapeError, match="gamma"):
+        train_generic(factory, cfg, [0, 1], workers=2)
+    with pytest.raises(AbshapeError, match="at least one seed"):
+        train_generic(factory, cfg, [], gamma=0.9)
+    with pytest.raises(AbshapeError, match="workers"):
+        train_generic(factory, cfg, [0], gamma=0.9, workers=0)
+    with pytest.raises(AbshapeError, match="cannot make 'NoSuchEnv-v0'"):
+        train_generic("NoSuchEnv-v0", cfg, [0, 1], gamma=0.9)
+    with pytest.raises(AbshapeError, match="more than the 3 state indices"):
+        train_generic(ModelEnv(mdp), cfg, 0, gamma=0.9, n_states=3)
+
+
+def lake_cell(obs, env) -> int:
+    """FrozenLake's state read from the env, not from the observation."""
+    return int(env.unwrapped.s)
+
+
+def test_an_index_that_reads_the_env_gets_the_env() -> None:
+    env_kwargs = {"is_slippery": True}
+    cfg = TabularConfig("active_passive", total_steps=2000, time_limit=30, eval_every=1000,
+                        eval_episodes=3)
+    phi = np.linspace(0.0, 1.0, 16)
+    plain = train_generic(gym.make("FrozenLake-v1", **env_kwargs), cfg, 5, potential=phi,
+                          gamma=0.95)
+    # FrozenLake's observation is its state s: an index read from the env gives the same run
+    seen = train_generic(gym.make("FrozenLake-v1", **env_kwargs), cfg, 5, potential=phi,
+                         gamma=0.95, obs_index=lake_cell, n_states=16)
+    _same_run(plain, seen)
+    # detected from the signature, or said: a wrong index changes the run
+    flipped = train_generic(gym.make("FrozenLake-v1", **env_kwargs), cfg, 5, potential=phi,
+                            gamma=0.95, obs_index=lambda obs, env: 15 - int(env.unwrapped.s),
+                            n_states=16)
+    assert not np.array_equal(flipped.q_passive, plain.q_passive)
+    with pytest.raises(AbshapeError, match="3 required arguments"):
+        train_generic(gym.make("FrozenLake-v1"), cfg, 0, gamma=0.9, n_states=16,
+                      obs_index=lambda obs, env, x: 0)
+    with pytest.raises(AbshapeError, match="out of range"):
+        train_generic(gym.make("FrozenLake-v1"), cfg, 0, gamma=0.9, n_states=8,
+                      obs_index=lambda obs, env: int(env.unwrapped.s))
+    with pytest.raises(AbshapeError, match="obs_index_sees_env=True needs"):
+        train_generic(gym.make("FrozenLake-v1"), cfg, 0, gamma=0.9, obs_index_sees_env=True)
+
+
+class FixedEpisodes(gym.Env[int, int]):
+    """Every episode: 2 steps of reward 0.5 to state 5, then terminated."""
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Discrete(16)
+        self.action_space = gym.spaces.Discrete(4)
+        self._t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._t = 0
+        return 0, {}
+
+    def step(self, action):
+        self._t += 1
+        return 5, 0.5, self._t == 2, False, {}
+
+
+def test_evaluation_has_its_own_env_and_time_limit() -> None:
+    cfg = TabularConfig("q_learning", total_steps=600, time_limit=30, eval_every=200,
+                        eval_episodes=3)
+    env = gym.make("FrozenLake-v1", is_slippery=False)
+    own = train_generic(env, cfg, 0, gamma=0.9, eval_env=FixedEpisodes())
+    assert own.eval_length.tolist() == [2.0] * 4
+    np.testing.assert_allclose(own.eval_return, 0.5 + 0.9 * 0.5)
+    assert own.eval_success.tolist() == [1.0] * 4
+    cut = train_generic(env, cfg, 0, gamma=0.9, eval_env=EnvFactory(FixedEpisodes),
+                        eval_time_limit=1)
+    assert cut.eval_length.tolist() == [1.0] * 4 and cut.eval_success.tolist() == [0.0] * 4
+    np.testing.assert_allclose(cut.eval_return, 0.5)
+    # training is untouched by where and how long it is evaluated
+    base = train_generic(env, cfg, 0, gamma=0.9)
+    np.testing.assert_array_equal(own.q_passive, base.q_passive)
+    np.testing.assert_array_equal(cut.episode_length, base.episode_length)
+    with pytest.raises(AbshapeError, match="eval_time_limit"):
+        train_generic(env, cfg, 0, gamma=0.9, eval_time_limit=0)
+
+
+def test_a_potential_built_at_every_reset() -> None:
+    """Φ_k of episode k: the log satisfies Eq. 4 with each episode's own Φ."""
+    mdp = slippery_chain(n=5, slip=0.3, gamma=0.8)
+    cfg = TabularConfig("active_passive", total_steps=500, time_limit=6, eval_every=500,
+                        eval_episodes=1)
+    built: list[np.ndarray] = []
+
+    def factory(env) -> np.ndarray:
+        assert isinstance(env.unwrapped, ModelEnv)
+        built.append(np.random.default_rng(len(built)).uniform(-1, 1, 5))
+        return built[-1]
+
+    run = train_generic(ModelEnv(mdp), cfg, 0, potential_factory=factory, mdp=mdp)
+    n = run.episode_length.size
+    assert len(built) in (n, n + 1)  # one per reset (the last one may not end)
+    phi = np.stack(built[:n])
+    rows = np.arange(n)
+    expected = (run.episode_return + 0.8 ** run.episode_length
+                * phi[rows, run.episode_last_state] - phi[rows, run.episode_start_state])
+    np.testing.assert_allclose(run.episode_shaped_return, expected, rtol=0, atol=1e-12)
+    # a callable of the state index does the same
+    built.clear()
+
+    def as_callable(env):
+        table = factory(env)
+        return lambda s: table[s]
+
+    again = train_generic(ModelEnv(mdp), cfg, 0, mdp=mdp, potential_factory=as_callable)
+    np.testing.assert_array_equal(again.episode_shaped_return, run.episode_shaped_return)
+    with pytest.raises(AbshapeError, match="not both"):
+        train_generic(ModelEnv(mdp), cfg, 0, mdp=mdp, potential=np.zeros(5),
+                      potential_factory=factory)
+    with pytest.raises(AbshapeError, match="does not use a potential"):
+        train_generic(ModelEnv(mdp), cfg.replace(algorithm="delayed_q"), 0, mdp=mdp,
+                      potential_factory=factory)
+    with pytest.raises(AbshapeError, match="potential_factory returned a bad potential"):
+        train_generic(ModelEnv(mdp), cfg, 0, mdp=mdp, potential_factory=lambda env: [0.0])

@@ -349,3 +349,161 @@ def test_the_potential_is_scaled_to_a_goal_reward_below_one():
     np.testing.assert_allclose(scaled.abstraction.potential, 0.1 * plain.abstraction.potential)
     with pytest.raises(AbshapeError, match="--goal-reward is for MiniGrid ids"):
         envs.plan_env_run("FrozenLake-v1", goal_reward=0.5)
+
+
+# ----------------------------------------------------------------------------- MiniGrid's reward
+def test_minigrid_own_reward_is_paid_by_the_live_env_and_sets_the_scale():
+    pytest.importorskip("minigrid")
+    # Empty-5x5: the goal is 4 forward moves and 1 turn away; MiniGrid's max_steps is 100
+    forward, right = 2, 1
+    path = [forward, forward, right, forward, forward]
+    paid = {}
+    for goal_reward in ("minigrid", 0.5):
+        model = envs.load_env_model("MiniGrid-Empty-5x5-v0", goal_reward=goal_reward)
+        env = model.make_env()
+        for _episode in range(2):  # the step count restarts with each episode
+            env.reset()
+            rewards = [env.step(a)[1] for a in path]
+        paid[goal_reward] = rewards
+    # MiniGrid's own reward, by its formula: 1 - 0.9 t / max_steps on arrival at step t = 5
+    assert paid["minigrid"] == pytest.approx([0, 0, 0, 0, 1 - 0.9 * 5 / 100])
+    assert paid[0.5] == [0, 0, 0, 0, 0.5]  # the model's constant, paid by the live env too
+    own = envs.load_env_model("MiniGrid-Empty-5x5-v0", goal_reward="minigrid")
+    assert own.goal_reward_range == pytest.approx((1 - 0.9 * 100 / 100, 1 - 0.9 / 100))
+    cut = envs.load_env_model("MiniGrid-Empty-5x5-v0", goal_reward="minigrid", time_limit=20)
+    assert cut.goal_reward_range == pytest.approx((1 - 0.9 * 20 / 100, 1 - 0.9 / 100))
+    assert envs.potential_scale_for(cut, "scale") == pytest.approx(0.82)
+    assert envs.resolve_potential_scale(cut, "auto") == "goal"  # auto: Φ = 1 at the goal
+    assert envs.potential_scale_for(cut, "none") == 1.0
+    assert own.goal_reward_range is not None and envs.load_env_model(
+        "MiniGrid-Empty-5x5-v0").goal_reward_range is None
+
+
+def test_minigrid_own_reward_below_the_potential_is_warned_about_and_fixed_by_auto():
+    pytest.importorskip("minigrid")
+    # LavaGapS7: MiniGrid pays 0.1 at its limit (196 steps); the block before the goal is worth
+    # 0.9 / 0.91 in the abstract MDP, so unscaled the last step can be shaped to 0.1 - 0.989
+    v_before = 0.9 / 0.91
+    plain = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward="minigrid",
+                              potential_scale="none")
+    scaled = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward="minigrid",
+                               potential_scale="scale")
+    auto = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward="minigrid")
+    assert plain.checks.goal_reward_min == pytest.approx(0.1)
+    assert plain.checks.last_step_shaped_min == pytest.approx(0.1 - v_before, abs=1e-9)
+    assert any("at the time limit" in w for w in plain.checks.warnings)
+    # scale: Φ x 0.1, so the last step is 0.1 (1 - 0.989) > 0
+    assert scaled.potential_scale == pytest.approx(0.1)
+    assert scaled.checks.last_step_shaped_min == pytest.approx(0.1 * (1 - v_before), abs=1e-9)
+    # auto is goal here: Φ unscaled, but Φ = 1 at the goal (kept): 0.1 + γ 1 - 0.989 > 0
+    assert (auto.potential_scale, auto.goal_potential) == (1.0, 1.0)
+    assert auto.checks.last_step_shaped_min == pytest.approx(0.1 + 0.99 - v_before, abs=1e-9)
+    assert scaled.checks.warnings == auto.checks.warnings == ()
+    # the compiled path has no goal potential: refused in one line
+    with pytest.raises(AbshapeError, match="--potential-scale goal is for the live-env"):
+        envs.plan_env_run("MiniGrid-LavaGapS7-v0", potential_scale="goal")
+
+
+def test_walking_a_deterministic_policy_scores_what_the_exact_evaluation_does():
+    # the cheap evaluation of SB3 policies on deterministic models against the full one
+    model = envs.load_env_model("FrozenLake-v1", {"is_slippery": False})
+    success = envs.success_mdp(model)
+    start = envs._deterministic_start(success)
+    assert start == 0
+    rng = np.random.default_rng(0)
+    scores = []
+    for limit in (6, 7, 100):  # the shortest path is 6 steps
+        for _ in range(100):
+            policy = rng.integers(1, 3, size=16)  # down or right: some reach the goal
+            policy[rng.random(16) < 0.2] = rng.integers(0, 4)  # and some loop
+            walked = envs._walk_success(success, start, lambda s, p=policy: int(p[s]), limit)
+            assert walked == envs.policy_success(success, policy, limit)
+            scores.append(walked)
+    assert 0 < sum(scores) < len(scores)  # both outcomes were checked
+    assert envs._deterministic_start(envs.success_mdp(envs.load_env_model("FrozenLake-v1"))) \
+        is None  # slippery: walked never
+
+
+# ----------------------------------------------------------------------------- --analyze-only
+def test_analyze_only_reports_every_check_without_training(capsys, monkeypatch):
+    def no_training(*a, **k):
+        raise AssertionError("trained with --analyze-only")
+
+    monkeypatch.setattr(envs, "_tabular_curves", no_training)
+    assert main(["env", "FrozenLake-v1", "--analyze-only", "--failure-end-mode", "kept",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    plan = envs.plan_env_run("FrozenLake-v1", failure_end_mode="kept")
+    c = plan.checks
+    assert out["failure_ends"] == {"transitions": c.failure_terminations,
+                                   "max_potential_at_failure": c.failure_potential_max,
+                                   "zeroed_states": 0}
+    assert out["reward_scale"]["min_last_step_shaped_reward"] == c.last_step_shaped_min
+    assert out["warnings"] == list(c.warnings) and len(c.warnings) == 1
+    # the success definition, and the optimum by backward induction on the env's own P
+    P = gym.make("FrozenLake-v1").unwrapped.P
+    assert out["success"]["optimal_success_rate"] == pytest.approx(
+        success_by_hand(P, None, 100), abs=1e-12)
+    assert "never any termination" in out["success"]["definition"]
+    assert main(["env", "FrozenLake-v1", "--analyze-only"]) == 0
+    text = capsys.readouterr().out
+    assert "failure ends   ok" in text and "reward scale   ok" in text  # zeroed by default
+
+
+def test_analyze_points_an_env_id_to_abshape_env(capsys):
+    assert main(["analyze", "FrozenLake-v1"]) == 2
+    err = capsys.readouterr().err
+    assert "abshape env FrozenLake-v1 --analyze-only" in err and err.count("\n") == 1
+
+
+def test_no_shaping_is_for_sb3_only(capsys):
+    assert main(["env", "FrozenLake-v1", "--no-shaping"]) == 2
+    assert "unshaped baseline is q_learning" in capsys.readouterr().err
+    assert main(["env", "MiniGrid-Empty-5x5-v0", "--goal-reward", "lots"]) == 2
+    assert "give a number > 0, or minigrid" in capsys.readouterr().err
+
+
+def test_minigrid_own_reward_trains_on_the_live_env_and_is_evaluated_exactly():
+    pytest.importorskip("minigrid")
+    r = envs.train_on_env("MiniGrid-Empty-5x5-v0", goal_reward="minigrid", learner="q_learning",
+                          steps=3000, seeds=[0], eval_every=1000)
+    model = envs.load_env_model("MiniGrid-Empty-5x5-v0", goal_reward="minigrid")
+    success = envs.success_mdp(model)
+    # before any update the table is all zeros: the greedy policy is uniform over all actions
+    S, A = success.n_states, success.n_actions
+    uniform = envs.policy_success(success, np.full((S, A), 1.0 / A), model.time_limit)
+    assert r.eval_steps == (0, 1000, 2000, 3000)
+    assert r.success_curves[0][0] == pytest.approx(uniform, abs=1e-12) and 0 < uniform < 1
+    assert r.success_rate == r.optimal_success_rate == 1.0  # a 5-step path, deterministic
+    assert r.goal_reward_range == pytest.approx((0.1, 0.991))
+
+
+@pytest.mark.slow
+@pytest.mark.deep
+def test_sb3_without_shaping_is_the_plain_env(capsys):
+    pytest.importorskip("stable_baselines3")
+    args = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--learner", "sb3-dqn",
+            "--steps", "400", "--eval-every", "200", "--seeds", "1", "--failure-end-mode",
+            "kept")
+    shaped = run_json(capsys, *args)
+    plain = run_json(capsys, *args, "--no-shaping")
+    assert plain["end_mode"] == plain["failure_end_mode"] == "none"
+    assert plain["warnings"] == [] and len(shaped["warnings"]) == 1  # the checks are shaping's
+    assert plain["eval_steps"] == shaped["eval_steps"] == [0, 200, 400]
+
+
+def test_a_truncation_end_mode_of_its_own_changes_only_truncations(capsys):
+    # deterministic FrozenLake 4x4 with a time limit of 3 steps: the goal (6 steps away) is never
+    # reached, so every episode ends in a hole or at the limit; kept at truncations is the same
+    # run as the default (end mode kept), zeroed at truncations is another
+    base = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--time-limit", "3",
+            "--steps", "3000", "--seeds", "1", "--eval-every", "1000")
+    default = run_json(capsys, *base)
+    kept = run_json(capsys, *base, "--truncation-end-mode", "kept")
+    for key in TIMING:
+        default.pop(key), kept.pop(key)
+    assert kept == default
+    plan = envs.plan_env_run("FrozenLake-v1", truncation_end_mode="zeroed")
+    assert envs._tabular_configs(plan)[1].truncation_end_mode == "zeroed"
+    with pytest.raises(AbshapeError, match="--truncation-end-mode"):
+        envs.plan_env_run("FrozenLake-v1", truncation_end_mode="sometimes")

@@ -372,3 +372,171 @@ def test_missing_minigrid_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setitem(sys.modules, "minigrid.minigrid_env", None)  # import fails
     with pytest.raises(AbshapeError, match=r"pip install 'abshape\[minigrid\]'"):
         mg.minigrid_model("MiniGrid-Empty-5x5-v0", 0, 0.9)
+
+
+# ------------------------------------------------- the generic path on MiniGrid (issue 11)
+FOUR_ROOMS = "MiniGrid-FourRooms-v0"
+FR_SIZE = 19
+
+
+def cell_dir(obs: Any, env: Any) -> int:
+    """A state index read from the env: agent cell and direction (any FourRooms layout)."""
+    base = env.unwrapped
+    x, y = base.agent_pos
+    return (int(x) + FR_SIZE * int(y)) * 4 + int(base.agent_dir)
+
+
+def _distances(walls: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """Steps from every cell to ``goal`` through non-wall cells (repeated relaxation)."""
+    d = np.full(walls.shape, np.inf)
+    d[goal] = 0.0
+    while True:
+        pad = np.pad(d, 1, constant_values=np.inf)
+        near = np.minimum.reduce([pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]])
+        new = np.where(walls, np.inf, np.minimum(d, near + 1.0))
+        if np.array_equal(new, d):
+            return d
+        d = new
+
+
+class _Layouts:
+    """A potential factory that builds Φ = 0.9^(BFS distance to the goal) from each layout."""
+
+    def __init__(self) -> None:
+        self.layouts: list[tuple[np.ndarray, tuple[int, int]]] = []
+
+    def __call__(self, env: Any) -> np.ndarray:
+        base = env.unwrapped
+        walls = base.grid.encode()[:, :, 0] == 2  # (x, y), 2: wall
+        goal = next((x, y) for x in range(FR_SIZE) for y in range(FR_SIZE)
+                    if (c := base.grid.get(x, y)) is not None and c.type == "goal")
+        self.layouts.append((walls.copy(), goal))
+        dist = np.full((FR_SIZE, FR_SIZE), np.inf)
+        dist[goal] = 0
+        queue = deque([goal])
+        while queue:
+            x, y = queue.popleft()
+            for nx, ny in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+                if not walls[nx, ny] and dist[nx, ny] == np.inf:
+                    dist[nx, ny] = dist[x, y] + 1
+                    queue.append((nx, ny))
+        phi = np.where(np.isfinite(dist), 0.9 ** np.where(np.isfinite(dist), dist, 0), 0.0)
+        return np.repeat(phi.T.reshape(-1), 4)  # index (x + 19 y) * 4 + dir
+
+
+@needs_minigrid
+def test_a_potential_rebuilt_at_every_reset_matches_each_layout() -> None:
+    """FourRooms without a fixed seed: a new layout per episode, Φ built from it (Eq. 4)."""
+    from abshape.agents import TabularConfig, train_generic
+
+    cfg = TabularConfig("active_passive", total_steps=3000, time_limit=100, epsilon_start=0.5,
+                        eval_every=3000, eval_episodes=1)
+    factory = _Layouts()
+    run = train_generic(_make(FOUR_ROOMS), cfg, 0, potential_factory=factory,
+                        obs_index=cell_dir, n_states=FR_SIZE ** 2 * 4, gamma=0.9)
+    n = run.episode_length.size
+    assert n >= 10 and len(factory.layouts) in (n, n + 1)
+    assert len({goal for _, goal in factory.layouts}) > 1  # the layouts do change
+    assert len({w.tobytes() for w, _ in factory.layouts}) > 1
+    gamma = 0.9
+    for k in range(n):
+        walls, goal = factory.layouts[k]
+        d = _distances(walls, goal).T.reshape(-1)  # independent of the factory's BFS
+
+        def phi(s: int, d: np.ndarray = d) -> float:
+            return float(0.9 ** d[s // 4]) if np.isfinite(d[s // 4]) else 0.0
+
+        start, last = int(run.episode_start_state[k]), int(run.episode_last_state[k])
+        expected = (run.episode_return[k] + gamma ** run.episode_length[k] * phi(last)
+                    - phi(start))  # the default end mode keeps Φ at the end
+        assert run.episode_shaped_return[k] == pytest.approx(expected, abs=1e-12), k
+        if run.episode_terminated[k]:
+            assert last // 4 == goal[0] + FR_SIZE * goal[1]  # ended on this layout's goal
+
+
+class _CountRenders:
+    """Counts MiniGrid's renderings of the view (its class-level ``gen_obs``)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        from minigrid.minigrid_env import MiniGridEnv
+
+        self.n = 0
+        original = MiniGridEnv.gen_obs
+
+        def counting(env: Any) -> Any:
+            self.n += 1
+            return original(env)
+
+        monkeypatch.setattr(MiniGridEnv, "gen_obs", counting)
+
+
+@needs_minigrid
+def test_rendering_is_skipped_where_the_index_reads_the_env(
+        monkeypatch: pytest.MonkeyPatch, models: dict[str, Any]) -> None:
+    from minigrid.wrappers import ImgObsWrapper
+
+    from abshape.agents import TabularConfig, train_generic
+    from abshape.envs.minigrid import minigrid_layout_env
+
+    env_id = "MiniGrid-DoorKey-8x8-v0"
+    m = models[env_id]
+    cfg = TabularConfig("q_learning", total_steps=2000, time_limit=200, eval_every=1000,
+                        eval_episodes=2)
+    renders = _CountRenders(monkeypatch)
+
+    def run(env: gym.Env, **kw: Any) -> Any:
+        renders.n = 0
+        out = train_generic(env, cfg, 1, obs_index=m.index.obs_index, mdp=m.mdp, **kw)
+        assert "gen_obs" not in vars(env.unwrapped)  # given back
+        return out, renders.n
+
+    # max_episode_steps=150: a TimeLimit below the config's, repeated when it is bypassed
+    def pinned() -> gym.Env:
+        return minigrid_layout_env(env_id, SEED, max_episode_steps=150)
+
+    skipped, n_skipped = run(pinned())
+    rendered, n_rendered = run(pinned(), skip_render=False)
+    for name in ("q_passive", "episode_length", "episode_return", "episode_last_state",
+                 "eval_length", "exact_return"):
+        np.testing.assert_array_equal(getattr(skipped, name), getattr(rendered, name))
+    assert 150 in skipped.episode_length.tolist()  # the TimeLimit truncated there
+    episodes = skipped.episode_length.size
+    resets = 2 + episodes + 3 * cfg.eval_episodes  # training (+1 open), eval (+1 seeding)
+    assert n_skipped <= resets + 1 and n_rendered >= cfg.total_steps
+    # a wrapper that reads the observation: not skipped by default, refused if asked
+    img = ImgObsWrapper(minigrid_layout_env(env_id, SEED))
+    _, n_img = run(img)
+    assert n_img >= cfg.total_steps
+    with pytest.raises(AbshapeError, match=r"skip_render=True cannot apply.*a wrapper changes"):
+        run(ImgObsWrapper(minigrid_layout_env(env_id, SEED)), skip_render=True)
+    with pytest.raises(AbshapeError, match="does not read the env"):
+        train_generic(pinned(), cfg, 1, obs_index=lambda obs: 0, mdp=m.mdp, skip_render=True)
+
+
+@needs_minigrid
+def test_the_shaping_wrapper_rebuilds_its_potential_at_every_reset() -> None:
+    from abshape.shaping import PotentialShaping
+
+    layouts = _Layouts()
+
+    def factory(env: Any) -> Any:
+        table = layouts(env)
+        return lambda obs: float(table[cell_dir(obs, env)])
+
+    env = PotentialShaping(_make(FOUR_ROOMS), None, gamma=0.9, potential_factory=factory)
+    rng = np.random.default_rng(0)
+    for episode in range(3):
+        _, info = env.reset(seed=None if episode else 0)
+        walls, goal = layouts.layouts[-1]
+        d = _distances(walls, goal)
+        base = env.unwrapped
+        x, y = (int(v) for v in base.agent_pos)
+        assert info["potential"] == pytest.approx(0.9 ** d[x, y])  # this layout's Φ(s_0)
+        before = info["potential"]
+        _, r, _, _, info = env.step(int(rng.integers(3)))
+        x, y = (int(v) for v in base.agent_pos)
+        assert info["potential"] == pytest.approx(0.9 ** d[x, y])
+        assert r == pytest.approx(info["raw_reward"] + 0.9 * info["potential"] - before)
+    assert len({g for _, g in layouts.layouts}) > 1
+    with pytest.raises(AbshapeError, match="exactly one"):
+        PotentialShaping(_make(FOUR_ROOMS), None, gamma=0.9)

@@ -158,3 +158,59 @@ def test_misspelt_experiment_and_curve_get_a_suggestion():
 def test_hash_ignores_key_order_but_not_values():
     assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
     assert config_hash({"a": 1}) != config_hash({"a": 2})
+
+
+# ------------------------------------------------------------------ the one validation helper
+@pytest.mark.parametrize(("build", "message"), [
+    # the learner configs keep their wording: "is V; it must be ..." naming the field
+    (lambda: _tabular(alpha_start=0.0), "alpha_start is 0.0; it must be in (0, 1]"),
+    (lambda: _tabular(epsilon_end=1.5), "epsilon_end is 1.5; it must be in [0, 1]"),
+    (lambda: _tabular(total_steps=0), "total_steps is 0; it must be an integer >= 1"),
+    (lambda: _tabular(eval_episodes=-1), "eval_episodes is -1; it must be an integer >= 0"),
+    (lambda: _tabular(q_init=float("inf")), "q_init is inf; it must be a finite number"),
+    (lambda: _tabular(delayed_delta=1.0), "delayed_delta is 1.0; it must be in (0, 1)"),
+    (lambda: _tabular(delayed_epsilon1=0.0), "delayed_epsilon1 is 0.0; it must be > 0"),
+    (lambda: _tabular(exact_eval=1), "exact_eval is 1; it must be true or false"),
+    (lambda: _dqn(batch_size=0), "DQNConfig.batch_size is 0; it must be an integer >= 1"),
+    (lambda: _dqn(eval_every=-1), "DQNConfig.eval_every is -1; it must be an integer >= 0"),
+    (lambda: _dqn(gamma=1.5), "DQNConfig.gamma is 1.5; it must be in [0, 1]"),
+    (lambda: _dqn(lr=0.0), "DQNConfig.lr is 0.0; it must be > 0"),
+    (lambda: _dqn(passive_cql_alpha=-1.0), "DQNConfig.passive_cql_alpha is -1.0; it must be >= 0"),
+    (lambda: _dqn(epsilon_decay_fraction=2.0),
+     "DQNConfig.epsilon_decay_fraction is 2.0; it must be in [0, 1]"),
+    (lambda: _dqn(evaluate="pasive"), "DQNConfig.evaluate is 'pasive'; use 'active' or 'passive'"),
+    # the experiment configs': "lie in", the bounds as floats
+    (lambda: _experiment(ground={"fail_prob": 1.0}), "ground.fail_prob is 1.0; it must lie in"
+     " [0.0, 1.0)"),
+])
+def test_every_config_layer_validates_through_the_one_helper(build, message):  # type: ignore[no-untyped-def]
+    with pytest.raises(AbshapeError) as err:
+        build()
+    assert message in str(err.value)
+
+
+def _tabular(**changes):  # type: ignore[no-untyped-def]
+    from abshape.agents.config import TabularConfig
+    return TabularConfig("q_learning", total_steps=100, time_limit=10).replace(**changes)
+
+
+def _dqn(**changes):  # type: ignore[no-untyped-def]
+    from abshape.agents.dqn.config import DQNConfig
+    return DQNConfig(**changes)
+
+
+def _experiment(ground):  # type: ignore[no-untyped-def]
+    d = load_config("fig3a").to_dict()
+    d["ground"] = {**d["ground"], **ground}
+    return from_dict(d)
+
+
+def test_the_helper_is_the_one_the_layers_import():
+    import abshape.agents.config as tabular
+    import abshape.agents.dqn.config as dqn
+    import abshape.experiments.config as experiment
+    import abshape.experiments.validate as old_path
+    from abshape import validation
+    for module in (tabular, dqn, experiment):
+        assert module.check_number is validation.check_number
+    assert old_path.check_keys is validation.check_keys  # the import path before the move

@@ -107,3 +107,129 @@ def test_html_embeds_images_and_plots_exist(produced):
                 assert (out / c.name / f"{c.name}_{suffix}.{ext}").stat().st_size > 1000
     assert (out / "fig4b" / "fig4b_returns.png").exists()
     assert Path(out / "timing.json").exists()
+
+
+# ------------------------------------------------------------------ typed records in the report
+def test_report_reads_typed_records_that_round_trip_the_files(produced):
+    from abshape.experiments.report import FigureAnalysis, load_figure
+    from abshape.experiments.summary import CurveSummary
+
+    out, configs, _ = produced
+    for c in configs:
+        loaded = load_figure(out / c.name)
+        assert loaded is not None
+        summary = json.loads((out / c.name / "summary.json").read_text())
+        analysis = json.loads((out / c.name / "analysis.json").read_text())
+        assert all(isinstance(s, CurveSummary) for s in loaded.curves.values())
+        assert {k: v.to_dict() for k, v in loaded.curves.items()} == summary
+        assert loaded.analysis.to_dict() == analysis  # same keys, same order, same values
+        assert list(loaded.analysis.to_dict()) == list(analysis)
+        assert [cl.text for cl in loaded.analysis.claims] == [cl.text for cl in c.claims]
+        assert FigureAnalysis.from_dict(analysis) == loaded.analysis
+    assert load_figure(out / "nothing-here") is None
+
+
+def test_a_misspelt_key_is_refused_before_the_report_is_written(produced, tmp_path):
+    import shutil
+
+    from abshape.core import AbshapeError
+    from abshape.experiments.report import write_report
+
+    out, configs, _ = produced
+    c = configs[0]
+    shutil.copytree(out / c.name, tmp_path / c.name)
+    path = tmp_path / c.name / "analysis.json"
+    a = json.loads(path.read_text())
+    a["comparisons"][0]["p_a_fastr"] = a["comparisons"][0].pop("p_a_faster")
+    path.write_text(json.dumps(a))
+    with pytest.raises(AbshapeError, match="p_a_fastr"):
+        write_report([c], tmp_path, provenance={})
+    a["comparisons"][0]["p_a_faster"] = a["comparisons"][0].pop("p_a_fastr")
+    a["claims"][0]["verdict"] = "reprodcued"
+    path.write_text(json.dumps(a))
+    with pytest.raises(AbshapeError, match="reprodcued"):
+        write_report([c], tmp_path, provenance={})
+    a["claims"][0]["verdict"] = "reproduced"
+    path.write_text(json.dumps(a))
+    spath = tmp_path / c.name / "summary.json"
+    s = json.loads(spath.read_text())
+    first = next(iter(s))
+    s[first]["n_reachd"] = s[first].pop("n_reached")
+    spath.write_text(json.dumps(s))
+    with pytest.raises(AbshapeError, match="n_reachd"):
+        write_report([c], tmp_path, provenance={})
+    assert not (tmp_path / "report.md").exists()
+
+
+def test_extra_sections_follow_the_figures_with_images_relative_to_the_report(produced,
+                                                                             tmp_path):
+    import shutil
+
+    from abshape.experiments.report import EXTRA_SECTIONS, render_markdown, write_report
+
+    out, configs, _ = produced
+    assert EXTRA_SECTIONS == ("scaling", "envs")
+    for c in configs:
+        shutil.copytree(out / c.name, tmp_path / c.name)
+    before = render_markdown(configs, tmp_path, provenance={})
+    (tmp_path / "envs").mkdir()
+    (tmp_path / "envs" / "section.md").write_text(
+        "## Your envs\n\nShaping does not help on Taxi.\n\n![taxi](plots/taxi.png)\n")
+    (tmp_path / "envs" / "plots").mkdir()
+    shutil.copy(tmp_path / "fig3a" / "fig3a_steps.png", tmp_path / "envs" / "plots" / "taxi.png")
+    (tmp_path / "scaling").mkdir()
+    (tmp_path / "scaling" / "section.md").write_text(
+        "## Scaling\n\n![rooms](./rooms.png)\n\nSee ![t](rooms.png \"log-log\"), "
+        "![web](https://example.org/a.png) and ![up](../fig3a/fig3a_steps.png).\n\n\n")
+    shutil.copy(tmp_path / "fig3a" / "fig3a_steps.png", tmp_path / "scaling" / "rooms.png")
+    md = render_markdown(configs, tmp_path, provenance={})
+    # the figures' part is unchanged, the sections come after it, scaling then envs
+    last_figure = "## " + configs[-1].title
+    assert md.index(last_figure) < md.index("## Scaling") < md.index("## Your envs")
+    assert md.startswith(before.rstrip("\n").rsplit("\n## Provenance", 1)[0])
+    assert "![rooms](scaling/rooms.png)" in md and "![t](scaling/rooms.png \"log-log\")" in md
+    assert "![web](https://example.org/a.png)" in md          # URLs untouched
+    assert "![up](fig3a/fig3a_steps.png)" in md                # ../ resolved against OUT
+    assert "![taxi](envs/plots/taxi.png)" in md
+    assert "Shaping does not help on Taxi." in md
+    write_report(configs, tmp_path, provenance={})
+    html = (tmp_path / "report.html").read_text()
+    # the two images on lines of their own are inlined (the report's markdown subset)
+    assert html.count("data:image/png;base64,") == before.count("![") + 2
+    # a folder without section.md adds nothing
+    (tmp_path / "scaling" / "section.md").unlink()
+    shutil.rmtree(tmp_path / "envs")
+    assert render_markdown(configs, tmp_path, provenance={}) == before
+
+
+def test_deep_summaries_are_read_as_typed_records(tmp_path):
+    from abshape.core import AbshapeError
+    from abshape.experiments.report import deep_sections, load_deep_summary
+    from abshape.experiments.summary import SuccessCurveSummary, SuccessVerdict
+
+    curve = {"runs": 2, "final_success_rate": 0.5, "final_success_rate_per_run": [0.0, 1.0],
+             "steps_to_80pct_success": [None, 4000], "training_success_rate": 0.25,
+             "final_cumulative_reward": [1.0, 3.0]}
+    verdict = {"claim": "6: shaping speeds up Dueling DQN", "holds": False,
+               "verdict": "does not hold", "text": "plain faster"}
+    (tmp_path / "fig6").mkdir()
+    path = tmp_path / "fig6" / "summary.json"
+    path.write_text(json.dumps({"dqn": curve, "dqn_shaped": curve, "verdict": verdict,
+                                "settings": {"runs": 2, "steps": 1000}}))
+    deep = load_deep_summary(tmp_path, "fig6")
+    assert deep is not None and set(deep.curves) == {"dqn", "dqn_shaped"}
+    assert all(isinstance(c, SuccessCurveSummary) for c in deep.curves.values())
+    assert deep.verdict == SuccessVerdict(**verdict)
+    (section,) = deep_sections(tmp_path)
+    assert section.name == "fig6" and "**Verdict**: ❌ does not hold" in section.lines
+    assert "Settings: 2 runs per curve; 1000 env steps each." in section.lines
+    misspelt = {k: v for k, v in verdict.items() if k != "text"} | {"txet": verdict["text"]}
+    path.write_text(json.dumps({"dqn": curve, "verdict": misspelt}))
+    with pytest.raises(AbshapeError, match=r"missing keys \['text'\]"):
+        deep_sections(tmp_path)
+    bad = dict(curve)
+    del bad["steps_to_80pct_success"]
+    path.write_text(json.dumps({"dqn": bad}))
+    with pytest.raises(AbshapeError, match="steps_to_80pct_success"):
+        deep_sections(tmp_path)
+    assert load_deep_summary(tmp_path, "fig6-grid") is None

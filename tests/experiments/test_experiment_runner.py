@@ -144,3 +144,33 @@ def test_second_sweep_into_the_same_folder_fails_fast(tmp_path):
         reproduce([tiny("fig3a", runs=1)], tmp_path, progress=False)
     reproduce([tiny("fig3a", runs=1)], tmp_path, progress=False, report=False)
     assert len(run_files(tmp_path)) == 4
+
+
+def test_run_pending_honours_a_tasks_file_legacy_keys_and_scratch(tmp_path):
+    # The machinery the success-rate experiments use: a task's own file name, older keys
+    # (recorded as settings_hash) that still count as finished, and files removed once saved.
+    import dataclasses
+
+    from abshape.experiments.results import save_run
+    from abshape.experiments.runner import finished, run_pending
+    config = tiny("fig3a")
+    scratch = tmp_path / "left_by_the_run.tmp"
+    tasks = [dataclasses.replace(t, file=f"runs/{t.curve}_seed{t.seed}.npz",
+                                 legacy_keys=("old-hash",), scratch=(str(scratch),))
+             for t in make_tasks(config, 1)]
+    scratch.write_text("x")
+    stats = run_pending([(config.name, tasks)], tmp_path, workers=1, progress=False)
+    assert stats.trained == len(tasks) and not scratch.exists()
+    path = tmp_path / config.name / tasks[0].file
+    meta = load_run_meta(path)
+    assert (meta["key"], meta["settings_hash"]) == (tasks[0].key, "old-hash")
+    # a file of before the key (settings_hash only) is finished by its legacy key alone ...
+    arrays = load_arrays(path)
+    arrays.pop("experiment_meta")
+    save_run(path, arrays, {"settings_hash": "old-hash"})
+    assert finished(path, tasks[0].key, "error", legacy_keys=("old-hash",))
+    assert run_pending([(config.name, tasks)], tmp_path, progress=False).skipped == len(tasks)
+    # ... and without it, it is another config's file
+    with pytest.raises(AbshapeError, match="different config"):
+        finished(path, tasks[0].key, "error")
+    assert not finished(path, tasks[0].key, "rerun")

@@ -215,3 +215,167 @@ def test_an_interrupted_dqn_run_resumes_from_its_checkpoint(tmp_path, monkeypatc
     # ... and ignored when the settings hash differs: a fresh start
     fresh = fig6._run_dqn_task(dict(spec, checkpoint=interrupted(2, "old"), settings_hash="new"))
     assert same(fresh, full)
+
+
+# ------------------------------------------------------------------ the common pipeline
+def _small_grid_config(steps: int = 3000, runs: int = 2, **changes):  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    from abshape.experiments.config import SuccessConfig, load_config
+    return dataclasses.replace(load_config("fig6-grid", SuccessConfig), steps=steps, runs=runs,
+                               **changes)
+
+
+def test_packaged_configs_round_trip_and_match_the_module_constants(capsys) -> None:  # type: ignore[no-untyped-def]
+    from abshape.cli import main
+    from abshape.experiments.config import (
+        SuccessConfig,
+        load_any_config,
+        load_config,
+        success_from_dict,
+    )
+    for name in ("fig6", "fig6-grid"):
+        config = load_config(name, SuccessConfig)
+        assert success_from_dict(config.to_dict()) == config
+        assert main(["config", "show", name]) == 0
+        shown = json.loads(capsys.readouterr().out)
+        assert success_from_dict(shown) == config == load_any_config(name)
+    grid, robot = load_config("fig6-grid", SuccessConfig), load_config("fig6", SuccessConfig)
+    assert grid.rooms == robot.rooms == fig6.ROOMS_CONFIG
+    assert grid.grid == fig6.GRID_CONFIG and robot.grid == fig6.POTENTIAL_GRID_CONFIG
+    assert {c: grid.curve_config(c) for c in grid.curve_names} == fig6.fig6_grid_configs()
+    assert robot.curve_config("dqn") == fig6.fig6_dqn_config(200_000, passive=False)
+    assert robot.curve_config("dqn_shaped") == fig6.fig6_dqn_config(200_000, passive=True)
+    assert main(["config", "list"]) == 0
+    listed = capsys.readouterr().out
+    assert "fig6-grid" in listed and "Interaction task, grid level" in listed
+    with pytest.raises(AbshapeError, match="success-rate experiment"):
+        load_config("fig6-grid")  # the tabular schema refuses it, naming the other kind
+
+
+def test_success_configs_refuse_bad_fields_naming_their_path() -> None:
+    from abshape.experiments.config import SuccessConfig, load_config, success_from_dict
+    d = load_config("fig6-grid", SuccessConfig).to_dict()
+    cases = [
+        ({"task": "office-robt"}, "task is 'office-robt'; use 'office-grid' or 'office-robot'"),
+        ({"stpes": 10}, "unknown key 'stpes'"),
+        ({"curves": {**d["curves"], "shaped": {"label": "x", "agent": {"alpha_end": 2.0}}}},
+         r"curves.shaped.agent \(over defaults\): alpha_end is 2.0; it must be in \[0, 1\]"),
+        ({"claims": [{"text": "t", "check": "faster", "curves": ["shaped", "q_learning"]}]},
+         "claims.0..check is 'faster'"),
+        ({"grid_starts": "uniform"}, "only task 'office-robot' uses it"),
+        ({"rooms": {**d["rooms"], "algorithm": "sarsa"}}, "fig6-grid: rooms: algorithm is"),
+    ]
+    for change, message in cases:
+        with pytest.raises(AbshapeError, match=message.replace("claims.0.", r"claims\[0\]")):
+            success_from_dict({**d, **change})
+
+
+def test_fig6_grid_runs_are_the_office_domains_tasks_paired_by_seed(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Independent of the pipeline: the baseline is the grid product trained alone with the seed
+    # of the hierarchy's grid level, the shaped curve the two-level hierarchy on the products.
+    from abshape.agents.engine import train_tabular
+    from abshape.experiments.results import load_run, load_run_meta
+    from abshape.hierarchy import derive_seed
+    config = _small_grid_config(runs=1)
+    fig6.run_success(config, tmp_path, progress=False)
+    runs = tmp_path / "fig6-grid" / "runs"
+    cfgs = {c: config.curve_config(c) for c in config.curve_names}
+    grid = fig6.office_product("grid")
+    direct = train_tabular(grid, cfgs["q_learning"], [derive_seed(0, 1)], workers=1)[0]
+    _, shaped = fig6.train_grid_levels([0], cfgs["shaped"], config.rooms, workers=1)
+    for curve, expected in (("q_learning", direct), ("shaped", shaped[0])):
+        got = load_run(runs / f"{curve}_seed0.npz")
+        for name, arr in expected.to_arrays().items():
+            if name == "meta":  # the run's metadata: equal but for its timing
+                mine, ref = json.loads(str(got.to_arrays()[name])), json.loads(str(arr))
+                for d in (mine, ref):
+                    del d["wall_s"], d["steps_per_s"]
+                assert mine == ref
+            else:
+                assert np.array_equal(got.to_arrays()[name], arr), (curve, name)
+        meta = load_run_meta(runs / f"{curve}_seed0.npz")
+        assert meta["key"] == fig6.grid_task_spec(config, curve, 0).key()
+        assert meta["settings_hash"] == fig6.fig6_grid_keys(3000)[curve]
+    assert json.loads((tmp_path / "fig6-grid" / "config.json").read_text()) == config.to_dict()
+
+
+def test_fig6_grid_resumes_through_the_runner_and_refuses_or_reruns_a_changed_config(
+        tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from abshape.experiments.results import META_KEY, load_arrays, load_run_meta, save_run
+    from abshape.experiments.runner import run_pending
+    config = _small_grid_config()
+    first = fig6.run_success(config, tmp_path, progress=False)
+    runs = tmp_path / "fig6-grid" / "runs"
+    assert len(list(runs.glob("*.npz"))) == 6
+    # A run file written before the runner keyed them (settings_hash only) still resumes.
+    old = runs / "delayed_q_seed1.npz"
+    arrays = load_arrays(old)
+    meta = load_run_meta(old)
+    arrays.pop(META_KEY)
+    save_run(old, arrays, {k: meta[k] for k in ("figure", "curve", "seed", "settings_hash")})
+    mtimes = {p: p.stat().st_mtime_ns for p in runs.iterdir()}
+    stats = run_pending([("fig6-grid", fig6.grid_tasks(config))], tmp_path, progress=False)
+    assert (stats.tasks, stats.skipped, stats.trained) == (6, 6, 0)
+    again = fig6.run_success(config, tmp_path, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+    for key in ("q_learning", "delayed_q", "shaped"):
+        assert again[key]["final_exact_return"] == first[key]["final_exact_return"]
+    # An edited learner changes the shaped curve's key: refused, or retrained on request.
+    changed = _small_grid_config(defaults={"alpha_end": 0.02})
+    with pytest.raises(AbshapeError, match="different config"):
+        fig6.run_success(changed, tmp_path, progress=False)
+    stats = run_pending([("fig6-grid", fig6.grid_tasks(changed))], tmp_path, progress=False,
+                        on_change="rerun")
+    assert stats.trained == 6
+    rerun = fig6.run_success(changed, tmp_path, progress=False)
+    assert rerun["settings"]["shaped"]["alpha_end"] == 0.02
+    assert load_run_meta(runs / "shaped_seed0.npz")["key"] == fig6.grid_task_spec(
+        changed, "shaped", 0).key()
+
+
+def test_reproduce_runs_an_edited_copy_of_fig6_grid(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from abshape.cli import main
+    assert main(["config", "show", "fig6-grid"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    d.update(name="mine", steps=2000, runs=1)
+    d["curves"].pop("delayed_q")
+    d["claims"][0]["curves"] = ["shaped", "q_learning"]
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps(d))
+    out = tmp_path / "out"
+    assert main(["reproduce", "--config", str(path), "--out", str(out), "--no-report"]) == 0
+    s = json.loads((out / "mine" / "summary.json").read_text())
+    assert set(s) == {"q_learning", "shaped", "verdict", "settings", "timing", "plot"}
+    assert s["settings"]["steps"] == 2000 and s["q_learning"]["runs"] == 1
+    assert s["verdict"]["claim"] == d["claims"][0]["text"]
+    assert sorted(p.name for p in (out / "mine" / "runs").iterdir()) == [
+        "q_learning_seed0.npz", "shaped_seed0.npz"]
+    assert main(["reproduce", "fig3a", "--config", str(path), "--out", str(out)]) != 0
+    assert "on its own" in capsys.readouterr().err
+
+
+def test_a_robot_task_is_keyed_without_its_checkpoint_path(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from abshape.experiments.config import SuccessConfig, load_config
+    from abshape.experiments.tasks import RobotTaskSpec
+    config = load_config("fig6", SuccessConfig).with_runs(1)
+    v = [np.linspace(0.0, 1.0, fig6.office_product("grid").n_states)]
+    a = fig6.robot_tasks(config, tmp_path / "a", v)
+    b = fig6.robot_tasks(config, tmp_path / "b", v)
+    assert [t.key for t in a] == [t.key for t in b]           # the folder is no part of the key
+    assert [t.spec for t in a] != [t.spec for t in b]         # but the worker gets its own
+    plain, shaped = a
+    spec = RobotTaskSpec.from_dict(json.loads(shaped.spec))
+    assert spec.settings["v_grid"] == v[0].tolist() and spec.levels is not None
+    assert RobotTaskSpec.from_dict(json.loads(plain.spec)).levels is None
+    # The legacy hash: fig6's settings_hash, computed as run_fig6 always did.
+    from abshape.experiments.config import short_hash
+    old_plain = {"config": fig6.fig6_dqn_config(200_000, passive=False).to_dict(), "seed": 0,
+                 "time_limit": 200, "v_grid": None}
+    old_shaped = {"config": fig6.fig6_dqn_config(200_000).to_dict(), "seed": 0,
+                  "time_limit": 200, "v_grid": v[0].tolist(), "grid_starts": "uniform"}
+    levels = {"rooms": fig6.ROOMS_CONFIG.to_dict(), "grid": fig6.POTENTIAL_GRID_CONFIG.to_dict()}
+    assert plain.legacy_keys == (short_hash({"spec": old_plain}),
+                                 short_hash({"spec": old_plain, **levels}))
+    assert shaped.legacy_keys == (short_hash({"spec": old_shaped, **levels}),)
+    assert shaped.file == "runs/dqn_shaped_seed0.npz" and len(shaped.scratch) == 2

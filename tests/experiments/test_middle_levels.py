@@ -126,12 +126,19 @@ def test_train_cli_runs_a_four_level_curve(tmp_path, capsys):
 
 
 def test_hierarchy_note_counts_zero_potentials():
+    from dataclasses import fields
+
+    from abshape.experiments.summary import CurveSummary
+
+    def curve(**given):  # the report reads typed curves; the fields it does not read are None
+        return CurveSummary(**{**{f.name: None for f in fields(CurveSummary)}, **given})
+
     def entry(blocks, maxima, reached):
-        return {"shaped": True, "middle_blocks": blocks, "potential_max": maxima,
-                "n_reached": reached, "runs": len(maxima),
-                "episodes_to_optimum_iqm": {"iqm": None, "ci_low": None, "ci_high": None}}
+        return curve(shaped=True, middle_blocks=blocks, potential_max=maxima,
+                     n_reached=reached, runs=len(maxima),
+                     episodes_to_optimum_iqm={"iqm": None, "ci_low": None, "ci_high": None})
     note = hierarchy_note({"flat": entry([], [0.5, 0.4], 2), "deep": entry([2], [0.0, 0.3], 1),
-                           "q": {"shaped": False}})
+                           "q": curve(shaped=False, middle_blocks=[])})
     assert "`flat` (rooms → cells): 2/2 runs at the optimum, 0/2 runs" in note
     assert "`deep` (rooms → 2x2 → cells): 1/2 runs at the optimum, 1/2 runs" in note
     assert "`q`" not in note

@@ -85,7 +85,8 @@ def test_curve_summary_names_bad_keys() -> None:
 
 
 def test_every_claim_kind_has_a_check() -> None:
-    assert set(verdicts.CHECKS) == set(CLAIM_CHECKS)
+    from abshape.experiments.config import SUCCESS_CLAIM_CHECKS
+    assert set(verdicts.CHECKS) == set(CLAIM_CHECKS) | set(SUCCESS_CLAIM_CHECKS)
 
 
 @pytest.mark.parametrize(("check", "reached", "expected"), [

@@ -17,8 +17,16 @@ block is all goal or no goal (Assumption 4). In each class:
 Blocks are numbered by first appearance in row-major order (the order of
 :attr:`GridMap.regions`). On ``rooms4`` this gives the hand-drawn regions exactly; on
 ``rooms8`` the same rooms and the same room graph, four of its eight doorway cells in the other
-room they join (the hand-drawn doors follow no rule: the g-r and o-B doors sit in the same wall,
-one drawn in the room below, the other in the room above).
+room they join. No rule that gives a doorway to the better of its two rooms, by any score of a
+room (distance to the goal or the start, size, letter, value), can draw rooms8 by hand: its
+doorways o|B, p|B and p|o are drawn in o, B and p, which would need o > B > p > o (a cycle; the
+test ``test_no_rule_ranking_the_rooms_draws_rooms8s_doorways`` checks it). Rules on the door's
+own geometry fail too (the g|r and o|B doors sit in the same wall, one drawn in the room below,
+the other in the room above; a search, made while writing this and not kept as a test, of
+lexicographic rules on up to three of 17 room and door features, directions and ground
+distances included, found none that draws both maps). The
+doorway cells change no room graph, no room MDP and neither δ nor the value loss (0 and 0 on
+both maps, hand or automatic).
 
 **The hierarchy** (:func:`map_abstraction`): the rooms (or the map's own regions), then coarser
 levels grown from the room graph by :func:`abshape.abstraction.blocks.coarsen_levels`, goal blocks
@@ -41,6 +49,7 @@ from abshape.abstraction.blocks import (
     coarsen_levels,
     goal_blocks,
 )
+from abshape.abstraction.induced import induced_abstract_mdp
 from abshape.core import AbshapeError, BoolArray, IntArray
 from abshape.envs.maps import GridMap, load_map
 from abshape.envs.rooms import check_goal_blocks, partition_mdp
@@ -376,14 +385,36 @@ class MapAbstraction:
             return None
         return int(d[goal].min())
 
-    def level_mdp(self, k: int, fail_prob: float = 0.1, gamma: float = 0.9) -> TabularMDP:
-        """Level k's "go to a neighbouring block" MDP (:func:`abshape.envs.partition_mdp`).
+    def level_mdp(self, k: int, fail_prob: float = 0.1, gamma: float = 0.9,
+                  model: Literal["neighbours", "induced"] = "neighbours",
+                  ground: TabularMDP | None = None) -> TabularMDP:
+        """Level k's abstract MDP, one "go to block j" action per block.
+
+        Args:
+            k: the level.
+            fail_prob: the probability that a move fails (``"neighbours"`` only).
+            gamma: the level's discount.
+            model: ``"neighbours"``: the "go to a neighbouring block" MDP
+                (:func:`abshape.envs.partition_mdp`); ``"induced"``: the model the ground
+                induces, options run on ``ground`` from states drawn uniformly in each block
+                (:func:`abshape.abstraction.induced.induced_abstract_mdp`).
+            ground: the ground model of the map's cells (``"induced"`` only).
 
         Raises:
-            AbshapeError: for a map without goals or a level with more than 4096 blocks.
+            AbshapeError: for a map without goals, a level with more than 4096 blocks, an
+                unknown model, or ``"induced"`` without a ground of the map's cells.
         """
-        return partition_mdp(self.grid, self.cell_labels[k], fail_prob, gamma,
-                             state_names=self.block_names(k))
+        if model == "neighbours":
+            return partition_mdp(self.grid, self.cell_labels[k], fail_prob, gamma,
+                                 state_names=self.block_names(k))
+        if model != "induced":
+            raise AbshapeError(f"model is {model!r}; use 'neighbours' or 'induced'")
+        if ground is None or ground.n_states != self.grid.n_cells:
+            raise AbshapeError("the induced model needs the ground model of the map's "
+                               f"{self.grid.n_cells} cells (ground=grid_mdp(map))")
+        return induced_abstract_mdp(ground, self.cell_labels[k], gamma,
+                                    goals=self.grid.is_goal_cell,
+                                    state_names=self.block_names(k))
 
     def room_map(self) -> GridMap:
         """The map with the rooms as its regions (when they fit in one character each).

@@ -7,7 +7,6 @@ field at construction, so nothing bad reaches a kernel.
 from __future__ import annotations
 
 import dataclasses
-import math
 import numbers
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -16,12 +15,13 @@ import numpy as np
 
 from abshape.agents.registry import LEARNERS
 from abshape.core import AbshapeError
+from abshape.validation import check_bool, check_int, check_number
 
 Algorithm = Literal["q_learning", "active_passive", "delayed_q"]
 """The registered learners' names, for type checkers (the registry is the source)."""
 ALGORITHMS: tuple[str, ...] = tuple(LEARNERS)
 """The names of the registered learners (:data:`abshape.agents.registry.LEARNERS`)."""
-LATER_FIELDS: dict[str, Any] = {"exact_eval": True}
+LATER_FIELDS: dict[str, Any] = {"exact_eval": True, "truncation_end_mode": None}
 """Fields added after the first release, with their defaults (see :meth:`TabularConfig.to_dict`)."""
 
 
@@ -42,7 +42,8 @@ class TabularConfig:
         epsilon_decay_steps: steps over which ε decays, then held at ``epsilon_end``; None: the
             whole run.
         end_mode: ``"kept"`` (biased shaping, the paper's) or ``"zeroed"`` (return-invariant)
-            potential at episode ends, terminated and truncated alike.
+            potential at episode ends: terminated, and truncated unless
+            ``truncation_end_mode`` is set.
         active_bootstrap_on_truncation: whether the active table bootstraps at a time limit
             (False: the time limit ends the biased episode, the paper's setting).
         passive_bootstrap_on_truncation: whether the passive table, plain Q-learning and Delayed Q
@@ -59,6 +60,10 @@ class TabularConfig:
             (expected return and E[min(τ, T)]; the compiled engine, or the generic path given
             the model). False leaves ``exact_return`` / ``exact_length`` NaN: for models too
             large to evaluate over T steps every ``eval_every`` steps. The experiments need it.
+        truncation_end_mode: the potential at a truncation (the time limit reached without
+            terminating), ``"kept"`` or ``"zeroed"``; None (the default): ``end_mode``, which
+            then applies at terminations and truncations alike. Failures are terminations
+            (their states get Φ = 0 upstream, ``Level.failure_states``).
 
     Example:
         >>> c = TabularConfig("active_passive", total_steps=1000, time_limit=50)
@@ -89,6 +94,7 @@ class TabularConfig:
     eval_episodes: int = 10
     q_init: float = 0.0
     exact_eval: bool = True
+    truncation_end_mode: Literal["kept", "zeroed"] | None = None
 
     def __post_init__(self) -> None:
         # numpy scalars (from arrays or sweeps) become plain Python numbers, so to_dict is JSON.
@@ -108,11 +114,7 @@ class TabularConfig:
         _positive_int("time_limit", self.time_limit)
         _positive_int("eval_every", self.eval_every)
         _positive_int("delayed_m", self.delayed_m)
-        if isinstance(self.eval_episodes, bool) or not isinstance(self.eval_episodes, int) \
-                or self.eval_episodes < 0:
-            raise AbshapeError(
-                f"eval_episodes is {self.eval_episodes!r}; it must be an integer >= 0"
-            )
+        check_int("eval_episodes", self.eval_episodes, 0, compact=True)
         if self.epsilon_decay_steps is not None:
             _positive_int("epsilon_decay_steps", self.epsilon_decay_steps)
         _rate("alpha_start", self.alpha_start, allow_zero=False)
@@ -124,16 +126,17 @@ class TabularConfig:
                 f"end_mode is {self.end_mode!r}; use 'kept' (biased, the paper's) or 'zeroed' "
                 "(return-invariant)"
             )
+        if self.truncation_end_mode not in (None, "kept", "zeroed"):
+            raise AbshapeError(
+                f"truncation_end_mode is {self.truncation_end_mode!r}; use 'kept', 'zeroed' or "
+                "null (the same as end_mode)"
+            )
         for name in ("active_bootstrap_on_truncation", "passive_bootstrap_on_truncation",
                      "delayed_mask_terminal", "exact_eval"):
-            if not isinstance(getattr(self, name), bool):
-                raise AbshapeError(f"{name} is {getattr(self, name)!r}; it must be true or false")
-        _number("delayed_epsilon1", self.delayed_epsilon1)
-        if self.delayed_epsilon1 <= 0:
-            raise AbshapeError(f"delayed_epsilon1 is {self.delayed_epsilon1}; it must be > 0")
-        _number("delayed_delta", self.delayed_delta)
-        if not 0.0 < self.delayed_delta < 1.0:
-            raise AbshapeError(f"delayed_delta is {self.delayed_delta}; it must be in (0, 1)")
+            check_bool(name, getattr(self, name))
+        check_number("delayed_epsilon1", self.delayed_epsilon1, 0, lo_open=True, finite=True)
+        check_number("delayed_delta", self.delayed_delta, 0, 1, lo_open=True, hi_open=True,
+                     finite=True, verb="be in")
         _number("q_init", self.q_init)
 
     @property
@@ -172,7 +175,7 @@ class TabularConfig:
 algorithm, total_steps, time_limit, alpha_start, alpha_end, epsilon_start, epsilon_end, \
 epsilon_decay_steps, end_mode, active_bootstrap_on_truncation, passive_bootstrap_on_truncation, \
 delayed_m, delayed_epsilon1, delayed_delta, delayed_mask_terminal, eval_every, eval_episodes, \
-q_init, exact_eval
+q_init, exact_eval, truncation_end_mode
         """
         if not isinstance(d, dict):
             raise AbshapeError(f"a TabularConfig must come from a dict, got {type(d).__name__}")
@@ -193,19 +196,14 @@ q_init, exact_eval
         return dataclasses.replace(self, **changes)
 
 
+# The field checks, through the one helper of the config layers (abshape.validation).
 def _positive_int(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise AbshapeError(f"{name} is {value!r}; it must be an integer >= 1")
+    check_int(name, value, 1, compact=True)
 
 
 def _number(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise AbshapeError(f"{name} is {value!r}; it must be a finite number")
+    check_number(name, value, finite=True)
 
 
 def _rate(name: str, value: Any, allow_zero: bool) -> None:
-    _number(name, value)
-    lo_ok = value >= 0.0 if allow_zero else value > 0.0
-    if not (lo_ok and value <= 1.0):
-        interval = "[0, 1]" if allow_zero else "(0, 1]"
-        raise AbshapeError(f"{name} is {value!r}; it must be in {interval}")
+    check_number(name, value, 0, 1, lo_open=not allow_zero, finite=True, verb="be in")

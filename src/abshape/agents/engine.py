@@ -9,7 +9,9 @@ GIL), so a 10-seed curve uses both cores.
 Exact evaluation (:func:`exact_greedy_value`) runs the finite-horizon backup only on the
 states reachable from the start, pruned by distance, and reuses the last result while the greedy
 policy is unchanged on those states: bit-identical to evaluating the whole model, and free
-whenever the policy did not move.
+whenever the policy did not move. The backup stops at a bitwise fixed point (no state's value
+changed in a step: every later step repeats it), so a policy that reaches its goal costs about
+its longest episode, not T steps; one that loops still costs S·T (:func:`exact_eval_cost`).
 
 Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``: stream 0 drives
 training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
@@ -17,7 +19,9 @@ therefore never perturbs training, and a seed gives bit-identical results whatev
 
 Cost that grows with the work: a model is converted to the kernels' arrays once
 (:func:`cached_model_arrays`, kept while the model lives) and reused by every seed, level and
-call on it; a run without exact evaluation allocates no evaluation scratch; and
+call on it (its arrays allocated by numpy, filled in one compiled pass; without exact evaluation
+the sorted probabilities are left out until a call needs them); a run without exact evaluation
+allocates no evaluation scratch, and the scratch's buffers are not pre-filled; and
 :func:`train_tabular` refuses, before any allocation, a call whose logs cannot fit in memory
 (:func:`abshape.agents.memory.check_training_memory`, with the estimate).
 
@@ -42,19 +46,16 @@ from numba import njit
 from abshape.agents.config import TabularConfig
 from abshape.agents.kernels import (
     QStepParams,
-    active_passive_update,
-    cumulative_probs,
     delayed_q_update,
     epsilon_greedy,
     greedy_action,
     linear_value,
     masked_step_discount,
+    q_step,
     q_step_params,
     sample_entry,
     sample_state,
     seed_state,
-    shaped_q_update,
-    step_discount,
 )
 from abshape.agents.memory import check_training_memory, estimate_training_bytes
 from abshape.agents.registry import learner_spec
@@ -70,9 +71,9 @@ from abshape.mdp.kernels import (
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
-__all__ = ["DelayedParams", "EvalScratch", "Model", "ModelArrays", "RunSettings",
-           "cached_model_arrays", "check_potential", "eval_scratch", "exact_greedy_value",
-           "model_arrays", "train_tabular"]
+__all__ = ["EXACT_EVAL_BUDGET", "DelayedParams", "EvalScratch", "Model", "ModelArrays",
+           "RunSettings", "cached_model_arrays", "check_potential", "eval_scratch",
+           "exact_eval_cost", "exact_greedy_value", "model_arrays", "train_tabular"]
 
 
 class Model(NamedTuple):
@@ -156,62 +157,122 @@ def q_params(config: TabularConfig, gamma: float) -> QStepParams:
     """The :class:`~abshape.agents.kernels.QStepParams` of a Q-learning family ``config``.
 
     The behaviour table is the active one (active-passive) or the only one, which bootstraps
-    at a time limit like a passive table (plain Q-learning learns the original MDP).
+    at a time limit like a passive table (plain Q-learning learns the original MDP). The end
+    mode at a truncation is ``config.truncation_end_mode``, or ``config.end_mode`` where that is
+    None.
     """
     two = learner_spec(config.algorithm).two_tables
+    trunc = config.truncation_end_mode
     return q_step_params(
         gamma, end_mode_code(config.end_mode),
         config.active_bootstrap_on_truncation if two else config.passive_bootstrap_on_truncation,
         config.passive_bootstrap_on_truncation,
         (config.alpha_start, config.alpha_end, config.total_steps),
-        (config.epsilon_start, config.epsilon_end, config.epsilon_steps))
+        (config.epsilon_start, config.epsilon_end, config.epsilon_steps),
+        None if trunc is None else end_mode_code(trunc))
 
 
-def model_arrays(mdp: TabularMDP) -> Model:
+def model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     """The :class:`Model` (``ptr, cum, nxt, prob, rew, term, init_cum, initial``) for kernels.
 
     The entries of each pair are reordered by decreasing probability and ``cum`` holds their
     running sums, so sampling is a scan that usually stops at the first entry: a predictable
     branch (unsorted, the scan length is random and mispredictions tripled the step time).
     The order changes nothing but which uniform number picks which entry.
+
+    ``ptr`` and ``initial`` are the model's own (read-only) arrays, not copies; the sorted
+    entries and ``cum`` are allocated by numpy and filled by one compiled pass
+    (:func:`_sort_entries_into`): numpy's large allocations get transparent huge pages where
+    the system offers them on request, numba's do not, and the first touch of 4 kB pages was
+    most of the conversion's cost (1e6 cells, 16M entries: 0.44 s before, see
+    ``benchmarks/bench_scale.py``).
+
+    ``exact`` False leaves the sorted ``prob`` out (an empty array): only the exact
+    evaluation reads it, sampling reads ``cum``; a run with ``exact_eval`` False then writes a
+    fifth less (:func:`cached_model_arrays` adds it when a later call evaluates exactly).
     """
     ptr, nxt, prob, rew, term = mdp.kernel_arrays()
-    nxt, prob, rew, term = _sorted_entries(ptr, nxt, prob, rew, term)
-    cum = cumulative_probs(ptr, prob)
+    nxt_s, prob_s, rew_s, term_s, cum = _entry_buffers(nxt, prob, rew, term, exact)
+    _sort_entries_into(ptr, nxt, prob, rew, term, nxt_s, prob_s, rew_s, term_s, cum, exact)
     init_cum = np.cumsum(mdp.initial)
     init_cum[-1] = 1.0
-    return Model(ptr, cum, nxt, prob, rew, term, init_cum, np.ascontiguousarray(mdp.initial))
+    return Model(ptr, cum, nxt_s, prob_s, rew_s, term_s, init_cum,
+                 np.ascontiguousarray(mdp.initial))
+
+
+def _entry_buffers(nxt: np.ndarray, prob: np.ndarray, rew: np.ndarray, term: np.ndarray,
+                   exact: bool = True) -> tuple[np.ndarray, ...]:
+    """Empty (numpy-allocated) arrays for the sorted entries and their running sums.
+
+    ``exact`` False: an empty ``prob`` (see :func:`model_arrays`).
+    """
+    n = prob.shape[0]
+    return (np.empty(n, nxt.dtype), np.empty(n if exact else 0, prob.dtype),
+            np.empty(n, rew.dtype), np.empty(n, term.dtype), np.empty(n, np.float64))
+
+
+def _sorted_entries(ptr: np.ndarray, nxt: np.ndarray, prob: np.ndarray, rew: np.ndarray,
+                    term: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each pair's entries by decreasing probability, ties in their order: copies of the arrays.
+
+    The order of ``np.lexsort((-prob, pair))`` (stable): :func:`_sort_entries_into` into new
+    arrays.
+    """
+    nxt_s, prob_s, rew_s, term_s, cum = _entry_buffers(nxt, prob, rew, term)
+    _sort_entries_into(ptr, nxt, prob, rew, term, nxt_s, prob_s, rew_s, term_s, cum, True)
+    return nxt_s, prob_s, rew_s, term_s
 
 
 @njit(cache=True, nogil=True)
-def _sorted_entries(ptr, nxt, prob, rew, term):  # type: ignore[no-untyped-def]
-    """Each pair's entries by decreasing probability, ties in their order: copies of the arrays.
+def _sort_entries_into(ptr, nxt, prob, rew, term, nxt_s, prob_s, rew_s, term_s, cum, exact):  # type: ignore[no-untyped-def]
+    """Sort each pair's entries by decreasing probability into the ``*_s`` arrays, and ``cum``.
 
-    The order of ``np.lexsort((-prob, pair))`` (stable), by an insertion sort per pair into the
-    new arrays: pairs hold a few entries, so this is one pass (0.4 s at 16M entries, where the
-    lexsort and the gathers took 1.5 s; most of the rest is the first touch of the new pages).
+    An insertion sort per pair (pairs hold a few entries, so this is one pass; the lexsort and
+    the gathers took 1.5 s at 16M entries), stable: equal probabilities keep their order. The
+    sorted probabilities are sorted into ``cum`` first, copied to ``prob_s`` if ``exact``
+    (else ``prob_s`` is not touched), then ``cum`` is turned in place into their running sums,
+    the last of each pair set to exactly 1: :func:`abshape.agents.kernels.cumulative_probs`
+    of the sorted ``prob``, the same additions in the same order, in the same pass.
     """
-    n = prob.shape[0]
-    nxt_s = np.empty(n, nxt.dtype)
-    prob_s = np.empty(n, prob.dtype)
-    rew_s = np.empty(n, rew.dtype)
-    term_s = np.empty(n, term.dtype)
+    for sa in range(ptr.shape[0] - 1):
+        lo = ptr[sa]
+        hi = ptr[sa + 1]
+        for k in range(lo, hi):
+            p = prob[k]
+            j = k
+            while j > lo and cum[j - 1] < p:  # strict: equal ones keep their order
+                cum[j] = cum[j - 1]
+                nxt_s[j] = nxt_s[j - 1]
+                rew_s[j] = rew_s[j - 1]
+                term_s[j] = term_s[j - 1]
+                j -= 1
+            cum[j] = p
+            nxt_s[j] = nxt[k]
+            rew_s[j] = rew[k]
+            term_s[j] = term[k]
+        acc = 0.0
+        for k in range(lo, hi):
+            p = cum[k]
+            if exact:
+                prob_s[k] = p
+            acc += p
+            cum[k] = acc
+        if hi > lo:
+            cum[hi - 1] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def _sort_probs_into(ptr, prob, prob_s):  # type: ignore[no-untyped-def]
+    """The sorted ``prob`` of :func:`_sort_entries_into` alone (the same stable order)."""
     for sa in range(ptr.shape[0] - 1):
         lo = ptr[sa]
         for k in range(lo, ptr[sa + 1]):
             p = prob[k]
             j = k
-            while j > lo and prob_s[j - 1] < p:  # strict: equal ones keep their order
+            while j > lo and prob_s[j - 1] < p:
                 prob_s[j] = prob_s[j - 1]
-                nxt_s[j] = nxt_s[j - 1]
-                rew_s[j] = rew_s[j - 1]
-                term_s[j] = term_s[j - 1]
                 j -= 1
             prob_s[j] = p
-            nxt_s[j] = nxt[k]
-            rew_s[j] = rew[k]
-            term_s[j] = term[k]
-    return nxt_s, prob_s, rew_s, term_s
 
 
 _MODEL_CACHE: dict[tuple[int, ...], tuple[tuple[weakref.ref[np.ndarray], ...], Model]] = {}
@@ -228,7 +289,7 @@ def _evict(key: tuple[int, ...], refs: tuple[weakref.ref[np.ndarray], ...]) -> N
         _MODEL_CACHE.pop(key, None)
 
 
-def cached_model_arrays(mdp: TabularMDP) -> Model:
+def cached_model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     """:func:`model_arrays` of ``mdp``, computed once while the model's arrays live.
 
     Keyed by the identity of the model's arrays (``ptr, next_state, prob, reward, terminated,
@@ -238,23 +299,39 @@ def cached_model_arrays(mdp: TabularMDP) -> Model:
     copies of it), so the cache holds nothing of models that are gone. A model whose arrays
     are writeable is converted at each call.
 
+    ``exact`` False (a run without exact evaluation) may return the conversion without the
+    sorted ``prob`` (:func:`model_arrays`); a later ``exact`` call adds it to the entry (the
+    sorted probabilities alone, the other arrays kept).
+
     Example:
         >>> from abshape.envs import grid_mdp
         >>> m = grid_mdp("rooms4")
         >>> cached_model_arrays(m) is cached_model_arrays(m)
         True
+        >>> lean = grid_mdp("rooms4")
+        >>> cached_model_arrays(lean, exact=False).prob.size, lean.nnz > 0
+        (0, True)
+        >>> full = cached_model_arrays(lean)
+        >>> full.nxt is cached_model_arrays(lean, exact=False).nxt, full.prob.size == lean.nnz
+        (True, True)
         >>> all(np.array_equal(a, b) for a, b in zip(cached_model_arrays(m), model_arrays(m)))
         True
     """
     src = (*mdp.kernel_arrays(), mdp.initial)
     if any(a.flags.writeable for a in src):
-        return model_arrays(mdp)
+        return model_arrays(mdp, exact)
     key = tuple(id(a) for a in src)
     with _MODEL_CACHE_LOCK:
         entry = _MODEL_CACHE.get(key)
         if entry is not None and all(r() is a for r, a in zip(entry[0], src, strict=True)):
-            return entry[1]
-        model = model_arrays(mdp)
+            model = entry[1]
+            if exact and model.prob.shape[0] != model.nxt.shape[0]:
+                prob_s = np.empty(src[2].shape[0], src[2].dtype)
+                _sort_probs_into(src[0], src[2], prob_s)
+                model = model._replace(prob=prob_s)
+                _MODEL_CACHE[key] = (entry[0], model)
+            return model
+        model = model_arrays(mdp, exact)
         refs = tuple(weakref.ref(a) for a in src)
         _MODEL_CACHE[key] = (refs, model)
         weakref.finalize(src[2], _evict, key, refs)
@@ -392,6 +469,30 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
     return mean_len, mean_ret, success, er, el
 
 
+EXACT_EVAL_BUDGET = 10**12
+"""State-steps of exact evaluation a run may plan (:func:`exact_eval_cost`); above it,
+``abshape train --levels`` trains that level without exact evaluation and says so. 1e12 is
+about 1.5 hours of backward induction at the rate measured at 1e6 cells (1.8e8 state-steps/s:
+8800 steps over 1e6 states in 49 s, ``benchmarks/bench_scale.py``) if no evaluation stopped
+early or was reused."""
+
+
+def exact_eval_cost(n_states: int, time_limit: int, total_steps: int, eval_every: int) -> int:
+    """The worst-case state-steps of a run's exact evaluations: S · T per evaluation.
+
+    Each evaluation's backward induction (:func:`exact_greedy_value`) updates at most the S
+    states for at most T steps; it costs less when the start reaches few states, when it stops
+    at a bitwise fixed point (:func:`abshape.mdp.kernels.chain_horizon_into`: a policy that
+    reaches its goal soon) and nothing when the greedy policy is unchanged (reuse), none of
+    which is known before training.
+
+    Example:
+        >>> exact_eval_cost(1_000_000, 8800, 500_000, 1000)  # 502 evaluations
+        4417600000000
+    """
+    return int(n_states) * int(time_limit) * (int(total_steps) // int(eval_every) + 2)
+
+
 class EvalScratch(NamedTuple):
     """The buffers of :func:`exact_greedy_value`, allocated once per run (:func:`eval_scratch`).
 
@@ -424,13 +525,18 @@ class EvalScratch(NamedTuple):
 
 @njit(cache=True, nogil=True)
 def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
-    """The :class:`EvalScratch` of a model with ``nnz`` entries, for :func:`evaluate_greedy`."""
+    """The :class:`EvalScratch` of a model with ``nnz`` entries, for :func:`evaluate_greedy`.
+
+    Buffers written before they are read (the policy, the last reached states, the chain's
+    and the backward induction's: :func:`abshape.mdp.kernels.chain_buffers`) are left
+    uninitialised, so an evaluation touches only the pages its chain fills.
+    """
     (local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
      level_end) = chain_buffers(n_states, nnz)
-    return EvalScratch(np.zeros((n_states, n_actions)), np.full((n_states, n_actions), -1.0),
-                       np.zeros(2), np.full(1, -1, np.int64), np.zeros(n_states, np.int64),
+    return EvalScratch(np.empty((n_states, n_actions)), np.full((n_states, n_actions), -1.0),
+                       np.zeros(2), np.full(1, -1, np.int64), np.empty(n_states, np.int64),
                        local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
-                       r_pi, np.zeros((n_states, 2)), np.zeros((n_states, 2)), level_end)
+                       r_pi, np.empty((n_states, 2)), np.empty((n_states, 2)), level_end)
 
 
 # --------------------------------------------------------------------------- episode log
@@ -490,15 +596,22 @@ def _n_evaluations(total_steps, eval_every):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- Q / active-passive
-@njit(cache=True, nogil=True)
-def run_q_kernel(model, potential, two_tables, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+def run_q_kernel(model: Model, potential: np.ndarray, two_tables: bool, q_init: float,
+                 rng: np.ndarray, eval_rng: np.ndarray, params: QStepParams, run: RunSettings
+                 ) -> tuple[np.ndarray, ...]:
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
-    Each step is :func:`~abshape.agents.kernels.q_step` (its lines, written out) with ``params``
+    Runs the compiled kernel for the value of ``two_tables``, :func:`_run_q_two_tables` or
+    :func:`_run_q_one_table`: one body (:func:`_q_kernel`) with ``two_tables`` a compile-time
+    constant, each compiled (or loaded from the cache) on first use, so the step has no branch
+    on the learner (see :func:`~abshape.agents.kernels.q_step` for why that matters).
+
+    Each step is :func:`~abshape.agents.kernels.q_step` with ``params``
     (:class:`~abshape.agents.kernels.QStepParams`): the behaviour table (the active one, or the
-    only one) learns r + F (F of Eq. 1 from ``potential``, its end mode at terminated and
-    truncated ends alike) and drives ε-greedy exploration; the passive table learns r from the
-    same transitions with the same α. Terminated steps never bootstrap. The evaluated table is
+    only one) learns r + F (F of Eq. 1 from ``potential``, ``params.end_mode`` at terminations,
+    ``params.truncation_end_mode`` at truncations) and drives ε-greedy exploration; the passive
+    table learns r from the same transitions with the same α. Terminated steps never
+    bootstrap. The evaluated table is
     the passive one (for plain Q-learning, the only one); ``run.exact_eval`` False leaves the
     exact evaluation out (NaN in its columns). ``model``: the :class:`Model`; ``run``: the
     :class:`RunSettings`; tables start at ``q_init``.
@@ -512,6 +625,26 @@ def run_q_kernel(model, potential, two_tables, q_init, rng, eval_rng, params, ru
         :data:`EVAL_COLUMNS`), episode log (columns :data:`EPISODE_COLUMNS`, over-allocated and
         valid up to ``n_episodes``), n_episodes).
     """
+    kernel = _run_q_two_tables if two_tables else _run_q_one_table
+    out: tuple[np.ndarray, ...] = kernel(model, potential, q_init, rng, eval_rng, params, run)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _run_q_two_tables(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`run_q_kernel` of active-passive Q-learning (``two_tables`` True, a constant)."""
+    return _q_kernel(model, potential, True, q_init, rng, eval_rng, params, run)
+
+
+@njit(cache=True, nogil=True)
+def _run_q_one_table(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`run_q_kernel` of Q-learning (``two_tables`` False, a constant)."""
+    return _q_kernel(model, potential, False, q_init, rng, eval_rng, params, run)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _q_kernel(model, potential, two_tables, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """The body of :func:`run_q_kernel`: the tables, then :func:`_q_run` on them."""
     n_states = potential.shape[0]
     n_actions = (model.ptr.shape[0] - 1) // n_states
     if n_actions == 4:  # two inlined copies of the body: one sees the literal width
@@ -536,6 +669,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
     # the record's fields as locals, read once
     gamma = p.gamma
     end_mode = p.end_mode
+    trunc_mode = p.truncation_end_mode if p.truncation_end_mode >= 0 else p.end_mode
     boot_b = p.boot_behaviour
     boot_p = p.boot_passive
     alpha_start = p.alpha_start
@@ -574,18 +708,9 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
             t_ep += 1
             trunc = (not done) and t_ep >= time_limit
             phi_s2 = potential[s2]
-            # kernels.q_step written out: inlined (numba's inline="always") it made this
-            # loop 13-16% slower, called as a plain njit function more (measured on 8-rooms)
             alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, alpha_steps)
-            end = done or trunc
-            disc_b = step_discount(done, trunc, boot_b, gamma)
-            if two_tables:
-                disc_p = step_discount(done, trunc, boot_p, gamma)
-                f = active_passive_update(q_b, q_p, s, a, r, s2, phi_s, phi_s2, gamma, end,
-                                          end_mode, disc_b, disc_p, alpha)
-            else:
-                f = shaped_q_update(q_b, s, a, r, s2, phi_s, phi_s2, gamma, end, end_mode, disc_b,
-                                    alpha)
+            f = q_step(q_b, q_p, two_tables, s, a, r, s2, phi_s, phi_s2, done, trunc, alpha,
+                       gamma, end_mode, boot_b, boot_p, trunc_mode)
             g_raw += disc * r
             g_shaped += disc * (r + f)
             disc *= gamma
@@ -829,8 +954,8 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
     workers = min(int(workers), len(seed_list))
     check_training_memory(estimate_training_bytes(
         mdp.n_states, mdp.n_actions, mdp.nnz, config.total_steps, config.time_limit,
-        config.eval_every, len(seed_list), workers, config.algorithm))
-    arrays = cached_model_arrays(mdp)
+        config.eval_every, len(seed_list), workers, config.algorithm, config.exact_eval))
+    arrays = cached_model_arrays(mdp, config.exact_eval)
     if workers == 1:
         return [_run_one(arrays, mdp, config, s, phi) for s in seed_list]
     with ThreadPoolExecutor(max_workers=workers) as pool:

@@ -184,7 +184,7 @@ def discounted_max_q(q, s, discount):  # type: ignore[no-untyped-def]
     return discount * best
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def q_update(q, s, a, reward, discount, next_s, alpha):  # type: ignore[no-untyped-def]
     """One Q-learning step: Q(s,a) += α (r + discount · max_a' Q(s', a') − Q(s, a)).
 
@@ -208,9 +208,9 @@ def q_update(q, s, a, reward, discount, next_s, alpha):  # type: ignore[no-untyp
     return td
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,  # type: ignore[no-untyped-def]
-                    discount, alpha):
+                    discount, alpha, truncated=False, truncation_end_mode=-1):
     """Q-learning on the shaped reward r + F, F from :func:`abshape.shaping.shaping_bonus`.
 
     Args:
@@ -226,6 +226,8 @@ def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end
         end_mode: ``KEPT`` or ``ZEROED``.
         discount: γ or 0 (no bootstrap), see :func:`q_update`.
         alpha: α.
+        truncated: the episode ended at its time limit without terminating.
+        truncation_end_mode: the end mode there (-1: ``end_mode``).
 
     Returns:
         The bonus F.
@@ -235,19 +237,21 @@ def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end
         >>> shaped_q_update(q, 0, 0, 0.0, 1, 0.5, 1.0, 0.9, False, 0, 0.0, 1.0)  # F = .9 - .5
         0.4
     """
-    f = shaping_bonus(phi_s, phi_next, gamma, episode_end, end_mode)
+    f = shaping_bonus(phi_s, phi_next, gamma, episode_end, end_mode, truncated,
+                      truncation_end_mode)
     q_update(q, s, a, reward + f, discount, next_s, alpha)
     return f
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,  # type: ignore[no-untyped-def]
                           episode_end, end_mode, active_discount, passive_discount,
-                          alpha):
+                          alpha, truncated=False, truncation_end_mode=-1):
     """Active-passive Q-learning on one transition (SPEC §2.3).
 
     The active table learns r + F (:func:`shaped_q_update`), the passive one learns r, from the
     same (s, a, s') with the same α; each has its own discount (bootstrap choice).
+    ``truncated`` and ``truncation_end_mode`` as in :func:`shaped_q_update`.
 
     Returns:
         The bonus F.
@@ -260,7 +264,7 @@ def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_
         (0.5, 1.0)
     """
     f = shaped_q_update(q_active, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end,
-                        end_mode, active_discount, alpha)
+                        end_mode, active_discount, alpha, truncated, truncation_end_mode)
     q_update(q_passive, s, a, reward, passive_discount, next_s, alpha)
     return f
 
@@ -305,7 +309,8 @@ class QStepParams(NamedTuple):
 
     Attributes:
         gamma: the level's γ.
-        end_mode: ``KEPT`` or ``ZEROED`` (:func:`abshape.shaping.bonus.end_mode_code`).
+        end_mode: ``KEPT`` or ``ZEROED`` (:func:`abshape.shaping.bonus.end_mode_code`), at
+            terminations (and at truncations where ``truncation_end_mode`` is -1).
         boot_behaviour: the behaviour table (active, or the only one) bootstraps at a time limit.
         boot_passive: the passive table bootstraps at a time limit.
         alpha_start: α at step 0.
@@ -316,6 +321,8 @@ class QStepParams(NamedTuple):
         epsilon_slope: ε's per-step change.
         epsilon_end: ε from ``epsilon_steps`` on.
         epsilon_steps: the steps of ε's decay.
+        truncation_end_mode: the end mode at a truncation (an episode that reached its time
+            limit without terminating); -1: ``end_mode``.
     """
 
     gamma: float
@@ -330,6 +337,7 @@ class QStepParams(NamedTuple):
     epsilon_slope: float
     epsilon_end: float
     epsilon_steps: int
+    truncation_end_mode: int = -1
 
 
 Q_STEP_DTYPE = np.dtype([(name, {float: np.float64, int: np.int64, bool: np.bool_}[kind])
@@ -350,9 +358,11 @@ def q_step_record(params: QStepParams) -> np.ndarray:
 
 
 def q_step_params(gamma: float, end_mode: int, boot_behaviour: bool, boot_passive: bool,
-                  alpha: tuple[float, float, int], epsilon: tuple[float, float, int]
-                  ) -> QStepParams:
+                  alpha: tuple[float, float, int], epsilon: tuple[float, float, int],
+                  truncation_end_mode: int | None = None) -> QStepParams:
     """A :class:`QStepParams`, slopes computed (``alpha``/``epsilon``: start, end, steps).
+
+    ``truncation_end_mode`` None (the default) is ``end_mode``: one end mode for every end.
 
     Example:
         >>> q_step_params(0.9, 0, False, True, (1.0, 0.0, 10), (0.5, 0.5, 4)).alpha_slope
@@ -362,32 +372,51 @@ def q_step_params(gamma: float, end_mode: int, boot_behaviour: bool, boot_passiv
     e0, e1, ne = epsilon
     return QStepParams(float(gamma), int(end_mode), bool(boot_behaviour), bool(boot_passive),
                        float(a0), float(linear_slope(a0, a1, na)), float(a1), int(na),
-                       float(e0), float(linear_slope(e0, e1, ne)), float(e1), int(ne))
+                       float(e0), float(linear_slope(e0, e1, ne)), float(e1), int(ne),
+                       int(end_mode if truncation_end_mode is None else truncation_end_mode))
 
 
 @njit(cache=True, nogil=True, inline="always")
 def q_step(q_b, q_p, two_tables, s, a, reward, next_s, phi_s, phi_next, terminated,  # type: ignore[no-untyped-def]
-           truncated, alpha, gamma, end_mode, boot_behaviour, boot_passive):
+           truncated, alpha, gamma, end_mode, boot_behaviour, boot_passive,
+           truncation_end_mode):
     """The update of one (active-passive) Q-learning step: the one definition.
 
     Each table's discount (:func:`step_discount`), then :func:`active_passive_update`
     (``two_tables``) or :func:`shaped_q_update` (the behaviour table ``q_b`` alone), with α
-    already taken from its schedule. The compiled engine's kernel and :func:`q_learner_step`
-    (the generic path) both run this function. The constants are scalars, not the
-    :class:`QStepParams` record: reading the record's fields inside the engine's inlined step
-    made it 13-18% slower (measured on 8-rooms); callers unpack the record once.
+    already taken from its schedule; F at an episode end takes ``end_mode`` at a termination
+    and ``truncation_end_mode`` at a truncation (a time limit reached without terminating).
+    The compiled engine's kernel (:func:`abshape.agents.engine.run_q_kernel`) and
+    :func:`q_learner_step` (the generic path) both run this function. The constants are
+    scalars, not the :class:`QStepParams` record, so callers read the record once.
+
+    How it stays as fast as the written-out lines it replaced in the kernel (measured on
+    8-rooms, docs/design.md "The compiled engine"): the kernel is compiled once per value of
+    ``two_tables``, so the branch below folds away; and the update rules are inlined into
+    this function (``inline="always"``), so no call stands between the copies of the tables
+    that numba's inlining makes and their release, and LLVM removes the reference counting
+    (a call in between kept it alive: 13-18% slower).
 
     Returns:
         The bonus F.
+
+    Example:
+        >>> q = np.zeros((2, 1)); qp = np.zeros((2, 1))
+        >>> q_step(q, qp, True, 0, 0, 1.0, 1, 0.5, 2.0, False, True, 1.0, 0.9, 0, False, True,
+        ...        1)  # truncated, zeroed there: F = -0.5
+        -0.5
+        >>> float(q[0, 0]), float(qp[0, 0])  # active 1 - 0.5, passive 1 + 0.9 * 0
+        (0.5, 1.0)
     """
     end = terminated or truncated
     disc_b = step_discount(terminated, truncated, boot_behaviour, gamma)
     if two_tables:
         disc_p = step_discount(terminated, truncated, boot_passive, gamma)
         return active_passive_update(q_b, q_p, s, a, reward, next_s, phi_s, phi_next, gamma,
-                                     end, end_mode, disc_b, disc_p, alpha)
+                                     end, end_mode, disc_b, disc_p, alpha, truncated,
+                                     truncation_end_mode)
     return shaped_q_update(q_b, s, a, reward, next_s, phi_s, phi_next, gamma, end, end_mode,
-                           disc_b, alpha)
+                           disc_b, alpha, truncated, truncation_end_mode)
 
 
 @njit(cache=True, nogil=True)
@@ -417,7 +446,7 @@ def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s,
     alpha = linear_value(p.alpha_start, p.alpha_slope, p.alpha_end, step, p.alpha_steps)
     f = q_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,
                terminated, truncated, alpha, p.gamma, p.end_mode, p.boot_behaviour,
-               p.boot_passive)
+               p.boot_passive, p.truncation_end_mode)
     if terminated or truncated:
         return f, -1
     eps = linear_value(p.epsilon_start, p.epsilon_slope, p.epsilon_end, step + 1,

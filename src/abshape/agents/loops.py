@@ -7,14 +7,27 @@ applies the shaping bonus inside. :func:`train_generic` adds the per-episode log
 :class:`~abshape.agents.results.RunResult` as the engine (:meth:`RunResult.from_logs`). For a
 :class:`~abshape.agents.learners.QLearner` on state-index observations it runs the same steps
 fused into one loop (:meth:`QLearner.fused`): the same numbers, without the generator.
+
+Beyond one env and one seed (issue 11): ``train_generic`` trains a list of seeds in worker
+processes (the Python loop holds the GIL) from an :class:`EnvFactory` (or an env id), each seed
+exactly as a sequential run; ``obs_index(obs, env)`` may read the env (MiniGrid's observation
+holds no position); evaluation may use its own env and time limit; a ``potential_factory``
+builds Φ at every reset (procedurally generated layouts); and where the index reads the env,
+MiniGrid's rendering of the view that nobody reads is skipped. :class:`GenericEnv` bundles
+these for a level of :func:`abshape.hierarchy.train_hierarchy`.
 """
 
 from __future__ import annotations
 
 import copy
+import inspect
+import multiprocessing as mp
+import pickle
 import time
-from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, overload
 
 import gymnasium as gym
 import numpy as np
@@ -32,10 +45,18 @@ from abshape.agents.learners import (
     obs_index_fn,
 )
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, Transition, check_seed, derive_seed
+from abshape.core import AbshapeError, Transition, available_cores, check_seed, derive_seed
 from abshape.mdp.tabular import TabularMDP
+from abshape.shaping.bonus import potential_value
 
-__all__ = ["run_loop", "train_generic"]
+__all__ = ["EnvFactory", "GenericEnv", "run_loop", "train_generic", "train_generic_seeds"]
+
+EnvIndex = Callable[[Any, Any], int]
+"""``obs_index(obs, env) -> state index``: an index that reads the env (its unwrapped state)."""
+
+PotentialFactory = Callable[[Any], "np.ndarray | Sequence[float] | Callable[[int], float]"]
+"""``potential_factory(env) -> Φ``, called after every reset of the training env: Φ over the
+state indices (an array) or a callable of the state index."""
 
 
 def run_loop(env: gym.Env[Any, Any], learner: Learner, total_steps: int, seed: int,
@@ -125,7 +146,7 @@ def _rollouts(env: gym.Env[Any, Any], greedy: Callable[[Any], int], episodes: in
     return lengths / episodes, returns / episodes, successes / episodes
 
 
-def _n_states(env: gym.Env[Any, Any], obs_index: ObsIndex | None, mdp: TabularMDP | None,
+def _n_states(env: gym.Env[Any, Any], obs_index: Any, mdp: TabularMDP | None,
               n_states: int | None) -> int:
     if n_states is not None:
         return int(n_states)
@@ -142,35 +163,432 @@ def _n_states(env: gym.Env[Any, Any], obs_index: ObsIndex | None, mdp: TabularMD
     )
 
 
-def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
+@dataclass(frozen=True)
+class EnvFactory:
+    """A picklable recipe for a Gymnasium env: ``gym.make(env, **kwargs)`` or ``env(**kwargs)``.
+
+    What :func:`train_generic` needs to train seeds in worker processes: each seed gets a fresh
+    env from it, so a seed's run is the same in any process.
+
+    Attributes:
+        env: a registered env id, or a callable returning an env (a module-level function or a
+            class, so that it pickles).
+        kwargs: its keyword arguments.
+
+    Example:
+        >>> EnvFactory("FrozenLake-v1", {"is_slippery": False}).make().observation_space
+        Discrete(16)
+    """
+
+    env: str | Callable[..., gym.Env[Any, Any]]
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.env, str) or callable(self.env)):
+            raise AbshapeError(f"EnvFactory needs an env id or a callable, got "
+                               f"{type(self.env).__name__}")
+        if not isinstance(self.kwargs, Mapping) or not all(isinstance(k, str)
+                                                           for k in self.kwargs):
+            raise AbshapeError("EnvFactory kwargs must be a mapping of keyword names to values")
+        object.__setattr__(self, "kwargs", dict(self.kwargs))
+
+    def make(self) -> gym.Env[Any, Any]:
+        """A fresh env.
+
+        Raises:
+            AbshapeError: if the id is unknown or the callable does not return a Gymnasium env.
+        """
+        if isinstance(self.env, str):
+            try:
+                env = gym.make(self.env, **self.kwargs)
+            except gym.error.Error as err:
+                raise AbshapeError(f"cannot make {self.env!r}: {err}") from err
+        else:
+            env = self.env(**self.kwargs)
+        if not isinstance(env, gym.Env):
+            raise AbshapeError(f"EnvFactory({self.env!r}) returned a {type(env).__name__}, not a "
+                               "Gymnasium env")
+        return env
+
+
+EnvArg = gym.Env[Any, Any] | str | EnvFactory
+
+
+def _factory(env: str | EnvFactory) -> EnvFactory:
+    return env if isinstance(env, EnvFactory) else EnvFactory(env)
+
+
+@dataclass(frozen=True)
+class GenericEnv:
+    """A Gymnasium env as a level of :func:`abshape.hierarchy.train_hierarchy`: the generic path.
+
+    The arguments of :func:`train_generic` beyond the learner, the seeds and the potential (which
+    the hierarchy computes from the level above); see there.
+
+    Attributes:
+        env: the training env, an id or an :class:`EnvFactory` (one fresh env per seed).
+        n_states: number of state indices (default: the level's model's, else the Discrete
+            space's).
+        obs_index: observation to state index, ``obs_index(obs)`` or ``obs_index(obs, env)``.
+        obs_index_sees_env: whether ``obs_index`` takes the env (None: from its signature).
+        gamma: the learner's discount (default: the level's model's).
+        eval_env: the evaluation env (default: a copy of each seed's training env).
+        eval_time_limit: the evaluation rollouts' time limit (default: the config's).
+        skip_render: skip MiniGrid's rendering of the view (None: where safe; see
+            :func:`train_generic`).
+    """
+
+    env: str | EnvFactory
+    n_states: int | None = None
+    obs_index: ObsIndex | EnvIndex | None = None
+    obs_index_sees_env: bool | None = None
+    gamma: float | None = None
+    eval_env: str | EnvFactory | None = None
+    eval_time_limit: int | None = None
+    skip_render: bool | None = None
+
+    def check(self, config: TabularConfig, mdp: TabularMDP | None = None) -> None:
+        """Every check of a run on a probe env (made here), before any training.
+
+        Raises:
+            AbshapeError: what :func:`train_generic` would raise for these arguments.
+        """
+        assert isinstance(self.env, EnvFactory)
+        opts = _Options(self.obs_index, mdp, self.gamma, self.n_states if mdp is None else None,
+                        None, self.obs_index_sees_env, self.eval_env, self.eval_time_limit,
+                        self.skip_render)
+        _prepare(self.env.make(), config, None, opts)
+
+    def __post_init__(self) -> None:
+        for name in ("env", "eval_env"):
+            if isinstance(getattr(self, name), gym.Env):
+                raise AbshapeError(f"GenericEnv {name} must be an env id or an EnvFactory (a "
+                                   "picklable recipe: each seed gets a fresh env), not an env")
+        object.__setattr__(self, "env", _factory(self.env))
+        if self.eval_env is not None:
+            object.__setattr__(self, "eval_env", _factory(self.eval_env))
+        if self.n_states is not None and (isinstance(self.n_states, bool) or int(self.n_states)
+                                          != self.n_states or self.n_states < 1):
+            raise AbshapeError(f"n_states is {self.n_states!r}; it must be an integer >= 1")
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The arguments of one run beyond env, config, seed and potential (picklable)."""
+
+    obs_index: ObsIndex | EnvIndex | None
+    mdp: TabularMDP | None
+    gamma: float | None
+    n_states: int | None
+    potential_factory: PotentialFactory | None
+    obs_index_sees_env: bool | None
+    eval_env: EnvArg | None
+    eval_time_limit: int | None
+    skip_render: bool | None
+
+
+def _sees_env(obs_index: Any, flag: bool | None) -> bool:
+    """Whether ``obs_index`` takes ``(obs, env)``: ``flag``, else its required positionals."""
+    if flag is not None:
+        if not isinstance(flag, bool):
+            raise AbshapeError(f"obs_index_sees_env is {flag!r}; give True, False or None")
+        return flag
+    if obs_index is None:
+        return False
+    try:
+        sig = inspect.signature(obs_index)
+    except (TypeError, ValueError):  # builtins such as int
+        return False
+    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    required = [p for p in sig.parameters.values()
+                if p.kind in kinds and p.default is inspect.Parameter.empty]
+    if len(required) > 2:
+        raise AbshapeError(f"obs_index takes {len(required)} required arguments; give "
+                           "obs_index(obs) or obs_index(obs, env)")
+    return len(required) == 2
+
+
+def _is_minigrid(base: Any) -> bool:
+    """A MiniGrid env with MiniGrid's own ``step`` (without importing minigrid)."""
+    for cls in type(base).__mro__:
+        if cls.__name__ == "MiniGridEnv" and cls.__module__ == "minigrid.minigrid_env":
+            return type(base).step is cls.step  # type: ignore[attr-defined]
+    return False
+
+
+def _step_bypass(env: gym.Env[Any, Any]) -> tuple[Any, int | None] | None:
+    """``(unwrapped env, time limit)`` if stepping the unwrapped env skips nothing but checks.
+
+    Each wrapper must leave ``step`` as it is (``gym.Wrapper.step``: e.g. MiniGrid's
+    ``ReseedWrapper``, which only changes ``reset``), only check (the env checker, the order
+    enforcer; training resets first), or be Gymnasium's ``TimeLimit``, whose truncation the
+    caller repeats. Else None.
+    """
+    from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+
+    limit: int | None = None
+    inner: Any = env
+    while isinstance(inner, gym.Wrapper):
+        kind = type(inner)
+        if kind is TimeLimit:
+            m = int(inner._max_episode_steps)  # type: ignore[attr-defined]
+            limit = m if limit is None else min(limit, m)
+        elif not (kind is OrderEnforcing or kind is PassiveEnvChecker
+                  or kind.step is gym.Wrapper.step):
+            return None
+        inner = inner.env
+    return inner, limit
+
+
+def _no_obs() -> None:
+    """Stands in for MiniGrid's ``gen_obs`` while its view is not read."""
+    return None
+
+
+def _skip_target(env: gym.Env[Any, Any], skip: bool | None, sees_env: bool,
+                 what: str) -> tuple[Any, int | None] | None:
+    """Where to skip the rendering: ``(unwrapped MiniGrid env, time limit)``, or None.
+
+    Auto (``skip`` None): only where the index reads the env (so the observation is read by
+    nobody: Φ callables get the state index there), on a MiniGrid env with MiniGrid's own step,
+    behind wrappers that :func:`_step_bypass` may skip. ``True`` asks for it and says why not.
+    """
+    if skip is False:
+        return None
+    if skip is not None and skip is not True:
+        raise AbshapeError(f"skip_render is {skip!r}; give True, False or None (where safe)")
+    base = env.unwrapped
+    why = None
+    if not sees_env:
+        why = "obs_index does not read the env, so the observation is needed"
+    elif not (_is_minigrid(base) or (skip and hasattr(base, "gen_obs"))):
+        why = "only MiniGrid envs (with MiniGrid's own step) can skip their rendering"
+    elif "gen_obs" in vars(base):
+        why = "its gen_obs is already replaced"
+    found = _step_bypass(env) if why is None else None
+    if why is None and found is None:
+        why = ("a wrapper changes step (only TimeLimit, the env checker, the order enforcer and "
+               "wrappers that leave step alone can be bypassed)")
+    if why is not None:
+        if skip:
+            raise AbshapeError(f"skip_render=True cannot apply to the {what}: {why}; pass "
+                               "skip_render=None or False")
+        return None
+    return found
+
+
+class _IndexedEnv:
+    """An env whose observations are state indices: ``index(obs, env)`` after reset and step.
+
+    With ``skip`` (``(unwrapped MiniGrid env, time limit)``) each step calls the unwrapped env
+    with its ``gen_obs`` switched off (``obs`` is then None) and repeats the TimeLimit's
+    truncation; resets go through the wrappers, rendered (the env checker checks the first).
+    :meth:`close` switches the rendering back on.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], index: EnvIndex, n_states: int,
+                 skip: tuple[Any, int | None] | None) -> None:
+        self.env = env
+        self._index = index
+        self._n = n_states
+        self._t = 0
+        self._base: Any = None
+        self._limit = -1
+        if skip is not None:
+            self._base, limit = skip
+            self._limit = -1 if limit is None else limit
+            self._base.gen_obs = _no_obs
+            step = self._step_skipped if limit is not None else self._unlimited_step()
+            self.step = step  # type: ignore[method-assign,assignment]
+
+    def close(self) -> None:
+        """Give the env its rendering back."""
+        base = self._base
+        if base is not None and vars(base).get("gen_obs") is _no_obs:
+            del base.gen_obs
+        self._base = None
+
+    def _of(self, obs: Any) -> int:
+        s = self._index(obs, self.env)
+        if s.__class__ is not int:
+            try:
+                s = int(s)  # numpy integers
+            except (TypeError, ValueError):
+                raise AbshapeError(f"obs_index returned {s!r}, not a state index") from None
+        if not 0 <= s < self._n:
+            raise AbshapeError(f"obs_index returned {s}, out of range [0, {self._n}); "
+                               "check n_states")
+        return s
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[int, dict[str, Any]]:
+        """Reset through the wrappers (rendered), observe the state index."""
+        base = self._base
+        if base is not None:
+            del base.gen_obs
+            try:
+                obs, info = self.env.reset(seed=seed, options=options)
+            finally:
+                base.gen_obs = _no_obs
+        else:
+            obs, info = self.env.reset(seed=seed, options=options)
+        self._t = 0
+        return self._of(obs), info
+
+    def step(self, action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
+        """Step through the wrappers, observe the state index."""
+        obs, r, terminated, truncated, info = self.env.step(action)
+        return self._of(obs), r, terminated, truncated, info
+
+    def _unlimited_step(self) -> Callable[[Any], tuple[int, Any, bool, bool, dict[str, Any]]]:
+        """:meth:`_step_skipped` without a TimeLimit to repeat, as a closure.
+
+        No attribute lookups: this runs at every step.
+        """
+        base_step, index, env, n, of = self._base.step, self._index, self.env, self._n, self._of
+
+        def step(action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
+            _, r, terminated, truncated, info = base_step(action)
+            s = index(None, env)
+            if s.__class__ is not int or not 0 <= s < n:
+                s = of(None)
+            return s, r, terminated, truncated, info
+        return step
+
+    def _step_skipped(self, action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
+        obs, r, terminated, truncated, info = self._base.step(action)
+        t = self._t = self._t + 1
+        if t == self._limit:
+            truncated = True
+        s = self._index(obs, self.env)
+        if s.__class__ is not int or not 0 <= s < self._n:
+            s = self._of(obs)
+        return s, r, terminated, truncated, info
+
+
+class _IndexPotential:
+    """Φ as a callable of the state index, indexable like the fused loop's list."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn: Callable[[int], float]) -> None:
+        self.fn = fn
+
+    def __getitem__(self, s: int) -> float:
+        return potential_value(self.fn, s)
+
+
+def _episode_potential(raw: Any, n_states: int) -> Any:
+    """What ``potential_factory`` returned, as the fused loop's Φ (list or indexable)."""
+    if callable(raw):
+        return _IndexPotential(raw)
+    try:
+        return check_potential(raw, n_states).tolist()
+    except AbshapeError as err:
+        raise AbshapeError(f"potential_factory returned a bad potential: {err}") from None
+
+
+def _make(env: EnvArg) -> gym.Env[Any, Any]:
+    if isinstance(env, gym.Env):
+        return env
+    if isinstance(env, str | EnvFactory):
+        return _factory(env).make()
+    raise AbshapeError(f"env must be a Gymnasium env, an env id or an EnvFactory, got "
+                       f"{type(env).__name__}")
+
+
+@overload
+def train_generic(env: EnvArg, config: TabularConfig, seed: int,
                   potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
-                  obs_index: ObsIndex | None = None, mdp: TabularMDP | None = None,
-                  gamma: float | None = None, n_states: int | None = None) -> RunResult:
-    """Train one learner on a Gymnasium env; the same result type as the compiled engine.
+                  obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
+                  gamma: float | None = None, n_states: int | None = None, *,
+                  potential_factory: PotentialFactory | None = None,
+                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
+                  eval_time_limit: int | None = None, skip_render: bool | None = None,
+                  workers: int | None = None) -> RunResult: ...
+
+
+@overload
+def train_generic(env: EnvArg, config: TabularConfig, seed: Sequence[int],
+                  potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
+                  obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
+                  gamma: float | None = None, n_states: int | None = None, *,
+                  potential_factory: PotentialFactory | None = None,
+                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
+                  eval_time_limit: int | None = None, skip_render: bool | None = None,
+                  workers: int | None = None) -> tuple[RunResult, ...]: ...
+
+
+def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
+                  potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
+                  obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
+                  gamma: float | None = None, n_states: int | None = None, *,
+                  potential_factory: PotentialFactory | None = None,
+                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
+                  eval_time_limit: int | None = None, skip_render: bool | None = None,
+                  workers: int | None = None) -> RunResult | tuple[RunResult, ...]:
+    """Train a learner on a Gymnasium env; the same result type as the compiled engine.
 
     Evaluation every ``config.eval_every`` steps (and at steps 0 and the end) runs
-    ``config.eval_episodes`` greedy rollouts on a deep copy of ``env`` (so training episodes are
-    not disturbed), seeded once from the run's seed, and, if ``mdp`` is given (and
-    ``config.exact_eval``), the exact evaluation of the greedy policy (uniform ties) from its
-    initial distribution; else the exact fields are NaN.
+    ``config.eval_episodes`` greedy rollouts of at most ``eval_time_limit`` steps on
+    ``eval_env`` (default: a deep copy of ``env``, so training episodes are not disturbed),
+    seeded once from the run's seed, and, if ``mdp`` is given (and ``config.exact_eval``), the
+    exact evaluation of the greedy policy (uniform ties) from its initial distribution; else the
+    exact fields are NaN.
+
+    **Many seeds.** With a sequence of seeds, each seed is one run, in ``workers`` processes
+    (default: all cores; the Python loop holds the GIL, so threads would not help). Each run
+    builds its env (and ``eval_env``) from ``env`` given as an id or an :class:`EnvFactory`, so
+    it is the same run, bit for bit, as ``train_generic(factory.make(), config, s, ...)`` alone;
+    the arguments must then pickle (module-level functions, not lambdas). An env *instance*
+    with several seeds runs them one after another, each on a deep copy.
+
+    **An index that reads the env.** MiniGrid's observation holds no position; an
+    ``obs_index(obs, env)`` with two required arguments (or ``obs_index_sees_env=True``) gets
+    the env (as given) after every reset and step. The learner then observes the state
+    indices, and a potential callable gets the state index.
+
+    **Φ per episode.** ``potential_factory(env)`` is called after every reset of the training
+    env and returns Φ for that episode: an array over the state indices, or a callable of the
+    state index (e.g. from the layout that this reset generated). Learners that take a
+    potential only (``q_learning``, ``active_passive``); not with ``potential``.
+
+    **Rendering skipped.** MiniGrid renders the agent's view at every step (most of a step's
+    cost); where the index reads the env, nothing reads that view, so by default
+    (``skip_render=None``) each step calls the unwrapped env with MiniGrid's ``gen_obs``
+    switched off (the observation passed to ``obs_index`` is then None), repeating a
+    ``TimeLimit``'s truncation. Only where nothing else is skipped: MiniGrid's own ``step``, and
+    wrappers that only check or leave ``step`` alone; resets are rendered as usual.
+    ``skip_render=True`` requires it, ``False`` never skips.
 
     Args:
-        env: a Gymnasium env with a Discrete observation space (or any, with ``obs_index``).
+        env: a Gymnasium env with a Discrete observation space (or any, with ``obs_index``), an
+            env id, or an :class:`EnvFactory`.
         config: the learner.
-        seed: seeds the env (``reset(seed=seed)``) and the learner's streams.
-        potential: Φ over state indices (array) or a callable of the raw observation.
-        obs_index: observation to state index.
+        seed: seeds the env (``reset(seed=seed)``) and the learner's streams; a sequence of
+            seeds trains one run per seed.
+        potential: Φ over state indices (array) or a callable of the raw observation (of the
+            state index, where ``obs_index`` reads the env).
+        obs_index: observation to state index, ``obs_index(obs)`` or ``obs_index(obs, env)``.
         mdp: the env's exact model, for exact evaluation (also gives γ and n_states).
         gamma: discount γ (needed when no ``mdp`` is given).
         n_states: number of state indices (default: the Discrete space's n, or the mdp's).
+        potential_factory: ``potential_factory(env) -> Φ``, a new Φ after every reset.
+        obs_index_sees_env: whether ``obs_index`` takes the env (None: from its signature).
+        eval_env: the env of the greedy rollouts (an env, id or factory; default: a deep copy
+            of ``env``).
+        eval_time_limit: the rollouts' time limit (default: ``config.time_limit``).
+        skip_render: MiniGrid's rendering skipped: None where safe, True required, False never.
+        workers: processes for a sequence of seeds (default: all cores, at most one per seed).
 
     Returns:
         The :class:`RunResult` (``episode_start_state``/``episode_last_state`` are -1 where the
-        observation had no index).
+        observation had no index), or a tuple of them, one per seed.
 
     Raises:
         AbshapeError: for a bad seed, a missing γ, a bad potential, an unsupported
-            observation space.
+            observation space, arguments that cannot go to worker processes; before any
+            training.
 
     Example:
         >>> env = gym.make("FrozenLake-v1", is_slippery=False)
@@ -179,17 +597,154 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         >>> run = train_generic(env, cfg, seed=0, gamma=0.9)
         >>> run.eval_step.tolist(), bool(np.isnan(run.exact_return).all())
         ([0, 1000, 2000], True)
+        >>> runs = train_generic(EnvFactory("FrozenLake-v1", {"is_slippery": False}), cfg,
+        ...                      [0, 1], gamma=0.9, workers=1)
+        >>> np.array_equal(runs[0].q_passive, run.q_passive)
+        True
     """
+    opts = _Options(obs_index, mdp, gamma, n_states, potential_factory, obs_index_sees_env,
+                    eval_env, eval_time_limit, skip_render)
+    if isinstance(seed, Sequence) and not isinstance(seed, str):
+        return train_generic_seeds(env, config, seed, [potential] * len(seed), workers, opts)
+    if workers is not None:
+        _check_workers(workers)
+    return _train_one(_make(env), config, seed, potential, opts)
+
+
+def _check_workers(workers: Any) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise AbshapeError(f"workers is {workers!r}; give an integer >= 1")
+    return int(workers)
+
+
+def train_generic_seeds(env: EnvArg, config: TabularConfig, seeds: Sequence[int],
+                        potentials: Sequence[np.ndarray | Sequence[float] | PotentialFn | None],
+                        workers: int | None = None, options: _Options | None = None,
+                        **kwargs: Any) -> tuple[RunResult, ...]:
+    """One :func:`train_generic` run per seed, with its own potential, in worker processes.
+
+    What ``train_generic(env, config, seeds, ...)`` does (there, one potential for all seeds);
+    :func:`abshape.hierarchy.train_hierarchy` gives each seed the values of its own run above.
+
+    Args:
+        env: an env id or :class:`EnvFactory` (an env instance runs the seeds in turn, each on
+            a deep copy).
+        config: the learner.
+        seeds: one run per seed.
+        potentials: Φ of each seed's run (same length as ``seeds``).
+        workers: processes (default: all cores, at most one per seed); 1 runs in this process.
+        options: internal.
+        **kwargs: the keyword arguments of :func:`train_generic` (``obs_index``, ``mdp``,
+            ``gamma``, ``n_states``, ``potential_factory``, ``obs_index_sees_env``,
+            ``eval_env``, ``eval_time_limit``, ``skip_render``).
+
+    Returns:
+        One :class:`RunResult` per seed, in order.
+
+    Raises:
+        AbshapeError: for bad seeds or workers, any bad argument of a run (checked on a probe
+            env before training), or arguments that do not pickle.
+    """
+    opts = options if options is not None else _Options(
+        kwargs.pop("obs_index", None), kwargs.pop("mdp", None), kwargs.pop("gamma", None),
+        kwargs.pop("n_states", None), kwargs.pop("potential_factory", None),
+        kwargs.pop("obs_index_sees_env", None), kwargs.pop("eval_env", None),
+        kwargs.pop("eval_time_limit", None), kwargs.pop("skip_render", None))
+    if kwargs:
+        raise AbshapeError(f"unknown argument(s) of train_generic: {', '.join(sorted(kwargs))}")
+    if isinstance(seeds, int | np.integer):
+        raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. [{int(seeds)}]")
+    seeds = tuple(check_seed(s) for s in seeds)
+    if not seeds:
+        raise AbshapeError("give at least one seed")
+    if len(potentials) != len(seeds):
+        raise AbshapeError(f"{len(potentials)} potentials for {len(seeds)} seeds")
+    n = len(seeds) if workers is None else _check_workers(workers)
+    n = min(n, len(seeds), available_cores() if workers is None else n)
+    if isinstance(env, gym.Env):
+        if workers is not None and workers > 1:
+            raise AbshapeError("to train seeds in parallel processes, give the env as an id or "
+                               "an EnvFactory (a picklable recipe), not an env instance")
+        return tuple(_train_one(copy.deepcopy(env), config, s, p, opts)
+                     for s, p in zip(seeds, potentials, strict=True))
+    factory = _make_factory(env)
+    # every check of a run, on a probe env, before any training
+    _prepare(factory.make(), config, potentials[0], opts)
+    jobs = [(factory, config, s, p, opts) for s, p in zip(seeds, potentials, strict=True)]
+    if n <= 1:
+        return tuple(_seed_job(job) for job in jobs)
+    try:
+        pickle.dumps(jobs)
+    except (pickle.PicklingError, AttributeError, TypeError) as err:
+        raise AbshapeError(
+            f"the arguments cannot go to worker processes ({err}); use module-level functions "
+            "(not lambdas or local functions) for the env factory, obs_index and potentials, or "
+            "workers=1") from None
+    with ProcessPoolExecutor(max_workers=n, mp_context=_mp_context()) as pool:
+        return tuple(pool.map(_seed_job, jobs))
+
+
+def _mp_context() -> Any:
+    """Forkserver where there is one, else spawn.
+
+    Forkserver children start clean (no inherited threads or locks); this module is preloaded
+    in the server, so each child skips importing numba and gymnasium.
+    """
+    if "forkserver" not in mp.get_all_start_methods():  # pragma: no cover - Windows
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__])  # no effect once the server runs
+    return ctx
+
+
+def _make_factory(env: Any) -> EnvFactory:
+    if isinstance(env, str | EnvFactory):
+        return _factory(env)
+    raise AbshapeError(f"env must be a Gymnasium env, an env id or an EnvFactory, got "
+                       f"{type(env).__name__}")
+
+
+def _seed_job(job: tuple[EnvFactory, TabularConfig, int, Any, _Options]) -> RunResult:
+    """One seed's run in a worker process: a fresh env from the factory."""
+    factory, config, seed, potential, opts = job
+    return _train_one(factory.make(), config, seed, potential, opts)
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """The checked quantities of one run."""
+
+    gamma: float
+    n_states: int
+    n_actions: int
+    potential: np.ndarray | PotentialFn | None
+    sees_env: bool
+    index_mode: bool
+
+
+def _prepare(env: gym.Env[Any, Any], config: TabularConfig, potential: Any,
+             opts: _Options) -> _Prepared:
+    """Every check of a run that needs no training; raises :class:`AbshapeError`."""
     if not isinstance(config, TabularConfig):
         raise AbshapeError(f"config must be a TabularConfig, got {type(config).__name__}")
-    seed = check_seed(seed)
+    mdp, gamma, obs_index = opts.mdp, opts.gamma, opts.obs_index
     if gamma is None:
         if mdp is None:
             raise AbshapeError("train_generic needs gamma (or mdp, whose gamma is used)")
         gamma = mdp.gamma
     if not 0.0 <= gamma <= 1.0:
         raise AbshapeError(f"gamma is {gamma}; it must be in [0, 1]")
-    S = _n_states(env, obs_index, mdp, n_states)
+    if obs_index is not None and not callable(obs_index):
+        raise AbshapeError("obs_index must be a callable from an observation to a state index")
+    sees_env = _sees_env(obs_index, opts.obs_index_sees_env)
+    if sees_env and obs_index is None:
+        raise AbshapeError("obs_index_sees_env=True needs an obs_index(obs, env)")
+    S = _n_states(env, obs_index, mdp, opts.n_states)
+    obs_space = env.observation_space
+    if (obs_index is None and isinstance(obs_space, gym.spaces.Discrete)
+            and int(obs_space.start) + int(obs_space.n) > S):
+        raise AbshapeError(f"the env observes {obs_space}, more than the {S} state indices; "
+                           "give n_states (or an mdp) that covers them, or an obs_index")
     space = env.action_space
     if not isinstance(space, gym.spaces.Discrete):
         raise AbshapeError(f"the action space is {space}; tabular learners need Discrete")
@@ -199,12 +754,83 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
             f"mdp has {mdp.n_states} states and {mdp.n_actions} actions, the env "
             f"{S} and {A}"
         )
+    pf = opts.potential_factory
+    if pf is not None:
+        if not callable(pf):
+            raise AbshapeError("potential_factory must be a callable of the env returning Φ")
+        if potential is not None:
+            raise AbshapeError("give potential or potential_factory, not both")
+        from abshape.agents.registry import learner_spec
+
+        if not learner_spec(config.algorithm).takes_potential or learner_spec(
+                config.algorithm).generic != "abshape.agents.learners:QLearner":
+            raise AbshapeError(f"{config.algorithm} does not use a potential; drop "
+                               "potential_factory")
+    if opts.eval_time_limit is not None and (
+            isinstance(opts.eval_time_limit, bool)
+            or not isinstance(opts.eval_time_limit, int | np.integer)
+            or opts.eval_time_limit < 1):
+        raise AbshapeError(f"eval_time_limit is {opts.eval_time_limit!r}; give an integer >= 1")
+    if opts.eval_env is not None and not isinstance(opts.eval_env, gym.Env | str | EnvFactory):
+        raise AbshapeError(f"eval_env must be a Gymnasium env, an env id or an EnvFactory, got "
+                           f"{type(opts.eval_env).__name__}")
+    index_mode = sees_env or (pf is not None and obs_index is not None)
     pot: np.ndarray | PotentialFn | None = (
         potential if potential is None or callable(potential) else check_potential(potential, S))
-    learner = make_learner(config, S, A, gamma, seed, pot, obs_index)
-    index = obs_index_fn(obs_index, S)
+    _skip_target(env, opts.skip_render, sees_env, "training env")  # a refusal, before work
+    return _Prepared(float(gamma), S, A, pot, sees_env, index_mode)
+
+
+def _env_index(obs_index: Any, sees_env: bool) -> EnvIndex:
+    if sees_env:
+        return obs_index
+    return lambda obs, env: obs_index(obs)
+
+
+def _train_one(env: gym.Env[Any, Any], config: TabularConfig, seed: int, potential: Any,
+               opts: _Options) -> RunResult:
+    """One run of :func:`train_generic` on the env instance ``env``."""
+    seed = check_seed(seed)
+    p = _prepare(env, config, potential, opts)
+    S, A, gamma = p.n_states, p.n_actions, p.gamma
     T = config.time_limit
-    eval_env = _lean_eval_env(copy.deepcopy(env), T)
+    T_eval = T if opts.eval_time_limit is None else int(opts.eval_time_limit)
+    if opts.eval_env is None:
+        eval_src = copy.deepcopy(env)
+    elif isinstance(opts.eval_env, gym.Env):
+        eval_src = copy.deepcopy(opts.eval_env)
+    else:
+        eval_src = _make(opts.eval_env)
+    opened: list[_IndexedEnv] = []
+    train_env: Any = env
+    learner_index: ObsIndex | None = opts.obs_index  # type: ignore[assignment]
+    if p.index_mode:
+        index = _env_index(opts.obs_index, p.sees_env)
+        learner_index = None
+        train_env = _IndexedEnv(env, index, S,
+                                _skip_target(env, opts.skip_render, p.sees_env, "training env"))
+        opened.append(train_env)
+    learner = make_learner(config, S, A, gamma, seed, p.potential, learner_index)
+    index_fn = obs_index_fn(learner_index, S)
+    eval_env: Any = _lean_eval_env(eval_src, T_eval)
+    if p.index_mode:
+        eval_env = _IndexedEnv(eval_env, index, S,
+                               _skip_target(eval_env, opts.skip_render, p.sees_env,
+                                            "evaluation env"))
+        opened.append(eval_env)
+    try:
+        return _run(train_env, eval_env, env, learner, index_fn, config, seed, gamma, S, A,
+                    T, T_eval, opts)
+    finally:
+        for e in opened:
+            e.close()
+
+
+def _run(env: Any, eval_env: Any, user_env: gym.Env[Any, Any], learner: QLearner | Any,
+         index: ObsIndex, config: TabularConfig, seed: int, gamma: float, S: int, A: int,
+         T: int, T_eval: int, opts: _Options) -> RunResult:
+    """The training loop with its evaluations (``env`` and ``eval_env`` ready to step)."""
+    mdp = opts.mdp
     eval_env.reset(seed=derive_seed(seed, word=2))
     greedy = learner.greedy_fn()
 
@@ -221,7 +847,7 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
         m_scratch = eval_scratch(S, A, m.nxt.shape[0])
 
     def evaluate(step: int) -> None:
-        length, ret, succ = _rollouts(eval_env, greedy, config.eval_episodes, T, gamma)
+        length, ret, succ = _rollouts(eval_env, greedy, config.eval_episodes, T_eval, gamma)
         if exact_model is not None:
             er, el = exact_greedy_value(m.ptr, m.nxt, m.prob, m.rew, m.term, m.initial,
                                         exact_model.gamma,
@@ -232,13 +858,18 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
             exact = (float("nan"), float("nan"))
         ev.append((step, len(log.rows), length, ret, succ, *exact))
 
+    pf = opts.potential_factory
+    new_phi = None if pf is None else (lambda: _episode_potential(pf(user_env), S))
     t0 = time.perf_counter()
     evaluate(0)
     every = config.eval_every
     fused = learner.fused() if isinstance(learner, QLearner) else None
+    if new_phi is not None and fused is None:  # pragma: no cover - _prepare refuses these
+        raise AbshapeError("potential_factory needs q_learning or active_passive")
     if fused is not None:
         assert isinstance(learner, QLearner)
-        _fused_q_loop(env, learner, fused, config.total_steps, seed, T, every, evaluate, log)
+        _fused_q_loop(env, learner, fused, config.total_steps, seed, T, every, evaluate, log,
+                      new_phi)
     else:
         start = -1
         next_eval = every
@@ -263,14 +894,15 @@ def train_generic(env: gym.Env[Any, Any], config: TabularConfig, seed: int,
 
 def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, total_steps: int,
                   seed: int, time_limit: int, every: int, evaluate: Callable[[int], None],
-                  log: EpisodeLog) -> None:
+                  log: EpisodeLog, new_phi: Callable[[], Any] | None = None) -> None:
     """:func:`run_loop` of a :class:`QLearner` on state-index observations, and the log, fused.
 
     The same calls in the same order as ``run_loop`` + ``QLearner.act``/``update`` (so the
     same result, bit for bit; tests/agents/test_generic_fused_loop.py), without the generator,
     the transitions and the method calls: the interpreter's per-step overhead is most of the
     generic path's time. The learner's parts come from :meth:`QLearner.fused`; the episode log
-    is the slow loop's :class:`~abshape.agents.episodes.EpisodeLog`.
+    is the slow loop's :class:`~abshape.agents.episodes.EpisodeLog`. ``new_phi`` (a
+    ``potential_factory``) gives Φ anew after every reset.
     """
     env_step = env.step
     reset = env.reset
@@ -281,6 +913,8 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
     step0 = learner.steps
     limit = time_limit
     obs, _ = reset(seed=seed)
+    if new_phi is not None:
+        phi = new_phi()
     a = learner.take_pending(obs)
     bonus = learner.last_bonus
     t_ep = 0
@@ -314,6 +948,8 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
             disc = 1.0
             t_ep = 0
             obs, _ = reset()
+            if new_phi is not None:
+                phi = new_phi()
         else:
             obs = next_obs
         if step + 1 == next_eval:

@@ -42,12 +42,21 @@ def _q_end_semantics(cfg: Any, shaped: bool) -> str:
     return f"terminated: no bootstrap; truncated (time limit): {boot}"
 
 
+def _potential_at_end(mode: str) -> str:
+    return ("last potential kept (biased)" if mode == "kept"
+            else "last potential zeroed (return-invariant)")
+
+
 def _ap_end_semantics(cfg: Any, shaped: bool) -> str:
-    pot = ("last potential kept (biased)" if cfg.end_mode == "kept"
-           else "last potential zeroed (return-invariant)")
+    trunc = getattr(cfg, "truncation_end_mode", None)
+    if trunc is None or trunc == cfg.end_mode:
+        pot = f"shaping at every episode end: {_potential_at_end(cfg.end_mode)}"
+    else:
+        pot = (f"shaping at terminations: {_potential_at_end(cfg.end_mode)}, at time limits: "
+               f"{_potential_at_end(trunc)}")
     text = (f"terminated: no bootstrap; truncated: passive "
             f"{_boot(cfg.passive_bootstrap_on_truncation)}, active "
-            f"{_boot(cfg.active_bootstrap_on_truncation)}; shaping at every episode end: {pot}")
+            f"{_boot(cfg.active_bootstrap_on_truncation)}; {pot}")
     return text if shaped else text + " (no potential given: zero shaping)"
 
 

@@ -89,7 +89,8 @@ def level_quality(ground: TabularMDP, abstract: TabularMDP, mapping: TabularMapp
 def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: float = 0.05,
                    abstract_gamma: float = 0.9, abstract_fail_prob: float = 0.1,
                    time_limit: int | Literal["map"] | None = "map",
-                   end_mode: str = "kept") -> list[LevelQuality]:
+                   end_mode: str = "kept",
+                   model: Literal["neighbours", "induced"] = "neighbours") -> list[LevelQuality]:
     """:func:`level_quality` of every level, finest (the rooms) first.
 
     Args:
@@ -101,6 +102,9 @@ def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: 
         time_limit: the biased MDP's mean time limit (``"map"``: the map's, else 100; None: no
             truncation).
         end_mode: ``"kept"`` or ``"zeroed"``.
+        model: each level's abstract MDP: ``"neighbours"`` ("go to a neighbouring block") or
+            ``"induced"`` (induced from the ground; ``abstract_fail_prob`` unused), see
+            :meth:`~abshape.abstraction.MapAbstraction.level_mdp`.
 
     Example:
         >>> from abshape.abstraction import map_abstraction
@@ -111,7 +115,8 @@ def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: 
     grid = abstraction.grid
     ground = grid_mdp(grid, fail_prob, gamma)
     limit = map_time_limit(grid) if time_limit == "map" else time_limit
-    return [level_quality(ground, abstraction.level_mdp(k, abstract_fail_prob, abstract_gamma),
+    return [level_quality(ground, abstraction.level_mdp(k, abstract_fail_prob, abstract_gamma,
+                                                        model, ground),
                           abstraction.cell_mapping(k), limit, end_mode, abstraction.names[k],
                           abstraction.goal_consistency(k).ok)
             for k in range(abstraction.n_levels)]

@@ -401,7 +401,7 @@ def truncation_hazard(time_limit: int | None) -> float:
 
 
 def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
-               end_mode: str = "kept") -> TabularMDP:
+               end_mode: str = "kept", truncation_end_mode: str | None = None) -> TabularMDP:
     """The biased MDP M^b of Definition 1 with its episode ends made explicit.
 
     Rewards are R + F, F = γ Φ(s') − Φ(s) (Eq. 1). After every step that does not terminate,
@@ -415,7 +415,11 @@ def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
         mdp: the ground model M.
         potential: Φ over M's states (Eq. 3: V*_φ ∘ φ).
         time_limit: T, the mean episode length cap; None for no truncation.
-        end_mode: ``"kept"`` or ``"zeroed"``.
+        end_mode: ``"kept"`` or ``"zeroed"``: at terminations, and at truncations unless
+            ``truncation_end_mode`` is given.
+        truncation_end_mode: ``"kept"``, ``"zeroed"`` or None (``end_mode``): the potential
+            at the truncated entries (:func:`abshape.shaping.shaping_bonus` with
+            ``truncated``, as the learners of ``TabularConfig.truncation_end_mode``).
 
     Example:
         A state with a self-loop: kept potential 1 at truncation makes loitering worth
@@ -429,10 +433,13 @@ def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
     phi = _values("potential", potential, mdp.n_states)
     h = truncation_hazard(time_limit)
     mode = end_mode_code(end_mode)
+    t_mode = mode if truncation_end_mode is None else end_mode_code(truncation_end_mode)
     gamma = mdp.gamma
     src = _sources(mdp)
     shaped = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, False, mode)
     ended = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, True, mode)
+    cut = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, True, mode,
+                                           True, t_mode)
     term = mdp.terminated
     split = ~term & (h > 0)
     # Entry k becomes [continuing, truncated] when split, else one entry.
@@ -445,7 +452,7 @@ def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
     cont = first[split]
     prob[cont] *= 1.0 - h
     prob[cont + 1] *= h
-    rew[cont + 1] = ended[split]
+    rew[cont + 1] = cut[split]
     trm[cont + 1] = True
     sa = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.ptr))
     per_pair = np.bincount(sa, weights=copies, minlength=mdp.n_states * mdp.n_actions)
@@ -478,7 +485,8 @@ def aligned_greedy(q_1: FloatArray, q_2: FloatArray, tie_tol: float = TIE_TOL
 
 def biased_horizon_policies(mdp: TabularMDP, potential: FloatArray, time_limit: int,
                             end_mode: str = "kept", prefer: IntArray | None = None,
-                            tie_tol: float = TIE_TOL) -> IntArray:
+                            tie_tol: float = TIE_TOL, truncation_end_mode: str | None = None
+                            ) -> IntArray:
     """The optimal non-stationary policy of M^b under a *fixed* time limit T, by backward induction.
 
     This is the exact biased objective of episodes truncated after T steps (Eq. 4):
@@ -495,6 +503,7 @@ def biased_horizon_policies(mdp: TabularMDP, potential: FloatArray, time_limit: 
         prefer: a policy (S,) to follow wherever its action is among the optimal ones (ρ*,
             to keep tie-breaking differences out of comparisons); else the lowest optimal action.
         tie_tol: Q-values within this are ties.
+        truncation_end_mode: the end mode at the time limit (None: ``end_mode``).
 
     Returns:
         (T, S) int array: row t is the action taken t steps into an episode.
@@ -516,7 +525,7 @@ def biased_horizon_policies(mdp: TabularMDP, potential: FloatArray, time_limit: 
         raise AbshapeError(f"time_limit is {time_limit}; it must be an integer >= 1")
     T = int(time_limit)
     middle = biased_mdp(mdp, potential, None, end_mode)
-    last = biased_mdp(mdp, potential, 1, end_mode)
+    last = biased_mdp(mdp, potential, 1, end_mode, truncation_end_mode)
     out = np.empty((T, mdp.n_states), dtype=np.int64)
     values = np.zeros(mdp.n_states)
     rows = np.arange(mdp.n_states)

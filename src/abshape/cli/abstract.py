@@ -48,6 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="no truncation in the biased MDP (then the loss is 0)")
     p.add_argument("--end-mode", choices=("kept", "zeroed"), default="kept",
                    help="potential at episode ends in the biased MDP (default kept)")
+    p.add_argument("--model", choices=("neighbours", "induced"), default="neighbours",
+                   help="each level's abstract MDP: 'go to a neighbouring block' with "
+                        "--abstract-fail-prob (neighbours, default) or the model induced from "
+                        "the ground, options run in each block (induced)")
     p.add_argument("--no-quality", action="store_true",
                    help="skip δ and the value loss (value iterations on the ground: seconds "
                         "from ~10k cells on)")
@@ -99,14 +103,15 @@ def abstract_summary(args: argparse.Namespace) -> dict[str, Any]:
     if note is None:
         quality = [q.to_dict() for q in analyze_levels(
             a, args.gamma, args.fail_prob, args.abstract_gamma, args.abstract_fail_prob, limit,
-            args.end_mode)]
+            args.end_mode, args.model)]
     else:
         quality = [{"name": a.names[k], "blocks": a.n_blocks(k), "delta": None,
                     "value_loss": None, "goal_consistent": a.goal_consistency(k).ok}
                    for k in range(a.n_levels)]
     out: dict[str, Any] = {
         "map": grid.name, "cells": grid.n_cells, "rooms": a.rooms, "time_limit": limit,
-        "end_mode": args.end_mode, "levels": quality, "quality_note": note, "files": None,
+        "end_mode": args.end_mode, "model": args.model, "levels": quality,
+        "quality_note": note, "files": None,
     }
     if args.out is not None:
         files = write_abstraction(a, args.out, [

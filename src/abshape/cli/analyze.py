@@ -87,7 +87,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """Run the analysis of one map and print it."""
     if args.png:
         check_output_dir(args.png, "--png")
-    grid = load_map(args.map)
+    try:
+        grid = load_map(args.map)
+    except AbshapeError:
+        from abshape.experiments.envs import is_env_id
+
+        if is_env_id(args.map):  # an env's checks are abshape env's
+            raise AbshapeError(f"{args.map} is a Gymnasium env id, not a map: its checks "
+                               f"(failure ends, reward scale, success) are 'abshape env "
+                               f"{args.map} --analyze-only'") from None
+        raise
     run_info = [_run_info(path, grid) for path in args.run]
     gamma = _run_setting(run_info, "gamma", "--gamma", args.gamma)
     fail_prob = _run_setting(run_info, "fail_prob", "--fail-prob", args.fail_prob)

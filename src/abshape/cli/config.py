@@ -54,19 +54,31 @@ def preset_config(name: str) -> dict[str, Any]:
 def cmd_list(args: argparse.Namespace) -> int:
     """Print the figures (with their titles) and the presets (with their figure and curve)."""
     from abshape.cli.train import PRESETS
-    from abshape.experiments.config import FIGURES, load_config
+    from abshape.experiments.config import (
+        EXTRA_CONFIGS,
+        FIGURES,
+        SUCCESS_CONFIGS,
+        load_any_config,
+        load_config,
+    )
 
     figures = {n: load_config(n) for n in FIGURES}
+    others = {n: load_any_config(n) for n in (*SUCCESS_CONFIGS, *EXTRA_CONFIGS)}
     if args.json:
         print(json.dumps({
             "figures": {n: {"title": c.title, "map": c.map, "curves": list(c.curve_names)}
                         for n, c in figures.items()},
             "presets": {n: {"figure": f, "curve": c} for n, (f, c) in PRESETS.items()},
+            "experiments": {n: {"title": c.title, "kind": c.to_dict().get("kind", "tabular"),
+                                "curves": list(c.curve_names)} for n, c in others.items()},
         }))
         return 0
     print("figures (abshape config show FIG; abshape reproduce FIG):")
     for n, config in figures.items():
         print(f"  {n:12s} {config.title} [curves: {', '.join(config.curve_names)}]")
+    print("other experiments (abshape config show NAME; abshape reproduce NAME or --config):")
+    for n, other in others.items():
+        print(f"  {n:12s} {other.title} [curves: {', '.join(other.curve_names)}]")
     print("presets (abshape config show PRESET; abshape train PRESET):")
     for n, (fig, curve) in PRESETS.items():
         print(f"  {n:26s} {fig} / {curve}")
@@ -76,15 +88,21 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     """Print one built-in config as JSON."""
     from abshape.cli.train import PRESETS
-    from abshape.experiments.config import FIGURES, builtin_path
+    from abshape.experiments.config import (
+        EXTRA_CONFIGS,
+        FIGURES,
+        SUCCESS_CONFIGS,
+        builtin_path,
+    )
 
     name = args.name
+    builtin = (*FIGURES, *SUCCESS_CONFIGS, *EXTRA_CONFIGS)
     if name in PRESETS:
         print(json.dumps(preset_config(name), indent=2))
         return 0
-    if name in FIGURES:
+    if name in builtin:
         print(builtin_path(name).read_text(encoding="utf-8"), end="")
         return 0
     raise AbshapeError(f"{name!r} is neither a preset nor a built-in experiment; presets: "
-                       f"{', '.join(PRESETS)}; experiments: {', '.join(FIGURES)}"
-                       f"{did_you_mean(name, [*PRESETS, *FIGURES])}")
+                       f"{', '.join(PRESETS)}; experiments: {', '.join(builtin)}"
+                       f"{did_you_mean(name, [*PRESETS, *builtin])}")

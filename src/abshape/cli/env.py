@@ -28,6 +28,18 @@ def _gamma(text: str) -> float:
     return value
 
 
+def _goal_reward(text: str) -> float | str:
+    from abshape.core import AbshapeError
+    from abshape.experiments.envs import parse_goal_reward
+
+    try:
+        value = parse_goal_reward(text)
+    except AbshapeError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    assert value is not None
+    return value
+
+
 def register(sub: Any) -> None:
     """Add the ``env`` command."""
     from abshape.experiments.envs import LEARNERS, SUPPORTED
@@ -76,22 +88,35 @@ def register(sub: Any) -> None:
                         "zeroed (default: Φ = 0 at the states only failures enter, so dying is "
                         "never paid for) or kept (the paper's rule, which assumes every "
                         "termination is a goal)")
-    p.add_argument("--potential-scale", choices=("auto", "none"), default="auto",
-                   help="auto (default): Φ times the ground's goal reward where it is below 1, so "
-                        "the last step into the goal is never shaped below 0; none: Φ as the "
-                        "abstract MDP's goal reward of 1 gives it")
-    p.add_argument("--goal-reward", type=float, default=None, metavar="R",
-                   help="MiniGrid: the model's goal reward (default 1; MiniGrid pays "
-                        "1 - 0.9 t / max_steps, which no stationary model has)")
+    p.add_argument("--truncation-end-mode", choices=("kept", "zeroed"), default=None,
+                   help="ours: the potential at a truncation (the time limit), its own end mode "
+                        "(default: --end-mode's)")
+    p.add_argument("--potential-scale", choices=("auto", "scale", "goal", "none"),
+                   default="auto",
+                   help="keep the last step into the goal from being shaped below 0. scale: Φ "
+                        "times the ground's smallest goal reward where it is below 1; goal: Φ = 1 "
+                        "at the goal states (SB3, or ours with --goal-reward minigrid); auto "
+                        "(default): goal for MiniGrid's own time-dependent reward, else scale; "
+                        "none: Φ as the abstract MDP's goal reward of 1 gives it")
+    p.add_argument("--goal-reward", type=_goal_reward, default=None, metavar="R|minigrid",
+                   help="MiniGrid: the goal reward (default 1; MiniGrid pays "
+                        "1 - 0.9 t / max_steps, which no stationary model has: 'minigrid' "
+                        "trains on that reward, the tabular learners on the live env)")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
+    p.add_argument("--no-shaping", action="store_true",
+                   help="SB3 learners: train on the plain env, without PotentialShaping (their "
+                        "unshaped baseline)")
+    p.add_argument("--analyze-only", action="store_true",
+                   help="print the checks (failure ends, reward scale against the potential, "
+                        "success definition, optimal success) and stop: no training")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Validate, warn, train, print."""
-    from abshape.experiments.envs import parse_env_kwargs, plan_env_run, train_on_env
+    """Validate, warn, train, print (or, with ``--analyze-only``, print the checks)."""
+    from abshape.experiments.envs import env_checks, parse_env_kwargs, plan_env_run, train_on_env
 
     plan = plan_env_run(
         args.env_id, env_kwargs=parse_env_kwargs(args.env_kwargs), layout_seed=args.layout_seed,
@@ -99,7 +124,13 @@ def run(args: argparse.Namespace) -> int:
         seeds=range(args.seed, args.seed + args.seeds), gamma=args.gamma,
         time_limit=args.time_limit, eval_every=args.eval_every, end_mode=args.end_mode,
         workers=args.workers, failure_end_mode=args.failure_end_mode,
-        goal_reward=args.goal_reward, potential_scale=args.potential_scale)
+        goal_reward=args.goal_reward, potential_scale=args.potential_scale,
+        shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode)
+    if args.analyze_only:
+        report = env_checks(plan)
+        print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
+              end="\n" if args.json else "")
+        return 0
     result = train_on_env(plan)
     if args.json:
         print(json.dumps(result.to_dict()))

@@ -25,6 +25,8 @@ from abshape.experiments.config import FIGURES as TABULAR
 EXTRA: dict[str, tuple[str, str, str]] = {
     "fig6": ("abshape.experiments.fig6", "run_fig6", "abshape[deep]"),
     "fig6-grid": ("abshape.experiments.fig6", "run_fig6_grid", "abshape[deep]"),
+    "scaling": ("abshape.experiments.scaling", "run_scaling", "abshape"),
+    "envs": ("abshape.experiments.envs_experiment", "run_envs", "abshape[minigrid,sb3]"),
 }
 """Experiments with their own driver, not in ``all``: name -> (module, function, extra to
 install). The function takes any of ``out``, ``runs``, ``workers``, ``progress`` and
@@ -80,6 +82,17 @@ def _deep(name: str) -> Any:
     return fn
 
 
+def _success_driver() -> Any:
+    """:func:`abshape.experiments.fig6.run_success`: runs a success-rate config (fig6's kind)."""
+    module_name, _, extra = EXTRA["fig6"]
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as err:
+        raise AbshapeError(f"success-rate experiments need {module_name} and its dependencies "
+                           f"(pip install '{extra}'): {err}") from err
+    return module.run_success
+
+
 def _call_deep(name: str, args: argparse.Namespace) -> Any:
     fn = _deep(name)
     offered = {"out": args.out, "runs": args.runs, "workers": args.workers,
@@ -111,12 +124,25 @@ def handle(args: argparse.Namespace) -> int:
                                "set it as the \"map\" of a config (abshape config show fig3b), "
                                f"or train on it with abshape train --map {c}")
     check_output_dir(args.out, "--out")
+    from abshape.experiments.config import ExperimentConfig, SuccessConfig, load_any_config
+
+    loaded = [load_any_config(p) for p in args.config]
+    success = [c for c in loaded if isinstance(c, SuccessConfig)]
+    if success and (len(loaded) > 1 or args.figures):
+        raise AbshapeError(f"run the success-rate experiment {success[0].name} on its own (no "
+                           "figure, no other --config)")
     deep = [f for f in args.figures if f in EXTRA]
     if deep and (len(deep) != len(args.figures) or len(deep) > 1 or args.config):
         raise AbshapeError(f"run {deep[0]} on its own (no other figure, no --config)")
-    if deep:
-        args.figure = deep[0]
-        result = _call_deep(args.figure, args)
+    if deep or success:
+        if success:  # an edited copy of fig6.json / fig6-grid.json
+            args.figure = success[0].name
+            result = _success_driver()(success[0], args.out, runs=args.runs,
+                                       workers=args.workers, progress=not args.json,
+                                       on_change=args.on_change)
+        else:
+            args.figure = deep[0]
+            result = _call_deep(args.figure, args)
         if not args.no_report:
             from abshape.experiments.report import write_report
 
@@ -135,7 +161,8 @@ def handle(args: argparse.Namespace) -> int:
         for n in TABULAR if f == "all" else (f,):
             if n not in names:
                 names.append(n)
-    configs = [load_config(n) for n in names] + [load_config(p) for p in args.config]
+    configs = [load_config(n) for n in names] + [c for c in loaded
+                                                 if isinstance(c, ExperimentConfig)]
     seen: set[str] = set()
     for c in configs:
         if c.name in seen:

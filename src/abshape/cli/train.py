@@ -18,6 +18,12 @@ block (:func:`level_time_limit`); the ground with the curve's learner. The JSON 
 ``abshape train`` (``levels``: the level names from the top) plus ``levels_detail``: per level,
 its states, hops, time limit, steps, wall time, and δ and the exact value loss of the level
 taken as the abstraction of the ground (for ground models up to :data:`QUALITY_MAX_STATES`).
+A level whose exact evaluations may cost more than
+:data:`abshape.agents.engine.EXACT_EVAL_BUDGET` state-steps (S · T per evaluation) trains without
+them, with a one-line note on stderr and in ``exact_eval_note`` (:func:`_exact_eval_rule`).
+
+Before it solves or trains anything, a training whose runs cannot fit in memory (over all seeds,
+and over every level with ``--levels``) is refused with the estimate (:func:`_check_memory`).
 """
 
 from __future__ import annotations
@@ -303,6 +309,63 @@ def _level_quality(a: Any, levels: Any, facts: list[dict[str, Any]], ground: Any
     return None
 
 
+def _exact_eval_rule(levels: Any, say: bool = True) -> tuple[Any, str | None]:
+    """The levels, the ground's without exact evaluation where it would cost too much.
+
+    The rule: a level whose exact evaluations may cost more than
+    :data:`abshape.agents.engine.EXACT_EVAL_BUDGET` state-steps
+    (:func:`abshape.agents.engine.exact_eval_cost`: S · T per evaluation, the worst case) trains
+    with ``exact_eval`` off; its exact lengths are then NaN and the episodes to the optimum
+    None. Returns the levels and the one-line note (also written to stderr when ``say``), or
+    None when every level keeps it.
+    """
+    import dataclasses
+    import sys
+
+    from abshape.agents.engine import EXACT_EVAL_BUDGET, exact_eval_cost
+
+    out, notes = [], []
+    for lv in levels:
+        c = lv.config
+        if lv.mdp is not None and c.exact_eval:
+            cost = exact_eval_cost(lv.mdp.n_states, c.time_limit, c.total_steps, c.eval_every)
+            if cost > EXACT_EVAL_BUDGET:
+                notes.append(f"level {lv.name!r}: exact evaluation skipped, it may cost "
+                             f"{cost:.3g} state-steps ({lv.mdp.n_states} states x time limit "
+                             f"{c.time_limit} x {c.total_steps // c.eval_every + 2} "
+                             f"evaluations), more than {EXACT_EVAL_BUDGET:.0e}; use a larger "
+                             "eval_every to keep it")
+                lv = dataclasses.replace(lv, config=c.replace(exact_eval=False))
+        out.append(lv)
+    note = "; ".join(notes) or None
+    if note is not None and say:
+        print(f"abshape train: {note}", file=sys.stderr)
+    return out, note
+
+
+def _check_memory(levels: Any, ground: Any, cfg: Any, n_seeds: int, workers: int) -> None:
+    """Refuse, before any work, a training whose runs cannot fit in memory, with the estimate.
+
+    ``levels`` (the automatic hierarchy, or None): every level's runs over all seeds
+    (:func:`abshape.agents.memory.check_hierarchy_memory`); else the ground's runs over all
+    seeds (:func:`abshape.agents.memory.estimate_training_bytes`, a lower bound: the levels
+    above are small).
+    """
+    from abshape.agents.config import TabularConfig
+    from abshape.agents.memory import (
+        check_hierarchy_memory,
+        check_training_memory,
+        estimate_training_bytes,
+    )
+
+    if levels is not None:
+        check_hierarchy_memory(levels, n_seeds, workers)
+    elif isinstance(cfg, TabularConfig) and hasattr(ground, "nnz"):
+        check_training_memory(estimate_training_bytes(
+            ground.n_states, ground.n_actions, ground.nnz, cfg.total_steps, cfg.time_limit,
+            cfg.eval_every, n_seeds, workers, cfg.algorithm, cfg.exact_eval))
+
+
 def _seed_meta(config: Any, curve: str, index: int, seed: int, spec: str) -> dict[str, Any]:
     """What a saved run records beside its arrays, as the runner's: enough for ``analyze --run``.
 
@@ -349,9 +412,13 @@ def run(args: argparse.Namespace) -> int:
     names = level_names(specs[0])
     facts: list[dict[str, Any]] | None = None
     quality_note = None
+    exact_note = None
     if args.levels is not None:
         abstraction, levels, facts = _auto_levels(args, config, curve, ground)
         names = [lv.name for lv in levels]
+        levels, exact_note = _exact_eval_rule(levels)
+    _check_memory(levels if facts is not None else None, ground, cfg, len(seeds),
+                  args.workers or min(len(seeds), available_cores()))
     optimal = optimal_expected_length(ground, time_limit)
 
     workers = args.workers or min(len(seeds), available_cores())
@@ -422,6 +489,7 @@ def run(args: argparse.Namespace) -> int:
     if facts is not None:
         summary["levels_arg"] = str(args.levels)
         summary["quality_note"] = quality_note
+        summary["exact_eval_note"] = exact_note
     if args.out is not None:
         out = Path(args.out)
         for i, (run_result, _) in enumerate(results):

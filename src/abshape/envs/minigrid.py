@@ -39,6 +39,13 @@ Fast stepping. :class:`MiniGridIndexEnv` steps the env without rendering the vie
 the state index as the observation (a ``Discrete`` space): the same trajectories as the plain env,
 about 25 times faster (DoorKey-8x8: 152k against 6.0k steps per CPU-second,
 ``benchmarks/bench_envs.py``).
+
+The generic path. :func:`minigrid_layout_env` (a :class:`PinnedLayout`) is the plain env pinned
+to one layout, and :meth:`MiniGridIndex.obs_index` the model's index as an
+``obs_index(obs, env)``: with both, :func:`abshape.agents.loops.train_generic` reads the state
+from the env and skips the rendering of the view itself (``skip_render``), also behind wrappers
+that leave ``step`` alone; a level of :func:`abshape.hierarchy.train_hierarchy` trains on them
+with ``GenericEnv``.
 """
 
 from __future__ import annotations
@@ -205,12 +212,32 @@ class MiniGridIndex:
             )
         return i
 
+    def obs_index(self, obs: Any, env: Any) -> int:
+        """:meth:`index` as the generic path's ``obs_index(obs, env)``: the observation is unused.
+
+        So that :func:`~abshape.agents.loops.train_generic` gives it the env and skips
+        MiniGrid's rendering of the view (a bound method of a picklable index: it goes to worker
+        processes). The unwrapped env of the last ``env`` is remembered (the wrapper chain
+        costs as much as the rest).
+        """
+        last = self._cache.get(-1)
+        if last is not None and last[0] is env:
+            base = last[1]
+        else:
+            base = getattr(env, "unwrapped", env)
+            self._cache[-1] = (env, base)
+        i = self._ids.get(self._key(base))
+        return self.index(env) if i is None else i  # (the error, from the one place)
+
     def _key(self, base: Any) -> tuple[int, ...]:
         """The key of the env's current state."""
         grid = base.grid
         entry = self._cache.get(id(grid))
-        doors, objs = entry[1:] if entry is not None and entry[0] is grid else \
-            self._objects(base)
+        if entry is not None and entry[0] is grid:
+            doors = entry[1]
+            objs = entry[2]
+        else:
+            doors, objs = self._objects(base)
         w = self.width
         pos = base.agent_pos
         key = [int(pos[0]) + w * int(pos[1]), int(base.agent_dir)]
@@ -626,6 +653,58 @@ def minigrid_model(
 
 def _is_goal(static: tuple[str, str] | None) -> bool:
     return static is not None and static[0] == "goal"
+
+
+class PinnedLayout(gym.Wrapper):
+    """A MiniGrid env that always resets into one layout: ``reset(seed=layout_seed)``.
+
+    A seed passed to ``reset`` is ignored (the layout's dynamics are deterministic, so it has
+    nothing to seed); ``step`` is the env's own, so :func:`~abshape.agents.loops.train_generic`
+    may step past this wrapper with the rendering skipped. For the generic path with an exact
+    model's :meth:`MiniGridIndex.obs_index`; :func:`minigrid_layout_env` builds one picklably.
+
+    Args:
+        env: a MiniGrid env.
+        layout_seed: the seed of every reset.
+
+    Example:
+        >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
+        >>> env = minigrid_layout_env("MiniGrid-DoorKey-5x5-v0", layout_seed=3)
+        >>> a = env.reset(seed=1)[0]["image"]
+        >>> b = env.reset(seed=2)[0]["image"]
+        >>> bool((a == b).all())
+        True
+    """
+
+    def __init__(self, env: gym.Env, layout_seed: int) -> None:
+        if not isinstance(env.unwrapped, _minigrid_env_class()):
+            raise AbshapeError(f"{_env_name(env.unwrapped)} is not a MiniGrid env "
+                               "(minigrid.minigrid_env.MiniGridEnv); PinnedLayout pins MiniGrid "
+                               "layouts")
+        super().__init__(env)
+        self.layout_seed = _check_count("layout_seed", layout_seed, 0)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        """Reset into the pinned layout (``seed`` is ignored)."""
+        return self.env.reset(seed=self.layout_seed, options=options)
+
+
+def minigrid_layout_env(env_id: str, layout_seed: int, **kwargs: Any) -> PinnedLayout:
+    """``PinnedLayout(gym.make(env_id, **kwargs), layout_seed)``: a picklable env recipe.
+
+    For :class:`~abshape.agents.loops.EnvFactory` (worker processes need a module-level
+    function): ``EnvFactory(minigrid_layout_env, {"env_id": ..., "layout_seed": 0})``.
+
+    Raises:
+        AbshapeError: if minigrid is missing, or the id is unknown or not a MiniGrid env.
+    """
+    _minigrid_env_class()
+    try:
+        env = gym.make(env_id, **kwargs)
+    except gym.error.Error as err:
+        raise AbshapeError(f"cannot make {env_id!r}: {err}") from err
+    return PinnedLayout(env, layout_seed)
 
 
 _ALLOWED_WRAPPERS = ("OrderEnforcing", "PassiveEnvChecker", "TimeLimit")

@@ -7,6 +7,10 @@ the curves (a learner, optionally shaped from one abstraction through some middl
 claims to check. The built-in configs live in ``abshape/experiments/configs/*.json``;
 copy one, edit it and pass it with ``abshape reproduce --config FILE``.
 
+The success-rate experiments (fig6, fig6-grid: ``"kind": "success"``, curves measured by greedy
+success rate) have their own schema, :class:`SuccessConfig`, read by the same loader
+(``load_config(name, SuccessConfig)``, or :func:`load_any_config` for either kind).
+
 The learner of each curve is ``defaults`` updated by the curve's ``agent`` dict, then validated by
 :class:`~abshape.agents.config.TabularConfig`; the time limit comes from the level, never from the
 learner dict, so a level has a single time limit.
@@ -17,17 +21,19 @@ the path of the key (``curves.shaped.agent.alpha_start``).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 from abshape.core import AbshapeError, did_you_mean
-from abshape.experiments.validate import (
+from abshape.validation import (
+    check_bool,
     check_choice,
     check_int,
     check_keys,
@@ -58,7 +64,7 @@ EXTRA_CONFIGS = ("office-grid",)
 ``office-grid``, the office domain's grid level (``abshape reproduce --config office-grid``)."""
 
 
-# The shared checks (one helper for every experiment layer: abshape.experiments.validate).
+# The shared checks (the one helper of every config layer: abshape.validation).
 _check_keys = check_keys
 _number = check_number
 _int = check_int
@@ -232,24 +238,28 @@ class ClaimSpec:
         curves: the curves the check reads (order matters for ``faster`` and ``ordered``:
             first = expected fastest).
         episodes: the bound of ``converges_within``.
+        steps: the step budget of the success-rate checks (:data:`SUCCESS_CLAIM_CHECKS`): not
+            a JSON key, set from the experiment's ``steps`` when the claim is decided.
     """
 
     text: str
     check: str
     curves: tuple[str, ...]
     episodes: int | None = None
+    steps: int | None = None
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], where: str) -> ClaimSpec:
-        """Validate and build from a JSON object."""
+    def from_dict(cls, d: Mapping[str, Any], where: str,
+                  checks: Sequence[str] = CLAIM_CHECKS) -> ClaimSpec:
+        """Validate and build from a JSON object (``checks``: the kinds allowed here)."""
         _check_keys(where, d, ("text", "check", "curves"), ("episodes",))
-        if d["check"] not in CLAIM_CHECKS:
-            raise AbshapeError(f"{where}.check is {d['check']!r}; use one of {CLAIM_CHECKS}")
+        if d["check"] not in checks:
+            raise AbshapeError(f"{where}.check is {d['check']!r}; use one of {tuple(checks)}")
         curves = d["curves"]
         if not isinstance(curves, list) or not curves or not all(isinstance(c, str)
                                                                  for c in curves):
             raise AbshapeError(f"{where}.curves must be a non-empty list of curve names")
-        need_two = d["check"] in ("faster", "ordered")
+        need_two = d["check"] in ("faster", "ordered", *SUCCESS_CLAIM_CHECKS)
         if need_two and len(curves) < 2:
             raise AbshapeError(f"{where}: check {d['check']!r} needs at least two curves")
         episodes = None
@@ -452,9 +462,9 @@ def config_hash(obj: Any) -> str:
 def short_hash(obj: Any) -> str:
     """The first 16 hex digits of the SHA-256 of ``json.dumps(obj, sort_keys=True, default=str)``.
 
-    The settings hash that fig6's and fig6-grid's run files record (``settings_hash``): its
-    form is kept, so that their saved runs resume; the tabular pipeline keys runs by
-    :func:`config_hash`.
+    The settings hash that fig6's and fig6-grid's run files have always recorded
+    (``settings_hash``): kept beside their task key (:func:`config_hash` of the spec, like
+    every run's), so that runs saved before the runner keyed them still resume.
 
     Example:
         >>> short_hash({"b": 1, "a": 2}) == short_hash({"a": 2, "b": 1}), len(short_hash([]))
@@ -583,44 +593,390 @@ def builtin_names() -> tuple[str, ...]:
 
 def builtin_path(name: str) -> Path:
     """The packaged JSON file of a built-in config (a figure or one of :data:`EXTRA_CONFIGS`)."""
-    known = (*FIGURES, *EXTRA_CONFIGS)
+    known = (*FIGURES, *EXTRA_CONFIGS, *SUCCESS_CONFIGS)
     if name not in known:
         raise AbshapeError(f"no built-in experiment {name!r}; choose one of {', '.join(known)}"
                            f"{did_you_mean(name, known)}")
     return Path(str(resources.files("abshape.experiments") / "configs" / f"{name}.json"))
 
 
-def load_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig:
-    """A built-in config by name (``"fig3b"``) or a JSON config file by path.
-
-    A relative map path inside a config file is resolved against the file's directory.
-
-    Raises:
-        AbshapeError: for an unknown name, unreadable file, bad JSON or an invalid config.
-
-    Example:
-        >>> c = load_config("fig7")
-        >>> c.curve_names, c.abstractions["m2c"], c.curve_config("shaped_m2").total_steps
-        (('shaped_m2', 'shaped_m2b', 'shaped_m2c'), ('p-G', 'b-p'), 500000)
-    """
+def _read_config(name_or_path: str | os.PathLike[str]) -> tuple[Path, Any]:
+    """The path and parsed JSON of a built-in config name or a config file."""
     text_name = os.fspath(name_or_path)
-    builtin = text_name in FIGURES or text_name in EXTRA_CONFIGS
-    path = builtin_path(text_name) if builtin else Path(text_name)
+    known = (*FIGURES, *EXTRA_CONFIGS, *SUCCESS_CONFIGS)
+    path = builtin_path(text_name) if text_name in known else Path(text_name)
     if not path.is_file():
         raise AbshapeError(
-            f"{text_name} is neither a built-in experiment ({', '.join(FIGURES)}) nor a file"
-            f"{did_you_mean(text_name, FIGURES)}"
+            f"{text_name} is neither a built-in experiment ({', '.join(known)}) nor a file"
+            f"{did_you_mean(text_name, known)}"
         )
     try:
-        data = json.loads(path.read_text())
+        return path, json.loads(path.read_text())
     except json.JSONDecodeError as err:
         # json's messages "Unterminated string starting at" and others end in " at": the
         # position follows, which we give as line and column.
         msg = err.msg[:-3] + " here" if err.msg.endswith(" at") else err.msg
         raise AbshapeError(f"{path}: invalid JSON at line {err.lineno}, column {err.colno}: "
                            f"{msg}") from err
+
+
+def _experiment_from_data(path: Path, data: Any) -> ExperimentConfig:
     if isinstance(data, dict) and isinstance(data.get("map"), str):
         m = data["map"]
         if ("/" in m or m.endswith(".txt")) and not os.path.isabs(m):
             data["map"] = str((path.parent / m).resolve())
     return from_dict(data, str(path))
+
+
+@overload
+def load_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig: ...
+
+
+@overload
+def load_config(name_or_path: str | os.PathLike[str], kind: type[ExperimentConfig]
+                ) -> ExperimentConfig: ...
+
+
+@overload
+def load_config(name_or_path: str | os.PathLike[str], kind: type[SuccessConfig]
+                ) -> SuccessConfig: ...
+
+
+def load_config(name_or_path: str | os.PathLike[str],
+                kind: type[ExperimentConfig] | type[SuccessConfig] = ExperimentConfig
+                ) -> ExperimentConfig | SuccessConfig:
+    """A built-in config by name (``"fig3b"``) or a JSON config file by path.
+
+    ``kind`` says which schema: :class:`ExperimentConfig` (the tabular figures, the default) or
+    :class:`SuccessConfig` (``"kind": "success"``: fig6, fig6-grid).
+    :func:`load_any_config` takes either. A relative map path inside a config file is resolved
+    against the file's directory.
+
+    Raises:
+        AbshapeError: for an unknown name, unreadable file, bad JSON, an invalid config or one
+            of the other kind.
+
+    Example:
+        >>> c = load_config("fig7")
+        >>> c.curve_names, c.abstractions["m2c"], c.curve_config("shaped_m2").total_steps
+        (('shaped_m2', 'shaped_m2b', 'shaped_m2c'), ('p-G', 'b-p'), 500000)
+        >>> load_config("fig6-grid", SuccessConfig).curve_names
+        ('q_learning', 'delayed_q', 'shaped')
+    """
+    path, data = _read_config(name_or_path)
+    success = isinstance(data, dict) and "kind" in data
+    if kind is SuccessConfig:
+        if not success:
+            raise AbshapeError(f"{path} is a tabular figure config (no \"kind\"), not a "
+                               "success-rate experiment")
+        return success_from_dict(data, str(path))
+    if success:
+        raise AbshapeError(f"{path} is a success-rate experiment (\"kind\": "
+                           f"{data['kind']!r}); run it with abshape reproduce --config, or load "
+                           "it with load_config(path, SuccessConfig)")
+    return _experiment_from_data(path, data)
+
+
+# ------------------------------------------------------------------ success-rate experiments
+SUCCESS_KIND = "success"
+"""The ``kind`` of a success-rate experiment config (fig6, fig6-grid); tabular figure configs
+have no ``kind``."""
+SUCCESS_CONFIGS = ("fig6", "fig6-grid")
+"""The packaged success-rate experiment configs (``abshape reproduce fig6`` / ``fig6-grid``)."""
+SUCCESS_TASKS = ("office-grid", "office-robot")
+"""What a success-rate experiment's curves learn: the office grid level (tabular learners,
+shaped from the room level) or the continuous robot (Dueling DQN, shaped from the grid level)."""
+SUCCESS_CLAIM_CHECKS = ("faster_to_success", "fastest_and_best")
+"""The claim kinds of success-rate experiments (:data:`abshape.experiments.verdicts.CHECKS`)."""
+GRID_STARTS = ("start", "uniform")
+"""Where the grid level's episodes start: the map's start cell, or every (cell, q) alike."""
+POTENTIAL_VALUES = ("learned", "exact")
+"""Where fig6's V_grid comes from: the grid level's passive values, or value iteration."""
+
+
+@dataclass(frozen=True)
+class SuccessCurveSpec:
+    """One curve of a success-rate experiment.
+
+    Attributes:
+        name: the curve's key in ``summary.json`` (``dqn_shaped``, ``q_learning``...).
+        label: legend text.
+        agent: the curve's learner fields over the config's ``defaults`` (TabularConfig fields
+            for task ``office-grid``, DQNConfig fields for ``office-robot``).
+        shaped: whether the level above shapes it (the room level for ``office-grid``, the
+            grid level's values for ``office-robot``).
+    """
+
+    name: str
+    label: str
+    agent: Mapping[str, Any]
+    shaped: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (without the name, which is its key)."""
+        return {"label": self.label, "agent": dict(self.agent), "shaped": self.shaped}
+
+
+@dataclass(frozen=True)
+class SuccessConfig:
+    """A success-rate experiment: fig6 (Dueling DQN on the robot) or fig6-grid (tabular).
+
+    The curves are measured by their greedy evaluation success rate (steps to 80%, final
+    success, training reward; :class:`abshape.experiments.summary.SuccessCurveSummary`), not by
+    episodes to the optimum. The learner of a curve is the task's learner at the budget
+    ``steps`` (:meth:`curve_config`), updated by ``defaults`` then by the curve's ``agent``.
+
+    Attributes:
+        name: the experiment's name; also its output folder.
+        title: the plot's title (the number of runs is appended).
+        task: one of :data:`SUCCESS_TASKS`.
+        runs: seeds per curve.
+        seed: run i uses seed ``seed + i`` in every curve.
+        steps: the budget: env steps of each curve's runs.
+        rooms: the room level's learner (shapes the grid level).
+        grid: the grid level's learner: for ``office-robot`` the level whose values make the
+            robot's potential; for ``office-grid`` the template of the curves' learners (its
+            schedule at ``steps``: :func:`grid_curve_config`).
+        curves: the curves, in legend order.
+        claims: the claim checked (the first one is the summary's ``verdict``).
+        description: free text.
+        defaults: learner fields changed in every curve (fig6's ``dqn_changes``).
+        grid_starts: ``"start"`` or ``"uniform"`` (exploring starts) for the grid level
+            (``office-robot`` only; the curves of ``office-grid`` start at the start cell).
+        potential_values: ``"learned"`` or ``"exact"`` (``office-robot`` only).
+        potential_time_scale: robot steps per grid cell for the potential, or None
+            (``office-robot`` only).
+        robot_time_limit: the robot's episode time limit (``office-robot`` only).
+        source: where the config was read from (not part of the content).
+    """
+
+    name: str
+    title: str
+    task: str
+    runs: int
+    seed: int
+    steps: int
+    rooms: TabularConfig
+    grid: TabularConfig
+    curves: tuple[SuccessCurveSpec, ...]
+    claims: tuple[ClaimSpec, ...]
+    description: str = ""
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    grid_starts: str = "start"
+    potential_values: str = "learned"
+    potential_time_scale: float | None = None
+    robot_time_limit: int = 200
+    source: str | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        check_name(f"{self.name}: name", self.name)
+        check_choice(f"{self.name}: task", self.task, SUCCESS_TASKS)
+        check_int(f"{self.name}: runs", self.runs, 1)
+        check_int(f"{self.name}: seed", self.seed, 0)
+        check_int(f"{self.name}: steps", self.steps, 1)
+        check_choice(f"{self.name}: grid_starts", self.grid_starts, GRID_STARTS)
+        check_choice(f"{self.name}: potential_values", self.potential_values, POTENTIAL_VALUES)
+        if self.potential_time_scale is not None:
+            check_number(f"{self.name}: potential_time_scale", self.potential_time_scale, 0,
+                         lo_open=True)
+        check_int(f"{self.name}: robot_time_limit", self.robot_time_limit, 1)
+        if self.task == "office-grid":
+            robot_only = {"grid_starts": (self.grid_starts, "start"),
+                          "potential_values": (self.potential_values, "learned"),
+                          "potential_time_scale": (self.potential_time_scale, None)}
+            for key, (value, default) in robot_only.items():
+                if value != default:
+                    raise AbshapeError(f"{self.name}: {key} is {value!r}, but only task "
+                                       "'office-robot' uses it; remove the key")
+        names = [c.name for c in self.curves]
+        if not names:
+            raise AbshapeError(f"{self.name}: give at least one curve")
+        if len(set(names)) != len(names):
+            raise AbshapeError(f"{self.name}: curve names repeat: {names}")
+        if not self.claims:
+            raise AbshapeError(f"{self.name}: give one claim (the summary's verdict)")
+        for i, claim in enumerate(self.claims):
+            for cname in claim.curves:
+                if cname not in names:
+                    raise AbshapeError(
+                        f"{self.name}: claims[{i}] names curve {cname!r}; curves are {names}")
+        for c in self.curves:  # every learner now: a bad field fails at load time
+            self.curve_config(c.name)
+
+    @property
+    def curve_names(self) -> tuple[str, ...]:
+        """The curve names in order."""
+        return tuple(c.name for c in self.curves)
+
+    def curve(self, name: str) -> SuccessCurveSpec:
+        """The curve called ``name``."""
+        for c in self.curves:
+            if c.name == name:
+                return c
+        raise AbshapeError(f"{self.name} has no curve {name!r}; curves: {list(self.curve_names)}"
+                           f"{did_you_mean(name, self.curve_names)}")
+
+    def curve_config(self, name: str) -> Any:
+        """The validated learner of curve ``name``: a TabularConfig or a DQNConfig."""
+        c = self.curve(name)
+        changes = {**self.defaults, **c.agent}
+        where = f"{self.name}: curves.{name}.agent (over defaults)"
+        try:
+            if self.task == "office-grid":
+                return grid_curve_config(self.grid, self.steps).replace(**changes)
+            return robot_dqn_config(self.steps, **changes)
+        except AbshapeError as err:
+            raise AbshapeError(f"{where}: {err}") from err
+        except (TypeError, ValueError) as err:
+            raise AbshapeError(f"{where}: {err}") from err
+
+    def with_runs(self, runs: int) -> SuccessConfig:
+        """A copy with another number of runs."""
+        return dataclasses.replace(self, runs=check_int("runs", runs, 1))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (round-trips through :func:`success_from_dict`)."""
+        out: dict[str, Any] = {
+            "kind": SUCCESS_KIND, "name": self.name, "title": self.title,
+            "description": self.description, "task": self.task, "runs": self.runs,
+            "seed": self.seed, "steps": self.steps, "rooms": self.rooms.to_dict(),
+            "grid": self.grid.to_dict(), "defaults": dict(self.defaults),
+            "curves": {c.name: c.to_dict() for c in self.curves},
+            "claims": [c.to_dict() for c in self.claims]}
+        if self.task == "office-robot":
+            out.update(grid_starts=self.grid_starts, potential_values=self.potential_values,
+                       potential_time_scale=self.potential_time_scale,
+                       robot_time_limit=self.robot_time_limit)
+        return out
+
+    def content_hash(self) -> str:
+        """SHA-256 of the canonical JSON (``source`` excluded)."""
+        return config_hash(self.to_dict())
+
+
+def grid_curve_config(grid: TabularConfig, steps: int) -> TabularConfig:
+    """``grid``'s learner at a budget of ``steps``: ε decays over at most ``steps``.
+
+    Example:
+        >>> from abshape.agents.config import TabularConfig
+        >>> c = grid_curve_config(TabularConfig("active_passive", 130_000, 70,
+        ...                                     epsilon_decay_steps=100_000), 50_000)
+        >>> c.total_steps, c.epsilon_decay_steps
+        (50000, 50000)
+    """
+    return grid.replace(total_steps=int(steps),
+                        epsilon_decay_steps=min(grid.epsilon_steps, int(steps)))
+
+
+def robot_dqn_config(steps: int = 200_000, passive: bool = True, **changes: Any) -> Any:
+    """The Dueling DQN of Fig. 6 at a budget of ``steps``, with ``changes`` applied last.
+
+    SPEC §2.5; the reference: 3 x 64 ReLU, batch 64, γ .99. ``changes`` are DQNConfig fields;
+    ``learning_starts`` (``steps // 20``, at most 5000) and ``eval_every`` (``steps // 20``)
+    follow the budget.
+
+    Example:
+        >>> cfg = robot_dqn_config(10_000)
+        >>> cfg.total_steps, cfg.hidden, cfg.train_freq, cfg.passive, cfg.learning_starts
+        (10000, (64, 64, 64), 4, True, 500)
+    """
+    from abshape.agents.dqn.config import DQNConfig
+
+    base: dict[str, Any] = {
+        "total_steps": int(steps), "gamma": 0.99, "hidden": (64, 64, 64), "lr": 5e-4,
+        "batch_size": 64, "buffer_size": 100_000,
+        "learning_starts": min(5_000, max(1, steps // 20)), "train_freq": 4,
+        "target_update_interval": 500, "epsilon_start": 1.0, "epsilon_end": 0.05,
+        "epsilon_decay_fraction": 0.5, "passive": passive,
+        "eval_every": max(1, steps // 20), "eval_episodes": 10}
+    base.update(changes)
+    if "hidden" in base and isinstance(base["hidden"], list):
+        base["hidden"] = tuple(base["hidden"])
+    return DQNConfig(**base)
+
+
+_SUCCESS_REQUIRED = ("kind", "name", "title", "task", "runs", "seed", "steps", "rooms", "grid",
+                     "curves", "claims")
+_SUCCESS_OPTIONAL = ("description", "defaults", "grid_starts", "potential_values",
+                     "potential_time_scale", "robot_time_limit")
+
+
+def success_from_dict(d: Mapping[str, Any], source: str | None = None) -> SuccessConfig:
+    """Validate a JSON object and build the :class:`SuccessConfig`.
+
+    Raises:
+        AbshapeError: naming the first unknown key or bad value (with its path).
+
+    Example:
+        >>> d = load_config("fig6-grid", SuccessConfig).to_dict()
+        >>> d["steps"] = 0
+        >>> success_from_dict(d)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: fig6-grid: steps is 0; it must be >= 1
+    """
+    from abshape.agents.config import TabularConfig
+
+    where = source or "config"
+    check_keys(where, d, _SUCCESS_REQUIRED, _SUCCESS_OPTIONAL)
+    name = check_name(f"{where}: name", d["name"])
+    if d["kind"] != SUCCESS_KIND:
+        raise AbshapeError(f"{name}: kind is {d['kind']!r}; a success-rate experiment has kind "
+                           f"{SUCCESS_KIND!r} (a tabular figure config has no kind)")
+    levels = {}
+    for key in ("rooms", "grid"):
+        if not isinstance(d[key], Mapping):
+            raise AbshapeError(f"{name}: {key} must be a JSON object of TabularConfig fields")
+        try:
+            levels[key] = TabularConfig.from_dict(dict(d[key]))
+        except (AbshapeError, TypeError, ValueError) as err:
+            raise AbshapeError(f"{name}: {key}: {err}") from err
+    curves_raw = d["curves"]
+    if not isinstance(curves_raw, Mapping) or not curves_raw:
+        raise AbshapeError(f"{name}: curves must be a non-empty object of curve name -> curve")
+    curves = []
+    for cname, c in curves_raw.items():
+        cwhere = f"{name}: curves.{cname}"
+        check_keys(cwhere, c, ("label", "agent"), ("shaped",))
+        if not isinstance(c["label"], str):
+            raise AbshapeError(f"{cwhere}.label must be a string")
+        if not isinstance(c["agent"], Mapping):
+            raise AbshapeError(f"{cwhere}.agent must be a JSON object of learner fields")
+        curves.append(SuccessCurveSpec(check_name(f"{cwhere} (curve name)", cname), c["label"],
+                                       dict(c["agent"]),
+                                       check_bool(f"{cwhere}.shaped", c.get("shaped", False))))
+    claims_raw = d["claims"]
+    if not isinstance(claims_raw, list):
+        raise AbshapeError(f"{name}: claims must be a list")
+    claims = tuple(ClaimSpec.from_dict(c, f"{name}: claims[{i}]", SUCCESS_CLAIM_CHECKS)
+                   for i, c in enumerate(claims_raw))
+    defaults = d.get("defaults", {})
+    if not isinstance(defaults, Mapping):
+        raise AbshapeError(f"{name}: defaults must be a JSON object of learner fields")
+    for key in ("title", "description"):
+        if not isinstance(d.get(key, ""), str):
+            raise AbshapeError(f"{name}: {key} must be a string")
+    return SuccessConfig(
+        name=name, title=d["title"], task=d["task"], runs=d["runs"], seed=d["seed"],
+        steps=d["steps"], rooms=levels["rooms"], grid=levels["grid"], curves=tuple(curves),
+        claims=claims, description=d.get("description", ""), defaults=dict(defaults),
+        grid_starts=d.get("grid_starts", "start"),
+        potential_values=d.get("potential_values", "learned"),
+        potential_time_scale=d.get("potential_time_scale"),
+        robot_time_limit=d.get("robot_time_limit", 200), source=source)
+
+
+def load_any_config(name_or_path: str | os.PathLike[str]) -> ExperimentConfig | SuccessConfig:
+    """A built-in config or a JSON config file of either kind.
+
+    A tabular figure (:class:`ExperimentConfig`) or a success-rate experiment
+    (:class:`SuccessConfig`, ``"kind": "success"``).
+
+    Example:
+        >>> [type(load_any_config(n)).__name__ for n in ("fig6-grid", "fig3a")]
+        ['SuccessConfig', 'ExperimentConfig']
+    """
+    path, data = _read_config(name_or_path)
+    if isinstance(data, dict) and "kind" in data:
+        return success_from_dict(data, str(path))
+    return _experiment_from_data(path, data)

@@ -126,6 +126,11 @@ class EnvModel:
         door_cells: MiniGrid only: per cell of ``grid``, whether it holds a door.
         carrying: MiniGrid only: per state, 1 if the agent carries an object (a key), else 0.
         event: MiniGrid only: per state, the class of its door states and carried object.
+        goal_reward_range: where the live env's goal reward depends on time (MiniGrid's own,
+            ``--goal-reward minigrid``: 1 - 0.9 t / max_steps for arriving at step t <= T), its
+            smallest and largest value within the time limit; None where the model's rewards are
+            the env's. The model then pays 1 at the goal (success and the optimum do not depend
+            on it), and the tabular learners train on the live env (the generic path).
     """
 
     env_id: str
@@ -144,6 +149,47 @@ class EnvModel:
     door_cells: BoolArray | None = None
     carrying: IntArray | None = None
     event: IntArray | None = None
+    goal_reward_range: tuple[float, float] | None = None
+
+
+MINIGRID_REWARD = "minigrid"
+"""``--goal-reward minigrid``: MiniGrid's own goal reward, 1 - 0.9 t / max_steps."""
+
+
+def minigrid_goal_reward_range(max_steps: int, time_limit: int) -> tuple[float, float]:
+    """The goal rewards MiniGrid pays within ``time_limit`` steps: 1 - 0.9 t / max_steps, t >= 1.
+
+    MiniGrid's step counter is at least 1 on arrival and at most ``min(time_limit, max_steps)``.
+
+    Example:
+        DoorKey-8x8 (``max_steps`` 640) at its own limit, and cut to 64 steps:
+
+        >>> [round(x, 6) for x in minigrid_goal_reward_range(640, 640)]
+        [0.1, 0.998594]
+        >>> [round(x, 6) for x in minigrid_goal_reward_range(640, 64)]
+        [0.91, 0.998594]
+    """
+    last = min(int(time_limit), int(max_steps))
+    return (1.0 - 0.9 * last / max_steps, 1.0 - 0.9 / max_steps)
+
+
+def parse_goal_reward(text: str | float | None) -> float | str | None:
+    """``--goal-reward``: a number > 0, or ``minigrid`` (MiniGrid's own time-dependent reward).
+
+    Example:
+        >>> parse_goal_reward("0.5"), parse_goal_reward("minigrid"), parse_goal_reward(None)
+        (0.5, 'minigrid', None)
+    """
+    if text is None or text == MINIGRID_REWARD:
+        return text
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise AbshapeError(f"--goal-reward is {text!r}; give a number > 0, or minigrid "
+                           "(MiniGrid's own 1 - 0.9 t / max_steps)") from None
+    if not value > 0:
+        raise AbshapeError(f"--goal-reward is {text}; give a number > 0, or minigrid")
+    return value
 
 
 def parse_env_kwargs(text: str | None) -> dict[str, Any]:
@@ -227,7 +273,8 @@ def _make(env_id: str, env_kwargs: dict[str, Any], **extra: Any) -> Any:
 
 def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
                    layout_seed: int | None = None, gamma: float = 0.99,
-                   time_limit: int | None = None, goal_reward: float | None = None) -> EnvModel:
+                   time_limit: int | None = None,
+                   goal_reward: float | str | None = None) -> EnvModel:
     """The exact model of a supported env id (module docstring, step 1).
 
     Args:
@@ -237,8 +284,9 @@ def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
         gamma: the model's (the ground learner's) discount.
         time_limit: the episodes' time limit (default: the env's registered one, MiniGrid's
             ``max_steps``, else :data:`DEFAULT_TIME_LIMIT`).
-        goal_reward: MiniGrid only: the model's reward on reaching the goal (default 1; MiniGrid
-            itself pays 1 - 0.9 t / max_steps, between 0.1 and 1, which no stationary model has).
+        goal_reward: MiniGrid only: the reward on reaching the goal (default 1; MiniGrid
+            itself pays 1 - 0.9 t / max_steps, between 0.1 and 1, which no stationary model has;
+            ``"minigrid"`` keeps that reward for training: :attr:`EnvModel.goal_reward_range`).
 
     Raises:
         AbshapeError: for an unknown id (with the closest one), a registered env without an
@@ -275,8 +323,7 @@ MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
                            f"; supported are {SUPPORTED}")
     if goal_reward is not None and not _is_minigrid_id(env_id):
         raise AbshapeError(f"--goal-reward is for MiniGrid ids; {env_id}'s rewards are its own")
-    if goal_reward is not None and not goal_reward > 0:
-        raise AbshapeError(f"--goal-reward is {goal_reward}; give a number > 0")
+    goal_reward = parse_goal_reward(goal_reward)
     if _is_minigrid_id(env_id):
         return _minigrid_model(env_id, env_kwargs, 0 if layout_seed is None else layout_seed,
                                gamma, time_limit, 1.0 if goal_reward is None else goal_reward)
@@ -355,14 +402,16 @@ def _abshape_model(env_id: str, env_kwargs: dict[str, Any], gamma: float,
 
 
 def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
-                    time_limit: int | None, goal_reward: float = 1.0) -> EnvModel:
+                    time_limit: int | None, goal_reward: float | str = 1.0) -> EnvModel:
     from abshape.envs.maps import GridMap
     from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
 
     if isinstance(layout_seed, bool) or int(layout_seed) < 0:
         raise AbshapeError(f"--layout-seed is {layout_seed}; give an integer >= 0")
     env = _make(env_id, env_kwargs)
-    model = minigrid_model(env, layout_seed, gamma, goal_reward=goal_reward)
+    own = goal_reward == MINIGRID_REWARD
+    constant = 1.0 if isinstance(goal_reward, str) else float(goal_reward)
+    model = minigrid_model(env, layout_seed, gamma, goal_reward=constant)
     mdp = model.mdp
     index = model.index
     goal = goal_transitions(mdp, env_id)
@@ -401,11 +450,40 @@ def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, g
     def make() -> Any:
         from gymnasium.wrappers import TimeLimit
 
-        return TimeLimit(MiniGridIndexEnv(_make(env_id, env_kwargs), index), T)
+        env = TimeLimit(MiniGridIndexEnv(_make(env_id, env_kwargs), index), T)
+        # the live env pays what the model pays: MiniGrid's own reward only when asked for
+        return env if own else constant_goal_reward(env, constant)
 
     return EnvModel(env_id, "minigrid", env_kwargs, layout_seed, mdp, goal,
                     _entered(mdp, goal), T, positions, grid, cell_of_state, make,
-                    door_cells=doors[grid.free_mask], carrying=carrying, event=event)
+                    door_cells=doors[grid.free_mask], carrying=carrying, event=event,
+                    goal_reward_range=(minigrid_goal_reward_range(index.max_steps, T)
+                                       if own else None))
+
+
+def _constant_goal_reward_class() -> Any:
+    import gymnasium as gym
+
+    class _ConstantGoalReward(gym.RewardWrapper):
+        """MiniGrid's positive (goal) reward replaced by a constant: the model's reward."""
+
+        def __init__(self, env: Any, goal_reward: float) -> None:
+            super().__init__(env)
+            self.goal_reward = float(goal_reward)
+
+        def reward(self, reward: Any) -> float:
+            return self.goal_reward if float(reward) > 0 else 0.0
+
+    return _ConstantGoalReward
+
+
+def constant_goal_reward(env: Any, goal_reward: float) -> Any:
+    """``env`` paying ``goal_reward`` where MiniGrid pays its positive goal reward, else 0.
+
+    So that a live MiniGrid env (for SB3) pays the model's constant goal reward, not
+    1 - 0.9 t / max_steps.
+    """
+    return _constant_goal_reward_class()(env, goal_reward)
 
 
 # ----------------------------------------------------------------------------- abstractions
@@ -661,6 +739,8 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
     n_fail = int(fail.sum())
     fail_phi = float(phi[mdp.next_state[fail]].max()) if n_fail else None
     r_goal = mdp.reward[goal]
+    if model.goal_reward_range is not None:  # paid at the latest arrival: the worst case
+        r_goal = np.full(r_goal.shape, model.goal_reward_range[0])
     shaped_last = r_goal + gamma * phi[mdp.next_state[goal]] - phi[src[goal]]
     checks_min = float(shaped_last.min()) if goal.any() else math.nan
     out: list[str] = []
@@ -671,11 +751,13 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
             f"in a valuable block is rewarded (up to γΦ = {gamma * fail_phi:.3g}); use "
             "--failure-end-mode zeroed (the default), or --end-mode zeroed")
     if shaped and goal.any() and checks_min < 0:
+        when = (" at the time limit (MiniGrid's own 1 - 0.9 t / max_steps)"
+                if model.goal_reward_range is not None else "")
         out.append(
-            f"{model.env_id}'s goal reward (min {float(r_goal.min()):.3g}) is below the "
+            f"{model.env_id}'s goal reward{when} (min {float(r_goal.min()):.3g}) is below the "
             f"potential before the goal (max Φ {float(phi[src[goal]].max()):.3g}): the last "
             f"step into the goal is shaped to {checks_min:.3g} < 0, so reaching the goal is "
-            "punished")
+            "punished; use --potential-scale auto (the default)")
     return ModelChecks(n_fail, fail_phi, float(r_goal.min()) if goal.any() else math.nan,
                        float(phi[src[goal]].max()) if goal.any() else math.nan, checks_min,
                        tuple(out))
@@ -809,6 +891,7 @@ class EnvResult:
             failures enter, :func:`abshape.mdp.failure_states`; ``kept``; ``none`` unshaped).
         failure_states: how many states got Φ = 0 for it.
         potential_scale: the factor of Φ (:func:`potential_scale_for`).
+        goal_reward_range: :attr:`EnvModel.goal_reward_range` (MiniGrid's own reward), or None.
         n_states: the exact model's states.
         n_actions: its actions.
         abstract_states: the abstract MDP's states.
@@ -858,6 +941,7 @@ class EnvResult:
     failure_end_mode: str = "none"
     failure_states: int = 0
     potential_scale: float = 1.0
+    goal_reward_range: tuple[float, float] | None = None
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -871,6 +955,8 @@ class EnvResult:
             "gamma": self.gamma, "end_mode": self.end_mode,
             "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
             "potential_scale": self.potential_scale,
+            "goal_reward_range": (None if self.goal_reward_range is None
+                                  else list(self.goal_reward_range)),
             "n_states": self.n_states,
             "n_actions": self.n_actions, "abstract_states": self.abstract_states,
             "success_rate": self.success_rate,
@@ -909,28 +995,75 @@ class EnvPlan:
     failure_end_mode: str = "zeroed"
     failure_states: tuple[int, ...] = ()
     potential_scale: float = 1.0
+    shaped: bool = True
+    goal_potential: float | None = None
+    truncation_end_mode: str | None = None
+
+
+POTENTIAL_SCALES: tuple[str, ...] = ("auto", "scale", "goal", "none")
+"""``--potential-scale``: ``auto`` is ``goal`` for a time-dependent goal reward (MiniGrid's
+own), else ``scale``."""
+
+
+def resolve_potential_scale(model: EnvModel, spec: str) -> str:
+    """``auto`` resolved: ``goal`` where the goal reward depends on time, else ``scale``.
+
+    Measured (MiniGrid's own reward, ours, 200k steps, seeds 0-4, runs whose final greedy
+    success is 1): ``goal`` 17 of 20 runs on FourRooms, MultiRoom-N4-S5, DoorKey-8x8 and
+    LavaGapS7 (2, 5, 5, 5), ``scale`` 8 (0, 3, 5, 0), ``none`` 11 (5, 1, 4, 1).
+
+    Example:
+        >>> resolve_potential_scale(load_env_model("FrozenLake-v1"), "auto")
+        'scale'
+    """
+    if spec not in POTENTIAL_SCALES:
+        raise AbshapeError(f"--potential-scale {spec!r}: use {', '.join(POTENTIAL_SCALES)} "
+                           f"(auto, the default){did_you_mean(spec, POTENTIAL_SCALES)}")
+    if spec != "auto":
+        return spec
+    return "goal" if model.goal_reward_range is not None else "scale"
 
 
 def potential_scale_for(model: EnvModel, spec: str) -> float:
-    """The factor of Φ: ``auto`` = the ground's smallest goal reward (when it is in (0, 1)).
+    """The factor of Φ: ``scale`` = the ground's smallest goal reward (when it is in (0, 1)).
 
     The abstract MDP pays 1 at its goal (Def. 2), so Φ = V*_abstract ∘ φ is on the scale of a
     goal worth 1. Where the ground's goal pays r < 1, the last step into the goal is shaped to
     r - Φ(s) < 0 once Φ(s) > r, and the active learner learns to stay out of the goal. Scaled by
     r, Φ(s) = r V*_abstract(φ(s)) < r, since V*_abstract < 1 with γ < 1, so that step keeps a
-    positive shaped reward. Goal rewards of 1 or more leave Φ as it is, ``none`` always does.
+    positive shaped reward. Goal rewards of 1 or more leave Φ as it is, ``none`` always does;
+    ``auto`` is :func:`resolve_potential_scale`'s choice.
+
+    ``goal`` leaves Φ's scale as it is and sets Φ = 1 (the abstract goal reward) at the goal
+    states instead, kept at the goal's end: the last step is then shaped to
+    r + γ - Φ(s) > r - 0.011 >= 0 (the generic path and SB3 only: :func:`plan_env_run`).
+
+    A goal reward that depends on time (MiniGrid's own, ``--goal-reward minigrid``:
+    :attr:`EnvModel.goal_reward_range`) is not the model's: with ``scale``, its smallest value
+    within the time limit, 1 - 0.9 min(T, max_steps) / max_steps (0.1 at MiniGrid's own
+    limit), is the scale, so that the last step stays positive for an arrival at any step; but
+    so small a Φ hurt (see :func:`resolve_potential_scale`), so ``auto`` is ``goal`` there.
 
     Example:
         >>> potential_scale_for(load_env_model("FrozenLake-v1"), "auto")
         1.0
     """
-    if spec == "none":
+    if resolve_potential_scale(model, spec) in ("none", "goal"):
         return 1.0
-    if spec != "auto":
-        raise AbshapeError(f"--potential-scale {spec!r}: use auto (the default) or none")
-    r_goal = model.mdp.reward[model.goal & (model.mdp.prob > 0)]
-    low = float(r_goal.min()) if r_goal.size else 1.0
+    low = goal_reward_min(model)
     return low if 0.0 < low < 1.0 else 1.0
+
+
+def goal_reward_min(model: EnvModel) -> float:
+    """The smallest goal reward the live env pays within the time limit (the worst case).
+
+    The model's smallest goal-transition reward, or the low end of
+    :attr:`EnvModel.goal_reward_range` where the reward depends on time.
+    """
+    if model.goal_reward_range is not None:
+        return float(model.goal_reward_range[0])
+    r_goal = model.mdp.reward[model.goal & (model.mdp.prob > 0)]
+    return float(r_goal.min()) if r_goal.size else 1.0
 
 
 def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
@@ -939,11 +1072,17 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  gamma: float = 0.99, time_limit: int | None = None,
                  eval_every: int | None = None, end_mode: str = "kept",
                  workers: int | None = None, failure_end_mode: str = "zeroed",
-                 goal_reward: float | None = None, potential_scale: str = "auto") -> EnvPlan:
+                 goal_reward: float | str | None = None,
+                 potential_scale: str = "auto", shaping: bool = True,
+                 truncation_end_mode: str | None = None) -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
-    ``quadrants``.
+    ``quadrants``. ``shaping`` False: the SB3 learners on the plain env, without
+    :class:`~abshape.shaping.PotentialShaping` (their baseline; ``ours`` is shaped by
+    definition, its unshaped baseline is ``q_learning``). ``truncation_end_mode``: the potential
+    at a truncation (``kept``, ``zeroed``; None: ``end_mode``'s), ``ours`` on the compiled path
+    (:attr:`abshape.agents.config.TabularConfig.truncation_end_mode`).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
@@ -951,6 +1090,13 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     if learner not in LEARNERS:
         raise AbshapeError(f"--learner {learner!r} is not one of {', '.join(LEARNERS)}"
                            f"{did_you_mean(learner, LEARNERS)}")
+    if not shaping and not learner.startswith("sb3-"):
+        raise AbshapeError(f"--no-shaping is for the SB3 learners; {learner} is "
+                           + ("shaped by definition: its unshaped baseline is q_learning"
+                              if learner == "ours" else "never shaped"))
+    if truncation_end_mode not in (None, "kept", "zeroed"):
+        raise AbshapeError(f"--truncation-end-mode {truncation_end_mode!r}: use kept or zeroed "
+                           "(default: --end-mode's)")
     if end_mode not in ("kept", "zeroed"):
         raise AbshapeError(f"--end-mode {end_mode!r}: use kept (the paper's) or zeroed")
     if failure_end_mode not in ("kept", "zeroed"):
@@ -979,14 +1125,22 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     if abstraction is None:
         abstraction = "rooms" if model.grid is not None else "quadrants"
     abst = build_abstraction(model, abstraction, scale)
-    shaped = learner in ("ours", "sb3-dqn", "sb3-ppo")
+    shaped = learner in ("ours", "sb3-dqn", "sb3-ppo") and shaping
     failing: tuple[int, ...] = ()
     if shaped and end_mode == "kept" and failure_end_mode == "zeroed":
         from abshape.mdp import failure_states
 
         failing = tuple(int(x) for x in np.flatnonzero(failure_states(model.mdp, model.goal)))
+    goal_potential = None
+    if resolve_potential_scale(model, potential_scale) == "goal" and shaped:
+        if learner == "ours" and model.goal_reward_range is None:
+            raise AbshapeError("--potential-scale goal is for the live-env learners: SB3, or "
+                               "ours with --goal-reward minigrid; use auto or none")
+        goal_potential = 1.0
     potential = abst.potential.copy()
     potential[list(failing)] = 0.0
+    if goal_potential is not None:
+        potential[model.goal_states] = goal_potential
     checks = model_checks(model, potential, gamma, end_mode, shaped)
     every = max(1, math.ceil(steps / DEFAULT_EVALUATIONS)) if eval_every is None else eval_every
     if isinstance(every, bool) or int(every) < 1:
@@ -995,7 +1149,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     return EnvPlan(model, abst, checks, learner, int(steps), seed_list, int(every), gamma,
                    end_mode, int(n_workers),
                    "none" if not shaped else "zeroed" if end_mode == "zeroed" else failure_end_mode,
-                   failing, scale)
+                   failing, scale, shaped, goal_potential,
+                   truncation_end_mode if learner == "ours" else None)
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -1016,7 +1171,8 @@ def _tabular_configs(plan: EnvPlan) -> tuple[Any, Any]:
                            eval_episodes=0, exact_eval=False)
     if plan.learner == "ours":
         ground = ground.replace(algorithm="active_passive", epsilon_start=0.5,
-                                end_mode=plan.end_mode)
+                                end_mode=plan.end_mode,
+                                truncation_end_mode=plan.truncation_end_mode)
     elif plan.learner == "delayed_q":
         ground = ground.replace(algorithm="delayed_q", delayed_epsilon1=0.005)
     return abstract, ground
@@ -1059,9 +1215,45 @@ def _train_tabular(plan: EnvPlan) -> tuple[list[np.ndarray], list[int], list[Any
     return [r.q_passive for r in runs], [r.seed for r in runs], potentials, wall, ground_cfg
 
 
+def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
+    """The tabular learners on the live env (the generic path), for a reward the model lacks.
+
+    :func:`abshape.agents.generic.train_generic` on :attr:`EnvModel.make_env` (MiniGrid's own
+    time-dependent reward), evaluated exactly on the success model at every evaluation (the
+    engine's greedy policy, ties uniform); the seeds and the potential are those of the
+    compiled path (``ours``: the ground level's seed of the hierarchy, Φ from the abstract
+    level's passive values with Φ = 0 at the failure states).
+    """
+    from abshape.agents.generic import train_generic
+    from abshape.hierarchy import derive_seed
+
+    abstract_cfg, ground_cfg = _tabular_configs(plan)
+    cfg = ground_cfg.replace(exact_eval=True)
+    ours = plan.learner == "ours"
+    values = _abstract_values(plan, abstract_cfg) if ours else [None] * len(plan.seeds)
+    curves: list[list[float]] = []
+    train_s = 0.0
+    t0 = time.perf_counter()
+    for seed, v in zip(plan.seeds, values, strict=True):
+        phi = None
+        if v is not None:
+            phi = v[plan.abstraction.labels]
+            phi[list(plan.failure_states)] = 0.0
+            if plan.goal_potential is not None:
+                phi[plan.model.goal_states] = plan.goal_potential
+        run = train_generic(plan.model.make_env(), cfg, derive_seed(seed, 1) if ours else seed,
+                            potential=phi, mdp=success, gamma=plan.gamma)
+        curves.append([float(x) for x in run.exact_return])
+        train_s += float(run.wall_s)
+    # the evaluations are inside the runs' wall time; report them together as training
+    return curves, train_s, time.perf_counter() - t0 - train_s
+
+
 def _tabular_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
     from abshape.agents.engine import model_arrays
 
+    if plan.model.goal_reward_range is not None:
+        return _generic_curves(plan, success)
     finals, run_seeds, potentials, wall, cfg = _train_tabular(plan)
     t0 = time.perf_counter()
     mdp = plan.model.mdp
@@ -1096,7 +1288,8 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     from abshape.shaping import PotentialShaping
 
     abstract_cfg, _ = _tabular_configs(plan)
-    values = _abstract_values(plan, abstract_cfg)
+    values: list[Any] = (_abstract_values(plan, abstract_cfg) if plan.shaped
+                         else [None] * len(plan.seeds))
     T = plan.model.time_limit
     S = plan.model.mdp.n_states
     points = _eval_points(plan.steps, plan.eval_every)
@@ -1106,15 +1299,26 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     train_s = 0.0
     eval_s = 0.0
 
+    walk = _deterministic_start(success)
+
     def evaluate(agent: Any) -> float:
+        if walk is not None:  # follow the policy from the start: at most T predictions
+            return _walk_success(success, walk,
+                                 lambda s: int(agent.predict(np.array([s]),
+                                                             deterministic=True)[0][0]), T)
         actions, _ = agent.predict(states, deterministic=True)
         return policy_success(success, np.asarray(actions, dtype=np.int64).reshape(S), T)
 
     for seed, v in zip(plan.seeds, values, strict=True):
-        phi = v[plan.abstraction.labels]
-        phi[list(plan.failure_states)] = 0.0
-        env = PotentialShaping(plan.model.make_env(), potential=phi,
-                               gamma=plan.gamma, end_mode=plan.end_mode)
+        if v is None:
+            env = plan.model.make_env()
+        else:
+            phi = v[plan.abstraction.labels]
+            phi[list(plan.failure_states)] = 0.0
+            if plan.goal_potential is not None:
+                phi[plan.model.goal_states] = plan.goal_potential
+            env = PotentialShaping(plan.model.make_env(), potential=phi,
+                                   gamma=plan.gamma, end_mode=plan.end_mode)
         curve: list[float] = []
         spent = [0.0]
 
@@ -1157,6 +1361,47 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     return curves, train_s, eval_s
 
 
+def _deterministic_start(success: TabularMDP) -> int | None:
+    """The start state of a deterministic model with one start, else None."""
+    S, A = success.n_states, success.n_actions
+    starts = np.flatnonzero(success.initial > 0)
+    if success.next_state.size != S * A or starts.size != 1 or not np.all(success.prob == 1.0):
+        return None
+    return int(starts[0])
+
+
+def _walk_success(success: TabularMDP, start: int, act: Callable[[int], int],
+                  time_limit: int) -> float:
+    """:func:`policy_success` of a deterministic policy on a deterministic model, by walking.
+
+    From ``start``, follow ``act`` for at most ``time_limit`` steps: 1.0 on a goal transition,
+    0.0 on any other termination, at the limit, or on a state seen before (the walk is then a
+    loop). Only the states on the path are asked for an action.
+
+    Example:
+        A corridor 0 -> 1 -> goal; action 0 moves right, action 1 stays.
+
+        >>> m = TabularMDP.from_transitions(3, 2, [(0, 0, 1, 1., 0., False),
+        ...     (0, 1, 0, 1., 0., False), (1, 0, 2, 1., 1., True), (1, 1, 1, 1., 0., False),
+        ...     (2, 0, 2, 1., 0., True), (2, 1, 2, 1., 0., True)], initial=[1, 0, 0], gamma=1.)
+        >>> _walk_success(m, 0, lambda s: 0, 2), _walk_success(m, 0, lambda s: 0, 1), \
+_walk_success(m, 0, lambda s: 1, 9)
+        (1.0, 0.0, 0.0)
+    """
+    A = success.n_actions
+    s = start
+    seen = {s}
+    for _ in range(int(time_limit)):
+        e = s * A + int(act(s))
+        if success.terminated[e]:
+            return 1.0 if success.reward[e] > 0 else 0.0
+        s = int(success.next_state[e])
+        if s in seen:
+            return 0.0
+        seen.add(s)
+    return 0.0
+
+
 def _success_definition(model: EnvModel) -> str:
     what = ("entering the goal cell (every termination of CliffWalking)"
             if model.env_id.startswith("CliffWalking")
@@ -1195,7 +1440,7 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         curves, wall, eval_s = _tabular_curves(plan, success)
     points = _eval_points(plan.steps, plan.eval_every)
     finals = tuple(float(c[-1]) for c in curves)
-    shaped = plan.learner != "q_learning" and plan.learner != "delayed_q"
+    shaped = plan.shaped
     optimal = optimal_success_probability(success, model.time_limit)
     return EnvResult(
         env=model.env_id, env_kwargs=model.env_kwargs, layout_seed=model.layout_seed,
@@ -1214,4 +1459,133 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         wall_s=wall, eval_s=eval_s, warnings=plan.checks.warnings, checks=plan.checks,
         success_definition=_success_definition(model),
         failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
-        failure_states=len(plan.failure_states))
+        failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range)
+
+
+# ----------------------------------------------------------------------------- the checks alone
+@dataclass(frozen=True)
+class EnvChecksReport:
+    """Every check of an env's run, without training (``abshape env ... --analyze-only``).
+
+    Attributes:
+        env: the env id.
+        learner: the learner the plan is for (the checks of shaping apply to shaped ones).
+        n_states: the exact model's states.
+        abstraction: the abstraction's name.
+        abstract_states: its blocks.
+        end_mode: the potential at episode ends (shaped learners; ``none`` unshaped).
+        failure_end_mode: the potential at failure ends (``zeroed``, ``kept``; ``none``).
+        checks: the measured checks (:class:`ModelChecks`), on the potential the run uses.
+        failure_states: states given Φ = 0 because only failures enter them.
+        potential_scale: the factor of Φ (:func:`potential_scale_for`).
+        goal_reward_range: the time-dependent goal reward's range (MiniGrid's own), or None.
+        goal_transitions: transitions that count as a success.
+        success_definition: what counts as success.
+        optimal_success_rate: the best success any policy reaches within the time limit.
+    """
+
+    env: str
+    learner: str
+    n_states: int
+    abstraction: str
+    abstract_states: int
+    end_mode: str
+    failure_end_mode: str
+    checks: ModelChecks
+    failure_states: int
+    potential_scale: float
+    goal_reward_range: tuple[float, float] | None
+    goal_transitions: int
+    success_definition: str
+    optimal_success_rate: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``abshape env ... --analyze-only --json``."""
+        c = self.checks
+        return {
+            "env": self.env, "learner": self.learner, "n_states": self.n_states,
+            "abstraction": self.abstraction, "abstract_states": self.abstract_states,
+            "end_mode": self.end_mode, "failure_end_mode": self.failure_end_mode,
+            "failure_ends": {"transitions": c.failure_terminations,
+                             "max_potential_at_failure": c.failure_potential_max,
+                             "zeroed_states": self.failure_states},
+            "reward_scale": {
+                "min_goal_reward": c.goal_reward_min,
+                "goal_reward_range": (None if self.goal_reward_range is None
+                                      else list(self.goal_reward_range)),
+                "max_potential_before_goal": c.potential_before_goal_max,
+                "min_last_step_shaped_reward": c.last_step_shaped_min,
+                "potential_scale": self.potential_scale},
+            "success": {"definition": self.success_definition,
+                        "goal_transitions": self.goal_transitions,
+                        "optimal_success_rate": self.optimal_success_rate},
+            "warnings": list(c.warnings),
+        }
+
+    def to_text(self) -> str:
+        """The checks as lines, each ``ok`` or ``WARNING``, then the warnings in full."""
+        c = self.checks
+        shaped = self.end_mode != "none"
+        fail_ok = not any("terminates in failure" in w for w in c.warnings)
+        scale_ok = not any("goal reward" in w for w in c.warnings)
+        rng = ("" if self.goal_reward_range is None else
+               f" (time-dependent: {self.goal_reward_range[0]:.3g} to "
+               f"{self.goal_reward_range[1]:.3g})")
+        fail_phi = ("-" if c.failure_potential_max is None
+                    else f"{c.failure_potential_max:.3g}")
+        lines = [
+            f"{self.env} ({self.n_states} states), {self.learner}, abstraction "
+            f"{self.abstraction} ({self.abstract_states} blocks), end mode {self.end_mode}, "
+            f"failure end mode {self.failure_end_mode}",
+            f"  failure ends   {'ok' if fail_ok else 'WARNING'}: {c.failure_terminations} "
+            f"failure transitions, max Φ at a failure {fail_phi}, {self.failure_states} "
+            "states zeroed",
+            f"  reward scale   {'ok' if scale_ok else 'WARNING'}: min goal reward "
+            f"{c.goal_reward_min:.3g}{rng}, max Φ before the goal "
+            f"{c.potential_before_goal_max:.3g} (scale {self.potential_scale:.3g}), min "
+            f"last-step shaped reward {c.last_step_shaped_min:.3g}",
+            f"  success        ok: {self.success_definition}; {self.goal_transitions} goal "
+            f"transitions; optimal {self.optimal_success_rate:.3f}",
+        ]
+        if not shaped:
+            lines.append("  (an unshaped learner: the shaping checks do not apply to it)")
+        lines += [f"  warning: {w}" for w in c.warnings]
+        return "\n".join(lines) + "\n"
+
+
+def env_checks(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvChecksReport:
+    """Every check of a run (:func:`model_checks`, the success definition), without training.
+
+    Example:
+        FrozenLake 4x4 ends in holes; the default zeroes Φ where only holes lead, so the
+        failure check passes:
+
+        >>> r = env_checks("FrozenLake-v1")
+        >>> r.checks.failure_terminations > 0, r.failure_states, r.checks.warnings
+        (True, 4, ())
+        >>> env_checks("FrozenLake-v1", failure_end_mode="kept").checks.warnings[0][:45]
+        'FrozenLake-v1 terminates in failure (27 trans'
+    """
+    plan = plan_or_id if isinstance(plan_or_id, EnvPlan) else plan_env_run(plan_or_id, **kwargs)
+    model = plan.model
+    success = success_mdp(model)
+    return EnvChecksReport(
+        model.env_id, plan.learner, model.mdp.n_states, plan.abstraction.name,
+        plan.abstraction.n_blocks, plan.end_mode if plan.failure_end_mode != "none" else "none",
+        plan.failure_end_mode, plan.checks, len(plan.failure_states), plan.potential_scale,
+        model.goal_reward_range, int((model.goal & (model.mdp.prob > 0)).sum()),
+        _success_definition(model), optimal_success_probability(success, model.time_limit))
+
+
+def is_env_id(name: str) -> bool:
+    """Whether ``name`` is a registered Gymnasium id or looks like a MiniGrid one (no map file).
+
+    Example:
+        >>> is_env_id("FrozenLake-v1"), is_env_id("rooms8")
+        (True, False)
+    """
+    import gymnasium as gym
+
+    import abshape  # noqa: F401  (registers the abshape ids)
+
+    return not os.path.exists(name) and (name in gym.registry or _is_minigrid_id(name))

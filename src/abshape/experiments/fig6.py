@@ -14,15 +14,18 @@ signal almost everywhere and shaping did not help (0.02 vs 0.08 greedy success, 
 ``fig6-grid`` is the same task one level up, tabular and fast: Q-learning, Delayed Q and
 active-passive Q-learning shaped by the room level ("shaped").
 
-Per-run files (``OUT/FIG/runs/*.npz``) are written atomically through
-:func:`abshape.experiments.results.save_run`; a rerun skips the runs already on disk whose
-settings match (``on_change="rerun"`` retrains the others, ``"error"`` refuses): the tabular
-sweeps' rule, :func:`abshape.experiments.runner.finished`, on the ``settings_hash``
-(:func:`abshape.experiments.config.short_hash`) that fig6's run files have always recorded.
-The summary is ``OUT/FIG/summary.json``, one
-:class:`~abshape.experiments.success.SuccessCurveSummary` per curve (DQN and tabular curves
-alike), its verdict a rule of
-:data:`abshape.experiments.verdicts.SUCCESS_CHECKS`; the plot ``OUT/FIG/fig6.png`` and ``.svg``.
+Both are success-rate experiments of the common pipeline: a JSON config
+(``abshape/experiments/configs/fig6.json`` and ``fig6-grid.json``, a
+:class:`~abshape.experiments.config.SuccessConfig`: ``abshape config show fig6-grid``), run by
+:func:`run_success`. Every run is a task keyed by the SHA-256 of its spec (a
+:class:`~abshape.experiments.tasks.TaskSpec` of the ``office`` domain for the tabular curves, a
+:class:`~abshape.experiments.tasks.RobotTaskSpec` for the Dueling DQN ones), trained and resumed
+by the runner (:func:`abshape.experiments.runner.run_pending`); the run files keep their names
+``OUT/FIG/runs/CURVE_seedN.npz`` and also record the ``settings_hash`` they always had, so saved
+runs resume. The summary ``OUT/FIG/summary.json`` is a
+:class:`~abshape.experiments.summary.SuccessFigureSummary`, its verdict a check of
+:data:`abshape.experiments.verdicts.CHECKS`; the plot ``OUT/FIG/FIG.png`` and ``.svg``.
+:func:`run_fig6` and :func:`run_fig6_grid` run the packaged configs with keyword changes.
 The exploring-starts grid level is :func:`abshape.envs.office.office_exploring_grid`, the
 potential Φ = V_grid ∘ φ0 :meth:`abshape.shaping.FunctionMapping.potential`.
 
@@ -31,11 +34,10 @@ torch is imported only through :mod:`abshape.agents.dqn`, inside the functions t
 
 from __future__ import annotations
 
-import multiprocessing
+import dataclasses
 import os
 import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,10 +47,10 @@ import numpy as np
 from abshape.agents.config import TabularConfig
 from abshape.agents.dqn.config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult
-from abshape.agents.engine import train_tabular
 from abshape.agents.results import RunResult
-from abshape.core import AbshapeError, progress_bar
+from abshape.core import AbshapeError
 from abshape.envs.office import (
+    OFFICE_FAIL_PROBS,
     OFFICE_GAMMAS,
     OFFICE_TIME_LIMITS,
     exploring_starts,  # noqa: F401 (re-exported: its import path before envs.office)
@@ -58,23 +60,39 @@ from abshape.envs.office import (
     office_product,
     office_task,
 )
-from abshape.experiments.config import short_hash
+from abshape.experiments.config import (
+    GRID_STARTS,
+    LevelSpec,
+    SuccessConfig,
+    grid_curve_config,
+    load_config,
+    robot_dqn_config,
+    short_hash,
+)
 from abshape.experiments.results import (
     META_KEY,
     atomic_write_json,
     load_arrays,
-    save_run,
+    load_run,
+    remove_temporaries,
 )
-from abshape.experiments.runner import ON_CHANGE, finished
-from abshape.experiments.success import success_summary
-from abshape.experiments.validate import check_choice, check_int
-from abshape.experiments.verdicts import median_steps, success_verdict
+from abshape.experiments.runner import ON_CHANGE, SweepStats, out_lock, run_pending
+from abshape.experiments.summary import (
+    SuccessCurveSummary,
+    SuccessFigureSummary,
+    dqn_success_summary,
+    tabular_success_summary,
+)
+from abshape.experiments.tasks import RobotTaskSpec, RunTask, ShapingTaskSpec, TaskSpec
+from abshape.experiments.verdicts import decide_success_claim, median_steps, success_verdict
 from abshape.hierarchy import Level, train_hierarchy
+from abshape.validation import check_choice, check_int
 
 ROOMS_CONFIG = TabularConfig(
     "q_learning", total_steps=10_000, time_limit=OFFICE_TIME_LIMITS["rooms"], alpha_start=0.1,
     alpha_end=0.01, epsilon_start=1.0, epsilon_end=0.0, eval_every=1000, eval_episodes=10)
-"""The room level [ref: 10k steps; SPEC §3 abstract levels: Q-learning, α .1→.01, ε 1→0]."""
+"""The room level [ref: 10k steps; SPEC §3 abstract levels: Q-learning, α .1→.01, ε 1→0]
+(``rooms`` of ``fig6.json`` and ``fig6-grid.json``)."""
 
 GRID_CONFIG = TabularConfig(
     "active_passive", total_steps=130_000, time_limit=OFFICE_TIME_LIMITS["grid"],
@@ -107,24 +125,20 @@ penalised (γ^k Φ(next) − Φ(cur) < 0 in 58-80% of the cells crossed); but k 
 reference learnt V_grid), so the default leaves the values as learnt."""
 
 
+
 def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
                     **changes: Any) -> DQNConfig:
     """The Dueling DQN of Fig. 6 (SPEC §2.5; reference: 3 x 64 ReLU, batch 64, γ .99).
+
+    :func:`abshape.experiments.config.robot_dqn_config`, the learner of fig6's curves.
 
     Example:
         >>> cfg = fig6_dqn_config(10_000)
         >>> cfg.total_steps, cfg.hidden, cfg.train_freq, cfg.passive
         (10000, (64, 64, 64), 4, True)
     """
-    base: dict[str, Any] = {
-        "total_steps": int(steps), "gamma": 0.99, "hidden": (64, 64, 64), "lr": 5e-4,
-        "batch_size": 64, "buffer_size": 100_000,
-        "learning_starts": min(5_000, max(1, steps // 20)), "train_freq": 4,
-        "target_update_interval": 500, "epsilon_start": 1.0, "epsilon_end": 0.05,
-        "epsilon_decay_fraction": 0.5, "passive": passive,
-        "eval_every": max(1, steps // 20), "eval_episodes": 10}
-    base.update(changes)
-    return DQNConfig(**base)
+    cfg: DQNConfig = robot_dqn_config(steps, passive=passive, **changes)
+    return cfg
 
 
 def make_robot_env(time_limit: int = OFFICE_TIME_LIMITS["robot"]
@@ -195,8 +209,6 @@ def robot_potential(v_grid: np.ndarray, time_scale: float | None = None,
     return phi.potential(values)
 
 
-GRID_STARTS = ("start", "uniform")
-
 
 def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CONFIG,
                       rooms_config: TabularConfig = ROOMS_CONFIG,
@@ -218,14 +230,6 @@ def train_grid_levels(seeds: Sequence[int], grid_config: TabularConfig = GRID_CO
     return list(result.runs[0]), list(result.runs[1])
 
 
-def _hash(obj: Any) -> str:
-    return short_hash(obj)
-
-
-def _existing(path: Path, key: str, on_change: str, also: Sequence[str] = ()) -> bool:
-    """Whether a finished run with settings hash ``key`` (or one of ``also``) is on disk."""
-    return finished(path, (key, *also), on_change, key_field="settings_hash")
-
 
 CHECKPOINT_EVERY = 20_000
 """Env steps between the checkpoints of a fig6 DQN run (at the next episode end): an interrupted
@@ -242,8 +246,22 @@ def _remove_checkpoint(base: Path) -> None:
         base.with_suffix(suffix).unlink(missing_ok=True)
 
 
-def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
-    """One DQN run (a process-pool task): returns the run's arrays.
+
+def _run_dqn_task(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """One DQN run from fig6's settings dict: returns the run's arrays (:func:`_train_robot`)."""
+    return _train_robot(spec).to_arrays()
+
+
+def execute_robot_spec(spec: RobotTaskSpec) -> DQNRunResult:
+    """Train the Dueling DQN run of a task spec, checkpointing as ``spec.run`` says.
+
+    The runner's worker for fig6's runs, through :func:`abshape.experiments.tasks.execute_spec`.
+    """
+    return _train_robot({**spec.settings, **spec.run})
+
+
+def _train_robot(spec: Mapping[str, Any]) -> DQNRunResult:
+    """One DQN run: the settings (``config``, ``seed``, ``time_limit``, ``v_grid``...).
 
     With ``spec["checkpoint"]`` (a path without suffix) and ``spec["settings_hash"]`` the run
     checkpoints every ``spec["checkpoint_every"]`` steps (default :data:`CHECKPOINT_EVERY`) and,
@@ -283,34 +301,17 @@ def _run_dqn_task(spec: dict[str, Any]) -> dict[str, np.ndarray]:
                     checkpoint_every=(int(spec.get("checkpoint_every", CHECKPOINT_EVERY))
                                       if sink is not None else 0),
                     on_checkpoint=sink, resume=resume)
-    return run.to_arrays()
+    return run
 
-
-def _pool(workers: int) -> ProcessPoolExecutor:
-    # spawn: no fork of a process that already holds torch/numba threads.
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
-
-
-def _progress_bar(total: int, enabled: bool, desc: str) -> Any:
-    if not enabled:
-        return None
-    return progress_bar(total, desc, "run")
 
 
 # ------------------------------------------------------------------------------- summaries
 def _dqn_curve_summary(runs: list[DQNRunResult], passive: bool = False) -> dict[str, Any]:
-    success = "eval_success_passive" if passive else "eval_success"
-    ret = "eval_return_passive" if passive else "eval_return"
-    steps = runs[0].eval_step
-    # Cumulative raw training reward (the paper's y-axis) at each evaluation step.
-    cum = np.stack([np.array([r.episode_return[r.episode_end_step <= x].sum() for x in steps])
-                    for r in runs])
-    return success_summary(
-        [r.eval_step for r in runs], [getattr(r, success) for r in runs], cum,
-        [r.training_success_rate() for r in runs], [r.wall_s for r in runs],
-        {"return": np.stack([getattr(r, ret) for r in runs])},
-        seeds=[r.seed for r in runs], steps_per_s=[r.steps_per_s for r in runs]).to_dict()
+    return dqn_success_summary(runs, passive).to_dict()
+
+
+def _tabular_curve_summary(runs: list[RunResult]) -> dict[str, Any]:
+    return tabular_success_summary(runs).to_dict()
 
 
 def _median_steps(values: list[int | None], never: float) -> float:
@@ -321,15 +322,19 @@ def fig6_verdict(summary: dict[str, Any], total_steps: int) -> dict[str, Any]:
     """Does shaping speed up Dueling DQN (the paper's claim for Fig. 6)?
 
     Compares the median steps to 80% greedy success (never reaching it counts as beyond the
-    budget) and the reward collected during training
-    (:func:`abshape.experiments.verdicts.check_faster_to_success`).
+    budget) and the reward collected during training (check ``faster_to_success`` of
+    :data:`abshape.experiments.verdicts.CHECKS`, fig6.json's claim).
     """
     return success_verdict("faster_to_success", "6: shaping speeds up Dueling DQN", summary,
                            ("dqn_shaped", "dqn"), total_steps)
 
 
+PASSIVE_LABEL = "ours, passive network"
+"""The legend of a shaped curve's passive network (``CURVE_passive``)."""
+
+
 def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
-               title: str) -> list[str]:
+               title: str, labels: Mapping[str, str] | None = None) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -338,9 +343,7 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
     from abshape.experiments.plots import save_figure
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    labels = {"dqn": "Dueling DQN", "dqn_shaped": "Dueling DQN + shaping (ours)",
-              "dqn_shaped_passive": "ours, passive network", "q_learning": "Q-learning",
-              "delayed_q": "Delayed Q", "shaped": "ours (active-passive, shaped)"}
+    labels = dict(labels or {})
     for name in curves:
         if name not in summary:
             continue
@@ -371,9 +374,227 @@ def _plot_fig6(summary: dict[str, Any], fig_dir: Path, curves: Sequence[str],
     return [str(p) for p in save_figure(fig, fig_dir / fig_dir.name)]
 
 
+
+# ------------------------------------------------------------------------------- the tasks
+ROBOT_WORKERS = 2
+"""Default parallel Dueling DQN runs (processes, one torch thread each)."""
+
+
+def _run_file(curve: str, seed: int) -> str:
+    """fig6's and fig6-grid's run file, relative to the figure's folder."""
+    return f"runs/{curve}_seed{seed}.npz"
+
+
+def grid_task_spec(config: SuccessConfig, curve: str, seed: int) -> TaskSpec:
+    """The task spec of one run of an ``office-grid`` curve (fig6-grid): the office domain.
+
+    A shaped curve trains the room level, then the grid level shaped by it (the hierarchy's
+    level seeds); an unshaped one trains the grid level alone with the seed of the shaped
+    curves' grid level (``seed_level=1``), so that run i of every curve is paired.
+
+    Example:
+        >>> c = load_config("fig6-grid", SuccessConfig)
+        >>> s = grid_task_spec(c, "q_learning", 3)
+        >>> s.domain, s.seed, s.seed_level, s.shaping is None, s.agent.algorithm
+        ('office', 3, 1, True, 'q_learning')
+    """
+    from abshape.envs.maps import load_map
+
+    grid = load_map("office")
+    cfg = config.curve_config(curve)
+    ground = LevelSpec(OFFICE_FAIL_PROBS["grid"], OFFICE_GAMMAS["grid"], cfg.time_limit)
+    if not config.curve(curve).shaped:
+        return TaskSpec(grid.name, grid.to_text(), ground, cfg, int(seed), domain="office",
+                        seed_level=1)
+    rooms = LevelSpec(OFFICE_FAIL_PROBS["rooms"], OFFICE_GAMMAS["rooms"],
+                      config.rooms.time_limit)
+    shaping = ShapingTaskSpec(rooms, (), config.rooms, "passive")
+    return TaskSpec(grid.name, grid.to_text(), ground, cfg, int(seed), shaping, domain="office")
+
+
+def grid_tasks(config: SuccessConfig, runs: int | None = None) -> list[RunTask]:
+    """Every run of an ``office-grid`` config, keyed by its :class:`TaskSpec`'s key.
+
+    Each also carries fig6-grid's older ``settings_hash`` (:func:`fig6_grid_keys`), so that its
+    saved runs resume.
+    """
+    n = config.runs if runs is None else check_int("runs", runs, 1)
+    tasks = []
+    for c in config.curves:
+        legacy = _grid_legacy_key(config.curve_config(c.name), config.rooms)
+        for i in range(n):
+            seed = config.seed + i
+            spec = grid_task_spec(config, c.name, seed)
+            tasks.append(RunTask(config.name, c.name, i, seed, spec.to_json(), spec.key(),
+                                 spec.total_steps, file=_run_file(c.name, seed),
+                                 legacy_keys=(legacy,)))
+    return tasks
+
+
+def robot_tasks(config: SuccessConfig, fig_dir: Path, v_grid: Sequence[np.ndarray],
+                runs: int | None = None) -> list[RunTask]:
+    """Every run of an ``office-robot`` config (fig6), keyed by its :class:`RobotTaskSpec`.
+
+    ``v_grid``: per run, the grid level's values that make the shaped curves' potential. A run
+    also carries the ``settings_hash`` fig6 has always recorded (the shaped runs' with the
+    tabular levels; the plain runs' without, or with them as files keyed the older way did),
+    which also tags its checkpoints (``fig_dir/runs/CURVE_seedN_ckpt.pt/.json``).
+    """
+    n = config.runs if runs is None else check_int("runs", runs, 1)
+    levels = {"rooms": config.rooms.to_dict(), "grid": config.grid.to_dict()}
+    tasks = []
+    for c in config.curves:
+        cfg = config.curve_config(c.name)
+        for i in range(n):
+            seed = config.seed + i
+            settings: dict[str, Any] = {"config": cfg.to_dict(), "seed": seed,
+                                        "time_limit": config.robot_time_limit,
+                                        "v_grid": v_grid[i].tolist() if c.shaped else None}
+            if c.shaped and config.potential_time_scale is not None:
+                # Only when set, so that runs made before the option keep their hash.
+                settings["potential_time_scale"] = float(config.potential_time_scale)
+            if c.shaped and config.potential_values != "learned":
+                settings["potential_values"] = config.potential_values
+            if c.shaped and config.grid_starts != "start":
+                settings["grid_starts"] = config.grid_starts
+            levels_key = short_hash({"spec": settings, **levels})
+            legacy = (levels_key,) if c.shaped else (short_hash({"spec": settings}), levels_key)
+            file = _run_file(c.name, seed)
+            base = _checkpoint_base(fig_dir / file)
+            spec = RobotTaskSpec(settings, dict(levels) if c.shaped else None,
+                                 {"checkpoint": str(base), "settings_hash": legacy[0],
+                                  "checkpoint_every": CHECKPOINT_EVERY})
+            tasks.append(RunTask(config.name, c.name, i, seed, spec.to_json(), spec.key(),
+                                 spec.total_steps, file=file, legacy_keys=legacy,
+                                 scratch=tuple(str(base.with_suffix(s))
+                                               for s in (".json", ".pt"))))
+    return tasks
+
+
+# ------------------------------------------------------------------------------- the driver
+def run_success(config: SuccessConfig, out: str | os.PathLike[str] = "results",
+                runs: int | None = None, workers: int | None = None, progress: bool = True,
+                on_change: str = "error") -> dict[str, Any]:
+    """Run a success-rate experiment (fig6, fig6-grid or an edited copy) into ``OUT/NAME``.
+
+    Trains what is missing through the runner (resume, ``on_change``), then writes
+    ``summary.json`` (a :class:`SuccessFigureSummary`), ``config.json`` and the plot.
+
+    Args:
+        config: the experiment (``load_config("fig6-grid", SuccessConfig)``).
+        out: the results folder.
+        runs: seeds per curve (default: the config's).
+        workers: parallel runs (``office-robot``: processes, default :data:`ROBOT_WORKERS`;
+            ``office-grid``: threads, default all cores).
+        progress: show a progress bar.
+        on_change: ``"error"`` or ``"rerun"`` for run files made with other settings.
+
+    Returns:
+        The summary dict (also ``OUT/NAME/summary.json``).
+    """
+    check_choice("on_change", on_change, ON_CHANGE)
+    if workers is not None:
+        check_int("workers", workers, 1)
+    if runs is not None:
+        config = config.with_runs(runs)
+    out_path = Path(out)
+    with out_lock(out_path):
+        fig_dir = out_path / config.name
+        remove_temporaries(fig_dir)
+        atomic_write_json(fig_dir / "config.json", config.to_dict())
+        if config.task == "office-grid":
+            summary = _run_grid(config, out_path, workers, progress, on_change)
+        else:
+            summary = _run_robot(config, out_path, workers or ROBOT_WORKERS, progress,
+                                 on_change)
+        atomic_write_json(fig_dir / "summary.json", summary.to_dict())
+    return summary.to_dict()
+
+
+def _decide(config: SuccessConfig, curves: Mapping[str, SuccessCurveSummary]) -> Any:
+    claim = dataclasses.replace(config.claims[0], steps=config.steps)
+    return decide_success_claim(claim, curves)
+
+
+def _labels(config: SuccessConfig) -> dict[str, str]:
+    labels = {c.name: c.label for c in config.curves}
+    labels.update({f"{c.name}_passive": PASSIVE_LABEL for c in config.curves})
+    return labels
+
+
+def _run_grid(config: SuccessConfig, out: Path, workers: int | None, progress: bool,
+              on_change: str) -> SuccessFigureSummary:
+    t_start = time.perf_counter()
+    fig_dir = out / config.name
+    tasks = grid_tasks(config)
+    run_pending([(config.name, tasks)], out, workers=workers, progress=progress,
+                on_change=on_change, desc=config.name)
+    curves = {c.name: tabular_success_summary([load_run(fig_dir / t.relpath()) for t in tasks
+                                               if t.curve == c.name])
+              for c in config.curves}
+    settings = {"runs": config.runs, "steps": config.steps,
+                **{c.name: config.curve_config(c.name).to_dict() for c in config.curves},
+                "rooms": config.rooms.to_dict()}
+    summary = SuccessFigureSummary(curves, _decide(config, curves), settings,
+                                   {"total_wall_s": 0.0})
+    plot = _plot_fig6(summary.to_dict(), fig_dir, config.curve_names,
+                      f"{config.title} ({config.runs} runs)", _labels(config))
+    timing = {"total_wall_s": time.perf_counter() - t_start}
+    return dataclasses.replace(summary, timing=timing, plot=plot)
+
+
+def _run_robot(config: SuccessConfig, out: Path, workers: int, progress: bool,
+               on_change: str) -> SuccessFigureSummary:
+    t_start = time.perf_counter()
+    fig_dir = out / config.name
+    seeds = [config.seed + i for i in range(config.runs)]
+    t0 = time.perf_counter()
+    rooms_runs, grid_runs = train_grid_levels(seeds, config.grid, config.rooms, workers=workers,
+                                              grid_starts=config.grid_starts)
+    tabular_s = time.perf_counter() - t0
+    v_grid = [run.q_passive.max(axis=1) for run in grid_runs]
+    if config.potential_values == "exact":
+        from abshape.mdp import value_iteration
+        exact = value_iteration(office_product("grid")).values
+        v_grid = [exact for _ in grid_runs]
+    tasks = robot_tasks(config, fig_dir, v_grid)
+    stats: SweepStats = run_pending([(config.name, tasks)], out, workers=workers,
+                                    pool="process", progress=progress, on_change=on_change,
+                                    desc=config.name)
+    loaded: dict[str, list[DQNRunResult]] = {c: [] for c in config.curve_names}
+    for t in tasks:
+        arrays = load_arrays(fig_dir / t.relpath())
+        arrays.pop(META_KEY, None)
+        loaded[t.curve].append(DQNRunResult.from_arrays(arrays))
+    curves: dict[str, SuccessCurveSummary] = {}
+    for name, runs in loaded.items():
+        curves[name] = dqn_success_summary(runs)
+    for name, runs in loaded.items():
+        if all(r.config.get("passive") for r in runs):
+            curves[f"{name}_passive"] = dqn_success_summary(runs, passive=True)
+    grid_level = {
+        "final_eval_success": [float(r.eval_success[-1]) for r in grid_runs],
+        "final_exact_return": [float(r.exact_return[-1]) for r in grid_runs],
+        "rooms_final_exact_return": [float(r.exact_return[-1]) for r in rooms_runs],
+    }
+    settings = {"runs": config.runs, "steps": config.steps, "workers": workers,
+                **{c.name: config.curve_config(c.name).to_dict() for c in config.curves},
+                "grid": config.grid.to_dict(), "rooms": config.rooms.to_dict(),
+                "robot_time_limit": config.robot_time_limit, "evaluated_network": "active",
+                "potential_time_scale": config.potential_time_scale,
+                "potential_values": config.potential_values, "grid_starts": config.grid_starts}
+    summary = SuccessFigureSummary(curves, _decide(config, curves), settings, {},
+                                   grid_level=grid_level)
+    plot = _plot_fig6(summary.to_dict(), fig_dir, tuple(curves),
+                      f"{config.title} ({config.runs} runs)", _labels(config))
+    timing = {"tabular_s": tabular_s, "dqn_s": stats.wall_s, "runs_trained": stats.trained,
+              "total_wall_s": time.perf_counter() - t_start}
+    return dataclasses.replace(summary, timing=timing, plot=plot)
+
+
 # ------------------------------------------------------------------------------- fig6
 def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int = 200_000,
-             workers: int = 2, progress: bool = True, on_change: str = "error",
+             workers: int = ROBOT_WORKERS, progress: bool = True, on_change: str = "error",
              passive: bool = True, grid_config: TabularConfig = POTENTIAL_GRID_CONFIG,
              rooms_config: TabularConfig = ROOMS_CONFIG,
              out_dir: str | os.PathLike[str] | None = None,
@@ -382,6 +603,9 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
              potential_values: str = "learned",
              grid_starts: str = "uniform") -> dict[str, Any]:
     """Figure 6: ``runs`` seeds of Dueling DQN and of Dueling DQN shaped from the grid level.
+
+    The packaged ``fig6.json`` (:func:`fig6_config`) with these changes, run by
+    :func:`run_success`.
 
     Args:
         out: the results folder; writes ``OUT/fig6/`` (``out_dir`` is an alias).
@@ -411,118 +635,33 @@ def run_fig6(out: str | os.PathLike[str] = "results", runs: int = 5, steps: int 
     Returns:
         The summary dict (also ``OUT/fig6/summary.json``).
     """
-    t_start = time.perf_counter()
-    out_path = Path(out_dir if out_dir is not None else out)
     for name, value in (("runs", runs), ("steps", steps), ("workers", workers)):
         check_int(f"run_fig6: {name}", value, 1)
-    check_choice("on_change", on_change, ON_CHANGE)
-    check_choice("potential_values", potential_values, ("learned", "exact"))
-    check_choice("grid_starts", grid_starts, GRID_STARTS)
-    fig_dir = out_path / "fig6"
-    seeds = list(range(runs))
-    changes = dict(dqn_changes or {})
-    configs = {"dqn": fig6_dqn_config(steps, passive=False, **changes),
-               "dqn_shaped": fig6_dqn_config(steps, passive=passive, **changes)}
+    config = fig6_config(runs=runs, steps=steps, passive=passive, grid=grid_config,
+                         rooms=rooms_config, defaults=dict(dqn_changes or {}),
+                         potential_time_scale=potential_time_scale,
+                         potential_values=potential_values, grid_starts=grid_starts)
+    return run_success(config, out_dir if out_dir is not None else out, workers=workers,
+                       progress=progress, on_change=on_change)
 
-    t0 = time.perf_counter()
-    rooms_runs, grid_runs = train_grid_levels(seeds, grid_config, rooms_config, workers=workers,
-                                              grid_starts=grid_starts)
-    tabular_s = time.perf_counter() - t0
-    v_grid = [run.q_passive.max(axis=1) for run in grid_runs]
-    if potential_values == "exact":
-        from abshape.mdp import value_iteration
-        exact = value_iteration(office_product("grid")).values
-        v_grid = [exact for _ in grid_runs]
-    time_limit = OFFICE_TIME_LIMITS["robot"]
 
-    tasks: list[tuple[Path, dict[str, Any], dict[str, Any]]] = []
-    for variant in VARIANTS:
-        for i, seed in enumerate(seeds):
-            spec: dict[str, Any] = {"config": configs[variant].to_dict(), "seed": seed,
-                                    "time_limit": time_limit,
-                                    "v_grid": None if variant == "dqn" else v_grid[i].tolist()}
-            if variant != "dqn" and potential_time_scale is not None:
-                # Only when set, so that runs made before the option keep their hash.
-                spec["potential_time_scale"] = float(potential_time_scale)
-            if variant != "dqn" and potential_values != "learned":
-                spec["potential_values"] = potential_values
-            if variant != "dqn" and grid_starts != "start":
-                spec["grid_starts"] = grid_starts
-            levels_key = _hash({"spec": spec, "rooms": rooms_config.to_dict(),
-                                "grid": grid_config.to_dict()})
-            # The plain runs do not depend on the tabular levels; files keyed the older way
-            # (with the levels) still count when the levels match.
-            key = _hash({"spec": spec}) if variant == "dqn" else levels_key
-            meta = {"figure": "fig6", "curve": variant, "seed": seed, "settings_hash": key}
-            path = fig_dir / "runs" / f"{variant}_seed{seed}.npz"
-            if not _existing(path, key, on_change, also=(levels_key,)):
-                # checkpoint settings travel beside the spec, outside the hashed settings
-                task = dict(spec, checkpoint=str(_checkpoint_base(path)), settings_hash=key,
-                            checkpoint_every=CHECKPOINT_EVERY)
-                tasks.append((path, task, meta))
+def fig6_config(passive: bool = True, **changes: Any) -> SuccessConfig:
+    """The packaged ``fig6.json`` with fields changed (validated again).
 
-    t0 = time.perf_counter()
-    bar = _progress_bar(len(tasks), progress, "fig6")
-    if tasks:
-        with _pool(min(workers, len(tasks))) as pool:
-            futures: list[tuple[Future[dict[str, np.ndarray]], Path, dict[str, Any]]] = [
-                (pool.submit(_run_dqn_task, spec), path, meta) for path, spec, meta in tasks]
-            for fut, path, meta in futures:
-                save_run(path, fut.result(), meta)
-                _remove_checkpoint(_checkpoint_base(path))
-                if bar is not None:
-                    bar.update(1)
-    if bar is not None:
-        bar.close()
-    dqn_s = time.perf_counter() - t0
+    ``passive``: whether the shaped curve also trains its passive network.
 
-    loaded: dict[str, list[DQNRunResult]] = {v: [] for v in VARIANTS}
-    for variant in VARIANTS:
-        for seed in seeds:
-            arrays = load_arrays(fig_dir / "runs" / f"{variant}_seed{seed}.npz")
-            arrays.pop(META_KEY, None)
-            loaded[variant].append(DQNRunResult.from_arrays(arrays))
-    summary: dict[str, Any] = {v: _dqn_curve_summary(loaded[v]) for v in VARIANTS}
-    if all(r.config.get("passive") for r in loaded["dqn_shaped"]):
-        summary["dqn_shaped_passive"] = _dqn_curve_summary(loaded["dqn_shaped"], passive=True)
-    summary["grid_level"] = {
-        "final_eval_success": [float(r.eval_success[-1]) for r in grid_runs],
-        "final_exact_return": [float(r.exact_return[-1]) for r in grid_runs],
-        "rooms_final_exact_return": [float(r.exact_return[-1]) for r in rooms_runs],
-    }
-    summary["verdict"] = fig6_verdict(summary, steps)
-    summary["settings"] = {"runs": runs, "steps": steps, "workers": workers,
-                           "dqn": configs["dqn"].to_dict(),
-                           "dqn_shaped": configs["dqn_shaped"].to_dict(),
-                           "grid": grid_config.to_dict(), "rooms": rooms_config.to_dict(),
-                           "robot_time_limit": time_limit, "evaluated_network": "active",
-                           "potential_time_scale": potential_time_scale,
-                           "potential_values": potential_values, "grid_starts": grid_starts}
-    summary["timing"] = {"tabular_s": tabular_s, "dqn_s": dqn_s, "runs_trained": len(tasks),
-                         "total_wall_s": time.perf_counter() - t_start}
-    summary["plot"] = _plot_fig6(summary, fig_dir, ("dqn", "dqn_shaped", "dqn_shaped_passive"),
-                                 f"Fig. 6: interaction task, continuous robot ({runs} runs)")
-    atomic_write_json(fig_dir / "summary.json", summary)
-    return summary
+    Example:
+        >>> c = fig6_config(steps=4000, passive=False)
+        >>> c.steps, c.curve_config("dqn_shaped").passive, c.curve_config("dqn").eval_every
+        (4000, False, 200)
+    """
+    config = load_config("fig6", SuccessConfig)
+    curves = tuple(dataclasses.replace(c, agent={**c.agent, "passive": passive})
+                   if c.shaped else c for c in config.curves)
+    return dataclasses.replace(config, curves=curves, **changes)
 
 
 # ------------------------------------------------------------------------------- fig6-grid
-def _tabular_curve_summary(runs: list[RunResult]) -> dict[str, Any]:
-    steps = runs[0].eval_step
-    # Goal reward 1: the cumulative training reward at step x is the number of successful
-    # training episodes that ended by x.
-    ends = [np.cumsum(r.episode_length) for r in runs]
-    cum_reward = np.stack([
-        np.array([r.episode_terminated[e <= x].sum() for x in steps], dtype=float)
-        for r, e in zip(runs, ends, strict=True)])
-    train_rate = [float(np.mean(r.episode_terminated)) if r.n_episodes else float("nan")
-                  for r in runs]
-    return success_summary(
-        [r.eval_step for r in runs], [r.eval_success for r in runs], cum_reward, train_rate,
-        [r.wall_s for r in runs], {"exact_return": np.stack([r.exact_return for r in runs])},
-        final_exact_return=[float(r.exact_return[-1]) for r in runs]).to_dict()
-
-
 def fig6_grid_configs(steps: int = GRID_CONFIG.total_steps) -> dict[str, TabularConfig]:
     """The learners of fig6-grid's curves at a budget of ``steps``.
 
@@ -534,16 +673,23 @@ def fig6_grid_configs(steps: int = GRID_CONFIG.total_steps) -> dict[str, Tabular
         {'shaped': ('active_passive', 50000), 'q_learning': ('q_learning', 50000), \
 'delayed_q': ('delayed_q', 50000)}
     """
-    shaped = GRID_CONFIG.replace(total_steps=int(steps),
-                                 epsilon_decay_steps=min(GRID_CONFIG.epsilon_steps, int(steps)))
+    shaped = grid_curve_config(GRID_CONFIG, steps)
     return {"shaped": shaped, "q_learning": shaped.replace(algorithm="q_learning"),
             "delayed_q": shaped.replace(algorithm="delayed_q")}
 
 
 def fig6_grid_keys(steps: int = GRID_CONFIG.total_steps) -> dict[str, str]:
-    """The settings hash per curve that fig6-grid's run files record (their resume key)."""
-    return {v: _hash({"config": c.to_dict(), "rooms": ROOMS_CONFIG.to_dict()})
-            for v, c in fig6_grid_configs(steps).items()}
+    """The ``settings_hash`` per curve that fig6-grid's run files record beside their key.
+
+    The hash they were resumed by before the runner keyed them by their task spec; still
+    accepted (:attr:`abshape.experiments.tasks.RunTask.legacy_keys`).
+    """
+    return {v: _grid_legacy_key(c, ROOMS_CONFIG) for v, c in fig6_grid_configs(steps).items()}
+
+
+def _grid_legacy_key(curve: TabularConfig, rooms: TabularConfig) -> str:
+    """fig6-grid's ``settings_hash`` of a curve's runs: its learner and the room level's."""
+    return short_hash({"config": curve.to_dict(), "rooms": rooms.to_dict()})
 
 
 def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
@@ -552,55 +698,23 @@ def run_fig6_grid(out: str | os.PathLike[str] = "results", runs: int = 10,
                   out_dir: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """The interaction task at the grid level: Q-learning, Delayed Q and ours (shaped).
 
+    The packaged ``fig6-grid.json`` with ``runs`` and ``steps``, run by :func:`run_success`.
     All three use :data:`GRID_CONFIG`'s schedule (``steps`` env steps); "shaped" is
     active-passive Q-learning with Φ from the room level's passive values (Eq. 3), the two
     baselines are unshaped. Writes ``OUT/fig6-grid/summary.json`` (keys ``q_learning``,
     ``delayed_q``, ``shaped``), per-run files and a plot.
     """
-    t_start = time.perf_counter()
-    out_path = Path(out_dir if out_dir is not None else out)
     for name, value in (("runs", runs), ("steps", steps)):
         check_int(f"run_fig6_grid: {name}", value, 1)
-    check_choice("on_change", on_change, ON_CHANGE)
-    fig_dir = out_path / "fig6-grid"
-    seeds = list(range(runs))
-    configs = fig6_grid_configs(steps)
-    shaped_cfg = configs["shaped"]
-    results: dict[str, list[RunResult]] = {}
-    paths = {v: [fig_dir / "runs" / f"{v}_seed{s}.npz" for s in seeds] for v in GRID_VARIANTS}
-    keys = fig6_grid_keys(steps)
-    todo = {v: [i for i, s in enumerate(seeds) if not _existing(paths[v][i], keys[v], on_change)]
-            for v in GRID_VARIANTS}
-    if todo["shaped"]:
-        picked = [seeds[i] for i in todo["shaped"]]
-        _, grid_runs = train_grid_levels(picked, shaped_cfg, ROOMS_CONFIG, workers=workers)
-        for i, run in zip(todo["shaped"], grid_runs, strict=True):
-            save_run(paths["shaped"][i], run, {"figure": "fig6-grid", "curve": "shaped",
-                                               "seed": seeds[i],
-                                               "settings_hash": keys["shaped"]})
-    grid = office_product("grid")
-    for v in ("q_learning", "delayed_q"):
-        if todo[v]:
-            # Same seed derivation as the hierarchy's grid level, so seed i is comparable.
-            from abshape.hierarchy.core import derive_seed
-            picked = [derive_seed(seeds[i], 1) for i in todo[v]]
-            for i, run in zip(todo[v], train_tabular(grid, configs[v], picked, workers=workers),
-                              strict=True):
-                save_run(paths[v][i], run, {"figure": "fig6-grid", "curve": v, "seed": seeds[i],
-                                            "settings_hash": keys[v]})
-    from abshape.experiments.results import load_run
-    for v in GRID_VARIANTS:
-        results[v] = [load_run(p) for p in paths[v]]
-    summary: dict[str, Any] = {v: _tabular_curve_summary(results[v]) for v in GRID_VARIANTS}
-    summary["verdict"] = success_verdict(
-        "fastest_and_best",
-        "fig6-grid: shaping from the room level speeds up learning at the grid level", summary,
-        ("shaped", "q_learning", "delayed_q"), steps)
-    summary["settings"] = {"runs": runs, "steps": steps,
-                           **{v: configs[v].to_dict() for v in GRID_VARIANTS},
-                           "rooms": ROOMS_CONFIG.to_dict()}
-    summary["timing"] = {"total_wall_s": time.perf_counter() - t_start}
-    summary["plot"] = _plot_fig6(summary, fig_dir, GRID_VARIANTS,
-                                 f"Interaction task, grid level ({runs} runs)")
-    atomic_write_json(fig_dir / "summary.json", summary)
-    return summary
+    config = dataclasses.replace(load_config("fig6-grid", SuccessConfig), runs=runs,
+                                 steps=steps)
+    return run_success(config, out_dir if out_dir is not None else out, workers=workers,
+                       progress=progress, on_change=on_change)
+
+
+__all__ = ["CHECKPOINT_EVERY", "GRID_CONFIG", "GRID_STARTS", "GRID_VARIANTS",
+           "POTENTIAL_GRID_CONFIG", "POTENTIAL_TIME_SCALE", "ROBOT_HEAD_INDEX", "ROOMS_CONFIG",
+           "VARIANTS", "execute_robot_spec", "fig6_config", "fig6_dqn_config",
+           "fig6_grid_configs", "fig6_grid_keys", "fig6_verdict", "grid_task_spec",
+           "grid_tasks", "make_robot_env", "rescale_discount", "robot_potential",
+           "robot_tasks", "run_fig6", "run_fig6_grid", "run_success", "train_grid_levels"]

@@ -35,7 +35,7 @@ from abshape.experiments.results import (
     save_run,
 )
 from abshape.experiments.tasks import RunTask, make_tasks
-from abshape.experiments.validate import check_choice
+from abshape.validation import check_choice
 
 ON_CHANGE = ("error", "rerun")
 
@@ -87,12 +87,14 @@ def run_path(out: Path, task: RunTask) -> Path:
     return out / task.figure / task.relpath()
 
 
-def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: str = "key"
-             ) -> bool:
+def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: str = "key",
+             legacy_keys: Sequence[str] = ()) -> bool:
     """Whether ``path`` holds a finished run made with one of ``keys``: the one resume rule.
 
-    Every pipeline resumes by it: the tabular sweeps with ``key`` (the task spec's SHA-256),
-    fig6 and fig6-grid with ``settings_hash`` (:func:`abshape.experiments.config.short_hash`).
+    Every pipeline resumes by it (:func:`run_pending`): the tabular sweeps, fig6 and fig6-grid
+    with ``key`` (the task spec's SHA-256); the run files fig6 and fig6-grid wrote before
+    recorded only ``settings_hash`` (:func:`abshape.experiments.config.short_hash`), accepted
+    through ``legacy_keys``.
 
     Args:
         path: the run file.
@@ -100,6 +102,7 @@ def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: s
         on_change: ``"error"``: a file with another key, or an unreadable one, is an error
             naming it; ``"rerun"``: such a file is not finished (it is retrained, overwritten).
         key_field: the metadata field that holds the key.
+        legacy_keys: older keys of the same settings, recorded as ``settings_hash``.
 
     Raises:
         AbshapeError: with ``on_change="error"``, for a file of another config.
@@ -114,7 +117,8 @@ def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: s
         if on_change == "rerun":
             return False
         raise
-    if meta.get(key_field) in accepted:
+    if meta.get(key_field) in accepted or (legacy_keys and
+                                           meta.get("settings_hash") in tuple(legacy_keys)):
         return True
     if on_change == "rerun":
         return False
@@ -125,8 +129,9 @@ def finished(path: Path, keys: str | Sequence[str], on_change: str, key_field: s
     )
 
 
-def _finished(path: Path, task: RunTask, on_change: str) -> bool:
-    return finished(path, task.key, on_change)
+def task_finished(out: Path, task: RunTask, on_change: str) -> bool:
+    """Whether ``task``'s run file under ``out`` is finished (:func:`finished`, its keys)."""
+    return finished(run_path(out, task), task.key, on_change, legacy_keys=task.legacy_keys)
 
 
 def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
@@ -153,18 +158,51 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     """
     check_choice("on_change", on_change, ON_CHANGE)
     out = Path(out)
-    stats = SweepStats()
-    pending: list[RunTask] = []
+    figures: list[tuple[str, list[RunTask]]] = []
     for config in configs:
         tasks = make_tasks(config, runs)
         fig_dir = out / config.name
         remove_temporaries(fig_dir)
         atomic_write_json(fig_dir / "config.json", {**config.to_dict(), "runs": len(tasks)
                                                     // len(config.curves)})
-        stats.per_figure[config.name] = len(tasks)
+        figures.append((config.name, tasks))
+    return run_pending(figures, out, backend, workers, pool, address, progress, on_change)
+
+
+def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Path,
+                backend: str = "local", workers: int | None = None, pool: str = DEFAULT_POOL,
+                address: str | None = None, progress: bool = True, on_change: str = "error",
+                desc: str = "reproduce") -> SweepStats:
+    """Train the tasks whose run files are not finished (:func:`task_finished`), longest first.
+
+    The one resume-and-train loop: :func:`run_sweep` (the tabular figures) and the success-rate
+    experiments (:func:`abshape.experiments.fig6.run_success`) both call it. Each result is
+    written atomically as soon as it arrives, with its key (and its ``settings_hash`` where the
+    task has ``legacy_keys``); the task's ``scratch`` files are removed after.
+
+    Args:
+        figures: (figure name, its tasks) pairs.
+        out: the output folder.
+        backend: ``"local"`` or ``"ray"``.
+        workers: parallel runs (default: all cores).
+        pool: ``"thread"`` or ``"process"`` for the local backend.
+        address: Ray cluster address (ray backend).
+        progress: show a tqdm bar on stderr.
+        on_change: ``"error"`` or ``"rerun"`` for run files made by another config.
+        desc: the progress bar's label.
+
+    Returns:
+        The :class:`SweepStats`.
+    """
+    check_choice("on_change", on_change, ON_CHANGE)
+    out = Path(out)
+    stats = SweepStats()
+    pending: list[RunTask] = []
+    for name, tasks in figures:
+        stats.per_figure[name] = len(tasks)
         for t in tasks:
             stats.tasks += 1
-            if _finished(run_path(out, t), t, on_change):
+            if task_finished(out, t, on_change):
                 stats.skipped += 1
             else:
                 pending.append(t)
@@ -172,14 +210,18 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     total_steps = sum(t.total_steps for t in pending)
     bar: Any = None
     if progress and pending:
-        bar = progress_bar(total_steps, "reproduce", "step", unit_scale=True, smoothing=0.1)
+        bar = progress_bar(total_steps, desc, "step", unit_scale=True, smoothing=0.1)
         bar.set_postfix_str(f"runs {stats.skipped}/{stats.tasks}", refresh=False)
     start = time.perf_counter()
     try:
         for task, arrays in run_tasks(pending, backend, workers, pool, address):
             meta = {"key": task.key, "figure": task.figure, "curve": task.curve,
                     "index": task.index, "seed": task.seed, "spec": task.spec}
+            if task.legacy_keys:
+                meta["settings_hash"] = task.legacy_keys[0]
             save_run(run_path(out, task), arrays, meta=meta)
+            for scratch in task.scratch:
+                Path(scratch).unlink(missing_ok=True)
             stats.trained += 1
             stats.steps += task.total_steps
             if bar is not None:

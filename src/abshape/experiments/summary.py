@@ -4,14 +4,19 @@
 ``delayed_q``, ``shaped``... as in the config) and nothing else. Each holds at least ``runs``,
 ``episodes_to_optimum`` (per run, null where never), ``steps_to_optimum``,
 ``final_expected_length`` (per run) and ``optimal_expected_length``, plus statistics, the
-episode-end semantics of the curve, and the mean curves that the plots draw.
+episode-end semantics of the curve, and the mean curves that the plots draw
+(:class:`CurveSummary`).
+
+The success-rate experiments (fig6's Dueling DQN curves and fig6-grid's tabular ones) measure a
+curve by its greedy success rate instead: one :class:`SuccessCurveSummary` per curve, the whole
+file a :class:`SuccessFigureSummary` (curves, ``verdict``, ``settings``, ``timing``, ``plot``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +26,7 @@ from abshape.core import AbshapeError
 from abshape.experiments import metrics, stats
 from abshape.experiments.config import ExperimentConfig
 from abshape.experiments.results import atomic_write_json, load_arrays, meta_from_arrays
+from abshape.experiments.stats import curve_mean_std
 from abshape.experiments.tasks import RunTask, TaskSpec, ground_model, make_tasks
 
 CURVE_POINTS = 200
@@ -272,3 +278,226 @@ def summarize_figure(config: ExperimentConfig, out: str | Path, runs: int | None
     atomic_write_json(fig_dir / "summary.json", summary)
     atomic_write_json(fig_dir / "analysis.json", analysis)
     return summary, analysis
+
+
+# ------------------------------------------------------------------ success-rate experiments
+# fig6 (Dueling DQN on the robot) and fig6-grid (tabular) measure a curve by its greedy
+# evaluation success rate (the robot has no exact model), so one record and one builder serve
+# the deep and the tabular runs alike; the figure's whole summary.json is a
+# SuccessFigureSummary.
+SUCCESS_LEVEL = 0.8
+"""The greedy success rate whose first crossing is a run's "steps to success"."""
+
+
+@dataclass(frozen=True)
+class SuccessCurveSummary:
+    """One curve of a success-rate figure (fig6, fig6-grid).
+
+    Attributes:
+        runs: number of runs.
+        final_success_rate: mean over runs of the last evaluation's greedy success rate.
+        final_success_rate_per_run: that rate per run.
+        steps_to_80pct_success: per run, the env steps of the first evaluation with success
+            >= :data:`SUCCESS_LEVEL` (None: never).
+        training_success_rate: mean over runs of the fraction of training episodes that reached
+            the goal.
+        training_success_rate_per_run: that fraction per run.
+        final_cumulative_reward: per run, the raw training reward collected by the end.
+        curves: the mean/std curves the plot draws (``eval_step``, ``success_mean``... ).
+        wall_s: per run, its wall-clock seconds.
+        seeds: the runs' seeds (DQN curves; None: not written).
+        final_exact_return: per run, the last exact expected return (tabular curves; None: not
+            written).
+        steps_per_s: per run, its training speed (DQN curves; None: not written).
+    """
+
+    runs: int
+    final_success_rate: float
+    final_success_rate_per_run: list[float]
+    steps_to_80pct_success: list[int | None]
+    training_success_rate: float
+    training_success_rate_per_run: list[float]
+    final_cumulative_reward: list[float]
+    curves: dict[str, list[Any]]
+    wall_s: list[float]
+    seeds: list[int] | None = None
+    final_exact_return: list[float] | None = None
+    steps_per_s: list[float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object, in ``summary.json``'s key order."""
+        order = ("runs", "seeds", "final_success_rate", "final_success_rate_per_run",
+                 "final_exact_return", "steps_to_80pct_success", "training_success_rate",
+                 "training_success_rate_per_run", "final_cumulative_reward", "curves",
+                 "steps_per_s", "wall_s")
+        return {k: getattr(self, k) for k in order if getattr(self, k) is not None}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SuccessCurveSummary:
+        """Read one curve of such a ``summary.json`` back."""
+        return cls(**dict(d))
+
+
+def steps_to_success(eval_step: np.ndarray, success: np.ndarray,
+                     level: float = SUCCESS_LEVEL) -> int | None:
+    """The env steps of the first evaluation whose success rate is >= ``level`` (None: never).
+
+    Example:
+        >>> steps_to_success(np.array([0, 100, 200]), np.array([0.0, 0.9, 0.5]))
+        100
+        >>> steps_to_success(np.array([0, 100]), np.array([0.1, 0.7])) is None
+        True
+    """
+    hit = np.flatnonzero(np.asarray(success) >= level)
+    return int(eval_step[hit[0]]) if hit.size else None
+
+
+def success_summary(eval_steps: Sequence[np.ndarray], success: Sequence[np.ndarray],
+                    cumulative_reward: np.ndarray, training_rates: list[float],
+                    wall_s: list[float], extra_curves: Mapping[str, np.ndarray],
+                    **only_some: Any) -> SuccessCurveSummary:
+    """Summarise the runs of one curve from their evaluation logs.
+
+    Args:
+        eval_steps: per run, the env steps of its evaluations (the first run's are the x axis).
+        success: per run, the greedy success rate at each evaluation.
+        cumulative_reward: (runs, evaluations): the raw training reward collected by each
+            evaluation's step.
+        training_rates: per run, the fraction of training episodes that reached the goal.
+        wall_s: per run, its wall-clock seconds.
+        extra_curves: name -> (runs, evaluations) values whose mean and std the plot draws
+            besides success (``return`` for DQN runs, ``exact_return`` for tabular ones).
+        **only_some: ``seeds``, ``final_exact_return``, ``steps_per_s`` where the runs have them.
+
+    Example:
+        >>> steps = [np.array([0, 10]), np.array([0, 10])]
+        >>> s = success_summary(steps, [np.array([0.0, 1.0]), np.array([0.0, 0.5])],
+        ...                     np.array([[0.0, 2.0], [0.0, 1.0]]), [0.5, 0.25], [1.0, 1.0], {})
+        >>> s.final_success_rate, s.steps_to_80pct_success, s.curves["success_mean"]
+        (0.75, [10, None], [0.0, 0.75])
+    """
+    succ = np.stack(list(success))
+    m, s = curve_mean_std(succ)
+    curves: dict[str, list[Any]] = {"eval_step": eval_steps[0].tolist(),
+                                    "success_mean": m.tolist(), "success_std": s.tolist()}
+    for name, values in extra_curves.items():
+        em, es = curve_mean_std(np.asarray(values))
+        curves[f"{name}_mean"] = em.tolist()
+        curves[f"{name}_std"] = es.tolist()
+    cm, cs = curve_mean_std(cumulative_reward)
+    curves["cumulative_reward_mean"] = cm.tolist()
+    curves["cumulative_reward_std"] = cs.tolist()
+    finals = [float(row[-1]) for row in success]
+    return SuccessCurveSummary(
+        runs=len(finals),
+        final_success_rate=float(np.mean(finals)),
+        final_success_rate_per_run=finals,
+        steps_to_80pct_success=[steps_to_success(x, y)
+                                for x, y in zip(eval_steps, success, strict=True)],
+        training_success_rate=float(np.mean(training_rates)),
+        training_success_rate_per_run=list(training_rates),
+        final_cumulative_reward=cumulative_reward[:, -1].tolist(),
+        curves=curves,
+        wall_s=list(wall_s),
+        **only_some,
+    )
+
+
+def dqn_success_summary(runs: Sequence[Any], passive: bool = False) -> SuccessCurveSummary:
+    """The curve of Dueling DQN runs (:class:`~abshape.agents.dqn.results.DQNRunResult`).
+
+    ``passive``: the passive network's evaluations (``dqn_shaped_passive``). The cumulative
+    training reward is the raw reward (the paper's y-axis) collected by each evaluation step.
+    """
+    success = "eval_success_passive" if passive else "eval_success"
+    ret = "eval_return_passive" if passive else "eval_return"
+    steps = runs[0].eval_step
+    cum = np.stack([np.array([r.episode_return[r.episode_end_step <= x].sum() for x in steps])
+                    for r in runs])
+    return success_summary(
+        [r.eval_step for r in runs], [getattr(r, success) for r in runs], cum,
+        [r.training_success_rate() for r in runs], [r.wall_s for r in runs],
+        {"return": np.stack([getattr(r, ret) for r in runs])},
+        seeds=[r.seed for r in runs], steps_per_s=[r.steps_per_s for r in runs])
+
+
+def tabular_success_summary(runs: Sequence[Any]) -> SuccessCurveSummary:
+    """The curve of tabular runs (:class:`~abshape.agents.results.RunResult`) on a goal task.
+
+    Goal reward 1: the cumulative training reward at step x is the number of successful
+    training episodes that ended by x.
+    """
+    steps = runs[0].eval_step
+    ends = [np.cumsum(r.episode_length) for r in runs]
+    cum_reward = np.stack([
+        np.array([r.episode_terminated[e <= x].sum() for x in steps], dtype=float)
+        for r, e in zip(runs, ends, strict=True)])
+    train_rate = [float(np.mean(r.episode_terminated)) if r.n_episodes else float("nan")
+                  for r in runs]
+    return success_summary(
+        [r.eval_step for r in runs], [r.eval_success for r in runs], cum_reward, train_rate,
+        [r.wall_s for r in runs], {"exact_return": np.stack([r.exact_return for r in runs])},
+        final_exact_return=[float(r.exact_return[-1]) for r in runs])
+
+
+@dataclass(frozen=True)
+class SuccessVerdict:
+    """The decided claim of a success-rate figure (``summary.json``'s ``verdict``).
+
+    Attributes:
+        claim: the claim's text.
+        holds: whether the check's rule holds on the runs.
+        verdict: ``"holds"`` or ``"does not hold"``.
+        text: what was measured.
+    """
+
+    claim: str
+    holds: bool
+    verdict: str
+    text: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {"claim": self.claim, "holds": self.holds, "verdict": self.verdict,
+                "text": self.text}
+
+
+@dataclass(frozen=True)
+class SuccessFigureSummary:
+    """The ``summary.json`` of a success-rate figure (fig6, fig6-grid): a public contract.
+
+    It serialises to the keys these files have always had: one key per curve, then
+    ``grid_level`` (fig6 only), ``verdict``, ``settings``, ``timing`` and ``plot``.
+
+    Attributes:
+        curves: curve name -> its summary, in legend order.
+        verdict: the decided claim.
+        settings: what the runs were made with (runs, steps, every learner's config...).
+        timing: wall-clock seconds of the parts, and the runs trained now.
+        plot: the plot files written.
+        grid_level: fig6's tabular levels (final success and exact returns per seed), or None.
+    """
+
+    curves: dict[str, SuccessCurveSummary]
+    verdict: SuccessVerdict
+    settings: dict[str, Any]
+    timing: dict[str, Any]
+    plot: list[str] = field(default_factory=list)
+    grid_level: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``summary.json``."""
+        out: dict[str, Any] = {k: v.to_dict() for k, v in self.curves.items()}
+        if self.grid_level is not None:
+            out["grid_level"] = self.grid_level
+        out.update(verdict=self.verdict.to_dict(), settings=self.settings, timing=self.timing,
+                   plot=self.plot)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SuccessFigureSummary:
+        """Read a success-rate figure's ``summary.json`` back."""
+        fixed = ("grid_level", "verdict", "settings", "timing", "plot")
+        return cls({k: SuccessCurveSummary.from_dict(v) for k, v in d.items() if k not in fixed},
+                   SuccessVerdict(**d["verdict"]), dict(d["settings"]), dict(d["timing"]),
+                   list(d.get("plot", [])), d.get("grid_level"))

@@ -15,9 +15,9 @@ Ray alike), so backends cannot differ in what they compute.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, cast
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, cast
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from abshape.experiments.domains import DEFAULT_DOMAIN, get_domain
 
 if TYPE_CHECKING:
     from abshape.agents.config import TabularConfig
+    from abshape.agents.dqn.results import DQNRunResult
     from abshape.agents.results import RunResult
     from abshape.mdp import TabularMDP
 
@@ -47,8 +48,16 @@ class RunTask:
         index: the run's index (0-based); the file is ``runs/CURVE/seed-INDEX.npz``.
         seed: the run's seed.
         spec: canonical JSON of everything the run depends on.
-        key: SHA-256 of ``spec``.
+        key: SHA-256 of the spec's hashed part (all of ``spec`` for a :class:`TaskSpec`; a
+            :class:`RobotTaskSpec`'s run-time fields, its checkpoint path, are left out).
         total_steps: env steps of the run's levels (for progress reporting).
+        file: the run file relative to the figure's folder, where it is not the standard
+            :func:`run_relpath` (fig6's and fig6-grid's ``runs/CURVE_seedN.npz``).
+        legacy_keys: older keys a finished run file may record as ``settings_hash`` (fig6's and
+            fig6-grid's hash before the runner keyed them; the first is written too), so that
+            their saved runs still resume.
+        scratch: files the run leaves while it trains (a DQN checkpoint), removed by the runner
+            once the run file is saved.
     """
 
     figure: str
@@ -58,10 +67,13 @@ class RunTask:
     spec: str
     key: str
     total_steps: int
+    file: str | None = None
+    legacy_keys: tuple[str, ...] = ()
+    scratch: tuple[str, ...] = ()
 
     def relpath(self) -> Path:
         """The run file relative to the figure's folder."""
-        return run_relpath(self.curve, self.index)
+        return Path(self.file) if self.file is not None else run_relpath(self.curve, self.index)
 
 
 def run_relpath(curve: str, index: int) -> Path:
@@ -166,6 +178,10 @@ class TaskSpec:
         version: :data:`SPEC_VERSION`.
         domain: the registered domain that builds the levels
             (:mod:`abshape.experiments.domains`); recorded only when not ``gridworld``.
+        seed_level: an unshaped run trains with the seed of hierarchy level ``seed_level``
+            (:func:`abshape.hierarchy.derive_seed`) instead of level 0, so that its run i is
+            paired with the ground level of a shaped curve's run i (fig6-grid's baselines:
+            1); recorded only when not 0.
     """
 
     map_name: str
@@ -176,9 +192,18 @@ class TaskSpec:
     shaping: ShapingTaskSpec | None = None
     version: int = SPEC_VERSION
     domain: str = "gridworld"
+    seed_level: int = 0
+
+    def __post_init__(self) -> None:
+        if self.seed_level and self.shaping is not None:
+            raise AbshapeError("seed_level pairs an unshaped run with a shaped curve's ground; "
+                               "a shaped spec takes its levels' seeds from the hierarchy")
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON object (the same keys as ever; ``domain`` only when not ``gridworld``)."""
+        """The JSON object: the same keys as ever.
+
+        ``domain`` only when not ``gridworld``, ``seed_level`` only when not 0.
+        """
         out: dict[str, Any] = {
             "version": self.version, "map": {"name": self.map_name, "text": self.map_text},
             "ground": self.ground.to_dict(), "agent": self.agent.to_dict(),
@@ -186,6 +211,8 @@ class TaskSpec:
             "shaping": None if self.shaping is None else self.shaping.to_dict()}
         if self.domain != DEFAULT_DOMAIN:
             out["domain"] = self.domain
+        if self.seed_level:
+            out["seed_level"] = int(self.seed_level)
         return out
 
     def to_json(self) -> str:
@@ -212,7 +239,8 @@ class TaskSpec:
                    LevelSpec.from_dict(d["ground"], "task spec ground"),
                    TabularConfig.from_dict(dict(d["agent"])), int(d["seed"]),
                    None if shaping is None else ShapingTaskSpec.from_dict(shaping),
-                   int(d["version"]), str(d.get("domain", DEFAULT_DOMAIN)))
+                   int(d["version"]), str(d.get("domain", DEFAULT_DOMAIN)),
+                   int(d.get("seed_level", 0)))
 
     @classmethod
     def from_json(cls, text: str) -> TaskSpec:
@@ -233,6 +261,66 @@ class TaskSpec:
         if self.shaping is None:
             return ["grid"]
         return ["rooms", *(f"blocks{m.block}" for m in self.shaping.middle), "grid"]
+
+
+@dataclass(frozen=True)
+class RobotTaskSpec:
+    """Everything one Dueling DQN run of fig6 depends on: the deep curves' task spec.
+
+    Like :class:`TaskSpec` it serialises to canonical JSON whose SHA-256 is the task's key
+    (:meth:`key`); ``run`` holds what the worker needs that is no part of the result (where to
+    checkpoint), left out of the key.
+
+    Attributes:
+        settings: the run's settings as fig6 has always hashed them: ``config`` (the
+            DQNConfig dict), ``seed``, ``time_limit`` and ``v_grid`` (the grid level's values
+            that make Φ, or None unshaped), plus ``potential_time_scale``,
+            ``potential_values`` and ``grid_starts`` where they differ from the defaults.
+        levels: the tabular levels that made ``v_grid`` (``rooms`` and ``grid`` TabularConfig
+            dicts), None for an unshaped run (it does not depend on them).
+        run: run-time fields outside the key: ``checkpoint`` (a path without suffix),
+            ``checkpoint_every``, ``settings_hash`` (the tag of the checkpoints).
+        version: :data:`SPEC_VERSION`.
+    """
+
+    settings: dict[str, Any]
+    levels: dict[str, Any] | None = None
+    run: dict[str, Any] = field(default_factory=dict)
+    version: int = SPEC_VERSION
+
+    KIND: ClassVar[str] = "dqn"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The hashed JSON object (without ``run``)."""
+        return {"version": self.version, "kind": self.KIND, "settings": self.settings,
+                "levels": self.levels}
+
+    def to_json(self) -> str:
+        """What the worker gets: the canonical JSON, with ``run``."""
+        return json.dumps({**self.to_dict(), "run": self.run}, sort_keys=True,
+                          separators=(",", ":"))
+
+    def key(self) -> str:
+        """SHA-256 of the canonical JSON without ``run``: the task's key."""
+        return config_hash(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RobotTaskSpec:
+        """Read back :meth:`to_json`'s object.
+
+        Raises:
+            AbshapeError: for another kind or :data:`SPEC_VERSION`.
+        """
+        if d.get("kind") != cls.KIND or d.get("version") != SPEC_VERSION:
+            raise AbshapeError(f"not a {cls.KIND} task spec of version {SPEC_VERSION}: kind "
+                               f"{d.get('kind')!r}, version {d.get('version')!r}")
+        return cls(dict(d["settings"]), d.get("levels"), dict(d.get("run", {})),
+                   int(d["version"]))
+
+    @property
+    def total_steps(self) -> int:
+        """Env steps of the run."""
+        return int(self.settings["config"]["total_steps"])
 
 
 def _source(value: Any) -> PotentialSource:
@@ -322,24 +410,44 @@ def level_names(spec: TaskSpec | dict[str, Any]) -> list[str]:
     return _as_spec(spec).level_names()
 
 
-def execute_spec(spec_json: str) -> tuple[RunResult, FloatArray | None]:
+def execute_spec(spec_json: str) -> tuple[RunResult | DQNRunResult, FloatArray | None]:
     """Train one run from its spec, top-down: the levels its domain builds, the ground last.
 
+    A :class:`RobotTaskSpec` (``"kind": "dqn"``) trains its Dueling DQN run
+    (:func:`abshape.experiments.fig6.execute_robot_spec`).
+
     Returns:
-        The ground level's :class:`~abshape.agents.results.RunResult` and the potential Φ over
-        ground states that shaped it (None when unshaped).
+        The ground level's :class:`~abshape.agents.results.RunResult` (or the DQN run's
+        :class:`~abshape.agents.dqn.results.DQNRunResult`) and the potential Φ over ground
+        states that shaped it (None when unshaped, and for DQN runs).
     """
     from abshape.hierarchy import train_hierarchy
 
-    spec = TaskSpec.from_json(spec_json)
+    raw = json.loads(spec_json)
+    if raw.get("kind") == RobotTaskSpec.KIND:
+        from abshape.experiments.fig6 import execute_robot_spec
+
+        return execute_robot_spec(RobotTaskSpec.from_dict(raw)), None
+    spec = TaskSpec.from_dict(raw)
     levels = get_domain(spec.domain).levels(spec)
+    if spec.seed_level:
+        from abshape.agents.engine import train_tabular
+        from abshape.hierarchy import derive_seed
+
+        (level,) = levels
+        if level.mdp is None:
+            raise AbshapeError(f"domain {spec.domain!r} built a level without a model; "
+                               "seed_level needs a tabular ground level")
+        seed = derive_seed(spec.seed, spec.seed_level)
+        return train_tabular(level.mdp, level.config, [seed], workers=1)[0], None
     result = train_hierarchy(levels, [spec.seed], workers=1)
     potential = result.potentials[-1]
     pot = None if potential is None else np.asarray(potential[0], dtype=np.float64)
     return result.ground[0], pot
 
 
-def run_arrays(run: RunResult, potential: FloatArray | None) -> dict[str, np.ndarray]:
+def run_arrays(run: RunResult | DQNRunResult, potential: FloatArray | None
+               ) -> dict[str, np.ndarray]:
     """The arrays of a run file: the run's own arrays plus the potential that shaped it."""
     arrays = dict(run.to_arrays())
     if potential is not None:

@@ -15,6 +15,15 @@ Verdicts: ``reproduced``, ``partly reproduced``, ``not reproduced``, ``inconclus
 - ``flat_before_goal``: in every run the shaped returns before the first goal span less than
   1e-6: reproduced.
 - ``varies_before_goal``: in every run with ≥ 2 such episodes they span more than 1e-6.
+
+The success-rate experiments (fig6, fig6-grid; the curves are
+:class:`~abshape.experiments.summary.SuccessCurveSummary`) have two more, whose verdict is
+``holds`` or ``does not hold`` (never reaching 80% greedy success counts as twice the budget):
+
+- ``faster_to_success`` (ours, baseline): fewer median steps to 80% greedy success (equal
+  medians: more training reward), and at least the baseline's training reward (fig6).
+- ``fastest_and_best`` (ours, baselines...): no more median steps than any baseline and at
+  least the best baseline's final greedy success (fig6-grid).
 """
 
 from __future__ import annotations
@@ -25,10 +34,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from abshape.core import AbshapeError
 from abshape.experiments import stats
 from abshape.experiments.config import ClaimSpec, ExperimentConfig
-from abshape.experiments.success import SuccessCurveSummary
-from abshape.experiments.summary import CurveSummary, as_curve_summaries
+from abshape.experiments.summary import (
+    CurveSummary,
+    SuccessCurveSummary,
+    SuccessVerdict,
+    as_curve_summaries,
+)
 
 FLAT_TOL = 1e-6
 REPRODUCED = "reproduced"
@@ -37,8 +51,9 @@ NOT = "not reproduced"
 INCONCLUSIVE = "inconclusive"
 
 Curves = Mapping[str, CurveSummary]
-Check = Callable[[ClaimSpec, Curves], tuple[str, str]]
-"""A check: (claim, the figure's curves) -> (verdict, measured text)."""
+Check = Callable[[ClaimSpec, Any], tuple[str, str]]
+"""A check: (claim, the figure's curves) -> (verdict, measured text). The curves are
+:class:`CurveSummary` records, or :class:`SuccessCurveSummary` ones for the success checks."""
 
 
 def _reach(summary: Curves, c: str) -> str:
@@ -150,24 +165,12 @@ def check_varies_before_goal(claim: ClaimSpec, summary: Curves) -> tuple[str, st
     return _before_goal(claim, summary, flat=False)
 
 
-CHECKS: dict[str, Check] = {
-    "all_converge": check_all_converge,
-    "never_converges": check_never_converges,
-    "converges_within": check_converges_within,
-    "faster": check_faster,
-    "ordered": check_ordered,
-    "flat_before_goal": check_flat_before_goal,
-    "varies_before_goal": check_varies_before_goal,
-}
-"""Every claim kind a config can state (``ClaimSpec.check``), with the function deciding it.
-Adding a kind: a function here, its name in :data:`abshape.experiments.config.CLAIM_CHECKS`."""
-
-
 def evaluate_claim(claim: ClaimSpec,
                    summary: Mapping[str, CurveSummary | Mapping[str, Any]]) -> dict[str, Any]:
     """Decide one claim; returns the claim's dict with ``verdict`` and ``measured`` text."""
     out: dict[str, Any] = claim.to_dict()
-    out["verdict"], out["measured"] = CHECKS[claim.check](claim, as_curve_summaries(summary))
+    check = CHECKS[claim.check]
+    out["verdict"], out["measured"] = check(claim, as_curve_summaries(summary))
     return out
 
 
@@ -269,24 +272,67 @@ def check_fastest_and_best(summary: SuccessCurves, curves: Sequence[str],
     return bool(holds), text
 
 
+HOLDS = "holds"
+DOES_NOT_HOLD = "does not hold"
+
+
+def _success_check(rule: SuccessCheck) -> Check:
+    """The claim check (:data:`Check`) of a success-rate rule; the budget is ``claim.steps``."""
+
+    def check(claim: ClaimSpec, summary: SuccessCurves) -> tuple[str, str]:
+        if claim.steps is None:
+            raise AbshapeError(f"claim {claim.text!r}: check {claim.check!r} needs the step "
+                               "budget (ClaimSpec.steps)")
+        holds, text = rule(summary, claim.curves, claim.steps)
+        return (HOLDS if holds else DOES_NOT_HOLD), text
+
+    check.__doc__ = rule.__doc__
+    return check
+
+
 SUCCESS_CHECKS: dict[str, SuccessCheck] = {
     "faster_to_success": check_faster_to_success,
     "fastest_and_best": check_fastest_and_best,
 }
-"""The rules of the success-rate figures: fig6 ``faster_to_success``, fig6-grid
-``fastest_and_best``."""
+"""The rules of the success-rate figures as (curves, [ours, *baselines], budget) -> (holds,
+text): fig6 ``faster_to_success``, fig6-grid ``fastest_and_best``. As claim checks they are in
+:data:`CHECKS`."""
+
+CHECKS: dict[str, Check] = {
+    "all_converge": check_all_converge,
+    "never_converges": check_never_converges,
+    "converges_within": check_converges_within,
+    "faster": check_faster,
+    "ordered": check_ordered,
+    "flat_before_goal": check_flat_before_goal,
+    "varies_before_goal": check_varies_before_goal,
+    **{name: _success_check(rule) for name, rule in SUCCESS_CHECKS.items()},
+}
+"""Every claim kind a config can state (``ClaimSpec.check``), with the function deciding it.
+Adding a kind: a function here, its name in :data:`abshape.experiments.config.CLAIM_CHECKS`
+(tabular figures) or :data:`~abshape.experiments.config.SUCCESS_CLAIM_CHECKS` (success-rate
+experiments)."""
+
+
+def success_curves(summary: Mapping[str, Any], curves: Sequence[str]
+                   ) -> dict[str, SuccessCurveSummary | SuccessView]:
+    """The named curves of a success-rate summary (records or ``summary.json`` dicts), typed."""
+    return {v: summary[v] if isinstance(summary[v], SuccessCurveSummary | SuccessView)
+            else SuccessView(*(summary[v][f] for f in SuccessView._fields)) for v in curves}
+
+
+def decide_success_claim(claim: ClaimSpec, summary: Mapping[str, Any]) -> SuccessVerdict:
+    """Decide a success-rate claim through :data:`CHECKS` (``claim.steps``: the budget)."""
+    verdict, text = CHECKS[claim.check](claim, success_curves(summary, claim.curves))
+    return SuccessVerdict(claim.text, verdict == HOLDS, verdict, text)
 
 
 def success_verdict(check: str, claim: str, summary: Mapping[str, Any],
                     curves: Sequence[str], budget: int) -> dict[str, Any]:
     """Decide a success-rate claim: ``{"claim", "holds", "verdict", "text"}`` (fig6's shape).
 
-    ``summary`` maps curve names to :class:`~abshape.experiments.success.SuccessCurveSummary`
+    ``summary`` maps curve names to :class:`~abshape.experiments.summary.SuccessCurveSummary`
     or their ``summary.json`` dicts.
     """
-    typed: dict[str, SuccessCurveSummary | SuccessView] = {
-        v: summary[v] if isinstance(summary[v], SuccessCurveSummary | SuccessView)
-        else SuccessView(*(summary[v][f] for f in SuccessView._fields)) for v in curves}
-    holds, text = SUCCESS_CHECKS[check](typed, curves, budget)
-    return {"claim": claim, "holds": holds, "verdict": "holds" if holds else "does not hold",
-            "text": text}
+    spec = ClaimSpec(claim, check, tuple(curves), steps=int(budget))
+    return decide_success_claim(spec, summary).to_dict()

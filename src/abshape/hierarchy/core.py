@@ -1,4 +1,10 @@
-"""Levels, validation and top-down training of a hierarchy."""
+"""Levels, validation and top-down training of a hierarchy.
+
+A level is trained on its exact model by the compiled engine, or, where it has a Gymnasium env
+(:class:`~abshape.agents.loops.GenericEnv`), on that env by the generic path
+(:func:`~abshape.agents.loops.train_generic`, one worker process per seed); either way shaped by
+the values of the level above through its mapping, with the same result records.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +18,8 @@ import numpy as np
 
 from abshape.agents.config import TabularConfig
 from abshape.agents.engine import train_tabular
+from abshape.agents.loops import GenericEnv, train_generic_seeds
+from abshape.agents.memory import check_hierarchy_memory
 from abshape.agents.registry import learner_spec
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, FloatArray, available_cores, check_seed
@@ -29,7 +37,7 @@ class Level:
     Attributes:
         name: a label (e.g. ``"rooms"``, ``"grid"``).
         mdp: the level's exact model; learners sample from it (a simulator would do; the model
-            also gives exact evaluation).
+            also gives exact evaluation). None for a level with an ``env`` and no model.
         config: the learner of this level.
         mapping: φ from this level's states to the states of the level above; None for the
             most abstract level.
@@ -39,14 +47,32 @@ class Level:
             are not goal MDPs (:func:`abshape.mdp.failure_states`: holes, lava): with the
             potential kept at episode ends, a failure's end is then zeroed, so the shaping never
             pays for dying in a valuable block, while goal and truncation ends keep it.
+        env: a Gymnasium env to train on instead of sampling ``mdp``: the generic path, with
+            its state indices (``env.obs_index``) as this level's states; ``mdp``, if given, is
+            the env's exact model (exact evaluation, γ, the state count).
     """
 
     name: str
-    mdp: TabularMDP
+    mdp: TabularMDP | None
     config: TabularConfig
     mapping: TabularMapping | None = None
     potential_source: PotentialSource = "passive"
     failure_states: tuple[int, ...] = ()
+    env: GenericEnv | None = None
+
+    @property
+    def n_states(self) -> int:
+        """The number of states of this level: its model's, else its env's ``n_states``.
+
+        Raises:
+            AbshapeError: if the level has neither.
+        """
+        if self.mdp is not None:
+            return self.mdp.n_states
+        if self.env is not None and self.env.n_states is not None:
+            return int(self.env.n_states)
+        raise AbshapeError(f"level {self.name!r} has no model, so its env needs n_states "
+                           "(GenericEnv(..., n_states=...))")
 
 
 @dataclass(frozen=True)
@@ -94,6 +120,8 @@ def validate_levels(levels: Sequence[Level]) -> None:
     """
     if len(levels) < 1:
         raise AbshapeError("a hierarchy needs at least one level")
+    for level in levels:
+        _check_env_level(level)
     if levels[0].mapping is not None:
         raise AbshapeError(
             f"level {levels[0].name!r} is the most abstract one: it has no level above, so its "
@@ -105,21 +133,26 @@ def validate_levels(levels: Sequence[Level]) -> None:
             raise AbshapeError(
                 f"level {level.name!r} needs a mapping to the level above ({above.name!r})"
             )
-        if phi.n_ground != level.mdp.n_states:
+        if phi.n_ground != level.n_states:
             raise AbshapeError(
                 f"the mapping of level {level.name!r} is defined on {phi.n_ground} states, but "
-                f"the level has {level.mdp.n_states}"
+                f"the level has {level.n_states}"
             )
-        if phi.n_abstract != above.mdp.n_states:
+        if phi.n_abstract != above.n_states:
             raise AbshapeError(
                 f"the mapping of level {level.name!r} targets {phi.n_abstract} states, but the "
-                f"level above ({above.name!r}) has {above.mdp.n_states}"
+                f"level above ({above.name!r}) has {above.n_states}"
             )
-        bad = [s for s in level.failure_states if not 0 <= int(s) < level.mdp.n_states]
+        bad = [s for s in level.failure_states if not 0 <= int(s) < level.n_states]
         if bad:
             raise AbshapeError(
                 f"failure_states of level {level.name!r} holds {bad[0]}, out of range "
-                f"[0, {level.mdp.n_states})"
+                f"[0, {level.n_states})"
+            )
+        if level.potential_source == "exact" and above.mdp is None:
+            raise AbshapeError(
+                f"potential_source='exact' of level {level.name!r} needs the model of the level "
+                f"above ({above.name!r}), which has none; use 'passive'"
             )
         if level.potential_source not in ("passive", "exact"):
             raise AbshapeError(
@@ -140,9 +173,42 @@ def validate_levels(levels: Sequence[Level]) -> None:
             )
 
 
+def _check_env_level(level: Level) -> None:
+    """A level has a model or an env, and an env level's state count and γ are known."""
+    if level.env is None:
+        if level.mdp is None:
+            raise AbshapeError(f"level {level.name!r} needs a model (mdp) or an env "
+                               "(GenericEnv)")
+        return
+    if not isinstance(level.env, GenericEnv):
+        raise AbshapeError(f"the env of level {level.name!r} must be a GenericEnv, got "
+                           f"{type(level.env).__name__}")
+    level.n_states  # noqa: B018  (raises without a state count)
+    if level.mdp is None and level.env.gamma is None:
+        raise AbshapeError(f"level {level.name!r} has no model, so its env needs gamma "
+                           "(GenericEnv(..., gamma=...))")
+    if (level.mdp is not None and level.env.n_states is not None
+            and level.env.n_states != level.mdp.n_states):
+        raise AbshapeError(f"the env of level {level.name!r} has n_states="
+                           f"{level.env.n_states}, its model {level.mdp.n_states}")
+
+
+def _train_env_level(level: Level, seeds: Sequence[int], potentials: Sequence[FloatArray | None],
+                     workers: int | None) -> tuple[RunResult, ...]:
+    """The runs of a level with an env: the generic path, one process per seed."""
+    e = level.env
+    assert e is not None
+    return train_generic_seeds(
+        e.env, level.config, seeds, potentials, workers, obs_index=e.obs_index, mdp=level.mdp,
+        gamma=e.gamma, n_states=e.n_states if level.mdp is None else None,
+        obs_index_sees_env=e.obs_index_sees_env, eval_env=e.eval_env,
+        eval_time_limit=e.eval_time_limit, skip_render=e.skip_render)
+
+
 def _values_above(level: Level, above: Level, runs_above: Sequence[RunResult]) -> FloatArray:
     """Per-seed V of the level above, shape (n_seeds, S_above)."""
     if level.potential_source == "exact":
+        assert above.mdp is not None  # checked by validate_levels
         v = value_iteration(above.mdp).values
         return np.tile(v, (len(runs_above), 1))
     return np.stack([run.q_passive.max(axis=1) for run in runs_above])
@@ -159,14 +225,17 @@ def train_hierarchy(
     Args:
         levels: most abstract first; each but the first has a mapping to the one before it.
         seeds: one independent run per seed (at every level).
-        workers: threads for the seeds (the kernels release the GIL); default: all cores.
+        workers: threads for the seeds (the kernels release the GIL), processes for a level
+            with an env (the generic path holds it); default: all cores.
         on_level: called with (k, level) before level k is trained (progress reporting).
 
     Returns:
         The :class:`HierarchyResult`.
 
     Raises:
-        AbshapeError: if the mappings do not chain the levels, or a config is invalid.
+        AbshapeError: if the mappings do not chain the levels, or a config is invalid, or the
+            runs of every level and seed cannot fit in memory
+            (:func:`abshape.agents.memory.check_hierarchy_memory`, with the estimate).
     """
     if isinstance(seeds, int | np.integer):
         raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. [{int(seeds)}]")
@@ -174,6 +243,11 @@ def train_hierarchy(
     if not seeds:
         raise AbshapeError("give at least one seed")
     validate_levels(levels)
+    for level in levels:  # a probe env per env level: every refusal before any training
+        if level.env is not None:
+            level.env.check(level.config, level.mdp)
+    # memory over every level and seed, before any training (agents.memory, a lower bound)
+    check_hierarchy_memory(levels, len(seeds), workers)
     runs: list[tuple[RunResult, ...]] = []
     potentials: list[FloatArray | None] = []
     for k, level in enumerate(levels):
@@ -182,6 +256,10 @@ def train_hierarchy(
         level_seeds = [derive_seed(s, k) for s in seeds]
         if k == 0:
             potentials.append(None)
+            if level.env is not None:
+                runs.append(_train_env_level(level, level_seeds, [None] * len(seeds), workers))
+                continue
+            assert level.mdp is not None  # checked by validate_levels
             runs.append(tuple(train_tabular(level.mdp, level.config, level_seeds,
                                             workers=workers)))
             continue
@@ -192,10 +270,15 @@ def train_hierarchy(
         if level.failure_states:
             pots[:, list(level.failure_states)] = 0.0
         potentials.append(pots)
+        if level.env is not None:
+            runs.append(_train_env_level(level, level_seeds, list(pots), workers))
+            continue
+        ground = level.mdp
+        assert ground is not None  # checked by validate_levels
 
         def one(i: int, level: Level = level, pots: FloatArray = pots,
-                level_seeds: list[int] = level_seeds) -> RunResult:
-            return train_tabular(level.mdp, level.config, [level_seeds[i]],
+                level_seeds: list[int] = level_seeds, ground: TabularMDP = ground) -> RunResult:
+            return train_tabular(ground, level.config, [level_seeds[i]],
                                  potential=pots[i], workers=1)[0]
 
         n_threads = max(1, min(len(seeds), workers or available_cores()))

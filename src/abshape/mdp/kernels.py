@@ -74,15 +74,20 @@ def vi_sweep_gauss_seidel(ptr, nxt, prob, rew, term, gamma, n_actions, values, f
 def chain_buffers(n_states, nnz):  # type: ignore[no-untyped-def]
     """Scratch of :func:`reachable_chain_into` for a model with ``nnz`` transition entries.
 
+    ``local`` and ``slot`` start at -1 (read before written); the others are left
+    uninitialised (``np.empty``): :func:`reachable_chain_into` writes every entry it (and
+    :func:`pad_rows`, :func:`chain_horizon_into`) later reads, so a chain of n states touches
+    only the pages it fills, not the whole model's (16M entries at 1e6 cells: 0.6 GB).
+
     Returns:
         ``(local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight, r_pi,
         level_end)`` in the order :func:`reachable_chain_into` takes them.
     """
-    return (np.full(n_states, -1, np.int64), np.zeros(n_states, np.int64),
-            np.full(n_states, -1, np.int64), np.zeros(nnz, np.int64), np.zeros(nnz),
-            np.zeros(nnz), np.zeros(nnz, np.bool_), np.zeros(n_states + 1, np.int64),
-            np.zeros(nnz, np.int64), np.zeros(nnz), np.zeros(n_states),
-            np.zeros(n_states + 1, np.int64))
+    return (np.full(n_states, -1, np.int64), np.empty(n_states, np.int64),
+            np.full(n_states, -1, np.int64), np.empty(nnz, np.int64), np.empty(nnz),
+            np.empty(nnz), np.empty(nnz, np.bool_), np.empty(n_states + 1, np.int64),
+            np.empty(nnz, np.int64), np.empty(nnz), np.empty(n_states),
+            np.empty(n_states + 1, np.int64))
 
 
 @njit(cache=True, nogil=True)
@@ -224,6 +229,7 @@ def _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end):  #
         m = level_end[t] if t < last_level else level_end[last_level]
         c = cur.reshape(-1)  # flat (J, L) pairs, unsigned indices: no sign or stride fix-ups
         o = new.reshape(-1)
+        changed = False
         for s in range(m):
             i = 4 * s
             w0 = weight[i]
@@ -237,9 +243,14 @@ def _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end):  #
             j = (w0 * c[x0] + w1 * c[x1]) + (w2 * c[x2] + w3 * c[x3])
             ln = (w0 * c[x0 + one] + w1 * c[x1 + one]) + (w2 * c[x2 + one] + w3 * c[x3 + one])
             y = np.uint64(2 * s)
-            o[y] = r_pi[s] + gamma * j
-            o[y + one] = 1.0 + ln
+            jv = r_pi[s] + gamma * j
+            lv = 1.0 + ln
+            changed |= (jv != c[y]) | (lv != c[y + one])
+            o[y] = jv
+            o[y + one] = lv
         cur, new = new, cur
+        if not changed:  # a bitwise fixed point: every later step repeats it
+            break
     return cur
 
 
@@ -268,10 +279,21 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
     reads successors at distance <= d + 1, updated at step t + 1) and the early backward steps
     skip the states the start cannot reach in time. ``level_end = [n_states]`` updates all.
 
+    Early stop at a bitwise fixed point: when a backward step leaves every state it updates
+    exactly as the step before left it (J_t = J_{t+1} and L_t = L_{t+1} on the states
+    ``0..m-1`` of step t), every later step computes the same numbers from the same inputs (the
+    states of step t - 1 read only successors among those ``m``), so the loop stops there and
+    the result is bit-identical to running all ``horizon`` steps. The test is ``!=`` on floats:
+    no computed value is -0.0 (a sum r_π + γ Σ ... whose first term, a running sum from +0.0, is
+    never -0.0, and 1 + Σ ...), so equal values are equal bits, and a NaN never stops it. A
+    policy whose chain reaches its goal soon from everywhere stops after about its longest
+    episode plus the steps its values need to settle to the last bit (γ^k below 2^-53 of them);
+    one that loops (L_t grows by 1 per step) runs all ``horizon`` steps, as before.
+
     Returns:
         The buffer holding (J_0, L_0) in its columns 0 and 1 (``cur`` or ``new`` depending on
-        the parity of ``horizon``), valid on its first ``n_states`` rows for a single level
-        (else on the start states).
+        the parity of the number of steps run), valid on its first ``n_states`` rows for a
+        single level (else on the start states).
     """
     for s in range(n_states):
         cur[s, 0] = 0.0
@@ -286,6 +308,7 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
         return _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end)
     for t in range(horizon - 1, -1, -1):
         m = level_end[t] if t < last_level else level_end[last_level]
+        changed = False
         for s in range(m):
             j = 0.0
             ln = 0.0
@@ -294,9 +317,14 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
                 x = succ[i]
                 j += w * cur[x, 0]
                 ln += w * cur[x, 1]
-            new[s, 0] = r_pi[s] + gamma * j
-            new[s, 1] = 1.0 + ln
+            jv = r_pi[s] + gamma * j
+            lv = 1.0 + ln
+            changed |= (jv != cur[s, 0]) | (lv != cur[s, 1])
+            new[s, 0] = jv
+            new[s, 1] = lv
         cur, new = new, cur
+        if not changed:  # a bitwise fixed point: every later step repeats it
+            break
     return cur
 
 

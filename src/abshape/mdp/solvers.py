@@ -264,6 +264,9 @@ def finite_horizon_evaluation(
     """Expected discounted return and E[min(τ, T)] of episodes truncated at ``time_limit``.
 
     The return counts rewards up to the time limit and nothing after it, as a rollout does.
+    Cost: at most S · T state updates; the backward induction stops, bit-identically, once a
+    step changes no state's values (:func:`abshape.mdp.kernels.chain_horizon_into`), so a policy
+    that reaches its goal from everywhere costs about its longest episode's steps, not T.
 
     Example:
         >>> m = TabularMDP.from_transitions(2, 1, [

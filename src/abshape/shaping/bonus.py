@@ -8,6 +8,10 @@ potential of the last state is either
 - **zeroed** (``ZEROED``, return-invariant, Grzes 2017): Φ(s_n) := 0, so F = −Φ(s_{n-1}) and the
   shaped return is G − Φ(s_0).
 
+One end mode serves every end unless a truncation (the time limit reached without terminating)
+is given its own (``truncation_end_mode``); failures are terminations, whose states get Φ = 0
+upstream (``Level.failure_states``).
+
 The function is compiled with numba so the training kernels call this very definition; it is an
 ordinary callable from Python too.
 """
@@ -29,10 +33,16 @@ EndMode = Literal["kept", "zeroed"]
 _MODES = {"kept": KEPT, "zeroed": ZEROED}
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def shaping_bonus(potential_tm1: float, potential_t: float, gamma: float, episode_end: bool,
-                  end_mode: int) -> float:
+                  end_mode: int, truncated: bool = False, truncation_end_mode: int = -1
+                  ) -> float:
     """F = γ Φ(s_t) − Φ(s_{t-1}) (Eq. 1), with Φ(s_t) := 0 at an episode end in zeroed mode.
+
+    The end mode is ``end_mode`` at a termination, and at a truncation ``truncation_end_mode``
+    where it is given (>= 0), else ``end_mode`` too. Inlined into its callers
+    (``inline="always"``; see :func:`abshape.agents.kernels.q_step`); from Python it is an
+    ordinary compiled function.
 
     Args:
         potential_tm1: Φ(s_{t-1}), the potential of the state the action was taken in.
@@ -40,33 +50,42 @@ def shaping_bonus(potential_tm1: float, potential_t: float, gamma: float, episod
         gamma: the level's discount γ.
         episode_end: whether s_t ends the episode (terminated or truncated).
         end_mode: ``KEPT`` (0) or ``ZEROED`` (1).
+        truncated: the episode ended at its time limit without terminating (an episode that
+            terminates at its last allowed step terminated: ``end_mode`` applies).
+        truncation_end_mode: ``KEPT``, ``ZEROED`` or -1 (the default: ``end_mode``).
 
     Example:
         >>> round(shaping_bonus(0.5, 0.8, 0.9, False, KEPT), 6)
         0.22
         >>> shaping_bonus(0.5, 0.8, 0.9, True, ZEROED)
         -0.5
+        >>> round(shaping_bonus(0.5, 0.8, 0.9, True, ZEROED, True, KEPT), 6)  # a time limit
+        0.22
     """
-    if episode_end and end_mode == ZEROED:
+    mode = truncation_end_mode if truncated and truncation_end_mode >= 0 else end_mode
+    if episode_end and mode == ZEROED:
         return -potential_tm1
     return gamma * potential_t - potential_tm1
 
 
 def shaping_bonus_array(potential_tm1: Any, potential_t: Any, gamma: float,
-                        episode_end: bool, end_mode: int) -> Any:
+                        episode_end: bool, end_mode: int, truncated: bool = False,
+                        truncation_end_mode: int = -1) -> Any:
     """:func:`shaping_bonus` over arrays of transitions (numpy), from the very same source.
 
     ``potential_tm1`` and ``potential_t`` are arrays (one entry per transition) and
-    ``episode_end`` one flag for all of them; the arithmetic is :func:`shaping_bonus`'s own
-    (its Python source), so a model-level computation (e.g. the biased MDP of Def. 1) adds to
-    each reward the same F, bit for bit, as the learners do per step.
+    ``episode_end`` (and ``truncated``) one flag for all of them; the arithmetic is
+    :func:`shaping_bonus`'s own (its Python source), so a model-level computation (e.g. the
+    biased MDP of Def. 1) adds to each reward the same F, bit for bit, as the learners do per
+    step.
 
     Example:
         >>> import numpy as np
         >>> shaping_bonus_array(np.array([0.5, 1.0]), np.array([0.8, 0.0]), 0.9, False, KEPT)
         array([ 0.22, -1.  ])
     """
-    return shaping_bonus.py_func(potential_tm1, potential_t, gamma, episode_end, end_mode)
+    return shaping_bonus.py_func(potential_tm1, potential_t, gamma, episode_end, end_mode,
+                                 truncated, truncation_end_mode)
 
 
 def end_mode_code(mode: str) -> int:

@@ -26,10 +26,14 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         gamma: discount of the learner (the bonus must use the learner's γ).
         end_mode: ``"kept"`` (biased, the paper's) or ``"zeroed"`` (return-invariant) potential
             at episode ends, terminated or truncated alike.
+        potential_factory: ``potential_factory(env) -> Φ`` (a function of the observation, or
+            an array as ``potential``), called after every reset with the wrapped env: Φ per
+            episode, for layouts generated anew at each reset; give ``potential=None`` then.
 
     Raises:
-        AbshapeError: for γ outside [0, 1], an unknown end mode, or a potential array that does
-            not fit the observation space or holds NaN.
+        AbshapeError: for γ outside [0, 1], an unknown end mode, a potential array that does
+            not fit the observation space or holds NaN, or not exactly one of ``potential`` and
+            ``potential_factory``.
 
     ``info`` gains ``raw_reward``, ``potential`` (Φ(s')) and ``shaping_bonus`` (F).
 
@@ -43,25 +47,39 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         (0.06, 0.0)
     """
 
-    def __init__(self, env: gym.Env[Any, Any], potential: Callable[[Any], float] | np.ndarray,
-                 gamma: float, end_mode: str = "kept") -> None:
+    def __init__(self, env: gym.Env[Any, Any],
+                 potential: Callable[[Any], float] | np.ndarray | None,
+                 gamma: float, end_mode: str = "kept", *,
+                 potential_factory: Callable[[gym.Env[Any, Any]], Any] | None = None) -> None:
         super().__init__(env)
         if not 0.0 <= gamma <= 1.0:
             raise AbshapeError(f"gamma is {gamma}; it must be in [0, 1]")
-        if callable(potential):
-            self._potential: Callable[[Any], float] = potential
-        else:
-            self._potential = _table_potential(env.observation_space, potential)
+        if (potential is None) == (potential_factory is None):
+            raise AbshapeError("give potential or potential_factory (with potential=None), "
+                               "exactly one")
+        if potential_factory is not None and not callable(potential_factory):
+            raise AbshapeError("potential_factory must be a callable of the env returning Φ")
+        self._factory = potential_factory
+        self._potential: Callable[[Any], float] = _no_potential
+        if potential is not None:
+            self._potential = self._as_potential(potential)
         self.gamma = float(gamma)
         self.end_mode = end_mode_code(end_mode)
         self._last_potential = 0.0
+
+    def _as_potential(self, potential: Any) -> Callable[[Any], float]:
+        if callable(potential):
+            return potential
+        return _table_potential(self.env.observation_space, potential)
 
     def _phi(self, obs: Any) -> float:
         return potential_value(self._potential, obs)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        """Reset and remember Φ(s_0)."""
+        """Reset (and build this episode's Φ, with a ``potential_factory``); remember Φ(s_0)."""
         obs, info = self.env.reset(**kwargs)
+        if self._factory is not None:
+            self._potential = self._as_potential(self._factory(self.env))
         self._last_potential = self._phi(obs)
         info["potential"] = self._last_potential
         return obs, info
@@ -75,6 +93,11 @@ class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
         self._last_potential = phi_next
         info = dict(info, raw_reward=float(reward), potential=phi_next, shaping_bonus=bonus)
         return obs, float(reward) + bonus, terminated, truncated, info
+
+
+def _no_potential(obs: Any) -> float:
+    """Φ before the first reset of a wrapper with a ``potential_factory``."""
+    raise AbshapeError("PotentialShaping with a potential_factory: call reset() first")
 
 
 def _table_potential(space: gym.Space[Any], potential: Any) -> Callable[[Any], float]:

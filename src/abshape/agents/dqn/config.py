@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from abshape.core import AbshapeError
+from abshape.validation import check_choice, check_int, check_number
 
 _END_MODES = ("kept", "zeroed")
 
@@ -107,38 +108,24 @@ class DQNConfig:
         positive = ("total_steps", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                     "target_update_interval", "eval_episodes", "num_threads", "log_every")
         for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise AbshapeError(f"DQNConfig.{name} is {value!r}; it must be an integer >= 1")
+            check_int(f"DQNConfig.{name}", getattr(self, name), 1, compact=True)
         for name in ("learning_starts", "eval_every"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise AbshapeError(f"DQNConfig.{name} is {value!r}; it must be an integer >= 0")
+            check_int(f"DQNConfig.{name}", getattr(self, name), 0, compact=True)
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise AbshapeError(f"DQNConfig.hidden is {self.hidden}; give one or more sizes >= 1")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise AbshapeError(f"DQNConfig.gamma is {self.gamma}; it must be in [0, 1]")
+        check_number("DQNConfig.gamma", self.gamma, 0, 1, verb="be in")
         for name in ("lr", "adam_eps", "huber_delta"):
-            if not getattr(self, name) > 0.0:
-                raise AbshapeError(f"DQNConfig.{name} is {getattr(self, name)}; it must be > 0")
+            check_number(f"DQNConfig.{name}", getattr(self, name), 0, lo_open=True)
         if self.max_grad_norm is not None and not self.max_grad_norm > 0.0:
             raise AbshapeError(f"DQNConfig.max_grad_norm is {self.max_grad_norm}; use > 0 or None")
         for name in ("epsilon_start", "epsilon_end", "epsilon_decay_fraction"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise AbshapeError(
-                    f"DQNConfig.{name} is {getattr(self, name)}; it must be in [0, 1]")
-        if self.passive_cql_alpha < 0.0:
-            raise AbshapeError(
-                f"DQNConfig.passive_cql_alpha is {self.passive_cql_alpha}; it must be >= 0")
-        if self.evaluate not in ("active", "passive"):
-            raise AbshapeError(
-                f"DQNConfig.evaluate is {self.evaluate!r}; use 'active' or 'passive'")
+            check_number(f"DQNConfig.{name}", getattr(self, name), 0, 1, verb="be in")
+        check_number("DQNConfig.passive_cql_alpha", self.passive_cql_alpha, 0)
+        check_choice("DQNConfig.evaluate", self.evaluate, ("active", "passive"))
         if self.evaluate == "passive" and not self.passive:
             raise AbshapeError("DQNConfig.evaluate is 'passive' but passive is False; "
                                "set passive=True to train a passive network")
-        if self.end_mode not in _END_MODES:
-            raise AbshapeError(
-                f"DQNConfig.end_mode is {self.end_mode!r}; use 'kept' or 'zeroed'")
+        check_choice("DQNConfig.end_mode", self.end_mode, _END_MODES)
 
     @property
     def n_networks(self) -> int:

@@ -1,0 +1,560 @@
+"""``abshape reproduce envs``: the method on envs users bring, against the learners they use.
+
+The experiment of issue 11 (item 6), built on :func:`abshape.experiments.envs.train_on_env`
+(the exact models, abstractions, checks and exact success of ``abshape env``):
+
+- **MiniGrid** FourRooms, MultiRoom-N4-S5, DoorKey-8x8 and LavaGapS7 (layout seed 0), with
+  MiniGrid's own goal reward 1 - 0.9 t / max_steps (``goal_reward="minigrid"``: the tabular
+  learners train on the live env, the generic path): Q-learning; ``ours`` (active-passive
+  shaped by the room abstraction, ``--potential-scale auto``: Φ = 1 at the goal states);
+  ``ours, scale`` (Φ times MiniGrid's smallest goal reward, 0.1) and ``ours, Φ unscaled``
+  (``none``): the reward-scale check measured; SB3 PPO and DQN without and with
+  :class:`~abshape.shaping.PotentialShaping` (Φ of ours' abstract level, ``auto``).
+- **Toy-text** FrozenLake 8x8 (slippery) and Taxi, with Q-learning and ``ours`` with the
+  potential kept at every end (the paper's rule), zeroed at every end, and per kind (kept at
+  the goal, zeroed at failures, truncation on its own mode: :data:`PER_KIND_TRUNCATION`).
+
+Every curve runs :data:`SEEDS` seeds. Success is exact (the greedy policy's probability of
+reaching a goal within the time limit, computed on the model) at every evaluation; the CI is a
+bootstrap 95% CI of the IQM of the steps to 90% success (:func:`abshape.experiments.stats.iqm_ci`;
+a seed that never stays at 90% counts as worse than any that does), or to 90% of the optimal
+success where no policy reaches 0.9 (slippery FrozenLake).
+
+Resume: one file per run, ``OUT/envs/runs/ENV/CURVE/seed-NNNN.npz``, written atomically by
+:func:`abshape.experiments.results.save_run`, its metadata holding the SHA-256 of the run's
+settings (``key``: env, learner, options, steps, seed). A rerun skips every run whose file
+holds the same key, by :func:`abshape.experiments.runner.finished` (the tabular sweeps' rule:
+``on_change="error"`` refuses a file of other settings, ``"rerun"`` retrains it).
+
+Outputs: ``OUT/envs/summary.json``, one plot per env (``OUT/envs/ENV.png``/``.svg``: success
+against steps, mean ± std band per curve) and ``OUT/envs/section.md``, the report's section.
+
+SB3's budget (:data:`SB3_STEPS`). Stable-Baselines3 ran at 200-900 steps/s per core on these
+envs (measured on the shared 2-core machine, :data:`SB3_MEASURED_STEPS_PER_S`): its one-hot
+input of a Discrete observation has 1040 (FourRooms) to 9210 (DoorKey) columns, and its
+per-step overhead is about 1-2 ms even on LavaGap's 90 states. 4 envs x 4 SB3 curves x 10 seeds
+= 160 runs: at those rates 3000 steps per run take about 24 minutes of one core, and the whole
+experiment about 35 minutes; the tabular learners get 200k steps.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import time
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from abshape.core import AbshapeError, progress_bar
+from abshape.experiments.config import config_hash
+from abshape.experiments.results import atomic_write_json, atomic_write_text, load_arrays, save_run
+from abshape.experiments.runner import ON_CHANGE, finished, out_lock
+from abshape.experiments.stats import (
+    curve_mean_std,
+    iqm_ci,
+    mean_std,
+    probability_of_improvement_ci,
+)
+from abshape.experiments.validate import check_choice, check_int
+
+SEEDS = 10
+"""Seeds per curve (``--runs``)."""
+
+TABULAR_STEPS = 200_000
+"""Env steps per run of the tabular learners (Q-learning, ours)."""
+
+SB3_STEPS = 3_000
+"""Env steps per SB3 run: the budget that fits the experiment into ~35 min of one core."""
+
+SB3_MEASURED_STEPS_PER_S: dict[str, tuple[int, int]] = {
+    "MiniGrid-FourRooms-v0": (802, 890), "MiniGrid-MultiRoom-N4-S5-v0": (206, 213),
+    "MiniGrid-DoorKey-8x8-v0": (206, 331), "MiniGrid-LavaGapS7-v0": (556, 535)}
+"""SB3 (PPO, DQN) training steps/s per core, measured before choosing :data:`SB3_STEPS`
+(``abshape env ENV --learner sb3-ppo|sb3-dqn``, 3000-5000 steps, shared 2-core machine)."""
+
+EVALUATIONS = 50
+"""Evaluations per tabular run (SB3: :data:`SB3_EVALUATIONS`)."""
+
+SB3_EVALUATIONS = 10
+
+MINIGRID_ENVS: tuple[str, ...] = ("MiniGrid-FourRooms-v0", "MiniGrid-MultiRoom-N4-S5-v0",
+                                  "MiniGrid-DoorKey-8x8-v0", "MiniGrid-LavaGapS7-v0")
+TOY_TEXT_ENVS: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+    ("FrozenLake-v1", (("is_slippery", True), ("map_name", "8x8"))),
+    ("Taxi-v4", ()))
+"""FrozenLake 8x8 slippery, and Taxi (``Taxi-v4``: Gymnasium 1.x's id of Taxi-v3)."""
+
+PER_KIND_TRUNCATION: str | None = "zeroed"
+"""The truncation end mode of the ``per-kind`` curves
+(:attr:`abshape.agents.config.TabularConfig.truncation_end_mode`): the potential kept at the
+goal, zeroed at failures (their states' Φ = 0) and zeroed at truncations. None would treat a
+truncation as the goal's end (kept)."""
+
+VERSION = 1
+"""Part of every run's key: raise it when a run's meaning changes."""
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One curve of the experiment: a learner with its options on one env.
+
+    Attributes:
+        env: the Gymnasium id.
+        env_kwargs: ``gym.make`` keyword arguments, as sorted pairs.
+        name: the curve's name within the env (a file-name-safe word).
+        label: the legend's text.
+        learner: :data:`abshape.experiments.envs.LEARNERS`' name.
+        steps: env steps per run.
+        options: further keyword arguments of :func:`abshape.experiments.envs.plan_env_run`,
+            as sorted pairs.
+        baseline: the curve this one is compared with (None: a baseline itself).
+    """
+
+    env: str
+    env_kwargs: tuple[tuple[str, Any], ...]
+    name: str
+    label: str
+    learner: str
+    steps: int
+    options: tuple[tuple[str, Any], ...] = ()
+    baseline: str | None = None
+
+    def spec(self, seed: int) -> dict[str, Any]:
+        """The settings of one run (its key is their SHA-256)."""
+        steps = self.steps
+        evals = SB3_EVALUATIONS if self.learner.startswith("sb3-") else EVALUATIONS
+        return {"version": VERSION, "env": self.env, "env_kwargs": dict(self.env_kwargs),
+                "learner": self.learner, "steps": steps, "seed": int(seed),
+                "eval_every": max(1, math.ceil(steps / evals)), "options": dict(self.options)}
+
+
+def experiment_curves(tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_STEPS,
+                      envs: Sequence[str] | None = None) -> tuple[Curve, ...]:
+    """Every curve of the experiment (``envs``: only those env ids).
+
+    Example:
+        >>> [c.name for c in experiment_curves(envs=["FrozenLake-v1"])]
+        ['q_learning', 'ours_kept', 'ours_zeroed', 'ours_per_kind']
+    """
+    out: list[Curve] = []
+    own = (("goal_reward", "minigrid"),)
+    for env in MINIGRID_ENVS:
+        out += [
+            Curve(env, (), "q_learning", "Q-learning", "q_learning", tabular_steps, own),
+            Curve(env, (), "ours", "ours (Φ = 1 at the goal: auto)", "ours", tabular_steps,
+                  (*own, ("potential_scale", "auto")), "q_learning"),
+            Curve(env, (), "ours_scaled", "ours, Φ x min goal reward (scale)", "ours",
+                  tabular_steps, (*own, ("potential_scale", "scale")), "q_learning"),
+            Curve(env, (), "ours_unscaled", "ours, Φ unscaled (none)", "ours", tabular_steps,
+                  (*own, ("potential_scale", "none")), "q_learning"),
+        ]
+        for algo in ("ppo", "dqn"):
+            learner = f"sb3-{algo}"
+            out += [
+                Curve(env, (), learner, f"SB3 {algo.upper()}", learner, sb3_steps,
+                      (*own, ("shaping", False))),
+                Curve(env, (), f"{learner}_shaped", f"SB3 {algo.upper()} + PotentialShaping",
+                      learner, sb3_steps, (*own, ("potential_scale", "auto")), learner),
+            ]
+    per_kind: tuple[tuple[str, Any], ...] = (("end_mode", "kept"),
+                                             ("failure_end_mode", "zeroed"))
+    if PER_KIND_TRUNCATION is not None:  # the hook: truncation on its own mode
+        per_kind = (*per_kind, ("truncation_end_mode", PER_KIND_TRUNCATION))
+    for env, kwargs in TOY_TEXT_ENVS:
+        out += [
+            Curve(env, kwargs, "q_learning", "Q-learning", "q_learning", tabular_steps),
+            Curve(env, kwargs, "ours_kept", "ours, Φ kept at every end (paper)", "ours",
+                  tabular_steps, (("end_mode", "kept"), ("failure_end_mode", "kept")),
+                  "q_learning"),
+            Curve(env, kwargs, "ours_zeroed", "ours, Φ zeroed at every end", "ours",
+                  tabular_steps, (("end_mode", "zeroed"),), "q_learning"),
+            Curve(env, kwargs, "ours_per_kind", "ours, per kind (goal kept, failure and "
+                  "truncation zeroed)",
+                  "ours", tabular_steps, per_kind, "q_learning"),
+        ]
+    if envs is not None:
+        known = sorted({c.env for c in out})
+        for e in envs:
+            if e not in known:
+                raise AbshapeError(f"envs: {e!r} is not in the experiment; choose from "
+                                   f"{', '.join(known)}")
+        out = [c for c in out if c.env in envs]
+    return tuple(out)
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)
+
+
+def _run_path(fig_dir: Path, curve: Curve, seed: int) -> Path:
+    return fig_dir / "runs" / _slug(curve.env) / curve.name / f"seed-{seed:04d}.npz"
+
+
+def run_one(spec: dict[str, Any]) -> dict[str, Any]:
+    """Train one run of the experiment (a pool task): the :class:`EnvResult`'s dict.
+
+    One seed, one worker; the plan's warnings (the checks) are recorded in ``warnings``.
+    """
+    from abshape.experiments.envs import plan_env_run, train_on_env
+
+    options = dict(spec["options"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the plan's checks are in the result's "warnings"
+        plan = plan_env_run(spec["env"], env_kwargs=dict(spec["env_kwargs"]),
+                            learner=spec["learner"], steps=spec["steps"], seeds=[spec["seed"]],
+                            eval_every=spec["eval_every"], workers=1, **options)
+        return train_on_env(plan).to_dict()
+
+
+def _save(path: Path, key: str, spec: dict[str, Any], result: dict[str, Any]) -> None:
+    arrays = {"eval_steps": np.asarray(result["eval_steps"], dtype=np.int64),
+              "success": np.asarray(result["success_curves"][0], dtype=np.float64)}
+    save_run(path, arrays, {"key": key, "spec": spec, "result": result})
+
+
+def _load(path: Path) -> dict[str, Any]:
+    from abshape.experiments.results import meta_from_arrays
+
+    meta = meta_from_arrays(load_arrays(path), path)
+    result = meta.get("result")
+    if not isinstance(result, dict):
+        raise AbshapeError(f"{path} holds no result; delete it to retrain")
+    return result
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    # spawn: no fork of a process that holds numba/torch threads
+    return ProcessPoolExecutor(max_workers=workers,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
+def _cost(curve: Curve) -> float:
+    """A rough training time, to start the longest runs first."""
+    if curve.learner.startswith("sb3-"):
+        ppo, dqn = SB3_MEASURED_STEPS_PER_S.get(curve.env, (500, 500))
+        return curve.steps / (ppo if curve.learner == "sb3-ppo" else dqn)
+    return curve.steps / (7e4 if curve.env.startswith("MiniGrid") else 1e6)
+
+
+# ----------------------------------------------------------------------------- summary
+def _curve_summary(curve: Curve, results: list[dict[str, Any]], threshold_key: str
+                   ) -> dict[str, Any]:
+    steps = results[0]["eval_steps"]
+    matrix = np.array([r["success_curves"][0] for r in results], dtype=np.float64)
+    mean, std = curve_mean_std(matrix)
+    finals = [float(r["success_rate"]) for r in results]
+    reach = [r[threshold_key][0] for r in results]
+    return {
+        "label": curve.label, "learner": curve.learner, "steps": curve.steps,
+        "options": dict(curve.options), "baseline": curve.baseline,
+        "seeds": [int(r["seeds"][0]) for r in results],
+        "final_success": mean_std(finals), "final_success_per_seed": finals,
+        "steps_to_threshold": reach,
+        "reached": int(sum(x is not None for x in reach)),
+        "steps_to_threshold_iqm": iqm_ci(reach),
+        "steps_per_s": mean_std([float(r["steps_per_s"]) for r in results]),
+        "train_s": float(sum(float(r["wall_s"]) for r in results)),
+        "eval_s": float(sum(float(r["eval_s"]) for r in results)),
+        "potential_scale": results[0]["potential_scale"],
+        "warnings": sorted({w for r in results for w in r["warnings"]}),
+        "eval_steps": list(steps), "success_mean": mean.tolist(), "success_std": std.tolist(),
+    }
+
+
+def _compare(env: dict[str, Any], shaped: str, base: str) -> dict[str, Any]:
+    a, b = env["curves"][shaped], env["curves"][base]
+    fa, fb = a["final_success"]["mean"], b["final_success"]["mean"]
+    n = len(a["steps_to_threshold"])
+    if a["reached"] == 0 and b["reached"] == 0:
+        verdict = "helps" if fa > fb + 0.05 else "does not help"
+        why = "neither stays at the threshold"
+        p = {"p": 0.5, "ci_low": 0.5, "ci_high": 0.5}
+    else:
+        p = probability_of_improvement_ci(a["steps_to_threshold"], b["steps_to_threshold"])
+        verdict = ("helps" if p["ci_low"] > 0.5 else "hurts" if p["ci_high"] < 0.5
+                   else "does not help")
+        why = (f"P(faster) {p['p']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]")
+    text = (f"{env['env']}: {a['label']} vs {b['label']}: {verdict} ({why}; reached "
+            f"{a['reached']}/{n} vs {b['reached']}/{n}; final success {fa:.3f} vs {fb:.3f})")
+    return {"shaped": shaped, "baseline": base, "verdict": verdict,
+            "probability_of_improvement": p, "text": text}
+
+
+def summarize(fig_dir: Path, curves: Sequence[Curve], seeds: Sequence[int]) -> dict[str, Any]:
+    """The summary of the run files on disk.
+
+    A curve with a run missing (an interrupted experiment) is left out and listed under
+    ``missing``; rerunning the experiment trains only what is missing.
+    """
+    envs: dict[str, dict[str, Any]] = {}
+    missing = [f"{c.env}/{c.name}" for c in curves
+               if not all(_run_path(fig_dir, c, s).exists() for s in seeds)]
+    for env in dict.fromkeys(c.env for c in curves):
+        mine = [c for c in curves if c.env == env and f"{c.env}/{c.name}" not in missing]
+        if not mine:
+            continue
+        results = {c.name: [_load(_run_path(fig_dir, c, s)) for s in seeds] for c in mine}
+        first = results[mine[0].name][0]
+        optimal = float(first["optimal_success_rate"])
+        key = "steps_to_90pct_success" if optimal >= 0.9 else "steps_to_90pct_of_optimal"
+        entry: dict[str, Any] = {
+            "env": env, "env_kwargs": dict(mine[0].env_kwargs), "n_states": first["n_states"],
+            "abstract_states": first["abstract_states"], "time_limit": first["time_limit"],
+            "optimal_success_rate": optimal, "metric": key,
+            "threshold": 0.9 if optimal >= 0.9 else 0.9 * optimal,
+            "goal_reward_range": first.get("goal_reward_range"),
+            "curves": {c.name: _curve_summary(c, results[c.name], key) for c in mine}}
+        pairs = [(c.name, c.baseline) for c in mine
+                 if c.baseline is not None and c.baseline in entry["curves"]]
+        for fix in ("ours", "ours_scaled"):  # the reward-scale fixes against none
+            if fix in entry["curves"] and "ours_unscaled" in entry["curves"]:
+                pairs.append((fix, "ours_unscaled"))
+        entry["comparisons"] = [_compare(entry, a, b) for a, b in pairs if b is not None]
+        envs[env] = entry
+    return {"envs": envs, "missing": missing}
+
+
+# ----------------------------------------------------------------------------- plots
+def _plot_env(entry: dict[str, Any], fig_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    from abshape.experiments.plots import save_figure
+
+    curves = entry["curves"]
+    tabular = [n for n, c in curves.items() if not c["learner"].startswith("sb3-")]
+    sb3 = [n for n, c in curves.items() if c["learner"].startswith("sb3-")]
+    groups = [g for g in (tabular, sb3) if g]
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4), squeeze=False)
+    for ax, names in zip(axes[0], groups, strict=True):
+        for name in names:
+            c = curves[name]
+            x = np.asarray(c["eval_steps"], dtype=float)
+            m = np.asarray(c["success_mean"], dtype=float)
+            s = np.asarray(c["success_std"], dtype=float)
+            ax.plot(x, m, label=c["label"])
+            ax.fill_between(x, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1), alpha=0.2)
+        ax.axhline(entry["optimal_success_rate"], color="k", ls=":", lw=1,
+                   label="optimal within the time limit")
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("greedy success (exact)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k"))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{entry['env']}: mean ± std over {len(next(iter(curves.values()))['seeds'])}"
+                 " seeds", fontsize=10)
+    fig.tight_layout()
+    return [str(p) for p in save_figure(fig, fig_dir / _slug(entry["env"]))]
+
+
+# ----------------------------------------------------------------------------- section
+def _fmt_steps(ci: dict[str, Any]) -> str:
+    def one(v: float | None) -> str:
+        return "never" if v is None else f"{v / 1000:.0f}k" if v >= 1000 else f"{v:.0f}"
+
+    return f"{one(ci['iqm'])} [{one(ci['ci_low'])}, {one(ci['ci_high'])}]"
+
+
+def section_markdown(summary: dict[str, Any]) -> str:
+    """``OUT/envs/section.md``: the report's section (markdown, included verbatim)."""
+    s = summary["settings"]
+    lines = [
+        "## Envs users bring: MiniGrid and toy-text (`abshape reproduce envs`)", "",
+        f"{s['runs']} seeds per curve. Success is exact: the greedy policy's probability of "
+        "reaching a goal within the time limit, computed on the env's exact model (never any "
+        "termination). The steps to 90% are the first evaluation from which success stays at "
+        "90% (or, where no policy reaches 0.9, at 90% of the optimum) to the end; the table "
+        "gives their IQM with a bootstrap 95% CI (a seed that never gets there counts as worse "
+        "than any that does; `never` where the IQM is such a seed). MiniGrid pays its own goal "
+        "reward, 1 − 0.9·t/max_steps (layout seed 0; the tabular learners train on the live "
+        "env). `ours` is active-passive Q-learning shaped by the abstract level's values "
+        "(rooms in MiniGrid, quadrants in FrozenLake, taxi quadrant × passenger in Taxi).", "",
+        f"Budgets: {s['tabular_steps'] // 1000}k steps per tabular run, "
+        f"{s['sb3_steps']} per SB3 run. SB3 is slow here: measured "
+        + ", ".join(f"{e.removeprefix('MiniGrid-')} {p}/{d}"
+                    for e, (p, d) in SB3_MEASURED_STEPS_PER_S.items())
+        + f" steps/s (PPO/DQN, one core), so the {s['sb3_runs']} SB3 runs of "
+        f"{s['sb3_steps']} steps take about {s['sb3_estimate_s'] / 60:.0f} minutes of one "
+        "core at those rates: the budget is "
+        "what fits the whole experiment into ~35 minutes, not what SB3 needs to solve these "
+        "envs (typically 10⁵–10⁶ steps). The SB3 rows say what shaping does in the first "
+        f"{s['sb3_steps']} steps, nothing more.", ""]
+    for entry in summary["envs"].values():
+        kw = entry["env_kwargs"]
+        name = entry["env"] + (f" {kw}" if kw else "")
+        lines += [f"### {name}", "",
+                  f"{entry['n_states']} states, {entry['abstract_states']} abstract states, "
+                  f"time limit {entry['time_limit']}, optimal success "
+                  f"{entry['optimal_success_rate']:.3f}; threshold "
+                  f"{entry['threshold']:.3g}.", "",
+                  "| curve | final success | stays ≥ threshold | IQM steps to threshold "
+                  "[95% CI] | steps/s |", "|---|---|---|---|---|"]
+        for c in entry["curves"].values():
+            f = c["final_success"]
+            n = len(c["seeds"])
+            lines.append(f"| {c['label']} | {f['mean']:.3f} ± {f['std']:.3f} | "
+                         f"{c['reached']}/{n} | {_fmt_steps(c['steps_to_threshold_iqm'])} | "
+                         f"{c['steps_per_s']['mean']:,.0f} |")
+        checks = [(c["label"], w) for c in entry["curves"].values() for w in c["warnings"]]
+        if checks:
+            lines += ["", "Checks warned about before training:", ""]
+            lines += [f"- {label}: {w}" for label, w in checks]
+        lines += ["", f"![{entry['env']}]({_slug(entry['env'])}.png)", ""]
+    comps = [c for e in summary["envs"].values() for c in e["comparisons"]]
+    not_help = [c for c in comps if c["verdict"] != "helps"]
+    helps = [c for c in comps if c["verdict"] == "helps"]
+    lines += [f"Shaping helps in {len(helps)} of {len(comps)} comparisons (P(faster) with its "
+              "95% CI above 0.5); in the others it does not help or hurts.", "",
+              "### Where shaping does not help", ""]
+    lines += [f"- {c['text']}" for c in not_help] or ["- nowhere in this experiment"]
+    lines += ["", "### Where it helps", ""]
+    lines += [f"- {c['text']}" for c in helps] or ["- nowhere in this experiment"]
+    if summary.get("missing"):
+        lines += ["", f"**Incomplete**: {len(summary['missing'])} curves are not finished and "
+                  "are left out (rerun the command: it resumes): "
+                  + ", ".join(summary["missing"]) + "."]
+    t = summary["timing"]
+    runs = [h for h in [*t.get("history", []), t] if h.get("runs_trained", 0) > 0]
+    wall = sum(float(h.get("total_wall_s", 0.0)) for h in runs)
+    lines += ["", f"Wall time {wall / 60:.1f} min with {s['workers']} workers, over "
+              f"{len(runs)} invocation(s) that trained runs ({sum(h['runs_trained'] for h in runs)}"
+              f" runs); the runs' own wall times (training and evaluation) sum to "
+              f"{t['train_s'] / 60:.1f} minutes.", ""]
+    if PER_KIND_TRUNCATION is None:
+        lines += ["`per kind` keeps the potential at the goal and zeroes it at failures; a "
+                  "truncation is treated as the goal's end.", ""]
+    else:
+        lines += [f"`per kind` keeps the potential at the goal, zeroes it at failures, and "
+                  f"gives truncations their own end mode: {PER_KIND_TRUNCATION}.", ""]
+    return "\n".join(lines)
+
+
+def _history(path: Path) -> list[dict[str, Any]]:
+    """The timings of the earlier invocations into this folder (from its last summary)."""
+    import json
+
+    try:
+        old = json.loads(path.read_text())["timing"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    earlier = list(old.pop("history", []))
+    return [*earlier, {k: old[k] for k in ("runs_trained", "runs_skipped", "total_wall_s")
+                       if k in old}]
+
+
+# ----------------------------------------------------------------------------- the driver
+def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
+             workers: int | None = None, progress: bool = True, on_change: str = "error",
+             *, tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_STEPS,
+             envs: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run (or resume) the experiment and write ``OUT/envs/``: summary, plots, section.
+
+    Args:
+        out: the results folder.
+        runs: seeds per curve (seeds 0..runs-1).
+        workers: parallel runs (processes; default: all cores); 1 runs in this process.
+        progress: show a progress bar on stderr.
+        on_change: ``"error"`` or ``"rerun"`` for run files made with other settings.
+        tabular_steps: env steps of a tabular run.
+        sb3_steps: env steps of an SB3 run.
+        envs: only these env ids (default: all six).
+
+    Returns:
+        The summary (also ``OUT/envs/summary.json``).
+
+    Raises:
+        AbshapeError: for bad arguments (before any training), or a run file of other
+            settings with ``on_change="error"``.
+    """
+    from abshape.core import available_cores
+
+    t_start = time.perf_counter()
+    check_int("run_envs: runs", runs, 1)
+    check_int("run_envs: tabular_steps", tabular_steps, 1)
+    check_int("run_envs: sb3_steps", sb3_steps, 1)
+    if workers is not None:
+        check_int("run_envs: workers", workers, 1)
+    check_choice("on_change", on_change, ON_CHANGE)
+    curves = experiment_curves(tabular_steps, sb3_steps, envs)
+    if any(c.learner.startswith("sb3-") for c in curves):
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError:
+            raise AbshapeError("reproduce envs needs Stable-Baselines3 and MiniGrid: pip "
+                               "install 'abshape[minigrid,sb3]'") from None
+    n_workers = int(workers or available_cores())
+    seeds = list(range(runs))
+    fig_dir = Path(out) / "envs"
+    with out_lock(Path(out)):
+        from abshape.experiments.results import remove_temporaries
+
+        remove_temporaries(fig_dir)
+        todo: list[tuple[Curve, int, str, dict[str, Any]]] = []
+        skipped = 0
+        for c in curves:
+            for s in seeds:
+                spec = c.spec(s)
+                key = config_hash(spec)
+                if finished(_run_path(fig_dir, c, s), key, on_change):
+                    skipped += 1
+                else:
+                    todo.append((c, s, key, spec))
+        # the cheapest curves first, each curve's seeds together: an interrupted experiment
+        # has as many complete curves as it can (the summary shows those; a rerun resumes)
+        order = {c: i for i, c in enumerate(curves)}
+        todo.sort(key=lambda t: (_cost(t[0]), order[t[0]], t[1]))
+        bar = progress_bar(len(todo), "envs", "run") if progress and todo else None
+        t0 = time.perf_counter()
+        try:
+            if n_workers == 1 or len(todo) <= 1:
+                for c, s, key, spec in todo:
+                    _save(_run_path(fig_dir, c, s), key, spec, run_one(spec))
+                    if bar is not None:
+                        bar.update(1)
+            elif todo:
+                with _pool(min(n_workers, len(todo))) as pool:
+                    futures = {pool.submit(run_one, spec): (c, s, key, spec)
+                               for c, s, key, spec in todo}
+                    from concurrent.futures import as_completed
+
+                    for fut in as_completed(futures):
+                        c, s, key, spec = futures[fut]
+                        _save(_run_path(fig_dir, c, s), key, spec, fut.result())
+                        if bar is not None:
+                            bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        train_wall = time.perf_counter() - t0
+        summary = summarize(fig_dir, curves, seeds)
+        train_s = sum(c["train_s"] + c["eval_s"] for e in summary["envs"].values()
+                      for c in e["curves"].values())
+        summary["settings"] = {"runs": runs, "tabular_steps": tabular_steps,
+                               "sb3_steps": sb3_steps, "workers": n_workers,
+                               "sb3_measured_steps_per_s": SB3_MEASURED_STEPS_PER_S,
+                               "per_kind_truncation": PER_KIND_TRUNCATION,
+                               "sb3_runs": sum(runs for c in curves
+                                               if c.learner.startswith("sb3-")),
+                               "sb3_estimate_s": sum(runs * _cost(c) for c in curves
+                                                     if c.learner.startswith("sb3-")),
+                               "envs": list(summary["envs"])}
+        summary["timing"] = {"runs_trained": len(todo), "runs_skipped": skipped,
+                             "train_wall_s": train_wall, "train_s": train_s,
+                             "total_wall_s": time.perf_counter() - t_start,
+                             "history": _history(fig_dir / "summary.json")}
+        summary["plots"] = {env: _plot_env(e, fig_dir) for env, e in summary["envs"].items()}
+        summary["timing"]["total_wall_s"] = time.perf_counter() - t_start
+        atomic_write_json(fig_dir / "summary.json", summary)
+        atomic_write_text(fig_dir / "section.md", section_markdown(summary))
+    return summary
