@@ -123,7 +123,9 @@ def test_model_arrays_are_the_former_conversion_bit_for_bit():
         order = np.lexsort((-prob, pair))
         m = model_arrays(mdp)
         assert m.ptr is mdp.ptr and m.initial is mdp.initial
-        for got, want in ((m.nxt, nxt[order]), (m.prob, prob[order]), (m.rew, rew[order]),
+        # successors as int32 (every state fits), the same numbers
+        for got, want in ((m.nxt, nxt[order].astype(np.int32)), (m.prob, prob[order]),
+                          (m.rew, rew[order]),
                           (m.term, term[order]), (m.cum, cumulative_probs(ptr, prob[order]))):
             assert np.array_equal(got, want) and got.dtype == want.dtype
         assert m.cum[ptr[1:] - 1].tolist() == [1.0] * (ptr.size - 1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from importlib.util import find_spec
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -301,3 +303,31 @@ def test_a_potential_built_at_every_reset() -> None:
                       potential_factory=factory)
     with pytest.raises(AbshapeError, match="potential_factory returned a bad potential"):
         train_generic(ModelEnv(mdp), cfg, 0, mdp=mdp, potential_factory=lambda env: [0.0])
+
+
+# --- the live MiniGrid env: Q-learning there learns the exact model's values
+
+
+@pytest.mark.skipif(find_spec("minigrid") is None, reason="needs abshape[minigrid]")
+def test_q_learning_on_the_live_minigrid_env_reaches_the_models_values() -> None:
+    """LavaGapS7 (layout 0, constant goal reward): the generic path's table reaches V*.
+
+    The control of the collapse seen with MiniGrid's own reward (``--goal-reward minigrid``,
+    1 - 0.9 t / max_steps, 200k steps: greedy success 1.0 then 0.0 on every seed): the same
+    env, loop, reset and truncation bootstrap with a stationary goal reward learn
+    max_a Q(start, a) = V*(start) of value iteration on the exact model, and the greedy policy
+    succeeds, so the collapse comes from the time-dependent reward, not the path.
+    """
+    from abshape.experiments.envs import greedy_success, load_env_model, success_mdp
+
+    model = load_env_model("MiniGrid-LavaGapS7-v0")
+    v_start = float(value_iteration(model.mdp).values[0])
+    assert v_start == pytest.approx(0.99 ** 10)  # 11 actions to the goal
+    cfg = TabularConfig("q_learning", 60_000, model.time_limit, eval_every=20_000,
+                        eval_episodes=0, exact_eval=True)
+    success = success_mdp(model)
+    for seed in (0, 1):
+        run = train_generic(model.make_env(), cfg, seed, mdp=success, gamma=0.99)
+        assert float(run.q_passive[0].max()) == pytest.approx(v_start, abs=1e-3)
+        assert greedy_success(success, run.q_passive, model.time_limit) == 1.0
+        assert run.exact_return[-1] == 1.0

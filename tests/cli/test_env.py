@@ -507,3 +507,80 @@ def test_a_truncation_end_mode_of_its_own_changes_only_truncations(capsys):
     assert envs._tabular_configs(plan)[1].truncation_end_mode == "zeroed"
     with pytest.raises(AbshapeError, match="--truncation-end-mode"):
         envs.plan_env_run("FrozenLake-v1", truncation_end_mode="sometimes")
+
+
+# ----------------------------------------------------------------------------- --abstract-model
+def _same_mdp(a, b) -> bool:
+    return (a.n_states == b.n_states and a.n_actions == b.n_actions and a.gamma == b.gamma
+            and all(np.array_equal(getattr(a, f), getattr(b, f))
+                    for f in ("ptr", "next_state", "prob", "reward", "terminated", "initial")))
+
+
+FROZENLAKE_4X4_QUADRANTS = [0, 0, 1, 1, 0, 0, 1, 1, 2, 2, 3, 3, 2, 2, 3, 4]  # goal: state 15
+
+
+@pytest.mark.parametrize("slippery", [False, True])
+def test_the_induced_abstract_level_is_the_model_induced_from_the_ground(slippery):
+    from abshape.abstraction import induced_abstract_mdp, partition_abstract_mdp
+    from abshape.mdp import TabularMDP, value_iteration
+
+    kwargs = {"is_slippery": slippery}
+    plan = envs.plan_env_run("FrozenLake-v1", env_kwargs=kwargs, abstract_model="induced",
+                             steps=1000, seeds=[0])
+    ground = TabularMDP.from_gymnasium(gym.make("FrozenLake-v1", **kwargs), 0.99)
+    goals = np.arange(16) == 15
+    expected = induced_abstract_mdp(ground, FROZENLAKE_4X4_QUADRANTS, 0.9, goals=goals)
+    a = plan.abstraction
+    assert a.model == "induced" and a.labels.tolist() == FROZENLAKE_4X4_QUADRANTS
+    assert _same_mdp(a.mdp, expected)
+    v = value_iteration(expected).values
+    assert np.array_equal(a.potential, v[FROZENLAKE_4X4_QUADRANTS])
+    # the flag changes the model: the neighbour model of the same partition is another MDP
+    neighbours = partition_abstract_mdp(ground, FROZENLAKE_4X4_QUADRANTS, 0.1, 0.9, goals=goals)
+    assert not _same_mdp(a.mdp, neighbours)
+    default = envs.plan_env_run("FrozenLake-v1", env_kwargs=kwargs, steps=1000, seeds=[0])
+    assert default.abstraction.model == "neighbours"
+    assert _same_mdp(default.abstraction.mdp, neighbours)
+
+
+def test_abstract_model_neighbours_is_the_default_and_induced_trains(capsys):
+    args = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--steps", "2000",
+            "--seeds", "1")
+    default = run_json(capsys, *args)
+    explicit = run_json(capsys, *args, "--abstract-model", "neighbours")
+    induced = run_json(capsys, *args, "--abstract-model", "induced")
+    for out in (default, explicit, induced):
+        for key in TIMING:
+            out.pop(key)
+    assert default == explicit and default["abstract_model"] == "neighbours"
+    assert induced["abstract_model"] == "induced" and induced["abstract_states"] == 5
+    assert {k for k in default if default[k] != induced[k]} <= {
+        "abstract_model", "success_rate", "success_rate_per_seed", "steps_to_90pct_success",
+        "steps_to_90pct_of_optimal", "success_curves", "goal_reward_vs_potential",
+        "failure_terminations", "warnings"}
+
+
+def test_a_bad_abstract_model_is_refused(capsys):
+    assert main(["env", "FrozenLake-v1", "--abstract-model", "exact"]) == 2  # by argparse
+    err = capsys.readouterr().err
+    assert "argument --abstract-model: invalid choice: 'exact'" in err and err.count("\n") == 1
+    with pytest.raises(AbshapeError, match="--abstract-model 'exact': use neighbours"):
+        envs.plan_env_run("NoSuchEnv-v0", abstract_model="exact")  # before loading the env
+
+
+def test_an_induced_model_over_its_budget_is_one_line_before_any_work(tmp_path, capsys,
+                                                                      monkeypatch):
+    from abshape.abstraction import induced
+
+    def no_model(*a, **k):
+        raise AssertionError("built the induced model despite its cost")
+
+    monkeypatch.setattr(induced, "induced_abstract_mdp", no_model)
+    path = tmp_path / "singletons.json"
+    path.write_text(json.dumps(list(range(500))))  # Taxi: one block per state
+    assert main(["env", "Taxi-v4", "--abstraction", str(path), "--abstract-model",
+                 "induced"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("abshape env: error:")
+    assert "the induced model of 500 blocks on 500 states costs 250000 block solves" in err
+    assert "--abstract-model neighbours" in err

@@ -296,6 +296,46 @@ def test_fast_env_gives_the_plain_trajectories(env_id: str, kwargs: dict, models
         MiniGridIndexEnv(_make(env_id, **kwargs), index).step(0)
 
 
+@needs_minigrid
+def test_training_env_with_minigrids_own_reward_is_the_model() -> None:
+    """``--goal-reward minigrid``: the live training env, transition by transition, is the model.
+
+    Random episodes through the fast reset (``set_state(base, 0)``), lava, the goal and the time
+    limit: s' and ``terminated`` are the exact model's, the reward is MiniGrid's formula
+    1 - 0.9 t / max_steps on the goal entries (t counted from the reset) and 0 elsewhere, and
+    ``truncated`` holds exactly at t = T. (The generic path's Q-learning collapse on LavaGapS7
+    with this reward is Q-learning's, not the env's: no transition differs.)
+    """
+    from abshape.experiments.envs import load_env_model
+
+    model = load_env_model("MiniGrid-LavaGapS7-v0", goal_reward="minigrid")
+    mdp, T = model.mdp, model.time_limit
+    max_steps = 4 * 7 * 7  # LavaGapEnv's own limit, 4 size^2
+    assert T == max_steps == 196
+    greedy = value_iteration(mdp).q_values.argmax(axis=1)
+    env = model.make_env()
+    rng = np.random.default_rng(0)
+    ends = {"goal": 0, "lava": 0, "limit": 0}
+    for episode in range(60):
+        s, _ = env.reset(seed=episode)
+        assert s == 0
+        kind = episode % 3  # 0: never forward (to the limit); 1: half optimal; 2: random
+        for t in range(1, T + 1):
+            a = int(rng.choice([0, 1, 3, 4, 5, 6])) if kind == 0 else \
+                int(greedy[s]) if kind == 1 and rng.random() < 0.5 else int(rng.integers(7))
+            s2, r, terminated, truncated, _ = env.step(a)
+            k = s * 7 + a
+            assert (s2, terminated) == (int(mdp.next_state[k]), bool(mdp.terminated[k]))
+            goal = bool(model.goal[k])
+            assert float(r) == pytest.approx(1 - 0.9 * t / max_steps if goal else 0.0, abs=1e-12)
+            assert truncated == (t == T)
+            if terminated or truncated:
+                ends["goal" if goal else "lava" if terminated else "limit"] += 1
+                break
+            s = s2
+    assert min(ends.values()) > 0, ends
+
+
 # ---------------------------------------------------------------------------- errors
 @needs_minigrid
 @pytest.mark.parametrize("env_id", ["MiniGrid-DoorKey-8x8-v0", "MiniGrid-MultiRoom-N4-S5-v0"])

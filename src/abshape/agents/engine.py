@@ -73,7 +73,8 @@ from abshape.shaping.bonus import end_mode_code
 
 __all__ = ["EXACT_EVAL_BUDGET", "DelayedParams", "EvalScratch", "Model", "ModelArrays",
            "RunSettings", "cached_model_arrays", "check_potential", "eval_scratch",
-           "exact_eval_cost", "exact_greedy_value", "model_arrays", "train_tabular"]
+           "exact_eval_cost", "exact_greedy_value", "index_dtype", "model_arrays",
+           "train_tabular"]
 
 
 class Model(NamedTuple):
@@ -82,7 +83,7 @@ class Model(NamedTuple):
     Attributes:
         ptr: (S·A + 1,) the entries of pair ``s * A + a`` are ``ptr[sa]:ptr[sa + 1]``.
         cum: per entry, the running sum of its pair's probabilities (last entry exactly 1).
-        nxt: per entry, the successor.
+        nxt: per entry, the successor (int32 where the states fit: :func:`index_dtype`).
         prob: per entry, its probability (sorted decreasing within a pair).
         rew: per entry, the reward.
         term: per entry, whether it terminates.
@@ -190,9 +191,17 @@ def model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     ``exact`` False leaves the sorted ``prob`` out (an empty array): only the exact
     evaluation reads it, sampling reads ``cum``; a run with ``exact_eval`` False then writes a
     fifth less (:func:`cached_model_arrays` adds it when a later call evaluates exactly).
+
+    The sorted successors are int32 where the states fit (:func:`index_dtype`; the same
+    numbers, so the same results): 4 bytes less per entry to write. Most of a first
+    conversion is the first touch of its fresh pages, not the pass (1e6 cells, 15.8M entries:
+    the pass 0.105 s on touched pages; the first touch of its ~300 MB adds 0.05-0.35 s,
+    varying with what the machine did before, e.g. more after value iteration), so what it
+    writes is what it costs.
     """
     ptr, nxt, prob, rew, term = mdp.kernel_arrays()
-    nxt_s, prob_s, rew_s, term_s, cum = _entry_buffers(nxt, prob, rew, term, exact)
+    nxt_s, prob_s, rew_s, term_s, cum = _entry_buffers(nxt, prob, rew, term, exact,
+                                                       index_dtype(mdp.n_states))
     _sort_entries_into(ptr, nxt, prob, rew, term, nxt_s, prob_s, rew_s, term_s, cum, exact)
     init_cum = np.cumsum(mdp.initial)
     init_cum[-1] = 1.0
@@ -200,14 +209,26 @@ def model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
                  np.ascontiguousarray(mdp.initial))
 
 
+def index_dtype(n_states: int) -> type[np.signedinteger]:
+    """The dtype of the engine's successor indices: int32 if every state fits, else int64.
+
+    Example:
+        >>> index_dtype(1_000_000).__name__, index_dtype(2**31).__name__
+        ('int32', 'int64')
+    """
+    return np.int32 if int(n_states) <= np.iinfo(np.int32).max else np.int64
+
+
 def _entry_buffers(nxt: np.ndarray, prob: np.ndarray, rew: np.ndarray, term: np.ndarray,
-                   exact: bool = True) -> tuple[np.ndarray, ...]:
+                   exact: bool = True, nxt_dtype: type | None = None) -> tuple[np.ndarray, ...]:
     """Empty (numpy-allocated) arrays for the sorted entries and their running sums.
 
-    ``exact`` False: an empty ``prob`` (see :func:`model_arrays`).
+    ``exact`` False: an empty ``prob`` (see :func:`model_arrays`); ``nxt_dtype``: the
+    successors' dtype (None: that of ``nxt``).
     """
     n = prob.shape[0]
-    return (np.empty(n, nxt.dtype), np.empty(n if exact else 0, prob.dtype),
+    return (np.empty(n, nxt.dtype if nxt_dtype is None else nxt_dtype),
+            np.empty(n if exact else 0, prob.dtype),
             np.empty(n, rew.dtype), np.empty(n, term.dtype), np.empty(n, np.float64))
 
 

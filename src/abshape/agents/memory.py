@@ -112,7 +112,8 @@ def estimate_training_bytes(n_states: int, n_actions: int, nnz: int, total_steps
     scratch = 2 * S * A * 8 + 12 * S * 8 + K * (5 * 8 + 1) if exact_eval else 0
     logs = evaluations * EVAL_ROW_BYTES + episodes * EPISODE_KEPT_BYTES
     growing = evaluations * EVAL_ROW_BYTES + (3 * episodes * EPISODE_ROW_BYTES) // 2
-    model = K * (4 * 8 + 1) + (S * A + 1) * 8 + 2 * S * 8
+    # the engine's model: per entry cum, prob, reward (float64), successor (int32), terminated
+    model = K * (3 * 8 + 4 + 1) + (S * A + 1) * 8 + 2 * S * 8
     per_run = tables + scratch + growing
     kept = tables + logs
     w = min(int(workers), int(n_seeds))

@@ -42,7 +42,7 @@ def _goal_reward(text: str) -> float | str:
 
 def register(sub: Any) -> None:
     """Add the ``env`` command."""
-    from abshape.experiments.envs import LEARNERS, SUPPORTED
+    from abshape.experiments.envs import ABSTRACT_MODELS, LEARNERS, SUPPORTED
 
     p = sub.add_parser(
         "env",
@@ -66,6 +66,11 @@ def register(sub: Any) -> None:
                    help="rooms (from the walls), quadrants (of the grid; Taxi: taxi quadrant x "
                         "passenger), or a file with one block per state (JSON list or "
                         "integers); default rooms where the env has walls, else quadrants")
+    p.add_argument("--abstract-model", choices=ABSTRACT_MODELS, default="neighbours",
+                   help="the abstraction's abstract MDP: neighbours (default; 'go to a "
+                        "neighbouring block', failure 0.1) or induced (induced from the ground "
+                        "model: 'go to block j' runs the ground's option until it leaves the "
+                        "block; refused where blocks² solves are too many)")
     p.add_argument("--learner", choices=LEARNERS, default="ours",
                    help="ours (default), q_learning, delayed_q, sb3-dqn, sb3-ppo (the SB3 ones "
                         "shaped with ours' potential)")
@@ -125,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
         time_limit=args.time_limit, eval_every=args.eval_every, end_mode=args.end_mode,
         workers=args.workers, failure_end_mode=args.failure_end_mode,
         goal_reward=args.goal_reward, potential_scale=args.potential_scale,
-        shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode)
+        shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
+        abstract_model=args.abstract_model)
     if args.analyze_only:
         report = env_checks(plan)
         print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
@@ -139,7 +145,9 @@ def run(args: argparse.Namespace) -> int:
     reached = [s for s in r.steps_to_90pct_success if s is not None]
     out = sys.stdout
     print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}, abstraction "
-          f"{r.abstraction} ({r.abstract_states} blocks): {len(r.seeds)} seeds x {r.steps} "
+          f"{r.abstraction} ({r.abstract_states} blocks"
+          f"{', induced model' if r.abstract_model == 'induced' else ''}): "
+          f"{len(r.seeds)} seeds x {r.steps} "
           f"steps in {r.wall_s:.2f} s ({r.steps_per_s / 1e6:.2f}M steps/s)", file=out)
     print(f"  success within {r.time_limit} steps (greedy, exact)  {r.success_rate:.3f} "
           f"(per seed {', '.join(f'{x:.3f}' for x in r.success_rate_per_seed)})", file=out)

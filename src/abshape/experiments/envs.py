@@ -10,10 +10,12 @@ One path from an env id to a result (:func:`train_on_env`):
    state index (MiniGrid through :class:`~abshape.envs.minigrid.MiniGridIndexEnv`).
 2. **The abstraction** (:func:`build_abstraction`): a partition of the model's states, and its
    "go to a neighbouring block" MDP (:func:`abshape.abstraction.partition_abstract_mdp`, failure
-   0.1, γ 0.9, the paper's room MDP). ``rooms``: the map's rooms (abshape grids: the map's own
-   regions, the paper's; MiniGrid: rooms segmented from the grid by
-   :func:`abshape.abstraction.find_rooms`, doors being doorways and lava walls, split at doors,
-   times the events: the state of each door locked at the start and whether a key is carried).
+   0.1, γ 0.9, the paper's room MDP), or with ``--abstract-model induced`` the model the ground
+   induces on the blocks (:func:`abshape.abstraction.induced_abstract_mdp`). ``rooms``: the
+   map's rooms (abshape grids: the map's own regions, the paper's; MiniGrid: rooms segmented
+   from the grid by :func:`abshape.abstraction.find_rooms`, doors being doorways and lava
+   walls, split at doors, times the events: the state of each door locked at the start and
+   whether a key is carried).
    ``quadrants``: the four quadrants of the free cells, with the goal cells a block of their own
    (Assumption 4); Taxi: the taxi's quadrant x the passenger's phase (waiting, in the taxi),
    plus one block for a delivered passenger. ``FILE``: a partition of the model's states.
@@ -96,6 +98,18 @@ ABSTRACT_STEPS = 50_000
 """The abstract level: the paper's room MDP (failure 0.1, γ 0.9, time limit 30), learnt by
 Q-learning for 50k steps (Fig. 3b's)."""
 
+ABSTRACT_MODELS: tuple[str, ...] = ("neighbours", "induced")
+"""``--abstract-model``: the abstract MDP of the partition, ``neighbours`` ("go to a neighbouring
+block", :func:`abshape.abstraction.partition_abstract_mdp`, the default) or ``induced`` (induced
+from the ground model, :func:`abshape.abstraction.induced.induced_abstract_mdp`)."""
+
+INDUCED_MAX_PAIRS = 16_384
+INDUCED_MAX_WORK = 100_000_000
+"""The induced model's budget, checked before it is built (:func:`induced_cost`): at most
+``INDUCED_MAX_PAIRS`` (block, target) pairs, B², one sparse solve each, and at most
+``INDUCED_MAX_WORK`` ground transition entries visited, B x the ground's entries (one value
+iteration on the ground per target block, then the options' outcomes)."""
+
 DEFAULT_EVALUATIONS = 50
 """Evaluations per run when no evaluation interval is given."""
 
@@ -153,7 +167,19 @@ class EnvModel:
 
 
 MINIGRID_REWARD = "minigrid"
-"""``--goal-reward minigrid``: MiniGrid's own goal reward, 1 - 0.9 t / max_steps."""
+"""``--goal-reward minigrid``: MiniGrid's own goal reward, 1 - 0.9 t / max_steps.
+
+The step count t is not in the state, so a tabular learner's goal entry averages what arrivals at
+all times paid, and with a slow ε decay that estimate is noisy (arrivals at t = 20-190 pay
+0.91-0.13) against an action gap of about (1 - γ) V per step. Plain Q-learning can then unlearn a
+solved layout: LavaGapS7, layout 0, 200k steps (ε at 0.76 still at 48k), seeds 0-4 reach greedy
+success 1.0 by 12k-28k and are at 0.0 from 44k-56k to the end, while a constant goal reward of
+0.15, 0.6 or 1 on the same live env stays solved. When a few late arrivals drop Q(s, forward into
+the goal) below the turns and no-ops at s, the greedy policy stops entering the goal, later
+arrivals come later still and pay less, and the stale values of the turns and no-ops (bootstrapped
+only from each other) fall by only α (1 - γ) per update. Q-learning's behaviour, not the env's:
+the live env's transitions are the model's (tests/envs/test_minigrid.py).
+"""
 
 
 def minigrid_goal_reward_range(max_steps: int, time_limit: int) -> tuple[float, float]:
@@ -494,14 +520,17 @@ class EnvAbstraction:
     Attributes:
         name: ``rooms``, ``quadrants`` or the partition file's path.
         labels: the block of each ground state.
-        mdp: the "go to a neighbouring block" MDP (failure 0.1, γ 0.9).
+        mdp: the abstract MDP (γ 0.9): "go to a neighbouring block" (failure 0.1) or the model
+            induced from the ground (``model``).
         potential: Φ = V* of ``mdp`` ∘ φ over the ground states (the checks' potential).
+        model: which abstract MDP ``mdp`` is, one of :data:`ABSTRACT_MODELS`.
     """
 
     name: str
     labels: IntArray
     mdp: TabularMDP
     potential: FloatArray
+    model: str = "neighbours"
 
     @property
     def n_blocks(self) -> int:
@@ -634,16 +663,47 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
     return _compact(lab)
 
 
-def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0) -> EnvAbstraction:
+def check_abstract_model(abstract_model: str) -> None:
+    """Refuse an ``--abstract-model`` that is not one of :data:`ABSTRACT_MODELS`."""
+    if abstract_model not in ABSTRACT_MODELS:
+        raise AbshapeError(f"--abstract-model {abstract_model!r}: use neighbours (the default) "
+                           f"or induced{did_you_mean(abstract_model, ABSTRACT_MODELS)}")
+
+
+def induced_cost(mdp: TabularMDP, n_blocks: int) -> tuple[int, int]:
+    """The induced model's cost on ``mdp`` with ``n_blocks`` blocks: (pairs, entries visited).
+
+    B² (block, target) pairs, one sparse solve on the block each, and B x the ground's
+    transition entries (a value iteration on the ground for every target's option, then the
+    outcomes of the options of every block). :func:`build_abstraction` refuses more than
+    :data:`INDUCED_MAX_PAIRS` or :data:`INDUCED_MAX_WORK`.
+
+    Example:
+        >>> induced_cost(load_env_model("FrozenLake-v1").mdp, 5)
+        (25, 740)
+    """
+    return n_blocks * n_blocks, n_blocks * int(mdp.next_state.size)
+
+
+def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
+                      abstract_model: str = "neighbours") -> EnvAbstraction:
     """The abstraction ``spec`` (``rooms``, ``quadrants`` or a partition file) of ``model``.
 
     Raises:
         AbshapeError: for an abstraction the env does not fit (rooms without walls, quadrants
-            without a grid), a file with the wrong number of states, or a partition that mixes
-            goal and non-goal states (Assumption 4).
+            without a grid), a file with the wrong number of states, a partition that mixes
+            goal and non-goal states (Assumption 4), an unknown ``abstract_model``, or an
+            induced model over its budget (:func:`induced_cost`).
+
+    ``abstract_model``: ``neighbours`` (default), the paper's "go to a neighbouring block" MDP
+    (:func:`abshape.abstraction.partition_abstract_mdp`, failure 0.1, γ 0.9), or ``induced``,
+    the "go to block j" MDP induced from the ground model, its options run until they leave the
+    block (:func:`abshape.abstraction.induced.induced_abstract_mdp`, γ 0.9, starts uniform in
+    each block, the goal states ``model.goal_states``).
 
     ``scale`` multiplies the abstract MDP's goal reward, so its values and Φ
-    (:func:`potential_scale_for`).
+    (:func:`potential_scale_for`). The induced model's rewards are the ground's own (those of
+    the transitions that end the options), already on the ground's scale: give it 1.
 
     Example:
         FrozenLake 4x4: four quadrants and the goal cell.
@@ -653,7 +713,9 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0) -> EnvAbst
         (5, [[0, 0, 1, 1], [0, 0, 1, 1], [2, 2, 3, 3], [2, 2, 3, 4]])
     """
     from abshape.abstraction import partition_abstract_mdp
+    from abshape.abstraction.induced import induced_abstract_mdp
 
+    check_abstract_model(abstract_model)
     if spec == "quadrants":
         labels = _quadrant_labels(model)
     elif spec == "rooms":
@@ -664,8 +726,20 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0) -> EnvAbst
         raise AbshapeError(f"--abstraction {spec!r} is neither {' nor '.join(ABSTRACTIONS)} "
                            f"nor a file{did_you_mean(spec, ABSTRACTIONS)}")
     try:
-        amdp = partition_abstract_mdp(model.mdp, labels, ABSTRACT_FAIL_PROB, ABSTRACT_GAMMA,
-                                      goals=model.goal_states)
+        if abstract_model == "induced":
+            n_blocks = int(labels.max()) + 1
+            pairs, work = induced_cost(model.mdp, n_blocks)
+            if pairs > INDUCED_MAX_PAIRS or work > INDUCED_MAX_WORK:
+                raise AbshapeError(
+                    f"the induced model of {n_blocks} blocks on {model.mdp.n_states} states "
+                    f"costs {pairs} block solves and {work:.3g} transition visits (at most "
+                    f"{INDUCED_MAX_PAIRS} and {INDUCED_MAX_WORK:.3g}): use fewer blocks or "
+                    "--abstract-model neighbours")
+            amdp = induced_abstract_mdp(model.mdp, labels, ABSTRACT_GAMMA,
+                                        goals=model.goal_states)
+        else:
+            amdp = partition_abstract_mdp(model.mdp, labels, ABSTRACT_FAIL_PROB, ABSTRACT_GAMMA,
+                                          goals=model.goal_states)
     except AbshapeError as err:
         raise AbshapeError(f"--abstraction {spec}: {err}") from None
     if scale != 1.0:
@@ -673,7 +747,8 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0) -> EnvAbst
                           amdp.reward * scale, amdp.terminated, amdp.initial, amdp.gamma,
                           amdp.state_names, amdp.action_names)
     values = value_iteration(amdp).values
-    return EnvAbstraction(spec, labels, amdp, np.asarray(values[labels], dtype=np.float64))
+    return EnvAbstraction(spec, labels, amdp, np.asarray(values[labels], dtype=np.float64),
+                          abstract_model)
 
 
 # ----------------------------------------------------------------------------- checks
@@ -882,6 +957,7 @@ class EnvResult:
         layout_seed: MiniGrid's layout seed (None elsewhere).
         learner: the learner's name (:data:`LEARNERS`).
         abstraction: the abstraction's name (its potential shapes ``ours`` and SB3).
+        abstract_model: its abstract MDP, ``neighbours`` or ``induced`` (:data:`ABSTRACT_MODELS`).
         seeds: the seeds, one run each.
         steps: ground env steps per seed.
         time_limit: the ground time limit.
@@ -942,6 +1018,7 @@ class EnvResult:
     failure_states: int = 0
     potential_scale: float = 1.0
     goal_reward_range: tuple[float, float] | None = None
+    abstract_model: str = "neighbours"
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -951,6 +1028,7 @@ class EnvResult:
         return {
             "env": self.env, "env_kwargs": self.env_kwargs, "layout_seed": self.layout_seed,
             "learner": self.learner, "abstraction": self.abstraction,
+            "abstract_model": self.abstract_model,
             "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
             "gamma": self.gamma, "end_mode": self.end_mode,
             "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
@@ -1074,7 +1152,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  workers: int | None = None, failure_end_mode: str = "zeroed",
                  goal_reward: float | str | None = None,
                  potential_scale: str = "auto", shaping: bool = True,
-                 truncation_end_mode: str | None = None) -> EnvPlan:
+                 truncation_end_mode: str | None = None,
+                 abstract_model: str = "neighbours") -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -1082,11 +1161,14 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     :class:`~abshape.shaping.PotentialShaping` (their baseline; ``ours`` is shaped by
     definition, its unshaped baseline is ``q_learning``). ``truncation_end_mode``: the potential
     at a truncation (``kept``, ``zeroed``; None: ``end_mode``'s), ``ours`` on the compiled path
-    (:attr:`abshape.agents.config.TabularConfig.truncation_end_mode`).
+    (:attr:`abshape.agents.config.TabularConfig.truncation_end_mode`). ``abstract_model``: the
+    abstract MDP, ``neighbours`` (default) or ``induced`` (:func:`build_abstraction`; its rewards
+    are the ground's, so ``--potential-scale scale`` leaves it as it is: factor 1).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
     """
+    check_abstract_model(abstract_model)
     if learner not in LEARNERS:
         raise AbshapeError(f"--learner {learner!r} is not one of {', '.join(LEARNERS)}"
                            f"{did_you_mean(learner, LEARNERS)}")
@@ -1124,7 +1206,9 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                            "another learner")
     if abstraction is None:
         abstraction = "rooms" if model.grid is not None else "quadrants"
-    abst = build_abstraction(model, abstraction, scale)
+    if abstract_model == "induced":
+        scale = 1.0  # the induced model pays the ground's own rewards
+    abst = build_abstraction(model, abstraction, scale, abstract_model)
     shaped = learner in ("ours", "sb3-dqn", "sb3-ppo") and shaping
     failing: tuple[int, ...] = ()
     if shaped and end_mode == "kept" and failure_end_mode == "zeroed":
@@ -1459,7 +1543,8 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         wall_s=wall, eval_s=eval_s, warnings=plan.checks.warnings, checks=plan.checks,
         success_definition=_success_definition(model),
         failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
-        failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range)
+        failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range,
+        abstract_model=plan.abstraction.model)
 
 
 # ----------------------------------------------------------------------------- the checks alone
