@@ -9,7 +9,7 @@ spec and seed, so results are identical whatever the backend, the worker count o
 from __future__ import annotations
 
 import multiprocessing as mp
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import (
     Executor,
     Future,
@@ -17,11 +17,15 @@ from concurrent.futures import (
     ThreadPoolExecutor,
     as_completed,
 )
+from typing import TypeVar
 
 import numpy as np
 
 from abshape.core import AbshapeError, available_cores
 from abshape.experiments.tasks import RunTask, execute_spec, run_arrays
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 BACKENDS = ("local", "ray")
 POOLS = ("thread", "process")
@@ -45,24 +49,40 @@ def _executor(pool: str, workers: int) -> Executor:
     raise AbshapeError(f"pool is {pool!r}; use one of {POOLS}")
 
 
-def run_local(tasks: Sequence[RunTask], workers: int | None = None, pool: str = DEFAULT_POOL,
-              ) -> Iterator[tuple[RunTask, dict[str, np.ndarray]]]:
-    """Run ``tasks`` on a local pool of ``workers`` (default: all cores)."""
+def _run_task(task: RunTask) -> dict[str, np.ndarray]:
+    return run_task_arrays(task.spec)
+
+
+def run_pool(tasks: Sequence[T], work: Callable[[T], R], workers: int | None = None,
+             pool: str = DEFAULT_POOL) -> Iterator[tuple[T, R]]:
+    """Run ``work(task)`` for every task on a local pool; yield ``(task, result)`` as each ends.
+
+    The one local pool: :func:`run_local` (the runner's tasks) and experiments whose worker
+    returns more than a run file's arrays (``abshape reproduce scaling``'s per-level timings,
+    ``abshape reproduce envs``' results).
+    ``work`` must be a module-level function for ``pool="process"``.
+    """
     if not tasks:
         return
     n = min(workers or available_cores(), len(tasks))
     if n < 1:
         raise AbshapeError(f"workers is {workers}; give at least 1")
     ex = _executor(pool, n)
-    futures: dict[Future[dict[str, np.ndarray]], RunTask] = {}
+    futures: dict[Future[R], T] = {}
     try:
         for t in tasks:
-            futures[ex.submit(run_task_arrays, t.spec)] = t
+            futures[ex.submit(work, t)] = t
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     finally:
         # On Ctrl-C or an error, drop the queue; running threads finish their current run.
         ex.shutdown(wait=False, cancel_futures=True)
+
+
+def run_local(tasks: Sequence[RunTask], workers: int | None = None, pool: str = DEFAULT_POOL,
+              ) -> Iterator[tuple[RunTask, dict[str, np.ndarray]]]:
+    """Run ``tasks`` on a local pool of ``workers`` (default: all cores)."""
+    return run_pool(tasks, _run_task, workers, pool)
 
 
 def run_tasks(tasks: Sequence[RunTask], backend: str = "local", workers: int | None = None,

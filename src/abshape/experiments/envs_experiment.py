@@ -40,12 +40,10 @@ experiment about 35 minutes; the tabular learners get 200k steps.
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import time
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from abshape.core import AbshapeError, progress_bar
+from abshape.experiments.backends import run_pool
 from abshape.experiments.config import config_hash
 from abshape.experiments.results import atomic_write_json, atomic_write_text, load_arrays, save_run
 from abshape.experiments.runner import ON_CHANGE, finished, out_lock
@@ -229,10 +228,8 @@ def _load(path: Path) -> dict[str, Any]:
     return result
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
-    # spawn: no fork of a process that holds numba/torch threads
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
+def _run_todo(item: tuple[Curve, int, str, dict[str, Any]]) -> dict[str, Any]:
+    return run_one(item[3])
 
 
 def _cost(curve: Curve) -> float:
@@ -522,17 +519,13 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
                     _save(_run_path(fig_dir, c, s), key, spec, run_one(spec))
                     if bar is not None:
                         bar.update(1)
-            elif todo:
-                with _pool(min(n_workers, len(todo))) as pool:
-                    futures = {pool.submit(run_one, spec): (c, s, key, spec)
-                               for c, s, key, spec in todo}
-                    from concurrent.futures import as_completed
-
-                    for fut in as_completed(futures):
-                        c, s, key, spec = futures[fut]
-                        _save(_run_path(fig_dir, c, s), key, spec, fut.result())
-                        if bar is not None:
-                            bar.update(1)
+            else:
+                # processes: SB3 and the generic loop hold the GIL
+                for (c, s, key, spec), result in run_pool(todo, _run_todo, n_workers,
+                                                          "process"):
+                    _save(_run_path(fig_dir, c, s), key, spec, result)
+                    if bar is not None:
+                        bar.update(1)
         finally:
             if bar is not None:
                 bar.close()

@@ -59,7 +59,6 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -976,30 +975,23 @@ class _Progress:
     train_wall_s: float = 0.0
 
 
+def _execute_task(task: ScalingTask) -> dict[str, np.ndarray]:
+    return execute(task.spec)
+
+
 def _train_pending(pending: Sequence[ScalingTask], fig_dir: Path, workers: int, bar: Any,
                    stats: _Progress) -> None:
+    from abshape.experiments.backends import run_pool
     from abshape.experiments.results import save_run
 
-    if not pending:
-        return
     start = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=min(workers, len(pending)),
-                            thread_name_prefix="abshape-scaling") as pool:
-        futures: dict[Future[dict[str, np.ndarray]], ScalingTask] = {
-            pool.submit(execute, t.spec): t for t in pending}
-        try:
-            for fut in as_completed(futures):
-                t = futures[fut]
-                meta = {"key": t.key, "figure": FIGURE, "curve": t.curve, "index": t.index,
-                        "seed": t.seed, "doors": t.doors, "side": t.side,
-                        "spec": t.spec.to_json()}
-                save_run(fig_dir / t.relpath(), fut.result(), meta=meta)
-                stats.trained += 1
-                if bar is not None:
-                    bar.update(1)
-        finally:
-            for f in futures:
-                f.cancel()
+    for t, arrays in run_pool(pending, _execute_task, workers, "thread"):
+        meta = {"key": t.key, "figure": FIGURE, "curve": t.curve, "index": t.index,
+                "seed": t.seed, "doors": t.doors, "side": t.side, "spec": t.spec.to_json()}
+        save_run(fig_dir / t.relpath(), arrays, meta=meta)
+        stats.trained += 1
+        if bar is not None:
+            bar.update(1)
     stats.train_wall_s += time.perf_counter() - start
 
 
