@@ -15,8 +15,10 @@ Per size:
   kernels loaded): the cost of the call up to the first step (checks, the model's conversion to
   the engine's arrays, logs, scratch, tables) plus one step and two evaluations that evaluate
   nothing. ``setup_again_s``: the same call again on the same model (best of 2: what the
-  following seeds, levels and calls pay). ``model_arrays_s``: the conversion alone
-  (:func:`abshape.agents.engine.model_arrays`, best of 2).
+  following seeds, levels and calls pay). ``engine_arrays_s``: that call's conversion alone
+  (:func:`abshape.agents.engine.engine_arrays` without exact evaluation: the entries' ranks,
+  one byte each, best of 2); ``model_arrays_s``: the sorted copies a run with exact evaluation
+  adds (:func:`abshape.agents.engine.model_arrays`, best of 2).
 - ``steps_per_s``: the per-step rate without evaluation: the same learner for ``STEPS`` steps,
   one evaluation at each end only (``eval_every=total_steps``), rate = ``STEPS / (wall -
   setup_again_s)``: the setup that call pays taken out. Q-learning as fig3b's (α .02 → .002,
@@ -105,7 +107,12 @@ def _best_of(n: int, fn: Any) -> tuple[float, float]:
 def measure(cells: int, steps: int) -> dict[str, Any]:
     """Every number of one size (run in a subprocess by :func:`main`)."""
     from abshape.agents import TabularConfig, train_tabular
-    from abshape.agents.engine import eval_scratch, exact_greedy_value, model_arrays
+    from abshape.agents.engine import (
+        engine_arrays,
+        eval_scratch,
+        exact_greedy_value,
+        model_arrays,
+    )
     from abshape.envs import grid_mdp
     from abshape.envs.generate import generate_rooms_map
     from abshape.mdp import value_iteration
@@ -137,6 +144,7 @@ def measure(cells: int, steps: int) -> dict[str, Any]:
 
     setup_s, setup_cpu = _best_of(1, lambda: train_tabular(mdp, config(1), [0], workers=1))
     again_s, again_cpu = _best_of(2, lambda: train_tabular(mdp, config(1), [0], workers=1))
+    engine_arrays_s, _ = _best_of(2, lambda: engine_arrays(mdp, exact=False))
     model_arrays_s, _ = _best_of(2, lambda: model_arrays(mdp))
 
     runs = []
@@ -164,7 +172,8 @@ def measure(cells: int, steps: int) -> dict[str, Any]:
         "target_cells": cells, "cells": grid.n_cells, "rooms": [w, h], "room_size": ROOM_SIZE,
         "time_limit": limit, "nnz": int(mdp.nnz), "build_s": build_s, "vi_s": vi_s,
         "vi_iterations": int(getattr(sol, "iterations", -1)),
-        "model_arrays_s": model_arrays_s, "setup_s": setup_s, "setup_again_s": again_s,
+        "engine_arrays_s": engine_arrays_s, "model_arrays_s": model_arrays_s,
+        "setup_s": setup_s, "setup_again_s": again_s,
         "setup_cpu_s": setup_cpu, "setup_again_cpu_s": again_cpu, "steps": steps,
         "train_wall_s": wall, "train_cpu_s": cpu, "episodes": int(run.n_episodes),
         "steps_per_s": steps / max(wall - again_s, 1e-9), "steps_per_s_with_setup": steps / wall,
@@ -218,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
             r = rows[-1]
             print(f"{r['cells']:>9,} cells ({r['rooms'][0]}x{r['rooms'][1]} rooms, T "
                   f"{r['time_limit']}): build {r['build_s']:.2f} s, VI {r['vi_s']:.2f} s, "
-                  f"setup {r['setup_s']:.3f} s (again {r['setup_again_s']:.3f}, model_arrays "
-                  f"{r['model_arrays_s']:.3f}), "
+                  f"setup {r['setup_s']:.3f} s (again {r['setup_again_s']:.3f}, engine_arrays "
+                  f"{r['engine_arrays_s']:.3f}, model_arrays {r['model_arrays_s']:.3f}), "
                   f"{r['steps_per_s'] / 1e6:.1f}M steps/s, exact eval {r['exact_eval_s']:.3f} "
                   f"s (learnt table {r['exact_eval_learnt_s']:.3f} s), peak RSS "
                   f"{r['peak_rss_mb']:.0f} MB", flush=True)

@@ -121,7 +121,9 @@ def _reference_c(mdp: TabularMDP, phi: np.ndarray, cfg: TabularConfig) -> dict[s
         subprocess.run([cc, "-O3", "-march=native", "-ffp-contract=off", source, "-o", exe],
                        check=True, capture_output=True)
         with open(model, "wb") as f:
-            for array in (np.array([mdp.n_states, mdp.n_actions, nxt.shape[0]]), ptr, cum, nxt,
+            # the C loop reads int64 successors; the engine may keep them as int32
+            for array in (np.array([mdp.n_states, mdp.n_actions, nxt.shape[0]]), ptr, cum,
+                          nxt.astype(np.int64),
                           rew, term.astype(np.uint8), init_cum, phi, seed_state(0, 0)):
                 f.write(np.ascontiguousarray(array).tobytes())
         args = [exe, model, tables] + [str(v) for v in (

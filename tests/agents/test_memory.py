@@ -241,6 +241,7 @@ def test_cli_levels_auto_refuses_huge_steps_with_the_estimate_before_any_work(
     monkeypatch.setattr(memory, "physical_memory", lambda: 32 * 10**9)  # may use 25.6 GB
     monkeypatch.setattr(metrics, "optimal_expected_length", no_work)  # value iteration
     monkeypatch.setattr(engine, "cached_model_arrays", no_work)       # any training
+    monkeypatch.setattr(engine, "cached_engine_arrays", no_work)      # (and without exact eval)
     path = _map_file(tmp_path)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t = time.perf_counter()

@@ -17,11 +17,13 @@ Randomness: each seed gets two xoshiro256** streams from ``SeedSequence(seed)``:
 training (exploration, ties, transitions, starts), stream 1 the evaluation rollouts. Evaluation
 therefore never perturbs training, and a seed gives bit-identical results whatever ``workers``.
 
-Cost that grows with the work: a model is converted to the kernels' arrays once
-(:func:`cached_model_arrays`, kept while the model lives) and reused by every seed, level and
-call on it (its arrays allocated by numpy, filled in one compiled pass; without exact evaluation
-the sorted probabilities are left out until a call needs them); a run without exact evaluation
-allocates no evaluation scratch, and the scratch's buffers are not pre-filled; and
+Cost that grows with the work: the kernels sample from the model's own arrays
+(:class:`EngineArrays`) through one byte per entry, each pair's entries ranked by decreasing
+probability (:func:`engine_arrays`), kept while the model lives (:func:`cached_engine_arrays`)
+and reused by every seed, level and call on it; the sorted copies the exact evaluation reads
+(:func:`model_arrays`, cached by :func:`cached_model_arrays`) are made only for a run that
+evaluates exactly; a run without exact evaluation allocates no evaluation scratch, and the
+scratch's buffers are not pre-filled; and
 :func:`train_tabular` refuses, before any allocation, a call whose logs cannot fit in memory
 (:func:`abshape.agents.memory.check_training_memory`, with the estimate).
 
@@ -53,7 +55,7 @@ from abshape.agents.kernels import (
     masked_step_discount,
     q_step,
     q_step_params,
-    sample_entry,
+    sample_ranked_entry,
     sample_state,
     seed_state,
 )
@@ -71,14 +73,19 @@ from abshape.mdp.kernels import (
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
 
-__all__ = ["EXACT_EVAL_BUDGET", "DelayedParams", "EvalScratch", "Model", "ModelArrays",
-           "RunSettings", "cached_model_arrays", "check_potential", "eval_scratch",
-           "exact_eval_cost", "exact_greedy_value", "index_dtype", "model_arrays",
-           "train_tabular"]
+__all__ = ["EXACT_EVAL_BUDGET", "DelayedParams", "EngineArrays", "EvalScratch", "Model",
+           "ModelArrays", "RunSettings", "cached_engine_arrays", "cached_model_arrays",
+           "check_potential", "engine_arrays", "eval_scratch", "exact_eval_cost",
+           "exact_greedy_value", "index_dtype", "model_arrays", "train_tabular"]
 
 
 class Model(NamedTuple):
-    """A :class:`~abshape.mdp.TabularMDP` as the kernels sample it (a record numba takes whole).
+    """A :class:`~abshape.mdp.TabularMDP`'s entries sorted for sampling (a record for numba).
+
+    The exact evaluation reads these sorted copies (:attr:`EngineArrays.exact`), as do the C
+    reference benchmark and :func:`~abshape.agents.loops.train_generic`; the whole-run kernels
+    sample through :class:`EngineArrays`, which draws the same entries from the model's own
+    arrays (a :class:`Model` passed to a kernel runs as one).
 
     Attributes:
         ptr: (S·A + 1,) the entries of pair ``s * A + a`` are ``ptr[sa]:ptr[sa + 1]``.
@@ -103,6 +110,39 @@ class Model(NamedTuple):
 
 ModelArrays = Model
 """The former name of :class:`Model` (it unpacks as the 8-tuple it was)."""
+
+
+class EngineArrays(NamedTuple):
+    """A model as the whole-run kernels take it (a record numba takes whole).
+
+    Sampling reads the model's own arrays through ``rank`` (one byte per entry where every pair
+    has at most 256 entries): :func:`~abshape.agents.kernels.sample_ranked_entry` picks, for
+    each uniform number, the entry that sampling the sorted copies of :class:`Model` picks, so
+    a run samples exactly what it sampled from the copies without writing them.
+
+    Attributes:
+        ptr: (S·A + 1,) the model's ``ptr``.
+        rank: per entry, ``rank[ptr[sa] + j]`` is the offset in pair ``sa`` of its entry of
+            rank ``j`` (decreasing probability, equal ones in their order).
+        nxt: the model's ``next_state``.
+        prob: the model's ``prob``.
+        rew: the model's ``reward``.
+        term: the model's ``terminated``.
+        init_cum: the running sums of the start distribution (last exactly 1).
+        initial: the start distribution.
+        exact: the sorted copies the exact evaluation reads (:func:`model_arrays`), or a
+            :class:`Model` of empty entry arrays for a run without exact evaluation.
+    """
+
+    ptr: np.ndarray
+    rank: np.ndarray
+    nxt: np.ndarray
+    prob: np.ndarray
+    rew: np.ndarray
+    term: np.ndarray
+    init_cum: np.ndarray
+    initial: np.ndarray
+    exact: Model
 
 
 class RunSettings(NamedTuple):
@@ -174,12 +214,14 @@ def q_params(config: TabularConfig, gamma: float) -> QStepParams:
 
 
 def model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
-    """The :class:`Model` (``ptr, cum, nxt, prob, rew, term, init_cum, initial``) for kernels.
+    """The :class:`Model` (``ptr, cum, nxt, prob, rew, term, init_cum, initial``): sorted copies.
 
     The entries of each pair are reordered by decreasing probability and ``cum`` holds their
     running sums, so sampling is a scan that usually stops at the first entry: a predictable
     branch (unsorted, the scan length is random and mispredictions tripled the step time).
-    The order changes nothing but which uniform number picks which entry.
+    The order changes nothing but which uniform number picks which entry. The kernels sample
+    in this order without the copies (:class:`EngineArrays`: ranks over the model's own
+    arrays); a run reads the copies only for its exact evaluation.
 
     ``ptr`` and ``initial`` are the model's own (read-only) arrays, not copies; the sorted
     entries and ``cum`` are allocated by numpy and filled by one compiled pass
@@ -189,8 +231,8 @@ def model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     ``benchmarks/bench_scale.py``).
 
     ``exact`` False leaves the sorted ``prob`` out (an empty array): only the exact
-    evaluation reads it, sampling reads ``cum``; a run with ``exact_eval`` False then writes a
-    fifth less (:func:`cached_model_arrays` adds it when a later call evaluates exactly).
+    evaluation reads it, sampling these copies reads ``cum`` (:func:`cached_model_arrays` adds
+    it when a later call asks for it).
 
     The sorted successors are int32 where the states fit (:func:`index_dtype`; the same
     numbers, so the same results): 4 bytes less per entry to write. Most of a first
@@ -217,6 +259,118 @@ def index_dtype(n_states: int) -> type[np.signedinteger]:
         ('int32', 'int64')
     """
     return np.int32 if int(n_states) <= np.iinfo(np.int32).max else np.int64
+
+
+def rank_dtype(ptr: np.ndarray) -> type[np.integer]:
+    """The dtype of :attr:`EngineArrays.rank`: uint8 if every pair has at most 256 entries.
+
+    Example:
+        >>> rank_dtype(np.array([0, 3, 259])).__name__, rank_dtype(np.array([0, 257])).__name__
+        ('uint8', 'int64')
+    """
+    widest = int(np.max(np.diff(ptr))) if ptr.shape[0] > 1 else 0
+    return np.uint8 if widest <= 256 else np.int64
+
+
+@njit(cache=True, nogil=True)
+def _rank_entries_into(ptr, prob, rank):  # type: ignore[no-untyped-def]
+    """Each pair's offsets by decreasing probability into ``rank``, equal ones in their order.
+
+    The insertion sort of :func:`_sort_entries_into` (the same comparisons, so the same stable
+    order) moving one offset instead of four values: only ``rank`` is written.
+    """
+    for sa in range(ptr.shape[0] - 1):
+        lo = ptr[sa]
+        for k in range(lo, ptr[sa + 1]):
+            p = prob[k]
+            j = k
+            while j > lo and prob[lo + rank[j - 1]] < p:  # strict: equal ones keep their order
+                rank[j] = rank[j - 1]
+                j -= 1
+            rank[j] = k - lo
+
+
+def _entry_ranks(ptr: np.ndarray, prob: np.ndarray) -> np.ndarray:
+    """:attr:`EngineArrays.rank` of the entries ``ptr``, ``prob`` (numpy-allocated, read-only)."""
+    rank = np.empty(prob.shape[0], rank_dtype(ptr))
+    _rank_entries_into(ptr, prob, rank)
+    rank.setflags(write=False)
+    return rank
+
+
+def _start_sums(initial: np.ndarray) -> np.ndarray:
+    """The running sums of a start distribution, the last set to exactly 1."""
+    init_cum = np.cumsum(initial)
+    init_cum[-1] = 1.0
+    return init_cum
+
+
+def _no_exact(ptr: np.ndarray, n_states: int, init_cum: np.ndarray,
+              initial: np.ndarray) -> Model:
+    """The :attr:`EngineArrays.exact` of a run without exact evaluation.
+
+    Empty entry arrays of the dtypes :func:`model_arrays` gives, so both kinds of run are one
+    compiled kernel.
+    """
+    return Model(ptr, np.empty(0), np.empty(0, index_dtype(n_states)), np.empty(0),
+                 np.empty(0), np.empty(0, np.bool_), init_cum, initial)
+
+
+def engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
+    """The :class:`EngineArrays` of ``mdp``: its own arrays, their ranks, the sorted copies.
+
+    The sorted copies (:func:`model_arrays`) only if ``exact``, else empty.
+
+    What a run without exact evaluation writes is one byte per entry (``rank``, one compiled
+    pass over ``prob``) and the start distribution's running sums: most of a conversion's
+    cost was the first touch of the fresh pages of the sorted copies and their running sums
+    (21 bytes per entry, 332 MB at 1e6 cells; see ``benchmarks/bench_scale.py``).
+
+    Example:
+        >>> from abshape.envs import grid_mdp
+        >>> m = grid_mdp("rooms4")
+        >>> e = engine_arrays(m, exact=False)
+        >>> e.nxt is m.next_state, e.rank.dtype.name, e.rank.nbytes == m.nnz, e.exact.prob.size
+        (True, 'uint8', True, 0)
+    """
+    ptr, nxt, prob, rew, term = mdp.kernel_arrays()
+    initial = np.ascontiguousarray(mdp.initial)
+    if exact:
+        full = model_arrays(mdp)
+        init_cum = full.init_cum
+    else:
+        init_cum = _start_sums(mdp.initial)
+        full = _no_exact(ptr, mdp.n_states, init_cum, initial)
+    return EngineArrays(ptr, _entry_ranks(ptr, prob), nxt, prob, rew, term, init_cum, initial,
+                        full)
+
+
+def _as_engine_arrays(model: EngineArrays | Model) -> EngineArrays:
+    """``model`` itself, or the :class:`EngineArrays` that sample a :class:`Model` exactly.
+
+    A :class:`Model`'s entries are sorted already, so its ranks are the identity; its
+    successors are taken as int64 and its arrays as read-only views, the types of a
+    model's own arrays, so either kind of argument runs the same compiled kernel.
+
+    Raises:
+        AbshapeError: for a :class:`Model` without its sorted ``prob``
+            (``model_arrays(mdp, exact=False)``): sampling by rank needs the probabilities.
+    """
+    if isinstance(model, EngineArrays):
+        return model
+    if model.prob.shape[0] != model.nxt.shape[0]:
+        raise AbshapeError("this Model has no sorted prob (model_arrays(mdp, exact=False)); "
+                           "pass engine_arrays(mdp) or model_arrays(mdp)")
+
+    def frozen(a: np.ndarray) -> np.ndarray:
+        v = a.view()
+        v.setflags(write=False)
+        return v
+
+    nxt = np.asarray(model.nxt, np.int64)
+    return EngineArrays(frozen(model.ptr), _entry_ranks(model.ptr, model.prob), frozen(nxt),
+                        frozen(model.prob), frozen(model.rew), frozen(model.term),
+                        model.init_cum, frozen(model.initial), model)
 
 
 def _entry_buffers(nxt: np.ndarray, prob: np.ndarray, rew: np.ndarray, term: np.ndarray,
@@ -296,7 +450,18 @@ def _sort_probs_into(ptr, prob, prob_s):  # type: ignore[no-untyped-def]
             prob_s[j] = p
 
 
-_MODEL_CACHE: dict[tuple[int, ...], tuple[tuple[weakref.ref[np.ndarray], ...], Model]] = {}
+class _Cached:
+    """What the cache keeps of one model: its conversions, each made when first asked for."""
+
+    __slots__ = ("init_cum", "model", "rank")
+
+    def __init__(self) -> None:
+        self.model: Model | None = None
+        self.rank: np.ndarray | None = None
+        self.init_cum: np.ndarray | None = None
+
+
+_MODEL_CACHE: dict[tuple[int, ...], tuple[tuple[weakref.ref[np.ndarray], ...], _Cached]] = {}
 _MODEL_CACHE_LOCK = threading.Lock()
 
 
@@ -310,6 +475,25 @@ def _evict(key: tuple[int, ...], refs: tuple[weakref.ref[np.ndarray], ...]) -> N
         _MODEL_CACHE.pop(key, None)
 
 
+def _cache_entry(mdp: TabularMDP) -> _Cached | None:
+    """The cache's entry of ``mdp`` (made empty if missing); None for writeable arrays.
+
+    Call with ``_MODEL_CACHE_LOCK`` held.
+    """
+    src = (*mdp.kernel_arrays(), mdp.initial)
+    if any(a.flags.writeable for a in src):
+        return None
+    key = tuple(id(a) for a in src)
+    entry = _MODEL_CACHE.get(key)
+    if entry is not None and all(r() is a for r, a in zip(entry[0], src, strict=True)):
+        return entry[1]
+    cached = _Cached()
+    refs = tuple(weakref.ref(a) for a in src)
+    _MODEL_CACHE[key] = (refs, cached)
+    weakref.finalize(src[2], _evict, key, refs)
+    return cached
+
+
 def cached_model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     """:func:`model_arrays` of ``mdp``, computed once while the model's arrays live.
 
@@ -318,11 +502,11 @@ def cached_model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
     the same whenever it is asked again: every seed, level and call on the model reuses it. An
     entry goes when the model's ``prob`` array is garbage-collected (the entry keeps only
     copies of it), so the cache holds nothing of models that are gone. A model whose arrays
-    are writeable is converted at each call.
+    are writeable is converted at each call. The same entry keeps :func:`cached_engine_arrays`.
 
-    ``exact`` False (a run without exact evaluation) may return the conversion without the
-    sorted ``prob`` (:func:`model_arrays`); a later ``exact`` call adds it to the entry (the
-    sorted probabilities alone, the other arrays kept).
+    ``exact`` False may return the conversion without the sorted ``prob``
+    (:func:`model_arrays`); a later ``exact`` call adds it to the entry (the sorted
+    probabilities alone, the other arrays kept).
 
     Example:
         >>> from abshape.envs import grid_mdp
@@ -338,25 +522,49 @@ def cached_model_arrays(mdp: TabularMDP, exact: bool = True) -> Model:
         >>> all(np.array_equal(a, b) for a, b in zip(cached_model_arrays(m), model_arrays(m)))
         True
     """
-    src = (*mdp.kernel_arrays(), mdp.initial)
-    if any(a.flags.writeable for a in src):
-        return model_arrays(mdp, exact)
-    key = tuple(id(a) for a in src)
     with _MODEL_CACHE_LOCK:
-        entry = _MODEL_CACHE.get(key)
-        if entry is not None and all(r() is a for r, a in zip(entry[0], src, strict=True)):
-            model = entry[1]
-            if exact and model.prob.shape[0] != model.nxt.shape[0]:
-                prob_s = np.empty(src[2].shape[0], src[2].dtype)
-                _sort_probs_into(src[0], src[2], prob_s)
-                model = model._replace(prob=prob_s)
-                _MODEL_CACHE[key] = (entry[0], model)
-            return model
-        model = model_arrays(mdp, exact)
-        refs = tuple(weakref.ref(a) for a in src)
-        _MODEL_CACHE[key] = (refs, model)
-        weakref.finalize(src[2], _evict, key, refs)
+        cached = _cache_entry(mdp)
+        if cached is None:
+            return model_arrays(mdp, exact)
+        model = cached.model
+        if model is None:
+            model = cached.model = model_arrays(mdp, exact)
+        elif exact and model.prob.shape[0] != model.nxt.shape[0]:
+            prob_s = np.empty(mdp.prob.shape[0], mdp.prob.dtype)
+            _sort_probs_into(mdp.ptr, mdp.prob, prob_s)
+            model = cached.model = model._replace(prob=prob_s)
         return model
+
+
+def cached_engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
+    """:func:`engine_arrays` of ``mdp``, its parts computed once while the model's arrays live.
+
+    The ranks and the start's running sums are kept in the entry of
+    :func:`cached_model_arrays` (the same keys and lifetime); ``exact`` adds that function's
+    sorted copies (:attr:`EngineArrays.exact`), made at the first call that evaluates exactly.
+    A model whose arrays are writeable is converted at each call.
+
+    Example:
+        >>> from abshape.envs import grid_mdp
+        >>> m = grid_mdp("rooms4")
+        >>> a, b = cached_engine_arrays(m, exact=False), cached_engine_arrays(m)
+        >>> a.rank is b.rank, a.exact.prob.size, b.exact is cached_model_arrays(m)
+        (True, 0, True)
+    """
+    with _MODEL_CACHE_LOCK:
+        cached = _cache_entry(mdp)
+        if cached is None:
+            return engine_arrays(mdp, exact)
+        if cached.rank is None:
+            cached.rank = _entry_ranks(mdp.ptr, mdp.prob)
+        if cached.init_cum is None:
+            cached.init_cum = _start_sums(mdp.initial)
+        rank, init_cum = cached.rank, cached.init_cum
+    ptr, nxt, prob, rew, term = mdp.kernel_arrays()
+    initial = np.ascontiguousarray(mdp.initial)
+    full = (cached_model_arrays(mdp) if exact
+            else _no_exact(ptr, mdp.n_states, init_cum, initial))
+    return EngineArrays(ptr, rank, nxt, prob, rew, term, init_cum, initial, full)
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -435,35 +643,39 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
 
 
 @njit(cache=True, nogil=True)
-def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q, time_limit,  # type: ignore[no-untyped-def]
-                    n_episodes, eval_rng, scratch, exact=True):
+def evaluate_greedy(model, gamma, q, time_limit, n_episodes, eval_rng, scratch, exact=True):  # type: ignore[no-untyped-def]
     """Greedy rollouts on the unshaped model and the exact value of the greedy policy.
 
-    Rollouts pick argmax Q with random ties (from ``eval_rng``); the exact evaluation uses the
+    Rollouts pick argmax Q with random ties (from ``eval_rng``) and sample the model by rank
+    (:func:`~abshape.agents.kernels.sample_ranked_entry`); the exact evaluation uses the
     greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
-    0) from the start, by :func:`exact_greedy_value`.
+    0) from the start, by :func:`exact_greedy_value` on the sorted copies (``model.exact``).
 
-    Array names as in :func:`model_arrays`: ``ptr, cum, nxt, prob, rew, term`` the model (entries
-    sorted, ``cum`` their running sums), ``init_cum`` and ``initial`` its start distribution;
-    ``q`` the evaluated table, ``n_episodes`` the rollouts, ``scratch`` the buffers of
-    :func:`eval_scratch`.
+    ``model``: the :class:`EngineArrays`; ``q`` the evaluated table, ``n_episodes`` the
+    rollouts, ``scratch`` the buffers of :func:`eval_scratch`.
 
     Returns:
         (mean length, mean discounted return, success fraction, exact return, exact length);
         the rollout figures are NaN when ``n_episodes`` is 0.
     """
+    ptr = model.ptr
+    rank = model.rank
+    prob = model.prob
+    nxt = model.nxt
+    rew = model.rew
+    term = model.term
     n_actions = q.shape[1]
     tot_len = 0.0
     tot_ret = 0.0
     successes = 0.0
     for _ in range(n_episodes):
-        s = sample_state(init_cum, eval_rng)
+        s = sample_state(model.init_cum, eval_rng)
         g = 0.0
         disc = 1.0
         steps = 0
         while steps < time_limit:
             a = greedy_action(q, s, eval_rng)
-            k = sample_entry(ptr, cum, s * n_actions + a, eval_rng)
+            k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, eval_rng)
             g += disc * rew[k]
             disc *= gamma
             steps += 1
@@ -482,8 +694,9 @@ def evaluate_greedy(ptr, cum, nxt, prob, rew, term, init_cum, initial, gamma, q,
         mean_ret = np.nan
         success = np.nan
     if exact:
-        er, el = exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
-                                    scratch)
+        x = model.exact
+        er, el = exact_greedy_value(x.ptr, x.nxt, x.prob, x.rew, x.term, x.initial, gamma, q,
+                                    time_limit, scratch)
     else:
         er = np.nan
         el = np.nan
@@ -599,11 +812,9 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
 def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, run, eval_rng, scratch):  # type: ignore[no-untyped-def]
     """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``.
 
-    ``model``: the :class:`Model`; ``run``: the :class:`RunSettings`. Returns ``i + 1``.
+    ``model``: the :class:`EngineArrays`; ``run``: the :class:`RunSettings`. Returns ``i + 1``.
     """
-    m = model
-    res = evaluate_greedy(m.ptr, m.cum, m.nxt, m.prob, m.rew, m.term, m.init_cum, m.initial,
-                          gamma, q, run.time_limit, run.eval_episodes, eval_rng, scratch,
+    res = evaluate_greedy(model, gamma, q, run.time_limit, run.eval_episodes, eval_rng, scratch,
                           run.exact_eval)
     log[i, 0] = step
     log[i, 1] = n_episodes_done
@@ -617,9 +828,9 @@ def _n_evaluations(total_steps, eval_every):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- Q / active-passive
-def run_q_kernel(model: Model, potential: np.ndarray, two_tables: bool, q_init: float,
-                 rng: np.ndarray, eval_rng: np.ndarray, params: QStepParams, run: RunSettings
-                 ) -> tuple[np.ndarray, ...]:
+def run_q_kernel(model: EngineArrays | Model, potential: np.ndarray, two_tables: bool,
+                 q_init: float, rng: np.ndarray, eval_rng: np.ndarray, params: QStepParams,
+                 run: RunSettings) -> tuple[np.ndarray, ...]:
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
     Runs the compiled kernel for the value of ``two_tables``, :func:`_run_q_two_tables` or
@@ -634,8 +845,9 @@ def run_q_kernel(model: Model, potential: np.ndarray, two_tables: bool, q_init: 
     table learns r from the same transitions with the same α. Terminated steps never
     bootstrap. The evaluated table is
     the passive one (for plain Q-learning, the only one); ``run.exact_eval`` False leaves the
-    exact evaluation out (NaN in its columns). ``model``: the :class:`Model`; ``run``: the
-    :class:`RunSettings`; tables start at ``q_init``.
+    exact evaluation out (NaN in its columns). ``model``: the :class:`EngineArrays` (or a
+    :class:`Model` from :func:`model_arrays`: the same run); ``run``: the :class:`RunSettings`;
+    tables start at ``q_init``.
 
     With 4 actions (grids) the tables are allocated with a literal width, so the compiler
     unrolls every loop over actions (argmax, max, the greedy policy): the same numbers, 1.08x
@@ -647,7 +859,8 @@ def run_q_kernel(model: Model, potential: np.ndarray, two_tables: bool, q_init: 
         valid up to ``n_episodes``), n_episodes).
     """
     kernel = _run_q_two_tables if two_tables else _run_q_one_table
-    out: tuple[np.ndarray, ...] = kernel(model, potential, q_init, rng, eval_rng, params, run)
+    out: tuple[np.ndarray, ...] = kernel(_as_engine_arrays(model), potential, q_init, rng,
+                                         eval_rng, params, run)
     return out
 
 
@@ -682,7 +895,8 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
     """The body of :func:`run_q_kernel` on its freshly allocated tables."""
     n_states, n_actions = q_b.shape
     ptr = model.ptr
-    cum = model.cum
+    rank = model.rank
+    prob = model.prob
     nxt = model.nxt
     rew = model.rew
     term = model.term
@@ -722,7 +936,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
         for t in range(block, stop):
             eps = linear_value(eps_start, eps_slope, eps_end, t, eps_steps)
             a = epsilon_greedy(q_b, s, eps, rng)
-            k = sample_entry(ptr, cum, s * n_actions + a, rng)
+            k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
             s2 = nxt[k]
             r = rew[k]
             done = term[k]
@@ -753,22 +967,33 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
 
 
 # --------------------------------------------------------------------------- Delayed Q
-@njit(cache=True, nogil=True)
-def run_delayed_q_kernel(model, n_states, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+def run_delayed_q_kernel(model: EngineArrays | Model, n_states: int, rng: np.ndarray,
+                         eval_rng: np.ndarray, params: DelayedParams, run: RunSettings
+                         ) -> tuple[np.ndarray, ...]:
     """A whole run of Delayed Q-learning (Strehl et al. 2006; SPEC §2.4).
 
     Greedy actions (random ties) on Q initialised at 1/(1-γ). Each step's discount is
     :func:`~abshape.agents.kernels.masked_step_discount`: a terminated step uses 0 for max Q(s')
     iff ``params.mask_terminal``; a truncated step bootstraps iff ``params.bootstrap`` (the time
-    limit lies outside the MDP). ``params``: the :class:`DelayedParams`; ``run``: the
-    :class:`RunSettings`.
+    limit lies outside the MDP). ``model``: the :class:`EngineArrays` (or a :class:`Model` from
+    :func:`model_arrays`: the same run); ``params``: the :class:`DelayedParams`; ``run``: the
+    :class:`RunSettings`. The compiled kernel is :func:`_run_delayed_q`.
 
     Returns:
         Like :func:`run_q_kernel` (q_active is the same table), then the counts of attempted and
         successful updates.
     """
+    out: tuple[np.ndarray, ...] = _run_delayed_q(_as_engine_arrays(model), n_states, rng,
+                                                 eval_rng, params, run)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """The compiled body of :func:`run_delayed_q_kernel`."""
     ptr = model.ptr
-    cum = model.cum
+    rank = model.rank
+    prob = model.prob
     nxt = model.nxt
     rew = model.rew
     term = model.term
@@ -809,7 +1034,7 @@ def run_delayed_q_kernel(model, n_states, rng, eval_rng, params, run):  # type: 
     for t in range(total_steps):  # one flat loop: the per-evaluation blocks of run_q_kernel
         # made this kernel 2-3% slower (measured)
         a = greedy_action(q, s, rng)
-        k = sample_entry(ptr, cum, s * n_actions + a, rng)
+        k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
         s2 = nxt[k]
         r = rew[k]
         done = term[k]
@@ -898,7 +1123,7 @@ def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> Non
         spec.check_model(mdp)
 
 
-def run_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
+def run_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
           phi: np.ndarray) -> tuple[np.ndarray, ...]:
     """The compiled run of the Q-learning family (:func:`run_q_kernel`): a registry runner.
 
@@ -910,7 +1135,7 @@ def run_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
                         q_params(config, mdp.gamma), RunSettings.of(config))[:5]
 
 
-def run_delayed_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
+def run_delayed_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
                   phi: np.ndarray) -> tuple[np.ndarray, ...]:
     """The compiled run of Delayed Q (:func:`run_delayed_q_kernel`; ``phi`` unused).
 
@@ -921,7 +1146,7 @@ def run_delayed_q(model: Model, mdp: TabularMDP, config: TabularConfig, seed: in
                                 DelayedParams.of(config, mdp.gamma), RunSettings.of(config))[:5]
 
 
-def _run_one(model: Model, mdp: TabularMDP, config: TabularConfig, seed: int,
+def _run_one(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
              phi: np.ndarray) -> RunResult:
     runner = learner_spec(config.algorithm).runner_function()
     t0 = time.perf_counter()
@@ -976,7 +1201,7 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
     check_training_memory(estimate_training_bytes(
         mdp.n_states, mdp.n_actions, mdp.nnz, config.total_steps, config.time_limit,
         config.eval_every, len(seed_list), workers, config.algorithm, config.exact_eval))
-    arrays = cached_model_arrays(mdp, config.exact_eval)
+    arrays = cached_engine_arrays(mdp, config.exact_eval)
     if workers == 1:
         return [_run_one(arrays, mdp, config, s, phi) for s in seed_list]
     with ThreadPoolExecutor(max_workers=workers) as pool:

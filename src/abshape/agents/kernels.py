@@ -566,6 +566,39 @@ def sample_entry(ptr, cum, sa, state):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
+def sample_ranked_entry(ptr, rank, prob, sa, state):  # type: ignore[no-untyped-def]
+    """Index k of a transition of pair ``sa`` in the model's own order, drawn by rank.
+
+    ``rank[ptr[sa] + j]`` is the offset within the pair of its entry of rank ``j``: the pair's
+    entries by decreasing probability, equal ones in their order. The scan walks the ranks and
+    adds up their probabilities on the way: :func:`sample_entry` over the entries sorted into
+    that order, with ``cum`` their :func:`cumulative_probs` (the same additions in the same
+    order, and the last rank is taken without a comparison, as there), so the same uniform
+    number picks the same entry, bit for bit, from the model's arrays instead of sorted copies.
+
+    Example:
+        >>> ptr, prob = np.array([0, 3]), np.array([0.25, 0.5, 0.25])
+        >>> rank = np.array([1, 0, 2], np.uint8)  # 0.5 first, then the two 0.25 in order
+        >>> cum = cumulative_probs(ptr, prob[rank])
+        >>> a, b = seed_state(4), seed_state(4)
+        >>> all(sample_ranked_entry(ptr, rank, prob, 0, a) == rank[sample_entry(ptr, cum, 0, b)]
+        ...     for _ in range(200))
+        True
+    """
+    u = rng_uniform(state)
+    lo = ptr[sa]
+    last = ptr[sa + 1] - 1
+    j = lo
+    k = lo + rank[j]
+    acc = prob[k]  # = 0.0 + prob[k], the first running sum
+    while j < last and u >= acc:
+        j += 1
+        k = lo + rank[j]
+        acc += prob[k]
+    return k
+
+
+@njit(cache=True, nogil=True)
 def sample_state(cum, state):  # type: ignore[no-untyped-def]
     """A state drawn from a distribution given by its running sums (last entry 1)."""
     u = rng_uniform(state)

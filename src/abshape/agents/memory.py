@@ -6,7 +6,8 @@ rows, allocated at once by ``_new_logs``), the episode log (one row of
 :data:`~abshape.agents.engine.EPISODE_COLUMNS` per episode, doubled when full: the last doubling
 holds the old and the new array, at least 1.5 times the final rows), the Q tables and the
 exact evaluation's scratch (about ``S·A`` and ``nnz`` entries); the model's arrays exist once per
-call, and every finished run keeps its logs and tables in its
+call (the engine's ranks, one byte per entry, and with exact evaluation the sorted copies,
+29 bytes per entry), and every finished run keeps its logs and tables in its
 :class:`~abshape.agents.results.RunResult`.
 
 Episodes last at most ``time_limit`` steps, so a run has at least ``ceil(total_steps /
@@ -112,8 +113,11 @@ def estimate_training_bytes(n_states: int, n_actions: int, nnz: int, total_steps
     scratch = 2 * S * A * 8 + 12 * S * 8 + K * (5 * 8 + 1) if exact_eval else 0
     logs = evaluations * EVAL_ROW_BYTES + episodes * EPISODE_KEPT_BYTES
     growing = evaluations * EVAL_ROW_BYTES + (3 * episodes * EPISODE_ROW_BYTES) // 2
-    # the engine's model: per entry cum, prob, reward (float64), successor (int32), terminated
-    model = K * (3 * 8 + 4 + 1) + (S * A + 1) * 8 + 2 * S * 8
+    # the engine's model (engine.EngineArrays): per entry a rank (at least one byte), ptr, the
+    # start distribution and its running sums; with exact evaluation also the sorted copies
+    # (engine.Model): per entry cum, prob, reward (float64), successor (int32), terminated,
+    # and their own running sums of the start
+    model = K + (S * A + 1) * 8 + 2 * S * 8 + (K * (3 * 8 + 4 + 1) + S * 8 if exact_eval else 0)
     per_run = tables + scratch + growing
     kept = tables + logs
     w = min(int(workers), int(n_seeds))
