@@ -25,7 +25,10 @@ exact model's ``obs_index(obs, env)``, so that the rendering of the view is skip
 so that it acts as the raw loop does (uniformly random actions, the same episode lengths and
 resets), ``exact_eval=False``, no rollouts: what is timed is the training steps. It is measured
 in rounds interleaved with the raw loop (``generic_minigrid_raw_steps_per_s``, the same 3
-rounds), and ``generic_minigrid_vs_raw`` is the ratio of the two bests (target >= 0.7).
+rounds), and ``generic_minigrid_vs_raw`` is the ratio of the two bests (target >= 0.7). That run
+takes the generic path's fast lane: the fused loop steps the unwrapped env itself and reads the
+state with :meth:`abshape.envs.minigrid.MiniGridIndex.reader`, resets unrendered, and plain
+Q-learning calls the one-table kernel (:mod:`abshape.agents.loops`, same results bit for bit).
 ``generic_minigrid_rendered_steps_per_s``: the same run with ``skip_render=False``;
 ``generic_minigrid_cell_index_steps_per_s`` (and ``_vs_raw``, same rounds): with the cheapest
 index a user could write instead, agent cell x direction read from ``env.unwrapped`` (not the

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
+from numba import njit
 
 from abshape.agents.config import TabularConfig
 from abshape.agents.engine import DelayedParams, check_potential, q_params
@@ -47,6 +48,27 @@ ObsIndex = Callable[[Any], int]
 # kernels' (numba's ``py_func``): a dispatch into numba would cost more than the arithmetic.
 _schedule = linear_value.py_func
 _masked_discount = masked_step_discount.py_func
+
+
+@njit(cache=True, nogil=True)
+def q_one_table_step(q, s, a, reward, next_s, phi_s, phi_next, terminated, truncated, step,  # type: ignore[no-untyped-def]
+                     params, state):
+    """:func:`~abshape.agents.kernels.q_learner_step` of plain Q-learning: one table, q.
+
+    ``q_learner_step(q, q, False, ...)``, the very same step (it is called here), with two
+    arguments fewer to convert at each call from Python (the second table, the flag): ~0.1 µs
+    of the ~0.6 µs a call costs. For loops that drive a one-table :class:`QLearner`
+    (:meth:`QLearner.one_table_step`).
+
+    Example:
+        >>> from abshape.agents.kernels import q_step_params, q_step_record
+        >>> p = q_step_record(q_step_params(0.9, 0, False, True, (0.5, 0.5, 10), (0.0, 0.0, 10)))
+        >>> q = np.zeros((2, 2)); q[1, 1] = 1.0
+        >>> q_one_table_step(q, 0, 0, 0.0, 1, 0.0, 0.0, False, False, 0, p, seed_state(0))
+        (0.0, 1)
+    """
+    return q_learner_step(q, q, False, s, a, reward, next_s, phi_s, phi_next, terminated,
+                          truncated, step, params, state)
 
 
 class Learner(Protocol):
@@ -265,6 +287,21 @@ class QLearner:
                       self._record, self.rng,
                       self._phi_list, self._fast_step if self._ours() else self._slow_step,
                       self._slow_step, epsilon_greedy, _schedule)
+
+    def one_table_step(self) -> Callable[..., tuple[float, int]] | None:
+        """The compiled entry of :func:`q_one_table_step` for this learner's arrays, or None.
+
+        A fused loop may call it instead of :class:`FusedQ`'s ``step`` as
+        ``step(q_active, s, a, r, s2, phi_s, phi_s2, terminated, truncated, steps, record,
+        rng)``, with ``int`` indices: the same update. None for active-passive (two tables) or
+        where the tables are no longer this learner's own.
+        """
+        if self.two_tables or not self._ours() or self.q_active is not self.q_passive:
+            return None
+        step: Callable[..., tuple[float, int]] = _entry_point(
+            q_one_table_step, self.q_active.copy(), 0, 0, 0.0, 0, 0.0, 0.0, True, False, 0,
+            self._record.copy(), self.rng.copy())
+        return step
 
     def finish_fused(self, steps: int, last_bonus: float, obs: Any, pending: int) -> None:
         """Take back the state after a fused loop ran ``steps`` steps (see :class:`FusedQ`).

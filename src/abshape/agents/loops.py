@@ -15,6 +15,13 @@ holds no position); evaluation may use its own env and time limit; a ``potential
 builds Φ at every reset (procedurally generated layouts); and where the index reads the env,
 MiniGrid's rendering of the view that nobody reads is skipped. :class:`GenericEnv` bundles
 these for a level of :func:`abshape.hierarchy.train_hierarchy`.
+
+Speed on MiniGrid (issue 11): with the rendering skipped, the fused loop steps the unwrapped
+env itself (:func:`_fused_q_raw_loop`), reads the state with the index's own fast reader where
+it offers one (``bind_reader``: :meth:`abshape.envs.minigrid.MiniGridIndex.reader`), resets
+without rendering where nothing can read that view, and runs plain Q-learning through a
+one-table kernel (:func:`abshape.agents.learners.q_one_table_step`): the same steps, bit for
+bit, with less of the interpreter's work around MiniGrid's own ``step``.
 """
 
 from __future__ import annotations
@@ -377,12 +384,68 @@ def _skip_target(env: gym.Env[Any, Any], skip: bool | None, sees_env: bool,
     return found
 
 
+def _bound_reader(index: EnvIndex, env: Any, n_states: int) -> Callable[[], int] | None:
+    """The index's own reader of ``env`` (``index.__self__.bind_reader``), or None."""
+    bind = getattr(getattr(index, "__self__", None), "bind_reader", None)
+    if not callable(bind):
+        return None
+    fast: Callable[[], int] | None = bind(index, env, n_states)
+    return fast
+
+
+def _quiet_reset(env: gym.Env[Any, Any]) -> bool:
+    """Whether every wrapper of ``env`` passes ``reset`` and its result through unread.
+
+    Gymnasium's order enforcer and time limit, the env checker once it has checked its first
+    reset, and wrappers that leave ``reset`` alone or declare ``forwards_reset = True`` (such
+    as :class:`abshape.envs.minigrid.PinnedLayout`).
+    """
+    from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+
+    inner: Any = env
+    while isinstance(inner, gym.Wrapper):
+        kind = type(inner)
+        if not (kind is OrderEnforcing or kind is TimeLimit
+                or (kind is PassiveEnvChecker and inner.checked_reset)  # type: ignore[attr-defined]
+                or kind.reset is gym.Wrapper.reset
+                or getattr(kind, "forwards_reset", False) is True):
+            return False
+        inner = inner.env
+    return True
+
+
+def _state_reader(index: EnvIndex, env: Any, n_states: int,
+                  of: Callable[[Any], int]) -> tuple[Callable[[], int], bool]:
+    """``index(None, env)`` as a function of no arguments, checked: an ``int`` in range.
+
+    An index that offers a fast reader of its env (``index.__self__.bind_reader(index, env,
+    n_states)``, as :meth:`abshape.envs.minigrid.MiniGridIndex.obs_index` does: the same
+    values, in range, read from the env alone) gives that; else the index is called and its
+    value checked (``of``: the conversion and the error).
+
+    Returns:
+        The reader, and whether it is the index's own (which never reads an observation).
+    """
+    fast = _bound_reader(index, env, n_states)
+    if fast is not None:
+        return fast, True
+
+    def read() -> int:
+        s = index(None, env)
+        if s.__class__ is not int or not 0 <= s < n_states:
+            s = of(None)
+        return s
+    return read, False
+
+
 class _IndexedEnv:
     """An env whose observations are state indices: ``index(obs, env)`` after reset and step.
 
     With ``skip`` (``(unwrapped MiniGrid env, time limit)``) each step calls the unwrapped env
-    with its ``gen_obs`` switched off (``obs`` is then None) and repeats the TimeLimit's
-    truncation; resets go through the wrappers, rendered (the env checker checks the first).
+    with its ``gen_obs`` switched off (``obs`` is then None), reads the state with a reader
+    (:func:`_state_reader`: the index's own, or the index called and checked) and repeats the
+    TimeLimit's truncation; resets go through the wrappers, rendered unless nothing can read
+    the view (:meth:`reset`). :meth:`raw_parts` hands the step to a loop that does it itself.
     :meth:`close` switches the rendering back on.
     """
 
@@ -394,12 +457,26 @@ class _IndexedEnv:
         self._t = 0
         self._base: Any = None
         self._limit = -1
+        self._read: Callable[[], int] | None = None
+        self._read_ignores_obs = False
         if skip is not None:
             self._base, limit = skip
             self._limit = -1 if limit is None else limit
             self._base.gen_obs = _no_obs
+            self._read, self._read_ignores_obs = _state_reader(index, env, n_states, self._of)
             step = self._step_skipped if limit is not None else self._unlimited_step()
             self.step = step  # type: ignore[method-assign,assignment]
+
+    def raw_parts(self) -> tuple[Callable[[Any], Any], Callable[[], int], int | None] | None:
+        """``(unwrapped step, state reader, TimeLimit's limit)`` where the rendering is skipped.
+
+        What a loop needs to step the MiniGrid env itself, as :meth:`step` does (the reader
+        gives the state index after a step, a checked ``int``); None where steps go through
+        the wrappers.
+        """
+        if self._base is None or self._read is None:
+            return None
+        return self._base.step, self._read, None if self._limit < 0 else self._limit
 
     def close(self) -> None:
         """Give the env its rendering back."""
@@ -422,9 +499,16 @@ class _IndexedEnv:
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[int, dict[str, Any]]:
-        """Reset through the wrappers (rendered), observe the state index."""
+        """Reset through the wrappers, observe the state index.
+
+        Rendered, unless nothing can read that observation: the index is a fast reader
+        (``bind_reader``: it reads the env, not the observation) and every wrapper passes the
+        reset through (:func:`_quiet_reset`; e.g. the env checker after its first check).
+        """
         base = self._base
-        if base is not None:
+        if base is not None and self._read_ignores_obs and _quiet_reset(self.env):
+            obs, info = self.env.reset(seed=seed, options=options)  # view not rendered: None
+        elif base is not None:
             del base.gen_obs
             try:
                 obs, info = self.env.reset(seed=seed, options=options)
@@ -445,25 +529,21 @@ class _IndexedEnv:
 
         No attribute lookups: this runs at every step.
         """
-        base_step, index, env, n, of = self._base.step, self._index, self.env, self._n, self._of
+        base_step, read = self._base.step, self._read
+        assert read is not None
 
         def step(action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
             _, r, terminated, truncated, info = base_step(action)
-            s = index(None, env)
-            if s.__class__ is not int or not 0 <= s < n:
-                s = of(None)
-            return s, r, terminated, truncated, info
+            return read(), r, terminated, truncated, info
         return step
 
     def _step_skipped(self, action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
-        obs, r, terminated, truncated, info = self._base.step(action)
+        _, r, terminated, truncated, info = self._base.step(action)
         t = self._t = self._t + 1
         if t == self._limit:
             truncated = True
-        s = self._index(obs, self.env)
-        if s.__class__ is not int or not 0 <= s < self._n:
-            s = self._of(obs)
-        return s, r, terminated, truncated, info
+        assert self._read is not None
+        return self._read(), r, terminated, truncated, info
 
 
 class _IndexPotential:
@@ -558,8 +638,12 @@ def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
     (``skip_render=None``) each step calls the unwrapped env with MiniGrid's ``gen_obs``
     switched off (the observation passed to ``obs_index`` is then None), repeating a
     ``TimeLimit``'s truncation. Only where nothing else is skipped: MiniGrid's own ``step``, and
-    wrappers that only check or leave ``step`` alone; resets are rendered as usual.
-    ``skip_render=True`` requires it, ``False`` never skips.
+    wrappers that only check or leave ``step`` alone. Resets are rendered, except where the
+    index is an exact model's :meth:`~abshape.envs.minigrid.MiniGridIndex.obs_index` (it reads
+    the env, never the observation) and every wrapper passes the reset through unread
+    (Gymnasium's order enforcer and time limit, the env checker after its first check,
+    :class:`~abshape.envs.minigrid.PinnedLayout`). ``skip_render=True`` requires it, ``False``
+    never skips.
 
     Args:
         env: a Gymnasium env with a Discrete observation space (or any, with ``obs_index``), an
@@ -904,6 +988,12 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
     is the slow loop's :class:`~abshape.agents.episodes.EpisodeLog`. ``new_phi`` (a
     ``potential_factory``) gives Φ anew after every reset.
     """
+    raw = env.raw_parts() if isinstance(env, _IndexedEnv) else None
+    if raw is not None:
+        assert isinstance(env, _IndexedEnv)
+        _fused_q_raw_loop(env, raw, learner, parts, total_steps, seed, time_limit, every,
+                          evaluate, log, new_phi)
+        return
     env_step = env.step
     reset = env.reset
     qa, qp, two, params, record, rng, phi, fast, slow, explore, schedule = parts
@@ -955,6 +1045,87 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
         if step + 1 == next_eval:
             evaluate(step + 1 - step0)
             next_eval += every
+    learner.finish_fused(total_steps, bonus, obs, a)
+
+
+def _fused_q_raw_loop(env: _IndexedEnv,
+                      raw: tuple[Callable[[Any], Any], Callable[[], int], int | None],
+                      learner: QLearner, parts: FusedQ, total_steps: int, seed: int,
+                      time_limit: int, every: int, evaluate: Callable[[int], None],
+                      log: EpisodeLog, new_phi: Callable[[], Any] | None) -> None:
+    """:func:`_fused_q_loop` stepping the unwrapped MiniGrid env itself (rendering skipped).
+
+    What ``_fused_q_loop`` does through :meth:`_IndexedEnv.step`, with that step written out:
+    MiniGrid's own ``step``, then the state read from the env (``raw``: see
+    :meth:`_IndexedEnv.raw_parts`), the TimeLimit's truncation repeated. The same calls in the
+    same order, so the same result, bit for bit (tests/agents/test_generic_speed_paths.py),
+    minus a call and a tuple per step, and minus the checks that cannot fail here: the
+    states are ``int`` (the reader's and the reset's), so is every action (the kernel's, the
+    explorer's), so the kernel is chosen once per episode.
+    """
+    base_step, read, tl_limit = raw
+    # the episode is cut at the first of the config's and the TimeLimit's limits, as the two
+    # checks of the wrapped loop cut it (both count the steps since the last reset)
+    limit = time_limit if tl_limit is None else min(time_limit, tl_limit)
+    reset = env.reset
+    qa, qp, two, params, record, rng, phi, fast, slow, explore, schedule = parts
+    e0, de, e1, n_eps = (params.epsilon_start, params.epsilon_slope, params.epsilon_end,
+                         params.epsilon_steps)
+    rows_append = log.rows.append
+    step0 = learner.steps
+    obs, _ = reset(seed=seed)
+    if new_phi is not None:
+        phi = new_phi()
+    # plain Q-learning: the same step with two arguments fewer to convert (the second table,
+    # the flag), where the kernel is this learner's own and the action an int
+    one_table = learner.one_table_step() if qa is learner.q_active else None
+    a = learner.take_pending(obs)
+    kernel = fast if a.__class__ is int else slow
+    one = one_table if kernel is fast else None
+    bonus = learner.last_bonus
+    t_ep = 0
+    g_raw = g_shaped = 0.0
+    disc = 1.0
+    gamma = log.gamma
+    start = obs
+    next_eval = step0 + every
+    for step in range(step0, step0 + total_steps):
+        if a < 0:  # an episode's first action (the kernel draws the others)
+            a = explore(qa, obs, schedule(e0, de, e1, step, n_eps), rng)
+            kernel = fast if a.__class__ is int else slow
+            one = one_table if kernel is fast else None
+        _, r, terminated, truncated, _ = base_step(a)
+        s2 = read()
+        t_ep += 1
+        # bool(...) of each, as the wrapped loop computes them, minus the calls
+        terminated = True if terminated else False  # noqa: SIM210
+        truncated = False if terminated else (True if truncated or t_ep == limit  # noqa: SIM210
+                                              else False)
+        r = float(r)
+        if one is not None:
+            bonus, a = one(qa, obs, a, r, s2, phi[obs], phi[s2], terminated, truncated, step,
+                           record, rng)
+        else:
+            bonus, a = kernel(qa, qp, two, obs, a, r, s2, phi[obs], phi[s2], terminated,
+                              truncated, step, record, rng)
+        g_raw += disc * r
+        g_shaped += disc * (r + bonus)
+        disc *= gamma
+        if terminated or truncated:
+            rows_append((t_ep, g_raw, g_shaped, terminated, start, s2))
+            g_raw = g_shaped = 0.0
+            disc = 1.0
+            t_ep = 0
+            obs, _ = reset()
+            start = obs
+            if new_phi is not None:
+                phi = new_phi()
+        else:
+            obs = s2
+        if step + 1 == next_eval:
+            evaluate(step + 1 - step0)
+            next_eval += every
+    env._t = t_ep
     learner.finish_fused(total_steps, bonus, obs, a)
 
 

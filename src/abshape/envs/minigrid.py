@@ -45,7 +45,9 @@ to one layout, and :meth:`MiniGridIndex.obs_index` the model's index as an
 ``obs_index(obs, env)``: with both, :func:`abshape.agents.loops.train_generic` reads the state
 from the env and skips the rendering of the view itself (``skip_render``), also behind wrappers
 that leave ``step`` alone; a level of :func:`abshape.hierarchy.train_hierarchy` trains on them
-with ``GenericEnv``.
+with ``GenericEnv``. There the state is read by :meth:`MiniGridIndex.reader` (found through
+:meth:`MiniGridIndex.bind_reader`): the same index as :meth:`MiniGridIndex.index`, coded as one
+integer, with the values that did not change since the last read not converted again.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, SupportsFloat
 
@@ -99,6 +102,21 @@ def _minigrid_env_class() -> Any:
 def _no_obs() -> None:
     """Stands in for ``MiniGridEnv.gen_obs`` while the view is not needed."""
     return None
+
+
+_UNSEEN: Any = object()
+"""What :meth:`MiniGridIndex.reader` has seen before anything."""
+
+
+_INT_TYPES = frozenset({int, bool, np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16,
+                        np.uint32, np.uint64, np.intc, np.uintc, np.longlong, np.ulonglong})
+"""Immutable integer types (their values cannot change while the object is the same)."""
+
+
+def _immutable_pair(p: Any) -> bool:
+    """Whether ``p`` is a tuple of two integers (so its cell cannot change while it is the same)."""
+    return (p.__class__ is tuple and len(p) == 2 and p[0].__class__ in _INT_TYPES
+            and p[1].__class__ in _INT_TYPES)
 
 
 def _env_name(base: Any) -> str:
@@ -187,6 +205,7 @@ class MiniGridIndex:
     static: tuple[tuple[str, str] | None, ...] = field(repr=False)
     _ids: dict[tuple[int, ...], int] = field(repr=False)
     _cache: dict[int, Any] = field(default_factory=dict, repr=False)
+    _codes: dict[str, dict[int, int] | None] = field(default_factory=dict, repr=False)
 
     @property
     def n_states(self) -> int:
@@ -228,6 +247,173 @@ class MiniGridIndex:
             self._cache[-1] = (env, base)
         i = self._ids.get(self._key(base))
         return self.index(env) if i is None else i  # (the error, from the one place)
+
+    def reader(self, env: Any) -> Callable[[], int]:
+        """:meth:`index` of ``env`` as a function of no arguments: the same index, 3-4x faster.
+
+        For loops that read the state of one env after every step (the generic path's fused
+        loop, :class:`MiniGridIndexEnv`). It reads what :meth:`index` reads, in the same order
+        and with the same fallbacks, but codes the key as one integer (mixed radix: agent cell x
+        4 directions, 3 states per door, cell + 1 per object) looked up in a table of the
+        model's states built once, instead of a tuple; and the agent's position and direction
+        are converted only when they are new objects (immutable ones: a tuple of integers, an
+        integer), an object's ``cur_pos`` likewise (its cell is then checked on the grid as
+        :meth:`index` checks it, and looked for there if it is not). The doors and objects of
+        a grid are found once per grid (a reset builds a new one), as :meth:`index` finds them.
+        A state outside the table goes to :meth:`index` (its error).
+
+        The same index as :meth:`index` on every state in which no key or ball lies on two
+        cells at once (MiniGrid's steps never put one there): a ``cur_pos`` array changed in
+        place is only noticed through that check on the grid.
+
+        Example:
+            >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
+            >>> m = minigrid_model("MiniGrid-DoorKey-5x5-v0", layout_seed=0, gamma=0.9)
+            >>> env = gym.make("MiniGrid-DoorKey-5x5-v0"); _ = env.reset(seed=0)
+            >>> read = m.index.reader(env)
+            >>> _ = env.step(2); read() == m.index.index(env)
+            True
+        """
+        base = getattr(env, "unwrapped", env)
+        table = self._code_table()
+        if table is None:  # pragma: no cover - a model key outside the coded ranges
+            return lambda: self.index(base)
+        get = table.get
+        w = self.width
+        n = w * self.height
+        radix = n + 1
+        cell_of = self._cell_of
+        objects = self._objects
+        # the last grid seen and its doors and objects (one door, one object: unrolled)
+        grid: Any = _UNSEEN
+        doors: list[Any] = []
+        door: Any = None
+        groups: list[list[Any]] = []
+        single: Any = None
+        # the last agent position and direction objects seen, and their codes
+        pos_seen: Any = _UNSEEN
+        pos_code = 0
+        dir_seen: Any = _UNSEEN
+        dir_code = 0
+        # per object: the last cur_pos object seen, and its cell
+        seen: list[Any] = []
+        cell: list[int] = []
+        seen0: Any = _UNSEEN
+        cell0 = 0
+
+        def slow() -> int:
+            return self.index(base)
+
+        def read() -> int:
+            nonlocal grid, doors, door, groups, single, pos_seen, pos_code, dir_seen, dir_code
+            nonlocal seen, cell, seen0, cell0
+            g = base.grid
+            if g is not grid:
+                found_doors, found_groups = objects(base)
+                doors, groups, grid = list(found_doors), [list(x) for x in found_groups], g
+                door = doors[0] if len(doors) == 1 else None
+                seen = [_UNSEEN] * sum(map(len, groups))
+                cell = [0] * len(seen)
+                single = groups[0][0] if len(seen) == 1 else None
+                seen0 = _UNSEEN
+            p = base.agent_pos
+            if p is not pos_seen:
+                c = int(p[0]) + w * int(p[1])
+                if not 0 <= c < n:
+                    return slow()
+                pos_code = c * 4
+                pos_seen = p if p.__class__ is tuple and _immutable_pair(p) else _UNSEEN
+            d = base.agent_dir
+            if d is not dir_seen:
+                dv = int(d)
+                if not 0 <= dv < 4:
+                    return slow()
+                dir_code = dv
+                dir_seen = d if d.__class__ in _INT_TYPES else _UNSEEN
+            code = pos_code + dir_code
+            if door is not None:
+                code = code * 3 + (0 if door.is_open else (2 if door.is_locked else 1))
+            else:
+                for o in doors:
+                    code = code * 3 + (0 if o.is_open else (2 if o.is_locked else 1))
+            if single is not None:  # the loop below, unrolled
+                if base.carrying is single:
+                    code = code * radix
+                else:
+                    q = single.cur_pos
+                    if q is seen0:
+                        c = cell0
+                    else:
+                        c = int(q[0]) + w * int(q[1]) if q is not None else -2
+                        seen0, cell0 = q, c
+                    cells = g.grid
+                    if not (0 <= c < len(cells) and cells[c] is single):
+                        c = cell_of(base, single)
+                    code = code * radix + c + 1
+            elif groups:
+                carrying, cells = base.carrying, g.grid
+                k = 0
+                for group in groups:
+                    found = []
+                    for o in group:
+                        if carrying is o:
+                            c = -1
+                        else:
+                            q = o.cur_pos
+                            if q is seen[k]:
+                                c = cell[k]
+                            else:
+                                c = int(q[0]) + w * int(q[1]) if q is not None else -2
+                                seen[k], cell[k] = q, c
+                            if not (0 <= c < len(cells) and cells[c] is o):
+                                c = cell_of(base, o)
+                        k += 1
+                        found.append(c)
+                    if len(found) > 1:
+                        found.sort()
+                    for c in found:
+                        code = code * radix + c + 1
+            i = get(code)
+            return slow() if i is None else i
+
+        return read
+
+    def _code_table(self) -> dict[int, int] | None:
+        """Each state's key coded as :meth:`reader` codes it, to its index (built once).
+
+        None if a key lies outside the coded ranges (then the code would not be one-to-one).
+        """
+        if "table" in self._codes:
+            return self._codes["table"]
+        n = self.width * self.height
+        nd = len(self.door_cells)
+        table: dict[int, int] | None = {}
+        for i, key in enumerate(self.keys):
+            if not (0 <= key[0] < n and 0 <= key[1] < 4
+                    and all(0 <= s < 3 for s in key[2:2 + nd])
+                    and all(-1 <= c < n for c in key[2 + nd:])):
+                table = None
+                break
+            code = key[0] * 4 + key[1]
+            for s in key[2:2 + nd]:
+                code = code * 3 + s
+            for c in key[2 + nd:]:
+                code = code * (n + 1) + c + 1
+            assert table is not None
+            table[code] = i
+        self._codes["table"] = table
+        return table
+
+    def bind_reader(self, obs_index: Any, env: Any, n_states: int) -> Callable[[], int] | None:
+        """:meth:`reader` of ``env`` if ``obs_index`` is this index's :meth:`obs_index`, else None.
+
+        The hook by which :func:`~abshape.agents.loops.train_generic` finds the fast reader of
+        an ``obs_index(obs, env)`` (its values must lie below ``n_states``).
+        """
+        if (getattr(obs_index, "__func__", None) is not MiniGridIndex.obs_index
+                or getattr(obs_index, "__self__", None) is not self or self.n_states > n_states):
+            return None
+        return self.reader(env)
 
     def _key(self, base: Any) -> tuple[int, ...]:
         """The key of the env's current state."""
@@ -343,6 +529,7 @@ class MiniGridIndex:
         """Pickled without the cache of live objects (found again on first use)."""
         state = dict(self.__dict__)
         state["_cache"] = {}
+        state["_codes"] = {}
         return state
 
     def _cell_of(self, base: Any, obj: Any) -> int:
@@ -675,6 +862,9 @@ class PinnedLayout(gym.Wrapper):
         >>> bool((a == b).all())
         True
     """
+
+    forwards_reset = True
+    """Its ``reset`` returns the inner env's, unread (so the generic path may skip rendering)."""
 
     def __init__(self, env: gym.Env, layout_seed: int) -> None:
         if not isinstance(env.unwrapped, _minigrid_env_class()):
