@@ -12,8 +12,9 @@ Every ``*.npz`` run file and ``summary.json`` under ``BASE`` must have its twin 
 - a ``summary.json``: equal as JSON, in the same top-level key order.
 
 Timing is left out: ``wall_s`` and ``steps_per_s`` (a RunResult's ``meta`` array, a DQN run's
-arrays, a curve summary's lists), a summary's ``timing``, and its ``plot`` paths (they name the
-folder). Prints ``N of M equal`` and exits 1 unless all are.
+arrays, a curve summary's lists), the scaling runs' ``level_wall_s``, ``run_wall_s`` and
+``setup_s``, a summary's ``timing``, and its ``plot`` paths (they name the folder).
+Prints ``N of M equal`` and exits 1 unless all are.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-TIMING = {"wall_s", "steps_per_s"}
+TIMING = {"wall_s", "steps_per_s", "level_wall_s", "run_wall_s", "setup_s"}
 META = "experiment_meta"
 
 

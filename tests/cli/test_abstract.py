@@ -88,3 +88,33 @@ def test_more_rooms_than_region_characters(capsys, tmp_path):
 
     back = load_abstraction(str(out))
     assert back.blocks == map_abstraction(str(src)).blocks and back.blocks[0] == 100
+
+
+def test_neighbour_actions_give_the_same_delta_and_loss(capsys, tmp_path):
+    """One action per neighbour: the same V*, so the same δ and value loss on every level."""
+    grid = generate_rooms_map(4, 4, 3, "random", seed=1, extra_doors=0.1)
+    src = tmp_path / "maze.txt"
+    src.write_text(grid.to_text())
+    _, out, _ = run(capsys, "abstract", str(src), "--json")
+    _, out_nb, _ = run(capsys, "abstract", str(src), "--abstract-actions", "neighbours",
+                       "--json")
+    d, n = json.loads(out), json.loads(out_nb)
+    assert (d["abstract_actions"], n["abstract_actions"]) == ("blocks", "neighbours")
+    a = map_abstraction(grid)
+    assert [lv["actions"] for lv in d["levels"]] == list(a.blocks)
+    assert [lv["actions"] for lv in n["levels"]] == [
+        a.n_actions(k, "neighbours") for k in range(a.n_levels)]
+    assert n["levels"][0]["actions"] < d["levels"][0]["actions"]
+    for lb, ln in zip(d["levels"], n["levels"], strict=True):
+        assert lb["delta"] is not None
+        for key in ("name", "blocks", "goal_consistent"):
+            assert lb[key] == ln[key]
+        assert np.isclose(lb["delta"], ln["delta"], atol=1e-9)
+        assert np.isclose(lb["value_loss"], ln["value_loss"], atol=1e-9)
+
+
+def test_neighbour_actions_with_the_induced_model_are_refused(capsys):
+    status, _, err = run(capsys, "abstract", "rooms8", "--model", "induced",
+                         "--abstract-actions", "neighbours")
+    assert status == 2 and "--model induced has one 'go to block j' option" in err
+    assert err.count("\n") == 1

@@ -328,6 +328,8 @@ def test_levels_time_limits_reach_the_goal_on_a_long_corridor_of_rooms(tmp_path,
         (["--map", "rooms4", "--curve", "q_learning", "--levels", "1"],
          "curve 'q_learning' of fig3b has no abstraction"),
         (["rooms8-m2b", "--map", "rooms8", "--levels", "1"], "which --levels replaces"),
+        (["--map", "rooms4", "--abstract-actions", "neighbours"],
+         "--abstract-actions neighbours applies to the automatic hierarchy; add --levels auto"),
     ],
 )
 def test_levels_errors_are_one_line_before_any_training(argv, needle, capsys, monkeypatch):
@@ -337,3 +339,28 @@ def test_levels_errors_are_one_line_before_any_training(argv, needle, capsys, mo
     assert main(["train", *argv]) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_levels_with_neighbour_actions_same_values_fewer_actions_and_the_optimum(
+        tmp_path, capsys):
+    """--abstract-actions neighbours: the same levels, δ and value loss (V* is the same), each
+    level with as many actions as its most neighbours; the 4x4 maze still reaches the optimum."""
+    from abshape.abstraction import map_abstraction
+    from abshape.envs import load_map
+
+    path = _maze(tmp_path)
+    a = map_abstraction(load_map(path))
+    short = ["--map", str(path), "--levels", "auto", "--seeds", "1", "--steps", "2000"]
+    blocks = _train_json(capsys, short)
+    nb = _train_json(capsys, [*short, "--abstract-actions", "neighbours"])
+    assert (blocks["abstract_actions"], nb["abstract_actions"]) == ("blocks", "neighbours")
+    assert nb["levels"] == blocks["levels"] == ["groups1", "rooms", "grid"]
+    assert [d["actions"] for d in blocks["levels_detail"]] == [3, 16, 4]
+    assert [d["actions"] for d in nb["levels_detail"]] == [
+        a.n_actions(1, "neighbours"), a.n_actions(0, "neighbours"), 4] == [2, 4, 4]
+    for db, dn in zip(blocks["levels_detail"], nb["levels_detail"], strict=True):
+        for key in ("states", "hops", "time_limit", "steps", "delta", "value_loss"):
+            assert db[key] == dn[key], key
+    out = _train_json(capsys, ["--map", str(path), "--levels", "auto", "--seeds", "2",
+                               "--steps", "300000", "--abstract-actions", "neighbours"])
+    assert all(e is not None for e in out["episodes_to_optimum"]), out["episodes_to_optimum"]

@@ -94,6 +94,56 @@ def test_the_auto_curve_trains_the_maps_automatic_levels() -> None:
     assert _states(two[0]) == 36
 
 
+FROZEN_KEYS = {  # recorded from the tree before the auto_nb curve was added (issue 12, item 3)
+    ("middle", 3, "q_learning", 0):
+        "b5e79290d5f7fd5b6f0b1869267dcd44f689832cb1379486a87a687ce799b972",
+    ("middle", 3, "two_level", 1):
+        "978e1f0db98c700eb580ee2ffdb50f0e7bc0a552f13782e0858344765a7b8fc7",
+    ("middle", 3, "auto", 0): "cae8d23a131f16a8d0e2467961d5c94533ebe3140dc2ad729cf547041fa3f2b0",
+    ("random", 4, "two_level_exact", 0):
+        "d274e34a28b206a232231d27cb708f85086cb2a3fca19e2e553ede80e7db9827",
+    ("random", 4, "auto", 1): "c2e99fc915218f8e58f83e7c8dccd3b57009348a096299de47c48027fb6b6a0a",
+}
+
+
+def test_the_four_first_curves_keep_their_keys() -> None:
+    """Adding a curve must not change the others' specs: their saved runs stay valid."""
+    s = sc.ScalingSettings()
+    keys = {}
+    for doors, side in (("middle", 3), ("random", 4)):
+        for t in sc.size_tasks(s, doors, side, sc.CURVE_NAMES, 2):
+            keys[(doors, side, t.curve, t.index)] = t.key
+    assert {k: keys[k] for k in FROZEN_KEYS} == FROZEN_KEYS
+    assert sc.CURVE_NAMES[:4] == ("q_learning", "two_level", "two_level_exact", "auto")
+
+
+def test_the_auto_nb_curve_trains_the_same_levels_with_neighbour_moves() -> None:
+    s = sc.ScalingSettings()
+    f = sc.map_facts(4, "random", 2, 9, 0.1, 0.05, 0.99, 3)
+    a = map_abstraction(f.grid)  # built independently
+    spec = sc.make_spec(s, f, "auto_nb", 3)
+    assert spec.domain == sc.DOMAIN_NB
+    levels = sc.get_domain(spec.domain).levels(spec)
+    auto = sc.get_domain(sc.DOMAIN).levels(sc.make_spec(s, f, "auto", 3))
+    assert [lv.name for lv in levels] == [lv.name for lv in auto] == [*reversed(a.names), "grid"]
+    assert [lv.config.algorithm for lv in levels] == [lv.config.algorithm for lv in auto]
+    for lv, k in zip(levels[:-1], reversed(range(a.n_levels)), strict=True):
+        assert lv.mdp is not None
+        n_actions = a.n_actions(k, "neighbours")
+        assert (lv.mdp.n_states, lv.mdp.n_actions) == (a.n_blocks(k), n_actions)
+        assert f.neighbour_actions[k] == n_actions
+        # the same V* as the "go to block j" level
+        v_blocks = value_iteration(a.level_mdp(k, 0.1, 0.9), tol=1e-12).values
+        assert np.allclose(value_iteration(lv.mdp, tol=1e-12).values, v_blocks, atol=1e-10)
+        # budget and time limit count the level's own actions
+        hops = a.hops(k)
+        assert hops is not None
+        assert lv.config.time_limit == max(30, hops * max(3, n_actions // 2))
+        assert lv.config.total_steps == max(50_000, 200 * a.n_blocks(k) * n_actions)
+    assert levels[-1].config == auto[-1].config and levels[-1].mdp is auto[-1].mdp
+    assert s.abstract_steps(400, 4) == 320_000 and s.abstract_steps(400) == 6_400_000
+
+
 def test_the_domain_refuses_a_spec_whose_levels_do_not_fit() -> None:
     f = sc.map_facts(6, "middle", 0, 9, 0.1, 0.05, 0.99, 3)
     spec = sc.make_spec(sc.ScalingSettings(), f, "auto", 0)
@@ -184,6 +234,17 @@ def test_the_claims_rule() -> None:
     assert stops[("middle", "auto")].last_converging_rooms == 4
     assert stops[("middle", "auto")].first_failing_rooms == 9
     assert stops[("middle", "q_learning")].first_failing_rooms is None
+
+
+def test_the_claim_for_the_neighbour_hierarchy_reads_its_own_curve() -> None:
+    fails = ("fails", None)
+    sizes = [_point("middle", 4, {}),
+             _point("middle", 9, {"two_level": fails, "auto": fails,
+                                  "auto_nb": ("converges", 150.0)})]
+    assert sc.judge_claim(sizes, ["middle"], 3.0).verdict == "not supported"
+    nb = sc.judge_claim(sizes, ["middle"], 3.0, "auto_nb")
+    assert nb.verdict == "supported" and "auto_nb 10/10" in nb.text
+    assert "steps ratio 1.50" in nb.text  # 150 against the exact top's 100
 
 
 # ---------------------------------------------------------------------- end to end

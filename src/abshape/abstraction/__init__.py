@@ -1,7 +1,8 @@
 """Abstractions built for you: partitions of models and maps, abstract MDPs, coarser levels.
 
 - :mod:`abshape.abstraction.blocks`: generic (any :class:`~abshape.mdp.TabularMDP` and a
-  partition array): the "go to a neighbouring block" MDP, coarser levels from the block graph.
+  partition array): the "go to a neighbouring block" MDP (one action per block, or one per
+  neighbour: ``actions="neighbours"``), coarser levels from the block graph.
 - :mod:`abshape.abstraction.induced`: the abstract MDP a partition induces from the ground
   model ("go to block j" options run on the ground), computed exactly or estimated from samples.
 - :mod:`abshape.abstraction.rooms`: grid maps: rooms found from the walls, the map hierarchy.
@@ -29,12 +30,14 @@ from abshape.abstraction.induced import (
     sample_options,
 )
 from abshape.abstraction.rooms import MapAbstraction, find_rooms, map_abstraction
+from abshape.envs.rooms import block_neighbours
 
 __all__ = [
     "LEVELS_SUFFIX",
     "MapAbstraction",
     "TransitionSamples",
     "block_graph_mdp",
+    "block_neighbours",
     "coarsen",
     "coarsen_levels",
     "estimate_abstract_mdp",

@@ -9,7 +9,10 @@ one action per block; action j from block i reaches j with probability 1 - ``fai
 ground transition (p > 0, any action) goes from a state of i to a state of j, and stays
 otherwise. Entering a goal block gives reward 1 and terminates; goal blocks are terminating
 self-loops with reward 0 (a Goal MDP, Def. 2). On a grid map this is exactly
-:func:`abshape.envs.partition_mdp` (the tests check it array by array).
+:func:`abshape.envs.partition_mdp` (the tests check it array by array). With
+``actions="neighbours"`` action k is "go to the k-th neighbouring block" instead
+(:func:`~abshape.envs.rooms.block_neighbours`): as many actions as the most neighbours of a block,
+the same possible moves, hence the same V* (:mod:`abshape.envs.rooms`).
 
 **Coarser partitions** (:func:`coarsen`, :func:`coarsen_levels`): blocks are merged with
 neighbouring blocks by rounds of greedy matching on the (undirected) block graph, so each group is
@@ -28,7 +31,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from abshape.core import AbshapeError, BoolArray, FloatArray, IntArray
-from abshape.envs.rooms import block_graph_mdp, check_labels
+from abshape.envs.rooms import (
+    BlockActions,
+    block_graph_mdp,
+    check_block_actions,
+    check_labels,
+)
 from abshape.mdp import TabularMDP
 from abshape.shaping import TabularMapping, goal_consistency
 
@@ -84,6 +92,7 @@ def partition_abstract_mdp(
     goals: Sequence[bool] | np.ndarray | None = None,
     state_names: Sequence[str] | None = None,
     allow_goal_mismatch: bool = False,
+    actions: BlockActions = "blocks",
 ) -> TabularMDP:
     """The "go to a neighbouring block" MDP of a partition of any tabular model.
 
@@ -97,10 +106,13 @@ def partition_abstract_mdp(
         state_names: optional block names.
         allow_goal_mismatch: accept a block mixing goal and non-goal states (it counts as a
             goal). Off by default: Assumption 4 (Eq. 9-11) must hold.
+        actions: ``"blocks"`` (action j: "go to block j") or ``"neighbours"`` (action k: "go
+            to the k-th neighbouring block"; the same V*), see
+            :func:`~abshape.envs.rooms.block_graph_mdp`.
 
     Raises:
-        AbshapeError: for bad labels, no goal, more than ``MAX_BLOCKS`` blocks, or a partition
-            that breaks Assumption 4.
+        AbshapeError: for bad labels, no goal, a bad ``actions``, more than ``MAX_BLOCKS``
+            blocks (``actions="blocks"``), or a partition that breaks Assumption 4.
 
     Example:
         A chain 0 → 1 → 2 → 3 (goal), blocks {0, 1}, {2}, {3}:
@@ -112,6 +124,7 @@ def partition_abstract_mdp(
         >>> a.n_states, a.initial.tolist()
         (3, [1.0, 0.0, 0.0])
     """
+    kind = check_block_actions(actions)
     lab, B = check_labels(labels, mdp.n_states)
     g = default_goals(mdp) if goals is None else np.asarray(goals, dtype=bool)
     if g.shape != (mdp.n_states,):
@@ -128,7 +141,7 @@ def partition_abstract_mdp(
             "allow_goal_mismatch=True")
     initial = np.bincount(lab, weights=mdp.initial, minlength=B)
     return block_graph_mdp(transition_adjacency(mdp, lab), gb, initial, fail_prob, gamma,
-                           state_names)
+                           state_names, actions=kind)
 
 
 # ------------------------------------------------------------------------ coarser partitions

@@ -52,7 +52,14 @@ from abshape.abstraction.blocks import (
 from abshape.abstraction.induced import induced_abstract_mdp
 from abshape.core import AbshapeError, BoolArray, IntArray
 from abshape.envs.maps import GridMap, load_map
-from abshape.envs.rooms import check_goal_blocks, partition_mdp
+from abshape.envs.rooms import (
+    BlockActions,
+    block_neighbours,
+    check_block_actions,
+    check_goal_blocks,
+    partition_adjacency,
+    partition_mdp,
+)
 from abshape.mdp import TabularMDP
 from abshape.shaping import GoalConsistency, TabularMapping
 
@@ -385,10 +392,26 @@ class MapAbstraction:
             return None
         return int(d[goal].min())
 
+    def n_actions(self, k: int, actions: BlockActions = "blocks") -> int:
+        """Actions of level k's "go to a neighbouring block" MDP (:meth:`level_mdp`).
+
+        ``"blocks"``: one per block; ``"neighbours"``: the most neighbours of a non-goal block.
+
+        Example:
+            >>> a = map_abstraction("rooms8")
+            >>> a.n_actions(0), a.n_actions(0, "neighbours")
+            (8, 3)
+        """
+        if check_block_actions(actions) == "blocks":
+            return self.n_blocks(k)
+        adj = partition_adjacency(self.grid, self.cell_labels[k])
+        return int(block_neighbours(adj, self.goal_blocks(k)).shape[1])
+
     def level_mdp(self, k: int, fail_prob: float = 0.1, gamma: float = 0.9,
                   model: Literal["neighbours", "induced"] = "neighbours",
-                  ground: TabularMDP | None = None) -> TabularMDP:
-        """Level k's abstract MDP, one "go to block j" action per block.
+                  ground: TabularMDP | None = None,
+                  actions: BlockActions = "blocks") -> TabularMDP:
+        """Level k's abstract MDP, one "go to block j" action per block (or per neighbour).
 
         Args:
             k: the level.
@@ -399,16 +422,25 @@ class MapAbstraction:
                 induces, options run on ``ground`` from states drawn uniformly in each block
                 (:func:`abshape.abstraction.induced.induced_abstract_mdp`).
             ground: the ground model of the map's cells (``"induced"`` only).
+            actions: ``"blocks"``: action j is "go to block j" (B actions);
+                ``"neighbours"``: action k is "go to the k-th neighbouring block"
+                (:func:`abshape.envs.rooms.block_neighbours`; fewer actions, the same V*;
+                ``model="neighbours"`` only).
 
         Raises:
-            AbshapeError: for a map without goals, a level with more than 4096 blocks, an
-                unknown model, or ``"induced"`` without a ground of the map's cells.
+            AbshapeError: for a map without goals, a level with more than 4096 blocks (with
+                ``actions="blocks"``), an unknown model or actions, ``"induced"`` without a
+                ground of the map's cells, or ``"induced"`` with neighbour actions.
         """
+        kind = check_block_actions(actions)
         if model == "neighbours":
             return partition_mdp(self.grid, self.cell_labels[k], fail_prob, gamma,
-                                 state_names=self.block_names(k))
+                                 state_names=self.block_names(k), actions=kind)
         if model != "induced":
             raise AbshapeError(f"model is {model!r}; use 'neighbours' or 'induced'")
+        if kind != "blocks":
+            raise AbshapeError("the induced model has one 'go to block j' option per block; "
+                               "use actions='blocks' with model='induced'")
         if ground is None or ground.n_states != self.grid.n_cells:
             raise AbshapeError("the induced model needs the ground model of the map's "
                                f"{self.grid.n_cells} cells (ground=grid_mdp(map))")

@@ -90,7 +90,8 @@ def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: 
                    abstract_gamma: float = 0.9, abstract_fail_prob: float = 0.1,
                    time_limit: int | Literal["map"] | None = "map",
                    end_mode: str = "kept",
-                   model: Literal["neighbours", "induced"] = "neighbours") -> list[LevelQuality]:
+                   model: Literal["neighbours", "induced"] = "neighbours",
+                   actions: Literal["blocks", "neighbours"] = "blocks") -> list[LevelQuality]:
     """:func:`level_quality` of every level, finest (the rooms) first.
 
     Args:
@@ -105,6 +106,8 @@ def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: 
         model: each level's abstract MDP: ``"neighbours"`` ("go to a neighbouring block") or
             ``"induced"`` (induced from the ground; ``abstract_fail_prob`` unused), see
             :meth:`~abshape.abstraction.MapAbstraction.level_mdp`.
+        actions: ``"blocks"`` or ``"neighbours"`` (``model="neighbours"`` only; the same V*,
+            so the same δ and loss), see :meth:`~abshape.abstraction.MapAbstraction.level_mdp`.
 
     Example:
         >>> from abshape.abstraction import map_abstraction
@@ -116,7 +119,7 @@ def analyze_levels(abstraction: MapAbstraction, gamma: float = 0.95, fail_prob: 
     ground = grid_mdp(grid, fail_prob, gamma)
     limit = map_time_limit(grid) if time_limit == "map" else time_limit
     return [level_quality(ground, abstraction.level_mdp(k, abstract_fail_prob, abstract_gamma,
-                                                        model, ground),
+                                                        model, ground, actions),
                           abstraction.cell_mapping(k), limit, end_mode, abstraction.names[k],
                           abstraction.goal_consistency(k).ok)
             for k in range(abstraction.n_levels)]

@@ -7,6 +7,9 @@ Assumption 4 holds, δ (Def. 3) and the exact value loss (Def. 4) of that level 
 abstraction of the ground cells (:func:`abshape.analysis.levels.analyze_levels`). ``--out FILE``
 writes ``FILE`` (a map file whose regions are the rooms) and ``FILE.levels.json`` (every level's
 partition), which every command that takes a map reads back (:mod:`abshape.abstraction.files`).
+``--abstract-actions neighbours`` takes each level's MDP with one "go to the k-th neighbouring
+block" action per neighbour instead of one per block (the same V*, hence the same δ and loss);
+the JSON gives each level's ``actions`` either way.
 """
 
 from __future__ import annotations
@@ -52,6 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="each level's abstract MDP: 'go to a neighbouring block' with "
                         "--abstract-fail-prob (neighbours, default) or the model induced from "
                         "the ground, options run in each block (induced)")
+    p.add_argument("--abstract-actions", choices=("blocks", "neighbours"), default="blocks",
+                   help="each level's actions (--model neighbours): one 'go to block j' per "
+                        "block (blocks, default) or one per neighbour (neighbours; the same "
+                        "values, so the same δ and loss)")
     p.add_argument("--no-quality", action="store_true",
                    help="skip δ and the value loss (value iterations on the ground: seconds "
                         "from ~10k cells on)")
@@ -73,6 +80,9 @@ def _check(args: argparse.Namespace) -> None:
             raise AbshapeError(f"--{name.replace('_', '-')} is {value}; it must be in [0, 1]")
     if args.time_limit is not None and args.time_limit < 1:
         raise AbshapeError(f"--time-limit is {args.time_limit}; it must be >= 1")
+    if getattr(args, "abstract_actions", "blocks") != "blocks" and args.model == "induced":
+        raise AbshapeError("--model induced has one 'go to block j' option per block; drop "
+                           "--abstract-actions neighbours or use --model neighbours")
     if args.out is not None and os.path.isdir(args.out):
         raise AbshapeError(f"--out {args.out!r} is a directory; give a file name, e.g. "
                            f"{os.path.join(args.out, 'map.txt')}")
@@ -83,9 +93,10 @@ def abstract_summary(args: argparse.Namespace) -> dict[str, Any]:
     from abshape.abstraction import load_abstraction, write_abstraction
     from abshape.analysis.levels import analyze_levels
     from abshape.analysis.maps import map_time_limit
-    from abshape.envs.rooms import MAX_BLOCKS
+    from abshape.envs.rooms import MAX_BLOCKS, check_block_actions
 
     _check(args)
+    actions = check_block_actions(getattr(args, "abstract_actions", "blocks"))
     a = load_abstraction(args.map, args.levels, args.rooms)
     grid = a.grid
     limit = (None if args.no_time_limit else
@@ -96,22 +107,24 @@ def abstract_summary(args: argparse.Namespace) -> dict[str, Any]:
     elif not grid.goal_regions:
         note = ("the map has no goal regions: δ and the value loss need a goal ('goal:' "
                 "line)")
-    elif max(a.blocks) > MAX_BLOCKS:
+    elif actions == "blocks" and max(a.blocks) > MAX_BLOCKS:
         note = (f"a level has more than {MAX_BLOCKS} blocks (one action per block): skipped, "
                 "use fewer, larger rooms")
     quality: list[dict[str, Any]]
     if note is None:
         quality = [q.to_dict() for q in analyze_levels(
             a, args.gamma, args.fail_prob, args.abstract_gamma, args.abstract_fail_prob, limit,
-            args.end_mode, args.model)]
+            args.end_mode, args.model, actions)]
     else:
         quality = [{"name": a.names[k], "blocks": a.n_blocks(k), "delta": None,
                     "value_loss": None, "goal_consistent": a.goal_consistency(k).ok}
                    for k in range(a.n_levels)]
+    for k, q in enumerate(quality):
+        q["actions"] = a.n_actions(k, actions)
     out: dict[str, Any] = {
         "map": grid.name, "cells": grid.n_cells, "rooms": a.rooms, "time_limit": limit,
-        "end_mode": args.end_mode, "model": args.model, "levels": quality,
-        "quality_note": note, "files": None,
+        "end_mode": args.end_mode, "model": args.model, "abstract_actions": actions,
+        "levels": quality, "quality_note": note, "files": None,
     }
     if args.out is not None:
         files = write_abstraction(a, args.out, [
@@ -131,12 +144,13 @@ def cmd_abstract(args: argparse.Namespace) -> int:
     print(f"{out['map']}: {out['cells']} cells, {len(out['levels'])} abstract level(s), rooms "
           f"{'from the walls' if out['rooms'] == 'auto' else 'from the regions'}"
           + ("" if out["time_limit"] is None else f", biased time limit {out['time_limit']}"))
-    print(f"  {'level':10s} {'blocks':>7s} {'Assm. 4':>8s} {'delta':>10s} {'value loss':>11s}")
+    print(f"  {'level':10s} {'blocks':>7s} {'actions':>7s} {'Assm. 4':>8s} {'delta':>10s} "
+          f"{'value loss':>11s}")
     for q in out["levels"]:
         d = "-" if q["delta"] is None else f"{q['delta']:.4g}"
         v = "-" if q["value_loss"] is None else f"{q['value_loss']:.4g}"
-        print(f"  {q['name']:10s} {q['blocks']:7d} {'yes' if q['goal_consistent'] else 'NO':>8s} "
-              f"{d:>10s} {v:>11s}")
+        print(f"  {q['name']:10s} {q['blocks']:7d} {q['actions']:7d} "
+              f"{'yes' if q['goal_consistent'] else 'NO':>8s} {d:>10s} {v:>11s}")
     if out["quality_note"]:
         print(f"  δ and value loss: {out['quality_note']}")
     if out["files"]:

@@ -18,9 +18,13 @@ block (:func:`level_time_limit`); the ground with the curve's learner. The JSON 
 ``abshape train`` (``levels``: the level names from the top) plus ``levels_detail``: per level,
 its states, hops, time limit, steps, wall time, and δ and the exact value loss of the level
 taken as the abstraction of the ground (for ground models up to :data:`QUALITY_MAX_STATES`).
-A level whose exact evaluations may cost more than
-:data:`abshape.agents.engine.EXACT_EVAL_BUDGET` state-steps (S · T per evaluation) trains without
-them, with a one-line note on stderr and in ``exact_eval_note`` (:func:`_exact_eval_rule`).
+``--abstract-actions neighbours`` gives every abstract level one action per neighbour ("go to the
+k-th neighbouring block", :func:`abshape.envs.rooms.block_graph_mdp`) instead of one per block:
+the same V*, far fewer actions on levels of many blocks (``levels_detail`` has each level's
+``actions``; the JSON's ``abstract_actions`` says which). A level whose exact evaluations may
+cost more than :data:`abshape.agents.engine.EXACT_EVAL_BUDGET` state-steps (S · T per
+evaluation) trains without them, with a one-line note on stderr and in ``exact_eval_note``
+(:func:`_exact_eval_rule`).
 
 Before it solves or trains anything, a training whose runs cannot fit in memory (over all seeds,
 and over every level with ``--levels``) is refused with the estimate (:func:`_check_memory`).
@@ -106,6 +110,10 @@ def register(sub: Any) -> None:
                    help="with --map: train the map's automatic hierarchy (its levels file "
                         "beside FILE, else rooms from the walls and coarser groups of rooms): "
                         "auto or K abstract levels (1: the rooms only)")
+    p.add_argument("--abstract-actions", choices=("blocks", "neighbours"), default="blocks",
+                   help="with --levels: every abstract level's actions, one 'go to block j' per "
+                        "block (blocks, default) or one 'go to the k-th neighbouring block' per "
+                        "neighbour (neighbours: the same values, far fewer actions)")
     p.add_argument("--curve", help="the curve of the experiment config (not needed for presets; "
                                    "with --map alone, a curve of fig3b: default shaped)")
     p.add_argument("--seeds", type=int_at_least(1, "--seeds"), default=10,
@@ -248,8 +256,10 @@ def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any)
     import dataclasses
 
     from abshape.abstraction import load_abstraction
+    from abshape.envs.rooms import check_block_actions
     from abshape.hierarchy.auto import abstraction_levels
 
+    actions = check_block_actions(getattr(args, "abstract_actions", "blocks"))
     a = load_abstraction(args.map, args.levels)
     n = a.n_levels
     cfg = config.curve_config(curve)
@@ -273,13 +283,14 @@ def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any)
                        else dataclasses.replace(base, time_limit=limit))
         facts.append({"name": a.names[k], "states": a.n_blocks(k), "blocks": a.n_blocks(k),
                       "hops": hops, "time_limit": limit, "steps": base.total_steps,
-                      "algorithm": base.algorithm})
+                      "algorithm": base.algorithm, "actions": a.n_actions(k, actions)})
     levels = abstraction_levels(a, ground, cfg, configs, fail_prob=config.abstract.fail_prob,
                                 gamma=config.abstract.gamma,
-                                potential_source=config.curve(curve).potential_source)
+                                potential_source=config.curve(curve).potential_source,
+                                actions=actions)
     facts.append({"name": levels[-1].name, "states": ground.n_states, "blocks": None,
                   "hops": None, "time_limit": cfg.time_limit, "steps": cfg.total_steps,
-                  "algorithm": cfg.algorithm})
+                  "algorithm": cfg.algorithm, "actions": int(ground.n_actions)})
     return a, levels, facts
 
 
@@ -392,6 +403,9 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(args.out, "--out")
     if args.config is None and args.map is None:
         raise AbshapeError("name a preset or config (e.g. rooms8-shaped), or give --map FILE")
+    if getattr(args, "abstract_actions", "blocks") != "blocks" and args.levels is None:
+        raise AbshapeError(f"--abstract-actions {args.abstract_actions} applies to the automatic "
+                           "hierarchy; add --levels auto (and --map FILE)")
     if args.config is None:  # --map alone: Fig. 3b's settings, curve shaped unless --curve
         config, curve = _resolve(PRESETS[MAP_PRESET][0], args.curve or PRESETS[MAP_PRESET][1])
     else:
@@ -488,6 +502,7 @@ def run(args: argparse.Namespace) -> int:
     }
     if facts is not None:
         summary["levels_arg"] = str(args.levels)
+        summary["abstract_actions"] = getattr(args, "abstract_actions", "blocks")
         summary["quality_note"] = quality_note
         summary["exact_eval_note"] = exact_note
     if args.out is not None:
@@ -497,6 +512,7 @@ def run(args: argparse.Namespace) -> int:
             if facts is not None:  # the spec's shaping is the regions'; the hierarchy trained:
                 meta["hierarchy"] = names
                 meta["levels_arg"] = str(args.levels)
+                meta["abstract_actions"] = summary["abstract_actions"]
             save_run(out / f"seed-{i:04d}.npz", run_result, meta)
         atomic_write_json(out / "train.json", summary)
     if args.json:
@@ -510,8 +526,8 @@ def run(args: argparse.Namespace) -> int:
     for f in facts or []:
         q = ("" if f.get("delta") is None else
              f", δ {f['delta']:.3g}, value loss {f['value_loss']:.3g}")
-        print(f"    {f['name']:10s} {f['states']:>8d} states, time limit {f['time_limit']}, "
-              f"{f['steps']} steps, {f['wall_s']:.2f} s{q}")
+        print(f"    {f['name']:10s} {f['states']:>8d} states, {f['actions']} actions, time "
+              f"limit {f['time_limit']}, {f['steps']} steps, {f['wall_s']:.2f} s{q}")
     print(f"  ground γ, failure, time limit    {config.ground.gamma}, {config.ground.fail_prob}, "
           f"{config.ground.time_limit}")
     print(f"  optimal expected episode length  {optimal:.2f}")

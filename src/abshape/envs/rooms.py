@@ -10,12 +10,21 @@ blocks must be exactly the blocks of goal cells (Assumption 4, Eq. 9-11).
 
 Extra edges model the paper's modelling errors (Fig. 7): M2(b) adds ``p-G`` and M2(c) adds
 ``p-G,b-p`` to the 8-rooms abstraction, transitions impossible in the grid. Edges are undirected.
+
+**Neighbour actions** (``actions="neighbours"``): the same moves with fewer actions. Action k
+from block i is "go to the k-th neighbour of i" (its neighbours in increasing block order,
+:func:`block_neighbours`); there are as many actions as the largest number of neighbours of a
+non-goal block, and an action beyond block i's own neighbours stays. Each state has the same set
+of possible moves (each with the same probability 1 - ``fail_prob``) as with one action per block,
+only without the B - degree actions that all stay, so the Bellman optimality equation, and V*
+(the potential Φ = V* ∘ φ, Eq. 3), is the same state for state; a learner has S·A pairs to try
+instead of S·B.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, SupportsFloat
+from typing import Any, Literal, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -29,9 +38,23 @@ from abshape.mdp import TabularMDP
 from abshape.shaping import GoalConsistency, TabularMapping, goal_consistency
 
 MAX_BLOCKS = 4096
-"""Most blocks :func:`partition_mdp` accepts: its model has one action per block (B² pairs)."""
+"""Most blocks :func:`partition_mdp` accepts with ``actions="blocks"``: one action per block (B²
+pairs)."""
 
 EdgeSpec = str | Sequence[str] | Sequence[tuple[str, str]]
+
+BlockActions = Literal["blocks", "neighbours"]
+"""A block graph MDP's actions: one "go to block j" per block, or "go to the k-th neighbour"."""
+
+BLOCK_ACTIONS: tuple[BlockActions, ...] = ("blocks", "neighbours")
+
+
+def check_block_actions(actions: str) -> BlockActions:
+    """``actions`` if it is one of :data:`BLOCK_ACTIONS`, else a one-line AbshapeError."""
+    if actions not in BLOCK_ACTIONS:
+        raise AbshapeError(f"actions is {actions!r}; use 'blocks' (one 'go to block j' action "
+                           "per block) or 'neighbours' (one per neighbour)")
+    return actions
 
 
 def parse_edges(spec: EdgeSpec) -> tuple[tuple[str, str], ...]:
@@ -164,9 +187,49 @@ def check_goal_blocks(grid: GridMap, labels: Sequence[int] | np.ndarray) -> Goal
     return goal_consistency(TabularMapping(lab, n_blocks), grid.is_goal_cell, goal_blocks)
 
 
+def _move_graph(adjacency: np.ndarray, goal_blocks: np.ndarray) -> tuple[BoolArray, BoolArray]:
+    """(adjacency without self-loops and without moves out of goal blocks, goal mask)."""
+    adj = np.array(adjacency, dtype=bool)
+    B = adj.shape[0]
+    if adj.ndim != 2 or adj.shape != (B, B):
+        raise AbshapeError(f"adjacency has shape {adj.shape}; it must be square (B, B)")
+    goal = np.asarray(goal_blocks, dtype=bool)
+    if goal.shape != (B,):
+        raise AbshapeError(f"goal_blocks has shape {goal.shape}, expected ({B},)")
+    np.fill_diagonal(adj, False)
+    adj[goal] = False  # goal blocks only self-loop
+    return adj, goal
+
+
+def block_neighbours(adjacency: np.ndarray, goal_blocks: np.ndarray) -> IntArray:
+    """(B, A) the block that neighbour action k leads to from block i (i itself: it stays).
+
+    Row i lists the blocks i can move to in increasing order, then i for the remaining slots;
+    A is the largest number of moves of a block (at least 1). Goal blocks move nowhere.
+
+    Example:
+        A path 0 - 1 - 2 (goal 2): block 1 has two neighbours, block 0 one.
+
+        >>> adj = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], bool)
+        >>> block_neighbours(adj, np.array([False, False, True])).tolist()
+        [[1, 0], [0, 2], [2, 2]]
+    """
+    adj, _ = _move_graph(adjacency, goal_blocks)
+    B = adj.shape[0]
+    rows, cols = np.nonzero(adj)  # row-major: each row's neighbours in increasing order
+    degree = np.bincount(rows, minlength=B)
+    n_actions = max(1, int(degree.max()) if B else 1)
+    first = np.zeros(B, dtype=np.int64)
+    np.cumsum(degree[:-1], out=first[1:])
+    table = np.repeat(np.arange(B, dtype=np.int64)[:, None], n_actions, axis=1)
+    table[rows, np.arange(rows.size) - first[rows]] = cols
+    return table
+
+
 def block_graph_mdp(adjacency: np.ndarray, goal_blocks: np.ndarray, initial: np.ndarray,
                     fail_prob: float = 0.1, gamma: float = 0.9,
-                    state_names: Sequence[str] | None = None) -> TabularMDP:
+                    state_names: Sequence[str] | None = None,
+                    actions: BlockActions = "blocks") -> TabularMDP:
     """The "go to block j" MDP of a block graph (module docstring).
 
     Args:
@@ -175,7 +238,16 @@ def block_graph_mdp(adjacency: np.ndarray, goal_blocks: np.ndarray, initial: np.
         initial: (B,) start distribution over blocks.
         fail_prob: probability that a possible move stays instead (paper: 0.1).
         gamma: discount γ (paper: 0.9).
-        state_names: optional block names (actions are then named ``go <name>``).
+        state_names: optional block names (with ``actions="blocks"`` the actions are then named
+            ``go <name>``).
+        actions: ``"blocks"``: action j is "go to block j", B actions (the paper's);
+            ``"neighbours"``: action k is "go to the k-th neighbour" (:func:`block_neighbours`,
+            named ``go to neighbour k``), as many actions as the most neighbours of a block.
+            Both have the same V* (module docstring).
+
+    Raises:
+        AbshapeError: for a non-square adjacency, a bad ``actions``, or more than
+            :data:`MAX_BLOCKS` blocks with ``actions="blocks"``.
 
     Example:
         Two blocks, 0 → 1 (goal): V*(0) = 0.9 + 0.1 γ V*(0).
@@ -185,37 +257,47 @@ def block_graph_mdp(adjacency: np.ndarray, goal_blocks: np.ndarray, initial: np.
         ...                     np.array([1.0, 0.0]))
         >>> round(float(value_iteration(m).values[0]), 6)        # 0.9 / 0.91
         0.989011
+        >>> n = block_graph_mdp(np.array([[0, 1], [1, 0]], bool), np.array([False, True]),
+        ...                     np.array([1.0, 0.0]), actions="neighbours")
+        >>> n.n_actions, n.action_names, round(float(value_iteration(n).values[0]), 6)
+        (1, ('go to neighbour 0',), 0.989011)
     """
     f = check_fail_prob(fail_prob)
-    adj = np.array(adjacency, dtype=bool)
+    kind = check_block_actions(actions)
+    adj, goal = _move_graph(adjacency, goal_blocks)
     B = adj.shape[0]
-    if adj.shape != (B, B):
-        raise AbshapeError(f"adjacency has shape {adj.shape}; it must be square (B, B)")
-    if B > MAX_BLOCKS:
+    if kind == "blocks" and B > MAX_BLOCKS:
         raise AbshapeError(
             f"the partition has {B} blocks; the abstract MDP has one action per block and "
-            f"accepts at most {MAX_BLOCKS}: use larger blocks (a coarser level)")
-    goal = np.asarray(goal_blocks, dtype=bool)
-    np.fill_diagonal(adj, False)
-    adj[goal] = False  # goal blocks only self-loop
-    move_p = np.where(adj, 1.0 - f, 0.0)
+            f"accepts at most {MAX_BLOCKS}: use larger blocks (a coarser level), or "
+            "actions='neighbours'")
+    if kind == "blocks":
+        target = np.broadcast_to(np.arange(B)[None, :], (B, B))
+        moves = adj
+    else:
+        target = block_neighbours(adj, goal)
+        moves = target != np.arange(B)[:, None]
+    A = target.shape[1]
+    move_p = np.where(moves, 1.0 - f, 0.0)
     stay_p = 1.0 - move_p
-    i_idx = np.broadcast_to(np.arange(B)[:, None], (B, B))
-    j_idx = np.broadcast_to(np.arange(B)[None, :], (B, B))
-    nxt = np.stack([j_idx, i_idx], axis=-1)
+    i_idx = np.broadcast_to(np.arange(B)[:, None], (B, A))
+    nxt = np.stack([target, i_idx], axis=-1)
     prob = np.stack([move_p, stay_p], axis=-1)
     keep = prob > 0.0
-    counts = keep.reshape(B * B, 2).sum(axis=1)
-    ptr = np.zeros(B * B + 1, dtype=np.int64)
+    counts = keep.reshape(B * A, 2).sum(axis=1)
+    ptr = np.zeros(B * A + 1, dtype=np.int64)
     np.cumsum(counts, out=ptr[1:])
     next_state = nxt[keep]
     from_goal = np.broadcast_to(goal[:, None, None], keep.shape)[keep]
     enters = goal[next_state] & ~from_goal
     names = None if state_names is None else list(state_names)
-    actions = None if names is None else [f"go {n}" for n in names]
-    return TabularMDP(B, B, ptr, next_state, prob[keep], enters.astype(np.float64),
+    if kind == "neighbours":
+        action_names: list[str] | None = [f"go to neighbour {k}" for k in range(A)]
+    else:
+        action_names = None if names is None else [f"go {n}" for n in names]
+    return TabularMDP(B, A, ptr, next_state, prob[keep], enters.astype(np.float64),
                       enters | from_goal, np.asarray(initial, dtype=np.float64), gamma,
-                      state_names=names, action_names=actions)
+                      state_names=names, action_names=action_names)
 
 
 def partition_mdp(
@@ -226,6 +308,7 @@ def partition_mdp(
     extra_edges: Sequence[tuple[int, int]] = (),
     state_names: Sequence[str] | None = None,
     allow_goal_mismatch: bool = False,
+    actions: BlockActions = "blocks",
 ) -> TabularMDP:
     """The "go to block j" MDP over a partition of the cells (module docstring).
 
@@ -238,10 +321,13 @@ def partition_mdp(
         state_names: optional names of the blocks.
         allow_goal_mismatch: accept a partition that breaks Assumption 4 (a block mixing goal
             and non-goal cells); such a block counts as a goal. Off by default.
+        actions: ``"blocks"`` (one "go to block j" per block) or ``"neighbours"`` (one per
+            neighbour, the same V*), see :func:`block_graph_mdp`.
 
     Raises:
-        AbshapeError: for a map without goals, bad labels or edges, more than
-            :data:`MAX_BLOCKS` blocks, or a partition breaking Assumption 4.
+        AbshapeError: for a map without goals, bad labels or edges, a bad ``actions``, more
+            than :data:`MAX_BLOCKS` blocks (``actions="blocks"``), or a partition breaking
+            Assumption 4.
 
     Example:
         Three regions in a row, a-b-c, goal c: V*(b) = 0.9 + 0.1 γ V*(b) and
@@ -261,11 +347,12 @@ def partition_mdp(
             "'goal: R' header line, or take the goal from a task automaton"
         )
     f = check_fail_prob(fail_prob)
+    kind = check_block_actions(actions)
     lab, B = _check_labels(grid, labels)
-    if B > MAX_BLOCKS:
+    if kind == "blocks" and B > MAX_BLOCKS:
         raise AbshapeError(
             f"the partition has {B} blocks; partition_mdp has one action per block and accepts "
-            f"at most {MAX_BLOCKS}: use larger blocks"
+            f"at most {MAX_BLOCKS}: use larger blocks, or actions='neighbours'"
         )
     consistency = check_goal_blocks(grid, lab)
     if not consistency.ok and not allow_goal_mismatch:
@@ -278,7 +365,7 @@ def partition_mdp(
     initial = np.zeros(B)
     initial[lab[grid.start_cell]] = 1.0
     return block_graph_mdp(partition_adjacency(grid, lab, extra_edges), goal, initial, f, gamma,
-                           state_names=state_names)
+                           state_names=state_names, actions=kind)
 
 
 def _region_edge_indices(grid: GridMap, extra_edges: EdgeSpec) -> tuple[tuple[int, int], ...]:

@@ -13,10 +13,16 @@ per map, all on the ground level's cells (5% failure, γ 0.99):
 - ``auto``: the automatic many-level hierarchy (:func:`abshape.abstraction.map_abstraction`:
   rooms, then groups of about 4 rooms, ..., until a level has at most 8 blocks), its top learnt
   by Q-learning, every level below shaped by the passive values of the one above (active-passive
-  in between, :func:`abshape.hierarchy.auto.abstraction_levels`).
+  in between, :func:`abshape.hierarchy.auto.abstraction_levels`);
+- ``auto_nb``: the same hierarchy with neighbour moves: every abstract level's action k is "go
+  to the k-th neighbouring block" (``actions="neighbours"``,
+  :func:`abshape.envs.rooms.block_graph_mdp`), as many actions as the most neighbours of a
+  block (at most 7 here, 4 at the room level) instead of one per block; the same moves, so the
+  same V* and the same potentials once learnt, with S·A pairs to learn instead of S².
 
 Each run is one :class:`~abshape.experiments.tasks.TaskSpec` (the map text, every level's
-settings and learner, the seed) of the ``auto-rooms`` domain registered here: rooms found from
+settings and learner, the seed) of the ``auto-rooms`` domain registered here (``auto_nb``: of the
+``auto-rooms-nb`` domain, the same levels with neighbour actions): rooms found from
 the walls (:func:`abshape.abstraction.find_rooms`: on maps of up to 93 rooms they are the map's
 regions), never from region letters, so maps of any size work. Runs are resumed by the runner's
 rule (:func:`abshape.experiments.runner.finished` on the spec's SHA-256) and written atomically
@@ -33,9 +39,14 @@ learnt abstract levels get ``max(50k, 40·S·A)`` steps (S blocks, A = S "go to"
 paper's 50k up to 35 blocks) and a time limit of ``max(30, hops · max(3, A/2))``: the "go to
 block j" levels have one action per block, only a few of which move, and a shaped level of 121
 rooms (random doors) was solved in 0 of 4 runs with the paper's limit (3 x hops) and 10·S·A or
-40·S·A steps, in 1 of 4 with ``A/2`` and 20·S·A, in 4 of 4 with ``A/2`` and 40·S·A. They are
-evaluated 5 times per run (their greedy rollouts cost up to 10·T steps of A actions each; only
-the ground's evaluations enter the metrics). The two-level exact curve's room learner is
+40·S·A steps, in 1 of 4 with ``A/2`` and 20·S·A, in 4 of 4 with ``A/2`` and 40·S·A. The
+``auto_nb`` levels count their own actions (A: the most neighbours of a block, 4 at the rooms):
+time limit by the same rule (3 x hops here), budget ``max(50k, 200·S·A)`` (every pair moves, so
+each needs more tries; at 400 rooms with random doors, 10 seeds, 40·S·A solved the room level in
+0 of 2 runs, 100·S·A gave 7 of 10 runs at the optimum, 200·S·A and 400·S·A 9 of 10, as many as
+the exact-top curve, the same seed failing in all three). They are evaluated 5 times per run
+(their greedy rollouts cost up to 10·T steps of A actions each; only the ground's evaluations
+enter the metrics). The two-level exact curve's room learner is
 trained with the smallest budget (its values are not used: its potential is value iteration).
 Exact evaluation (S·T per evaluation) runs 40 times per ground run up to 6k cells (64 rooms),
 10 times above (at 400 rooms one evaluation took about 1 s). The sizes are 4, 9, 16, 36, 64, 121 and
@@ -69,6 +80,7 @@ import numpy as np
 from abshape.core import AbshapeError, available_cores, progress_bar
 from abshape.experiments.config import LevelSpec
 from abshape.experiments.domains import Domain, get_domain, grid_of, register_domain
+from abshape.experiments.runner import SweepStats
 from abshape.experiments.tasks import MiddleTaskLevel, ShapingTaskSpec, TaskSpec
 
 if TYPE_CHECKING:
@@ -78,6 +90,7 @@ if TYPE_CHECKING:
     from abshape.agents.config import TabularConfig
     from abshape.agents.results import RunResult
     from abshape.envs.maps import GridMap
+    from abshape.envs.rooms import BlockActions
     from abshape.experiments.config import ExperimentConfig
     from abshape.hierarchy import Level
     from abshape.mdp import TabularMDP
@@ -87,6 +100,10 @@ FIGURE = "scaling"
 
 DOMAIN = "auto-rooms"
 """The domain of the experiment's tasks (registered below)."""
+
+DOMAIN_NB = "auto-rooms-nb"
+"""The domain of the ``auto_nb`` curve: ``auto-rooms`` with neighbour actions at every abstract
+level (registered below)."""
 
 DOOR_MODES = ("middle", "random")
 
@@ -106,6 +123,7 @@ CURVES = (
     CurveInfo("two_level", "two levels, rooms learnt (the paper's)", "tab:orange", "s"),
     CurveInfo("two_level_exact", "two levels, rooms solved exactly", "tab:green", "^"),
     CurveInfo("auto", "automatic hierarchy (learnt)", "tab:red", "D"),
+    CurveInfo("auto_nb", "automatic hierarchy, neighbour moves (learnt)", "tab:purple", "v"),
 )
 CURVE_NAMES = tuple(c.name for c in CURVES)
 
@@ -125,19 +143,24 @@ class ScalingSettings:
         ground_gamma: the ground's discount.
         abstract_fail_prob: every abstract level's failure probability (stay instead).
         abstract_gamma: every abstract level's discount.
-        abstract_min_time_limit: an abstract level of B blocks (B "go to" actions) has the
-            time limit ``max(this, hops * max(hops_factor, B // actions_per_move))`` (hops:
-            start block to goal block): an episode must leave room to try about half of the
-            actions in each block on the way (module docstring).
+        abstract_min_time_limit: an abstract level of A actions (B "go to" actions for B
+            blocks; ``auto_nb``: its most neighbours of a block) has the time limit
+            ``max(this, hops * max(hops_factor, A // actions_per_move))`` (hops: start block
+            to goal block): an episode must leave room to try about half of the actions in
+            each block on the way (module docstring).
         hops_factor: see above; the ground's limit is ``max(100, hops_factor * distance)``
             (the rule of ``abshape maps generate --time-limit auto``).
         actions_per_move: see above.
         ground_min_steps: the ground budget is ``max(ground_min_steps, ground_steps_per_room *
             rooms)``.
         ground_steps_per_room: see above.
-        abstract_min_steps: a learnt abstract level gets ``max(abstract_min_steps,
-            abstract_steps_per_pair * S * A)`` steps.
+        abstract_min_steps: a learnt abstract level of S states and A actions gets
+            ``max(abstract_min_steps, abstract_steps_per_pair * S * A)`` steps.
         abstract_steps_per_pair: see above.
+        neighbour_steps_per_pair: ``auto_nb``'s levels (neighbour moves, A the most
+            neighbours of a block): ``max(abstract_min_steps, this * S * A)`` steps. Its pairs
+            all move (none of the B - degree pairs per block that stay), so each needs more
+            tries than the blocks levels' 40 (module docstring).
         alpha_start: the ground learners' learning rate at the start (linear decay).
         alpha_end: and at the end.
         abstract_evals: evaluations per abstract level run.
@@ -166,6 +189,7 @@ class ScalingSettings:
     ground_steps_per_room: int = 10_000
     abstract_min_steps: int = 50_000
     abstract_steps_per_pair: int = 40
+    neighbour_steps_per_pair: int = 200
     alpha_start: float = 0.2
     alpha_end: float = 0.02
     abstract_evals: int = 5
@@ -185,7 +209,7 @@ class ScalingSettings:
             raise AbshapeError(f"door_modes is {self.door_modes}; use some of {DOOR_MODES}")
         for name in ("runs", "evals", "evals_large", "stop_after", "ground_min_steps",
                      "abstract_min_steps", "room_size", "abstract_evals", "actions_per_move",
-                     "hops_factor"):
+                     "hops_factor", "neighbour_steps_per_pair"):
             if int(getattr(self, name)) < 1:
                 raise AbshapeError(f"{name} is {getattr(self, name)}; it must be >= 1")
         if self.room_size < 3:
@@ -203,14 +227,23 @@ class ScalingSettings:
         """
         return max(self.ground_min_steps, self.ground_steps_per_room * rooms)
 
-    def abstract_steps(self, blocks: int) -> int:
-        """The budget of a learnt abstract level of ``blocks`` blocks (and as many actions).
+    def abstract_steps(self, blocks: int, actions: int | None = None) -> int:
+        """The budget of a learnt abstract level of ``blocks`` blocks and ``actions`` actions.
+
+        Args:
+            blocks: its states.
+            actions: None: one "go to block j" action per block, ``abstract_steps_per_pair``
+                steps per pair; else the neighbour moves' actions, ``neighbour_steps_per_pair``.
 
         Example:
             >>> ScalingSettings().abstract_steps(8), ScalingSettings().abstract_steps(400)
             (50000, 6400000)
+            >>> ScalingSettings().abstract_steps(400, 4)       # neighbour moves: 200 x 400 x 4
+            320000
         """
-        return max(self.abstract_min_steps, self.abstract_steps_per_pair * blocks * blocks)
+        if actions is None:
+            return max(self.abstract_min_steps, self.abstract_steps_per_pair * blocks * blocks)
+        return max(self.abstract_min_steps, self.neighbour_steps_per_pair * blocks * actions)
 
     def n_evals(self, cells: int) -> int:
         """Exact evaluations of a ground run on a map of ``cells`` cells."""
@@ -243,13 +276,14 @@ def _domain_ground(spec: TaskSpec) -> TabularMDP:
     return _ground(spec.map_text, spec.map_name, float(g.fail_prob), float(g.gamma))
 
 
-def _domain_levels(spec: TaskSpec) -> list[Level]:
+def _domain_levels(spec: TaskSpec, actions: BlockActions = "blocks") -> list[Level]:
     """The levels of an ``auto-rooms`` task, from the top, the ground last.
 
     No shaping: the cells alone. No middle levels: the automatically found rooms above the
     cells. Middle levels: each one's ``block`` is its level in the map's automatic abstraction
     (0: the rooms, 1: the first groups, ...), listed from the top; the top (``shaping``'s own
-    level and learner) is the level above the first of them.
+    level and learner) is the level above the first of them. ``actions``: every abstract
+    level's, ``"blocks"`` (``auto-rooms``) or ``"neighbours"`` (``auto-rooms-nb``).
     """
     from abshape.hierarchy import Level
     from abshape.hierarchy.auto import abstraction_levels
@@ -274,7 +308,7 @@ def _domain_levels(spec: TaskSpec) -> list[Level]:
     configs = [shaping.agent, *(m.agent for m in shaping.middle)]
     levels = abstraction_levels(abstraction, ground, spec.agent, configs,
                                 fail_prob=float(a.fail_prob), gamma=float(a.gamma),
-                                potential_source="passive")
+                                potential_source="passive", actions=actions)
     if shaping.potential_source == "exact":  # only the ground's potential is exact
         levels[-1] = dataclasses.replace(levels[-1], potential_source="exact")
     return levels
@@ -291,11 +325,22 @@ def _domain_check(config: ExperimentConfig) -> None:
                            "levels itself (abshape reproduce scaling); remove the key")
 
 
+def _domain_levels_nb(spec: TaskSpec) -> list[Level]:
+    """The levels of an ``auto-rooms-nb`` task: ``auto-rooms``' with neighbour actions."""
+    return _domain_levels(spec, "neighbours")
+
+
 AUTO_ROOMS = register_domain(Domain(
     name=DOMAIN,
     description="a grid map's cells, shaped from its rooms found from the walls (and, with "
                 "middle levels, the map's automatic coarser levels)",
     ground=_domain_ground, levels=_domain_levels, check_config=_domain_check))
+
+AUTO_ROOMS_NB = register_domain(Domain(
+    name=DOMAIN_NB,
+    description="auto-rooms with neighbour moves: every abstract level's action k is 'go to "
+                "the k-th neighbouring block' (the same V*, fewer actions)",
+    ground=_domain_ground, levels=_domain_levels_nb, check_config=_domain_check))
 
 
 # ---------------------------------------------------------------------- maps and tasks
@@ -312,6 +357,8 @@ class MapFacts:
         optimum: the optimal policy's expected episode length E[min(τ, T)].
         blocks: blocks per level of the automatic hierarchy, the rooms first.
         hops: per level, moves from the start's block to the goal's.
+        neighbour_actions: per level, its actions with neighbour moves (the most neighbours
+            of a non-goal block, :meth:`abshape.abstraction.MapAbstraction.n_actions`).
     """
 
     grid: GridMap
@@ -322,8 +369,7 @@ class MapFacts:
     optimum: float
     blocks: tuple[int, ...]
     hops: tuple[int, ...]
-
-
+    neighbour_actions: tuple[int, ...]
 
 
 @lru_cache(maxsize=32)
@@ -347,7 +393,8 @@ def map_facts(side: int, doors: str, map_seed: int, room_size: int, extra_doors:
         hops.append(h)
     ground = _ground(text, grid.name, fail_prob, gamma)
     return MapFacts(grid, text, a.n_blocks(0), grid.n_cells, limit,
-                    optimal_expected_length(ground, limit), a.blocks, tuple(hops))
+                    optimal_expected_length(ground, limit), a.blocks, tuple(hops),
+                    tuple(a.n_actions(k, "neighbours") for k in range(a.n_levels)))
 
 
 @dataclass(frozen=True)
@@ -396,7 +443,8 @@ def make_spec(settings: ScalingSettings, facts: MapFacts, curve: str, seed: int)
     The ground learner: Q-learning (ε 1 → 0) unshaped, active-passive (ε 0.5 → 0, the paper's
     shaped learner) otherwise, both with ``alpha_start → alpha_end``. The abstract levels: the
     paper's (α 0.1 → 0.01, 10 "go to" failures in 100, γ 0.9), Q-learning at the top with
-    ε 1 → 0, active-passive with ε 0.5 → 0 below it (its passive table is the next potential).
+    ε 1 → 0, active-passive with ε 0.5 → 0 below it (its passive table is the next potential);
+    their budgets and time limits count their own actions (``auto_nb``: neighbour moves).
     """
     s = settings
     if curve not in CURVE_NAMES:
@@ -410,13 +458,19 @@ def make_spec(settings: ScalingSettings, facts: MapFacts, curve: str, seed: int)
         return TaskSpec(facts.grid.name, facts.text, ground, agent, seed, None, domain=DOMAIN)
     agent = _learner("active_passive", steps, facts.time_limit, alpha, 0.5, evals, 1)
 
+    neighbours = curve == "auto_nb"
+
+    def n_actions(k: int) -> int:
+        return facts.neighbour_actions[k] if neighbours else facts.blocks[k]
+
     def level(k: int) -> tuple[LevelSpec, int]:
-        per_hop = max(s.hops_factor, facts.blocks[k] // s.actions_per_move)
+        per_hop = max(s.hops_factor, n_actions(k) // s.actions_per_move)
         limit = max(s.abstract_min_time_limit, facts.hops[k] * per_hop)
         return LevelSpec(s.abstract_fail_prob, s.abstract_gamma, limit), limit
 
     def learner(k: int, algorithm: str, epsilon: float, used: bool = True) -> TabularConfig:
-        n_steps = s.abstract_steps(facts.blocks[k]) if used else s.abstract_min_steps
+        n_steps = (s.abstract_steps(facts.blocks[k], n_actions(k) if neighbours else None)
+                   if used else s.abstract_min_steps)
         return _learner(algorithm, n_steps, level(k)[1], (0.1, 0.01), epsilon,
                         s.abstract_evals, 1)
 
@@ -430,7 +484,8 @@ def make_spec(settings: ScalingSettings, facts: MapFacts, curve: str, seed: int)
                                        "passive") for k in range(top - 1, -1, -1))
         shaping = ShapingTaskSpec(level(top)[0], (), learner(top, "q_learning", 1.0), "passive",
                                   middle)
-    return TaskSpec(facts.grid.name, facts.text, ground, agent, seed, shaping, domain=DOMAIN)
+    return TaskSpec(facts.grid.name, facts.text, ground, agent, seed, shaping,
+                    domain=DOMAIN_NB if neighbours else DOMAIN)
 
 
 def size_tasks(settings: ScalingSettings, doors: str, side: int, curves: Sequence[str],
@@ -662,6 +717,7 @@ class ScalingSummary:
     load_before: float | None
     load_after: float | None
     cores: int
+    claim_neighbours: ClaimVerdict | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (field order)."""
@@ -737,16 +793,17 @@ def curve_stops(sizes: Sequence[SizePoint], doors_modes: Sequence[str]) -> tuple
     return tuple(out)
 
 
-def judge_claim(sizes: Sequence[SizePoint], door_modes: Sequence[str], factor: float
-                ) -> ClaimVerdict:
-    """Decide the claim on the measured sizes.
+def judge_claim(sizes: Sequence[SizePoint], door_modes: Sequence[str], factor: float,
+                curve: str = "auto") -> ClaimVerdict:
+    """Decide the claim on the measured sizes, for the automatic hierarchy ``curve``.
 
     Per door mode, the sizes that test it are those where the learnt two-level curve was run
     and fails, or was stopped after failing. There the claim holds when the automatic hierarchy
     converges and its median steps to the optimum are at most ``factor`` times the exact-top
     curve's (the exact-top curve converging). ``supported``: at every such size;
     ``partly supported``: at some; ``not supported``: at none; ``not tested``: no such size
-    (the learnt two-level curve never fails in the range).
+    (the learnt two-level curve never fails in the range). ``curve``: ``"auto"`` (the claim's
+    own hierarchy) or ``"auto_nb"`` (the same hierarchy with neighbour moves).
     """
     per: dict[str, str] = {}
     notes: list[str] = []
@@ -761,14 +818,14 @@ def judge_claim(sizes: Sequence[SizePoint], door_modes: Sequence[str], factor: f
         testing = pts[failed_at[0]:]
         good, details = 0, []
         for p in testing:
-            a, e = p.curve("auto"), p.curve("two_level_exact")
+            a, e = p.curve(curve), p.curve("two_level_exact")
             ratio = (None if a.steps.median is None or e.steps.median is None
                      else a.steps.median / e.steps.median)
             # Where the exact top fails too, converging at all beats it.
             held = a.status == "converges" and (e.status != "converges"
                                                 or (ratio is not None and ratio <= factor))
             good += held
-            what = (f"auto {a.converged}/{a.runs}, exact top {e.converged}/{e.runs}"
+            what = (f"{curve} {a.converged}/{a.runs}, exact top {e.converged}/{e.runs}"
                     + ("" if ratio is None else f", steps ratio {ratio:.2f}"))
             details.append(f"{p.rooms} rooms: {'holds' if held else 'fails'} ({what})")
         per[doors] = ("supported" if good == len(testing) else
@@ -832,9 +889,10 @@ def scaling_figure(summary: ScalingSummary, what: str) -> Figure:
         ax.set_title(f"{doors} doors (x: fails at that size)", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(CURVES), fontsize=8, frameon=False)
+    ncol = 3  # the legend in rows of three curves, within the figure's width
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle("Depth at scale: time to the optimum against map size", fontsize=11)
-    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, 0.045 * math.ceil(len(CURVES) / ncol) + 0.02, 1.0, 1.0))
     return fig
 
 
@@ -905,7 +963,10 @@ def section_markdown(summary: ScalingSummary) -> str:
         f"max({s['abstract_min_time_limit']}, hops x max({s['hops_factor']}, actions / "
         f"{s['actions_per_move']})) (one \"go to\" action per block, only a few of which move: "
         "an episode must leave time to try them; with the paper's 3 x hops and 50k steps no "
-        "room level above about 30 rooms is solved); the exact-top curve's room learner gets "
+        "room level above about 30 rooms is solved); the neighbour-move hierarchy's levels "
+        "(one action per neighbour of a block) the same rule on their own actions, with "
+        f"max({s['abstract_min_steps'] // 1000}k, {s['neighbour_steps_per_pair']} x blocks x "
+        "actions) steps; the exact-top curve's room learner gets "
         f"the smallest budget (unused); exact evaluation {s['evals']} times per ground run, "
         f"{s['evals_large']} above {s['large_cells']:,} cells; a curve is not run any more "
         "after failing at "
@@ -958,6 +1019,10 @@ def section_markdown(summary: ScalingSummary) -> str:
     lines += ["", f"**The claim** ({summary.claim.claim}; \"small factor\": at most "
               f"{s['claim_factor']}x the exact-top curve's median steps): "
               f"**{summary.claim.verdict}**. {summary.claim.text}", "",
+              *([] if summary.claim_neighbours is None else [
+                  "**The same claim for the automatic hierarchy with neighbour moves** "
+                  f"(`auto_nb`): **{summary.claim_neighbours.verdict}**. "
+                  f"{summary.claim_neighbours.text}", ""]),
               f"Wall time: {summary.wall_s:.0f} s for this call ({summary.train_wall_s:.0f} s "
               f"training, {summary.runs_trained} runs trained, {summary.runs_skipped} resumed) "
               f"on {summary.cores} cores; the runs' own wall times add up to "
@@ -968,19 +1033,12 @@ def section_markdown(summary: ScalingSummary) -> str:
 
 
 # ---------------------------------------------------------------------- the driver
-@dataclass
-class _Progress:
-    trained: int = 0
-    skipped: int = 0
-    train_wall_s: float = 0.0
-
-
 def _execute_task(task: ScalingTask) -> dict[str, np.ndarray]:
     return execute(task.spec)
 
 
 def _train_pending(pending: Sequence[ScalingTask], fig_dir: Path, workers: int, bar: Any,
-                   stats: _Progress) -> None:
+                   stats: SweepStats) -> None:
     from abshape.experiments.backends import run_pool
     from abshape.experiments.results import save_run
 
@@ -990,9 +1048,10 @@ def _train_pending(pending: Sequence[ScalingTask], fig_dir: Path, workers: int, 
                 "seed": t.seed, "doors": t.doors, "side": t.side, "spec": t.spec.to_json()}
         save_run(fig_dir / t.relpath(), arrays, meta=meta)
         stats.trained += 1
+        stats.steps += t.spec.total_steps
         if bar is not None:
             bar.update(1)
-    stats.train_wall_s += time.perf_counter() - start
+    stats.wall_s += time.perf_counter() - start
 
 
 def _load_avg() -> float | None:
@@ -1047,7 +1106,7 @@ def run_scaling(out: str | os.PathLike[str] = "results", runs: int | None = None
     n_workers = int(workers) if workers is not None else available_cores()
     load_before = _load_avg()
     fig_dir = Path(out) / FIGURE
-    stats = _Progress()
+    stats = SweepStats()
     sizes: list[SizePoint] = []
     with out_lock(fig_dir):
         remove_temporaries(fig_dir)
@@ -1061,6 +1120,8 @@ def run_scaling(out: str | os.PathLike[str] = "results", runs: int | None = None
                 for doors in s.door_modes:
                     active = [c for c in CURVE_NAMES if failures[(doors, c)] < s.stop_after]
                     by_mode[doors] = size_tasks(s, doors, side, active, s.runs)
+                    stats.tasks += len(by_mode[doors])
+                    stats.per_figure[FIGURE] = stats.tasks
                     if bar is not None:
                         bar.update(s.runs * (len(CURVE_NAMES) - len(active)))
                 pending = []
@@ -1089,13 +1150,14 @@ def run_scaling(out: str | os.PathLike[str] = "results", runs: int | None = None
                 bar.close()
         stops = curve_stops(sizes, s.door_modes)
         claim = judge_claim(sizes, s.door_modes, s.claim_factor)
+        claim_nb = judge_claim(sizes, s.door_modes, s.claim_factor, "auto_nb")
 
         def summary_now() -> ScalingSummary:
             total = sum(c.run_wall_s_total for p in sizes for c in p.curves)
             return ScalingSummary(s.to_dict(), tuple(sizes), stops, claim, stats.trained,
                                   stats.skipped, total, time.perf_counter() - t0,
-                                  stats.train_wall_s,
-                                  load_before, _load_avg(), available_cores())
+                                  stats.wall_s,
+                                  load_before, _load_avg(), available_cores(), claim_nb)
 
         figures = write_plots(summary_now(), fig_dir) if plots else {}
         summary = summary_now()

@@ -3,7 +3,8 @@
 :func:`abstraction_levels` turns a :class:`~abshape.abstraction.MapAbstraction` (rooms, groups of
 rooms, ...) and the ground model into :class:`~abshape.hierarchy.Level` objects, most abstract
 first: each abstract level is its "go to a neighbouring block" MDP
-(:meth:`~abshape.abstraction.MapAbstraction.level_mdp`), mapped to the level above by the
+(:meth:`~abshape.abstraction.MapAbstraction.level_mdp`; one action per block, or with
+``actions="neighbours"`` one per neighbour, the same V*), mapped to the level above by the
 abstraction's parent arrays; the ground is mapped to the rooms.
 """
 
@@ -14,6 +15,7 @@ from collections.abc import Sequence
 from abshape.abstraction.rooms import MapAbstraction
 from abshape.agents.config import TabularConfig
 from abshape.core import AbshapeError
+from abshape.envs.rooms import BlockActions, check_block_actions
 from abshape.hierarchy.core import Level, PotentialSource
 from abshape.mdp import TabularMDP
 
@@ -27,6 +29,7 @@ def abstraction_levels(
     gamma: float = 0.9,
     potential_source: PotentialSource = "passive",
     ground_name: str = "grid",
+    actions: BlockActions = "blocks",
 ) -> list[Level]:
     """The hierarchy's levels, most abstract first, the ground last.
 
@@ -41,10 +44,13 @@ def abstraction_levels(
         potential_source: of every level below the top (``"passive"``, the paper's, or
             ``"exact"``).
         ground_name: the ground level's name.
+        actions: every abstract level's actions: ``"blocks"`` ("go to block j", B actions) or
+            ``"neighbours"`` ("go to the k-th neighbouring block", as many as the most
+            neighbours of a block; the same V*, a smaller table to learn).
 
     Raises:
-        AbshapeError: for a ground model that is not over the map's cells, or the wrong number
-            of abstract configs.
+        AbshapeError: for a ground model that is not over the map's cells, the wrong number
+            of abstract configs, or a bad ``actions``.
 
     Example:
         >>> from abshape.abstraction import map_abstraction
@@ -56,6 +62,7 @@ def abstraction_levels(
         [('groups1', 4), ('rooms', 8), ('grid', 144)]
     """
     n = abstraction.n_levels
+    kind = check_block_actions(actions)
     if ground.n_states != abstraction.grid.n_cells:
         raise AbshapeError(
             f"the ground model has {ground.n_states} states, but map "
@@ -68,8 +75,8 @@ def abstraction_levels(
     levels: list[Level] = []
     for i, k in enumerate(range(n - 1, -1, -1)):  # k: the abstraction's level, finest = 0
         mapping = None if k == n - 1 else abstraction.mapping_up(k)
-        levels.append(Level(abstraction.names[k], abstraction.level_mdp(k, fail_prob, gamma),
-                            configs[i], mapping=mapping,
+        mdp = abstraction.level_mdp(k, fail_prob, gamma, actions=kind)
+        levels.append(Level(abstraction.names[k], mdp, configs[i], mapping=mapping,
                             potential_source="passive" if mapping is None else potential_source))
     levels.append(Level(ground_name, ground, ground_config, mapping=abstraction.cell_mapping(0),
                         potential_source=potential_source))
