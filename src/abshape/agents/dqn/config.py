@@ -17,6 +17,11 @@ from abshape.validation import check_choice, check_int, check_number
 
 _END_MODES = ("kept", "zeroed")
 
+LATER_FIELDS: dict[str, Any] = {"failure_end_mode": "zeroed", "truncation_end_mode": None}
+"""Fields added after the first release, with their defaults: :meth:`DQNConfig.to_dict` leaves
+them out at these values, so the dict (and every hash of it: fig6's task keys, checkpoints'
+meta) of a config that does not use them stays what it was."""
+
 
 @dataclass(frozen=True)
 class DQNConfig:
@@ -53,7 +58,9 @@ class DQNConfig:
             over-estimation of actions the active network never takes (0 disables it).
         evaluate: which network the greedy evaluation uses: ``"active"`` (default, SPEC §2.5)
             or ``"passive"`` (needs ``passive=True``).
-        end_mode: the potential at episode ends, ``"kept"`` (the paper's) or ``"zeroed"``.
+        end_mode: the potential at goal ends, ``"kept"`` (the paper's) or ``"zeroed"``: at
+            every termination not told apart as a failure (and at truncations, unless
+            ``truncation_end_mode`` is set).
         active_bootstrap_on_truncation: whether the active (shaped) target bootstraps at a
             time-limit truncation (SPEC §2.2: no, by default).
         passive_bootstrap_on_truncation: whether the passive and plain (unshaped) targets do
@@ -62,6 +69,12 @@ class DQNConfig:
         eval_episodes: greedy episodes per evaluation, on the unshaped env.
         num_threads: torch intra-op threads for this learner.
         log_every: env steps between logged training metrics (loss, ε, Q) when a logger is given.
+        failure_end_mode: the potential at failure ends (a hole, lava): ``"zeroed"`` (the
+            default) or ``"kept"``. Only where :func:`~abshape.agents.dqn.train_dqn` is told
+            which terminations fail (its ``is_failure``); without that every termination
+            takes ``end_mode``.
+        truncation_end_mode: the potential at truncations (the time limit reached without
+            terminating): ``"kept"``, ``"zeroed"`` or None (the default: ``end_mode``).
     """
 
     total_steps: int = 200_000
@@ -94,6 +107,8 @@ class DQNConfig:
     eval_episodes: int = 10
     num_threads: int = 1
     log_every: int = 1_000
+    failure_end_mode: str = "zeroed"
+    truncation_end_mode: str | None = None
 
     def __post_init__(self) -> None:
         hidden = self.hidden
@@ -126,6 +141,9 @@ class DQNConfig:
             raise AbshapeError("DQNConfig.evaluate is 'passive' but passive is False; "
                                "set passive=True to train a passive network")
         check_choice("DQNConfig.end_mode", self.end_mode, _END_MODES)
+        check_choice("DQNConfig.failure_end_mode", self.failure_end_mode, _END_MODES)
+        if self.truncation_end_mode is not None:
+            check_choice("DQNConfig.truncation_end_mode", self.truncation_end_mode, _END_MODES)
 
     @property
     def n_networks(self) -> int:
@@ -151,12 +169,21 @@ class DQNConfig:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict; ``DQNConfig.from_dict(cfg.to_dict()) == cfg``.
 
+        Fields of :data:`LATER_FIELDS` appear only where they differ from their defaults.
+
         Example:
             >>> DQNConfig.from_dict(DQNConfig(lr=1e-3).to_dict()).lr
             0.001
+            >>> "truncation_end_mode" in DQNConfig().to_dict()
+            False
+            >>> DQNConfig(truncation_end_mode="zeroed").to_dict()["truncation_end_mode"]
+            'zeroed'
         """
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["hidden"] = list(self.hidden)
+        for name, default in LATER_FIELDS.items():
+            if out[name] == default:
+                del out[name]
         return out
 
     @classmethod

@@ -19,7 +19,7 @@ from abshape.agents.dqn.config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult, derive_seed
 from abshape.agents.episodes import EpisodeLog
 from abshape.core import AbshapeError, check_seed
-from abshape.shaping.bonus import end_mode_code, potential_value, shaping_bonus
+from abshape.shaping.bonus import EndModes, FailureTest, potential_value
 
 Potential = Callable[[np.ndarray], float]
 Logger = Callable[[str, float, int], None]
@@ -69,7 +69,8 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
               on_checkpoint: CheckpointSink | None = None,
               resume: tuple[dict[str, Any], dict[str, Any]] | None = None,
               stop_at: int | None = None,
-              progress: Callable[[int], None] | None = None) -> DQNRunResult:
+              progress: Callable[[int], None] | None = None,
+              is_failure: FailureTest | None = None) -> DQNRunResult:
     """Train Dueling DQN on ``env`` (optionally shaped by Φ, Eq. 1), evaluating greedily.
 
     Args:
@@ -77,7 +78,10 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         config: the run's settings.
         seed: the run seed.
         potential: Φ as a function of the raw observation; None trains plain Dueling DQN. The
-            active network learns r + F, F = γ Φ(s') − Φ(s) (kept or zeroed at episode ends).
+            active network learns r + F, F = γ Φ(s') − Φ(s) (Eq. 1), with Φ(s') kept or zeroed
+            at an episode end by the mode of its kind: ``config.end_mode`` at goals,
+            ``config.failure_end_mode`` at failures, ``config.truncation_end_mode`` at
+            truncations (:class:`abshape.shaping.EndModes`).
         eval_env: the unshaped env for greedy evaluations (default: ``env``, which is reset
             between evaluations, so prefer a separate instance).
         head_index: the observation entry holding the automaton state (None: one head).
@@ -90,6 +94,10 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         stop_at: stop (after a checkpoint) at the first episode end at or after this step,
             without the final evaluation (for splitting a run; None: run to the end).
         progress: called with the number of env steps done since the last call.
+        is_failure: ``is_failure(obs, reward, info) -> bool``, asked at every termination of a
+            shaped run: which ones are failures (a hole, lava; e.g.
+            :func:`abshape.shaping.failure_by_reward`, or a test of an ``info`` key). None:
+            none is, and every termination takes ``config.end_mode``.
 
     Returns:
         The run's record.
@@ -105,6 +113,8 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     cfg = config
     seed = check_seed(seed)
     start_wall = time.perf_counter()
+    if is_failure is not None and not callable(is_failure):
+        raise AbshapeError("is_failure must be a callable (obs, reward, info) -> bool")
     if not isinstance(env.action_space, gym.spaces.Discrete):
         raise AbshapeError(f"the action space is {env.action_space}; DQN needs Discrete actions")
     space = env.observation_space
@@ -117,7 +127,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     shaped = potential is not None
     agent = DQNAgent(cfg, encoder.n_features, n_actions, heads, seed=seed, shaped=shaped)
     eval_env = env if eval_env is None else eval_env
-    end_mode = end_mode_code(cfg.end_mode)
+    end_modes = EndModes.of(cfg.end_mode, cfg.failure_end_mode, cfg.truncation_end_mode)
     gamma = cfg.gamma
 
     run = DQNRunResult(seed=int(seed), config=cfg.to_dict(), shaped=shaped)
@@ -175,13 +185,16 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
     while step < cfg.total_steps:
         eps = eps_start + min(1.0, step / eps_steps) * eps_delta
         action = agent.act(feats, head, eps)
-        obs, reward, terminated, truncated, _ = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         r = float(reward)
         ended = bool(terminated or truncated)
         next_feats, next_head = encoder(obs)
         if shaped:
             phi_next = potential_value(potential, obs)  # type: ignore[arg-type]
-            shaped_r = r + shaping_bonus(phi, phi_next, gamma, ended, end_mode)
+            failure = (bool(terminated) and is_failure is not None
+                       and bool(is_failure(obs, r, info)))
+            shaped_r = r + end_modes.bonus(phi, phi_next, gamma, bool(terminated),
+                                           bool(truncated), failure)
             phi = phi_next
         else:
             shaped_r = r
