@@ -57,6 +57,9 @@ def bench_sb3(name: str, steps: int, learning_starts: int, threads: int) -> floa
                 learning_starts=learning_starts, batch_size=64, train_freq=1, gradient_steps=1,
                 target_update_interval=1000, exploration_fraction=0.5,
                 policy_kwargs={"net_arch": [64, 64, 64]}, device="cpu", seed=0, verbose=0)
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<date> folder
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     return steps / (time.perf_counter() - t0)

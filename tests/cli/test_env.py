@@ -584,3 +584,142 @@ def test_an_induced_model_over_its_budget_is_one_line_before_any_work(tmp_path, 
     assert err.count("\n") == 1 and err.startswith("abshape env: error:")
     assert "the induced model of 500 blocks on 500 states costs 250000 block solves" in err
     assert "--abstract-model neighbours" in err
+
+
+# ----------------------------------------------------------------------------- ε decay
+def test_a_short_epsilon_decay_is_the_engines_schedule(capsys):
+    # deterministic FrozenLake 4x4, Q-learning: --epsilon-decay-steps N is the engine's run with
+    # TabularConfig.epsilon_decay_steps = N (ε at 0 from step N on), not the default schedule
+    base = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--learner",
+            "q_learning", "--steps", "3000", "--seeds", "2", "--eval-every", "1000")
+    short = run_json(capsys, *base, "--epsilon-decay-steps", "300")
+    default = run_json(capsys, *base)
+    assert (short["epsilon_decay_steps"], default["epsilon_decay_steps"]) == (300, None)
+    model = envs.load_env_model("FrozenLake-v1", {"is_slippery": False})
+    cfg = TabularConfig("q_learning", 3000, model.time_limit, eval_every=1000,
+                        eval_episodes=0, exact_eval=False, epsilon_decay_steps=300)
+    success = envs.success_mdp(model)
+    for seed, final in zip((0, 1), short["success_rate_per_seed"], strict=True):
+        q = train_tabular(model.mdp, cfg, [seed], workers=1)[0].q_passive
+        assert envs.greedy_success(success, q, model.time_limit) == final
+    assert short["success_curves"] != default["success_curves"]
+
+
+def test_an_epsilon_decay_is_for_the_tabular_learners_only():
+    with pytest.raises(AbshapeError, match="tabular learners"):
+        envs.plan_env_run("FrozenLake-v1", learner="sb3-ppo", epsilon_decay_steps=100)
+    with pytest.raises(AbshapeError, match="epsilon-decay-steps is 0"):
+        envs.plan_env_run("FrozenLake-v1", learner="q_learning", epsilon_decay_steps=0)
+    assert main(["env", "FrozenLake-v1", "--epsilon-decay-steps", "0"]) == 2
+
+
+# ----------------------------------------------------------------------------- item 1
+def test_fourrooms_goal_room_potential_against_minigrids_time_dependent_goal_reward():
+    """The numbers the explanation of `auto` and `scale` on FourRooms rests on (docs/envs.md).
+
+    In the room next to the goal Φ = V*_abstract = 0.9 / (1 - 0.09) under ``goal`` and ``none``
+    and 0.1 of that under ``scale``; a step wasted there costs the active learner (1 - γ) Φ of
+    shaped reward and the arrival 0.9 / max_steps = 0.009 of MiniGrid's goal reward; a loop of
+    no-ops there has the shaped fixed point Q = (γ - 1) Φ + γ Q, i.e. Q = -Φ.
+    """
+    pytest.importorskip("minigrid")
+    gamma = 0.99
+    plans = {mode: envs.plan_env_run("MiniGrid-FourRooms-v0", goal_reward="minigrid",
+                                     potential_scale=mode) for mode in ("goal", "scale", "none")}
+    lo, hi = plans["goal"].model.goal_reward_range  # type: ignore[misc]
+    assert (lo, hi) == pytest.approx((1 - 0.9 * 100 / 100, 1 - 0.9 / 100))
+    per_step_loss = (hi - lo) / (100 - 1)
+    assert per_step_loss == pytest.approx(0.009)
+    for mode, factor in (("goal", 1.0), ("none", 1.0), ("scale", 0.1)):
+        c = plans[mode].checks
+        phi = factor * ABSTRACT_NEXT_TO_GOAL
+        assert c.potential_before_goal_max == pytest.approx(phi, abs=1e-12)
+        # the last step into the goal at the time limit, shaped: r + γ Φ(goal) - Φ(s)
+        phi_goal = 1.0 if mode == "goal" else 0.0
+        assert c.last_step_shaped_min == pytest.approx(lo + gamma * phi_goal - phi, abs=1e-12)
+        step_cost = (1 - gamma) * phi  # a wasted step in the goal's room
+        assert step_cost == pytest.approx({"goal": 0.00989, "none": 0.00989,
+                                           "scale": 0.000989}[mode], abs=1e-5)
+    # under scale a wasted step costs the active learner a tenth of what it costs the arrival
+    assert (1 - gamma) * 0.1 * ABSTRACT_NEXT_TO_GOAL < per_step_loss / 9
+
+
+def test_on_lavagap_the_potential_is_one_step_cost_against_the_goal_rewards_slope():
+    """LavaGapS7 is one room: Φ is one constant off the goal, so shaping is a step cost.
+
+    Under ``goal`` that cost, (1 - γ) 0.9 / 0.91 = 0.0099 per step, is above the 0.9 / 196 =
+    0.0046 an arrival loses per step of MiniGrid's reward; under ``scale`` it is a tenth, below.
+    """
+    pytest.importorskip("minigrid")
+    gamma = 0.99
+    for mode, factor in (("goal", 1.0), ("scale", 0.1)):
+        plan = envs.plan_env_run("MiniGrid-LavaGapS7-v0", goal_reward="minigrid",
+                                 potential_scale=mode)
+        m = plan.model
+        phi = plan.abstraction.potential
+        off_goal = ~m.goal_states
+        assert plan.abstraction.n_blocks == 2
+        np.testing.assert_allclose(phi[off_goal], factor * ABSTRACT_NEXT_TO_GOAL, atol=1e-12)
+        lo, hi = m.goal_reward_range  # type: ignore[misc]
+        slope = (hi - lo) / (m.time_limit - 1)
+        assert (m.time_limit, slope) == (196, pytest.approx(0.9 / 196))
+        step_cost = (1 - gamma) * factor * ABSTRACT_NEXT_TO_GOAL
+        assert (step_cost > slope) == (mode == "goal")
+
+
+@pytest.mark.slow
+def test_fourrooms_goal_collapses_with_the_whole_run_epsilon_not_with_a_short_one():
+    """``auto`` (= goal) on FourRooms, seed 0: solved, then unlearnt while ε is still high.
+
+    The same seed with ε decayed over the first 20k steps, or with a constant goal reward of 1
+    (Φ = 1 at the goal kept), stays solved: the collapse needs both the time-dependent reward
+    and a behaviour that keeps exploring late (docs/envs.md, "Why auto is weak on FourRooms").
+    """
+    pytest.importorskip("minigrid")
+
+    def curve(**kw: object) -> tuple[float, ...]:
+        plan = envs.plan_env_run("MiniGrid-FourRooms-v0", learner="ours", steps=200_000,
+                                 seeds=[0], eval_every=20_000, workers=1, **kw)
+        if kw.get("goal_reward") == 1.0:
+            # Φ = 1 at the goal, kept, on the live env paying a constant 1: the generic path
+            # of MiniGrid's own reward with only the reward changed
+            plan = dataclasses.replace(plan, goal_potential=1.0)
+            curves, _, _ = envs._generic_curves(plan, envs.success_mdp(plan.model))
+            return tuple(curves[0])
+        return envs.train_on_env(plan).success_curves[0]
+
+    whole = curve(goal_reward="minigrid", potential_scale="auto")
+    short = curve(goal_reward="minigrid", potential_scale="auto", epsilon_decay_steps=20_000)
+    constant = curve(goal_reward=1.0, potential_scale="none")
+    assert max(whole) == 1.0 and whole[-1] < 0.5  # solved, then unlearnt
+    assert min(short[3:]) >= 0.9 and min(constant[4:]) >= 0.9
+
+
+def test_rate_is_printed_for_people():
+    from abshape.cli.env import _rate
+    assert _rate(506.4) == "506 steps/s"
+    assert _rate(12_345.0) == "12,345 steps/s"
+    assert _rate(29_400_000.0) == "29.40M steps/s"
+
+
+@pytest.mark.parametrize("mode", [None, "zeroed", "kept"])
+def test_sb3_shaping_gets_the_truncation_end_mode(monkeypatch, mode):
+    """--truncation-end-mode reaches the PotentialShaping wrapper of an SB3 run (stopped there)."""
+    pytest.importorskip("stable_baselines3")
+    seen: dict[str, object] = {}
+
+    class StopError(Exception):
+        pass
+
+    def capture(env, **kwargs):
+        seen.update(kwargs)
+        raise StopError
+
+    monkeypatch.setattr("abshape.shaping.wrapper.PotentialShaping", capture)
+    monkeypatch.setattr("abshape.shaping.PotentialShaping", capture)
+    plan = envs.plan_env_run("FrozenLake-v1", learner="sb3-dqn", steps=100, seeds=[0],
+                             end_mode="kept", truncation_end_mode=mode)
+    assert plan.truncation_end_mode == mode
+    with pytest.raises(StopError):
+        envs.train_on_env(plan)
+    assert seen["end_mode"] == "kept" and seen["truncation_end_mode"] == mode

@@ -29,7 +29,8 @@ def test_the_curves_are_the_issues_matrix():
         by_env.setdefault(c.env, []).append(c.name)
     sb3 = ["sb3-ppo", "sb3-ppo_shaped", "sb3-dqn", "sb3-dqn_shaped"]
     for env in ex.MINIGRID_ENVS:
-        assert by_env[env] == ["q_learning", "ours", "ours_scaled", "ours_unscaled", *sb3]
+        assert by_env[env] == ["q_learning", "q_learning_eps_short", "ours", "ours_scaled",
+                               "ours_unscaled", *sb3]
     assert by_env["FrozenLake-v1"] == by_env["Taxi-v4"] == [
         "q_learning", "ours_kept", "ours_zeroed", "ours_per_kind"]
     opts = {(c.env, c.name): dict(c.options) for c in curves}
@@ -37,6 +38,10 @@ def test_the_curves_are_the_issues_matrix():
     assert "shaping" not in opts["MiniGrid-DoorKey-8x8-v0", "sb3-ppo_shaped"]
     assert all(opts[e, n]["goal_reward"] == "minigrid" for e in ex.MINIGRID_ENVS
                for n in by_env[e])
+    # the shorter ε decay: a tenth of the run, the whole-run curve's options otherwise
+    short = opts["MiniGrid-LavaGapS7-v0", "q_learning_eps_short"]
+    assert short == {**opts["MiniGrid-LavaGapS7-v0", "q_learning"],
+                     "epsilon_decay_steps": ex.TABULAR_STEPS // 10}
     assert opts["FrozenLake-v1", "ours_kept"] == {"end_mode": "kept", "failure_end_mode": "kept"}
     assert opts["FrozenLake-v1", "ours_zeroed"] == {"end_mode": "zeroed"}
     assert opts["FrozenLake-v1", "ours_per_kind"]["failure_end_mode"] == "zeroed"
@@ -70,6 +75,18 @@ def test_a_tiny_run_summarises_its_run_files_and_resumes(tmp_path):
         assert c["steps_to_threshold_iqm"] == iqm_ci(reach)
         curves = np.array([r["success_curves"][0] for r in results])
         np.testing.assert_allclose(c["success_mean"], curves.mean(axis=0))
+    # summary.json's keys, as they have always been (typed records inside, same JSON)
+    assert set(summary) == {"envs", "missing", "settings", "timing", "plots"}
+    assert list(entry) == ["env", "env_kwargs", "n_states", "abstract_states", "time_limit",
+                           "optimal_success_rate", "metric", "threshold", "goal_reward_range",
+                           "curves", "comparisons"]
+    assert list(entry["curves"]["q_learning"]) == [
+        "label", "learner", "steps", "options", "baseline", "seeds", "final_success",
+        "final_success_per_seed", "steps_to_threshold", "reached", "steps_to_threshold_iqm",
+        "steps_per_s", "train_s", "eval_s", "potential_scale", "warnings", "eval_steps",
+        "success_mean", "success_std"]
+    assert [list(c) for c in entry["comparisons"]] == [
+        ["shaped", "baseline", "verdict", "probability_of_improvement", "text"]] * 3
     section = (tmp_path / "envs" / "section.md").read_text()
     assert "### Where shaping does not help" in section and "FrozenLake-v1" in section
     assert (tmp_path / "envs" / "FrozenLake-v1.png").exists()
@@ -109,3 +126,33 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(AbshapeError, match="on_change"):
         ex.run_envs(tmp_path, on_change="maybe")
     assert not (tmp_path / "envs").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.deep
+def test_the_sb3_stage_at_its_own_budget_is_summarised_apart(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("minigrid")
+    lava = "MiniGrid-LavaGapS7-v0"
+    tiny = {"runs": 1, "workers": 1, "progress": False, "tabular_steps": 200, "sb3_steps": 16,
+            "envs": [lava]}
+    plain = ex.run_envs(tmp_path / "a", **tiny)
+    assert "sb3_long" not in plain
+    summary = ex.run_envs(tmp_path / "b", **tiny, sb3_long_steps=32, sb3_long_seeds=2)
+    long = summary["sb3_long"]
+    assert (long["steps"], long["runs"], list(long["envs"]), long["missing"]) == (
+        32, 2, [lava], [])
+    curves = long["envs"][lava]["curves"]
+    assert list(curves) == ["sb3-ppo_32", "sb3-ppo_shaped_32", "sb3-dqn_32", "sb3-dqn_shaped_32"]
+    assert all(c["steps"] == 32 and c["seeds"] == [0, 1] for c in curves.values())
+    assert [(c["shaped"], c["baseline"]) for c in long["envs"][lava]["comparisons"]] == [
+        ("sb3-ppo_shaped_32", "sb3-ppo_32"), ("sb3-dqn_shaped_32", "sb3-dqn_32")]
+    # the main curves are the same runs with or without the stage
+    assert summary["envs"][lava]["curves"]["ours"]["success_mean"] == \
+        plain["envs"][lava]["curves"]["ours"]["success_mean"]
+    section = (tmp_path / "b" / "envs" / "section.md").read_text()
+    assert "### SB3 at 32 steps (2 seeds): a separate budget" in section
+    assert (tmp_path / "b" / "envs" / "runs" / lava / "sb3-dqn_shaped_32" / "seed-0001.npz"
+            ).exists()
+    with pytest.raises(AbshapeError, match="sb3_long_envs"):
+        ex.run_envs(tmp_path / "c", **tiny, sb3_long_steps=32, sb3_long_envs=["Taxi-v4"])

@@ -17,6 +17,13 @@ from typing import Any
 from abshape.cli.common import int_at_least
 
 
+def _rate(steps_per_s: float) -> str:
+    """A rate for people: ``12.3M steps/s`` from a million on, else ``4,567 steps/s``."""
+    if steps_per_s >= 1e6:
+        return f"{steps_per_s / 1e6:.2f}M steps/s"
+    return f"{steps_per_s:,.0f} steps/s"
+
+
 def _gamma(text: str) -> float:
     try:
         value = float(text)
@@ -94,8 +101,8 @@ def register(sub: Any) -> None:
                         "never paid for) or kept (the paper's rule, which assumes every "
                         "termination is a goal)")
     p.add_argument("--truncation-end-mode", choices=("kept", "zeroed"), default=None,
-                   help="ours: the potential at a truncation (the time limit), its own end mode "
-                        "(default: --end-mode's)")
+                   help="ours and sb3-*: the potential at a truncation (the time limit), its own "
+                        "end mode (default: --end-mode's)")
     p.add_argument("--potential-scale", choices=("auto", "scale", "goal", "none"),
                    default="auto",
                    help="keep the last step into the goal from being shaped below 0. scale: Φ "
@@ -107,6 +114,10 @@ def register(sub: Any) -> None:
                    help="MiniGrid: the goal reward (default 1; MiniGrid pays "
                         "1 - 0.9 t / max_steps, which no stationary model has: 'minigrid' "
                         "trains on that reward, the tabular learners on the live env)")
+    p.add_argument("--epsilon-decay-steps", type=int_at_least(1, "--epsilon-decay-steps"),
+                   default=None, metavar="N",
+                   help="tabular learners: ε decays linearly over the first N steps, then stays "
+                        "at 0 (default: over the whole run)")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
     p.add_argument("--no-shaping", action="store_true",
@@ -131,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers, failure_end_mode=args.failure_end_mode,
         goal_reward=args.goal_reward, potential_scale=args.potential_scale,
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
-        abstract_model=args.abstract_model)
+        abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps)
     if args.analyze_only:
         report = env_checks(plan)
         print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
@@ -148,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
           f"{r.abstraction} ({r.abstract_states} blocks"
           f"{', induced model' if r.abstract_model == 'induced' else ''}): "
           f"{len(r.seeds)} seeds x {r.steps} "
-          f"steps in {r.wall_s:.2f} s ({r.steps_per_s / 1e6:.2f}M steps/s)", file=out)
+          f"steps in {r.wall_s:.2f} s ({_rate(r.steps_per_s)})", file=out)
     print(f"  success within {r.time_limit} steps (greedy, exact)  {r.success_rate:.3f} "
           f"(per seed {', '.join(f'{x:.3f}' for x in r.success_rate_per_seed)})", file=out)
     if r.optimal_success_rate is not None:

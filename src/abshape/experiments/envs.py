@@ -178,7 +178,10 @@ success 1.0 by 12k-28k and are at 0.0 from 44k-56k to the end, while a constant 
 the goal) below the turns and no-ops at s, the greedy policy stops entering the goal, later
 arrivals come later still and pay less, and the stale values of the turns and no-ops (bootstrapped
 only from each other) fall by only α (1 - γ) per update. Q-learning's behaviour, not the env's:
-the live env's transitions are the model's (tests/envs/test_minigrid.py).
+the live env's transitions are the model's (tests/envs/test_minigrid.py). It needs a late ε:
+with ε decayed over the first 20k steps (``--epsilon-decay-steps 20000``) all 10 seeds of
+LavaGapS7 stay solved (``abshape reproduce envs``, curve ``q_learning_eps_short``), and ``ours``
+collapses the same way where its shaping is weak against the reward's slope (docs/envs.md §5).
 """
 
 
@@ -958,6 +961,7 @@ class EnvResult:
         learner: the learner's name (:data:`LEARNERS`).
         abstraction: the abstraction's name (its potential shapes ``ours`` and SB3).
         abstract_model: its abstract MDP, ``neighbours`` or ``induced`` (:data:`ABSTRACT_MODELS`).
+        epsilon_decay_steps: the tabular learners' ε decay length (None: the whole run).
         seeds: the seeds, one run each.
         steps: ground env steps per seed.
         time_limit: the ground time limit.
@@ -1019,6 +1023,7 @@ class EnvResult:
     potential_scale: float = 1.0
     goal_reward_range: tuple[float, float] | None = None
     abstract_model: str = "neighbours"
+    epsilon_decay_steps: int | None = None
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -1029,6 +1034,7 @@ class EnvResult:
             "env": self.env, "env_kwargs": self.env_kwargs, "layout_seed": self.layout_seed,
             "learner": self.learner, "abstraction": self.abstraction,
             "abstract_model": self.abstract_model,
+            "epsilon_decay_steps": self.epsilon_decay_steps,
             "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
             "gamma": self.gamma, "end_mode": self.end_mode,
             "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
@@ -1076,6 +1082,7 @@ class EnvPlan:
     shaped: bool = True
     goal_potential: float | None = None
     truncation_end_mode: str | None = None
+    epsilon_decay_steps: int | None = None
 
 
 POTENTIAL_SCALES: tuple[str, ...] = ("auto", "scale", "goal", "none")
@@ -1153,7 +1160,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  goal_reward: float | str | None = None,
                  potential_scale: str = "auto", shaping: bool = True,
                  truncation_end_mode: str | None = None,
-                 abstract_model: str = "neighbours") -> EnvPlan:
+                 abstract_model: str = "neighbours",
+                 epsilon_decay_steps: int | None = None) -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -1164,6 +1172,9 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     (:attr:`abshape.agents.config.TabularConfig.truncation_end_mode`). ``abstract_model``: the
     abstract MDP, ``neighbours`` (default) or ``induced`` (:func:`build_abstraction`; its rewards
     are the ground's, so ``--potential-scale scale`` leaves it as it is: factor 1).
+    ``epsilon_decay_steps``: the tabular ground learners' ε decays linearly over this many steps
+    and then stays at its end value 0 (None: over the whole run, the default;
+    :attr:`abshape.agents.config.TabularConfig.epsilon_decay_steps`).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
@@ -1188,6 +1199,13 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         raise AbshapeError(f"--gamma is {gamma}; it must be in (0, 1)")
     if isinstance(steps, bool) or int(steps) < 1:
         raise AbshapeError(f"--steps is {steps}; give an integer >= 1")
+    if epsilon_decay_steps is not None:
+        if learner.startswith("sb3-"):
+            raise AbshapeError("--epsilon-decay-steps is for the tabular learners (ours, "
+                               f"q_learning, delayed_q); {learner} has its own exploration")
+        if isinstance(epsilon_decay_steps, bool) or int(epsilon_decay_steps) < 1:
+            raise AbshapeError(f"--epsilon-decay-steps is {epsilon_decay_steps}; give an "
+                               "integer >= 1")
     seed_list = tuple(int(s) for s in seeds)
     if not seed_list or min(seed_list) < 0:
         raise AbshapeError("give at least one seed, each >= 0")
@@ -1234,7 +1252,9 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                    end_mode, int(n_workers),
                    "none" if not shaped else "zeroed" if end_mode == "zeroed" else failure_end_mode,
                    failing, scale, shaped, goal_potential,
-                   truncation_end_mode if learner == "ours" else None)
+                   truncation_end_mode if learner == "ours" or learner.startswith("sb3-")
+                   else None,
+                   None if epsilon_decay_steps is None else int(epsilon_decay_steps))
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -1252,7 +1272,8 @@ def _tabular_configs(plan: EnvPlan) -> tuple[Any, Any]:
                              eval_every=1000, eval_episodes=0, exact_eval=False)
     # no evaluation inside the runs: the success curve comes from the replays
     ground = TabularConfig("q_learning", plan.steps, T, eval_every=plan.eval_every,
-                           eval_episodes=0, exact_eval=False)
+                           eval_episodes=0, exact_eval=False,
+                           epsilon_decay_steps=plan.epsilon_decay_steps)
     if plan.learner == "ours":
         ground = ground.replace(algorithm="active_passive", epsilon_start=0.5,
                                 end_mode=plan.end_mode,
@@ -1364,6 +1385,18 @@ def _tabular_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
     return curves, wall, time.perf_counter() - t0
 
 
+def silent_sb3_logger() -> Any:
+    """An SB3 logger with no outputs, for ``model.set_logger`` before ``learn()``.
+
+    Without one, every ``learn()`` configures SB3's default logger, which creates an empty
+    folder ``$TMPDIR/SB3-<date>`` even with ``verbose=0`` and no TensorBoard log; this one
+    writes nothing and creates nothing (tests/experiments/test_envs_sb3.py).
+    """
+    from stable_baselines3.common.logger import Logger
+
+    return Logger(folder=None, output_formats=[])
+
+
 def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
     import torch
     from stable_baselines3 import DQN, PPO
@@ -1402,7 +1435,8 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
             if plan.goal_potential is not None:
                 phi[plan.model.goal_states] = plan.goal_potential
             env = PotentialShaping(plan.model.make_env(), potential=phi,
-                                   gamma=plan.gamma, end_mode=plan.end_mode)
+                                   gamma=plan.gamma, end_mode=plan.end_mode,
+                                   truncation_end_mode=plan.truncation_end_mode)
         curve: list[float] = []
         spent = [0.0]
 
@@ -1432,6 +1466,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
             agent = PPO("MlpPolicy", env, gamma=plan.gamma, n_steps=n_steps,
                         batch_size=min(64, n_steps), policy_kwargs={"net_arch": [64, 64]},
                         seed=seed, device="cpu", verbose=0)
+        agent.set_logger(silent_sb3_logger())
         t0 = time.perf_counter()
         curve.append(evaluate(agent))
         spent[0] = time.perf_counter() - t0
@@ -1544,7 +1579,7 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         success_definition=_success_definition(model),
         failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
         failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range,
-        abstract_model=plan.abstraction.model)
+        abstract_model=plan.abstraction.model, epsilon_decay_steps=plan.epsilon_decay_steps)
 
 
 # ----------------------------------------------------------------------------- the checks alone

@@ -5,7 +5,9 @@ The experiment of issue 11 (item 6), built on :func:`abshape.experiments.envs.tr
 
 - **MiniGrid** FourRooms, MultiRoom-N4-S5, DoorKey-8x8 and LavaGapS7 (layout seed 0), with
   MiniGrid's own goal reward 1 - 0.9 t / max_steps (``goal_reward="minigrid"``: the tabular
-  learners train on the live env, the generic path): Q-learning; ``ours`` (active-passive
+  learners train on the live env, the generic path): Q-learning, with ε decayed over the whole
+  run and (``q_learning_eps_short``) over its first tenth (:data:`SHORT_EPSILON_FRACTION`: the
+  collapse of Q-learning under MiniGrid's reward needs a late ε); ``ours`` (active-passive
   shaped by the room abstraction, ``--potential-scale auto``: Φ = 1 at the goal states);
   ``ours, scale`` (Φ times MiniGrid's smallest goal reward, 0.1) and ``ours, Φ unscaled``
   (``none``): the reward-scale check measured; SB3 PPO and DQN without and with
@@ -25,6 +27,14 @@ Resume: one file per run, ``OUT/envs/runs/ENV/CURVE/seed-NNNN.npz``, written ato
 settings (``key``: env, learner, options, steps, seed). A rerun skips every run whose file
 holds the same key, by :func:`abshape.experiments.runner.finished` (the tabular sweeps' rule:
 ``on_change="error"`` refuses a file of other settings, ``"rerun"`` retrains it).
+
+Optional SB3 stage (``run_envs(..., sb3_long_steps=N)``, :func:`sb3_long_curves`): the SB3
+curves of :data:`SB3_LONG_ENVS` at N steps and :data:`SB3_LONG_SEEDS` seeds, where SB3 can learn;
+summarised apart (``summary.json``: ``sb3_long``; the section: a table of its own).
+
+The stages pass typed records (:class:`RunRecord` per run file, :class:`CurveSummary`,
+:class:`Comparison`, :class:`EnvSummary`, :class:`RunsSummary`); ``to_dict`` gives
+summary.json's objects, the same keys and bytes as before the records.
 
 Outputs: ``OUT/envs/summary.json``, one plot per env (``OUT/envs/ENV.png``/``.svg``: success
 against steps, mean ± std band per curve) and ``OUT/envs/section.md``, the report's section.
@@ -77,6 +87,16 @@ SB3_MEASURED_STEPS_PER_S: dict[str, tuple[int, int]] = {
     "MiniGrid-DoorKey-8x8-v0": (206, 331), "MiniGrid-LavaGapS7-v0": (556, 535)}
 """SB3 (PPO, DQN) training steps/s per core, measured before choosing :data:`SB3_STEPS`
 (``abshape env ENV --learner sb3-ppo|sb3-dqn``, 3000-5000 steps, shared 2-core machine)."""
+
+SHORT_EPSILON_FRACTION = 0.1
+"""The ``q_learning_eps_short`` curves: ε decays over this fraction of the run (20k of 200k
+steps) and then stays at 0, instead of over the whole run (``q_learning``)."""
+
+SB3_LONG_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-DoorKey-8x8-v0")
+"""The envs of the optional SB3 stage at a budget where SB3 can learn (``sb3_long_steps``)."""
+
+SB3_LONG_SEEDS = 3
+"""Seeds per curve of the optional SB3 stage (``sb3_long_seeds``)."""
 
 EVALUATIONS = 50
 """Evaluations per tabular run (SB3: :data:`SB3_EVALUATIONS`)."""
@@ -141,12 +161,18 @@ def experiment_curves(tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_S
     Example:
         >>> [c.name for c in experiment_curves(envs=["FrozenLake-v1"])]
         ['q_learning', 'ours_kept', 'ours_zeroed', 'ours_per_kind']
+        >>> [c.name for c in experiment_curves(envs=["MiniGrid-LavaGapS7-v0"])][:3]
+        ['q_learning', 'q_learning_eps_short', 'ours']
     """
     out: list[Curve] = []
     own = (("goal_reward", "minigrid"),)
     for env in MINIGRID_ENVS:
+        short = max(1, int(tabular_steps * SHORT_EPSILON_FRACTION))
         out += [
             Curve(env, (), "q_learning", "Q-learning", "q_learning", tabular_steps, own),
+            Curve(env, (), "q_learning_eps_short",
+                  f"Q-learning, ε decayed over the first {short:,} steps", "q_learning",
+                  tabular_steps, (*own, ("epsilon_decay_steps", short))),
             Curve(env, (), "ours", "ours (Φ = 1 at the goal: auto)", "ours", tabular_steps,
                   (*own, ("potential_scale", "auto")), "q_learning"),
             Curve(env, (), "ours_scaled", "ours, Φ x min goal reward (scale)", "ours",
@@ -188,6 +214,26 @@ def experiment_curves(tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_S
     return tuple(out)
 
 
+def sb3_long_curves(steps: int, envs: Sequence[str] | None = None) -> tuple[Curve, ...]:
+    """The optional SB3 stage: the SB3 curves of :data:`SB3_LONG_ENVS` at ``steps`` steps.
+
+    Their names carry the budget (``sb3-ppo_50000``), so they sit beside the main SB3 curves
+    in the same folder and a different budget is a different curve.
+
+    Example:
+        >>> [c.name for c in sb3_long_curves(50_000, ["MiniGrid-LavaGapS7-v0"])]
+        ['sb3-ppo_50000', 'sb3-ppo_shaped_50000', 'sb3-dqn_50000', 'sb3-dqn_shaped_50000']
+    """
+    wanted = SB3_LONG_ENVS if envs is None else [e for e in SB3_LONG_ENVS if e in envs]
+    out: list[Curve] = []
+    for c in experiment_curves(sb3_steps=steps, envs=wanted):
+        if c.learner.startswith("sb3-"):
+            out.append(Curve(c.env, c.env_kwargs, f"{c.name}_{steps}", c.label, c.learner,
+                             steps, c.options,
+                             None if c.baseline is None else f"{c.baseline}_{steps}"))
+    return tuple(out)
+
+
 def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)
 
@@ -218,14 +264,75 @@ def _save(path: Path, key: str, spec: dict[str, Any], result: dict[str, Any]) ->
     save_run(path, arrays, {"key": key, "spec": spec, "result": result})
 
 
-def _load(path: Path) -> dict[str, Any]:
+@dataclass(frozen=True)
+class RunRecord:
+    """What the summary reads of one run file (its :class:`~abshape.experiments.envs.EnvResult`).
+
+    Attributes:
+        seed: the run's seed.
+        eval_steps: the steps of the evaluations.
+        success_curve: the greedy policy's exact success at each evaluation.
+        success_rate: the final success.
+        steps_to_90pct_success: the first evaluation from which success stays >= 0.9.
+        steps_to_90pct_of_optimal: the same for 90% of the optimal success.
+        steps_per_s: training steps per second.
+        wall_s: training seconds.
+        eval_s: evaluation seconds.
+        potential_scale: the factor of Φ.
+        warnings: the plan's checks that warned.
+        optimal_success_rate: the best success within the time limit.
+        n_states: the exact model's states.
+        abstract_states: the abstract MDP's states.
+        time_limit: the ground time limit.
+        goal_reward_range: MiniGrid's own goal reward range, or None.
+    """
+
+    seed: int
+    eval_steps: tuple[int, ...]
+    success_curve: tuple[float, ...]
+    success_rate: float
+    steps_to_90pct_success: int | None
+    steps_to_90pct_of_optimal: int | None
+    steps_per_s: float
+    wall_s: float
+    eval_s: float
+    potential_scale: Any
+    warnings: tuple[str, ...]
+    optimal_success_rate: float
+    n_states: Any
+    abstract_states: Any
+    time_limit: Any
+    goal_reward_range: Any
+
+    @classmethod
+    def from_result(cls, result: dict[str, Any]) -> RunRecord:
+        """The record of a run file's ``result`` (:meth:`EnvResult.to_dict`, one seed)."""
+        return cls(int(result["seeds"][0]), tuple(result["eval_steps"]),
+                   tuple(result["success_curves"][0]), float(result["success_rate"]),
+                   result["steps_to_90pct_success"][0], result["steps_to_90pct_of_optimal"][0],
+                   float(result["steps_per_s"]), float(result["wall_s"]),
+                   float(result["eval_s"]), result["potential_scale"],
+                   tuple(result["warnings"]), float(result["optimal_success_rate"]),
+                   result["n_states"], result["abstract_states"], result["time_limit"],
+                   result.get("goal_reward_range"))
+
+    def steps_to(self, metric: str) -> int | None:
+        """``steps_to_90pct_success`` or ``steps_to_90pct_of_optimal`` (``metric``)."""
+        if metric == "steps_to_90pct_success":
+            return self.steps_to_90pct_success
+        if metric == "steps_to_90pct_of_optimal":
+            return self.steps_to_90pct_of_optimal
+        raise AbshapeError(f"internal: unknown metric {metric!r}")
+
+
+def _load(path: Path) -> RunRecord:
     from abshape.experiments.results import meta_from_arrays
 
     meta = meta_from_arrays(load_arrays(path), path)
     result = meta.get("result")
     if not isinstance(result, dict):
         raise AbshapeError(f"{path} holds no result; delete it to retrain")
-    return result
+    return RunRecord.from_result(result)
 
 
 def _run_todo(item: tuple[Curve, int, str, dict[str, Any]]) -> dict[str, Any]:
@@ -241,81 +348,185 @@ def _cost(curve: Curve) -> float:
 
 
 # ----------------------------------------------------------------------------- summary
-def _curve_summary(curve: Curve, results: list[dict[str, Any]], threshold_key: str
-                   ) -> dict[str, Any]:
-    steps = results[0]["eval_steps"]
-    matrix = np.array([r["success_curves"][0] for r in results], dtype=np.float64)
+Stat = dict[str, Any]
+"""A statistic of :mod:`abshape.experiments.stats` (``mean_std``, ``iqm_ci``, ...), as it
+returns it (and as summary.json holds it)."""
+
+
+@dataclass(frozen=True)
+class CurveSummary:
+    """One curve's statistics over its seeds (``summary.json``: ``envs.ENV.curves.NAME``)."""
+
+    label: str
+    learner: str
+    steps: int
+    options: tuple[tuple[str, Any], ...]
+    baseline: str | None
+    seeds: tuple[int, ...]
+    final_success: Stat
+    final_success_per_seed: tuple[float, ...]
+    steps_to_threshold: tuple[int | None, ...]
+    reached: int
+    steps_to_threshold_iqm: Stat
+    steps_per_s: Stat
+    train_s: float
+    eval_s: float
+    potential_scale: Any
+    warnings: tuple[str, ...]
+    eval_steps: tuple[int, ...]
+    success_mean: tuple[float, ...]
+    success_std: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (the keys and order summary.json has always had)."""
+        return {
+            "label": self.label, "learner": self.learner, "steps": self.steps,
+            "options": dict(self.options), "baseline": self.baseline,
+            "seeds": list(self.seeds), "final_success": self.final_success,
+            "final_success_per_seed": list(self.final_success_per_seed),
+            "steps_to_threshold": list(self.steps_to_threshold), "reached": self.reached,
+            "steps_to_threshold_iqm": self.steps_to_threshold_iqm,
+            "steps_per_s": self.steps_per_s, "train_s": self.train_s, "eval_s": self.eval_s,
+            "potential_scale": self.potential_scale, "warnings": list(self.warnings),
+            "eval_steps": list(self.eval_steps), "success_mean": list(self.success_mean),
+            "success_std": list(self.success_std)}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A shaped curve against its baseline (``summary.json``: ``envs.ENV.comparisons``)."""
+
+    shaped: str
+    baseline: str
+    verdict: str
+    probability_of_improvement: Stat
+    text: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {"shaped": self.shaped, "baseline": self.baseline, "verdict": self.verdict,
+                "probability_of_improvement": self.probability_of_improvement,
+                "text": self.text}
+
+
+@dataclass(frozen=True)
+class EnvSummary:
+    """One env's curves and comparisons (``summary.json``: ``envs.ENV``)."""
+
+    env: str
+    env_kwargs: tuple[tuple[str, Any], ...]
+    n_states: Any
+    abstract_states: Any
+    time_limit: Any
+    optimal_success_rate: float
+    metric: str
+    threshold: float
+    goal_reward_range: Any
+    curves: tuple[tuple[str, CurveSummary], ...]
+    comparisons: tuple[Comparison, ...]
+
+    def curve(self, name: str) -> CurveSummary | None:
+        """The curve ``name``, or None."""
+        return dict(self.curves).get(name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {
+            "env": self.env, "env_kwargs": dict(self.env_kwargs), "n_states": self.n_states,
+            "abstract_states": self.abstract_states, "time_limit": self.time_limit,
+            "optimal_success_rate": self.optimal_success_rate, "metric": self.metric,
+            "threshold": self.threshold, "goal_reward_range": self.goal_reward_range,
+            "curves": {name: c.to_dict() for name, c in self.curves},
+            "comparisons": [c.to_dict() for c in self.comparisons]}
+
+
+@dataclass(frozen=True)
+class RunsSummary:
+    """The summary of a set of curves' run files: per env, and the unfinished curves."""
+
+    envs: tuple[EnvSummary, ...]
+    missing: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (``envs`` by env id, ``missing``)."""
+        return {"envs": {e.env: e.to_dict() for e in self.envs}, "missing": list(self.missing)}
+
+
+def _curve_summary(curve: Curve, results: Sequence[RunRecord], metric: str) -> CurveSummary:
+    steps = results[0].eval_steps
+    matrix = np.array([r.success_curve for r in results], dtype=np.float64)
     mean, std = curve_mean_std(matrix)
-    finals = [float(r["success_rate"]) for r in results]
-    reach = [r[threshold_key][0] for r in results]
-    return {
-        "label": curve.label, "learner": curve.learner, "steps": curve.steps,
-        "options": dict(curve.options), "baseline": curve.baseline,
-        "seeds": [int(r["seeds"][0]) for r in results],
-        "final_success": mean_std(finals), "final_success_per_seed": finals,
-        "steps_to_threshold": reach,
-        "reached": int(sum(x is not None for x in reach)),
-        "steps_to_threshold_iqm": iqm_ci(reach),
-        "steps_per_s": mean_std([float(r["steps_per_s"]) for r in results]),
-        "train_s": float(sum(float(r["wall_s"]) for r in results)),
-        "eval_s": float(sum(float(r["eval_s"]) for r in results)),
-        "potential_scale": results[0]["potential_scale"],
-        "warnings": sorted({w for r in results for w in r["warnings"]}),
-        "eval_steps": list(steps), "success_mean": mean.tolist(), "success_std": std.tolist(),
-    }
+    finals = [r.success_rate for r in results]
+    reach = [r.steps_to(metric) for r in results]
+    return CurveSummary(
+        curve.label, curve.learner, curve.steps, curve.options, curve.baseline,
+        tuple(r.seed for r in results), mean_std(finals), tuple(finals), tuple(reach),
+        int(sum(x is not None for x in reach)), iqm_ci(reach),
+        mean_std([r.steps_per_s for r in results]), float(sum(r.wall_s for r in results)),
+        float(sum(r.eval_s for r in results)), results[0].potential_scale,
+        tuple(sorted({w for r in results for w in r.warnings})), tuple(steps),
+        tuple(mean.tolist()), tuple(std.tolist()))
 
 
-def _compare(env: dict[str, Any], shaped: str, base: str) -> dict[str, Any]:
-    a, b = env["curves"][shaped], env["curves"][base]
-    fa, fb = a["final_success"]["mean"], b["final_success"]["mean"]
-    n = len(a["steps_to_threshold"])
-    if a["reached"] == 0 and b["reached"] == 0:
+def _compare(env: str, curves: dict[str, CurveSummary], shaped: str, base: str) -> Comparison:
+    a, b = curves[shaped], curves[base]
+    fa, fb = a.final_success["mean"], b.final_success["mean"]
+    n = len(a.steps_to_threshold)
+    p: Stat
+    if a.reached == 0 and b.reached == 0:
         verdict = "helps" if fa > fb + 0.05 else "does not help"
         why = "neither stays at the threshold"
         p = {"p": 0.5, "ci_low": 0.5, "ci_high": 0.5}
     else:
-        p = probability_of_improvement_ci(a["steps_to_threshold"], b["steps_to_threshold"])
+        p = probability_of_improvement_ci(list(a.steps_to_threshold),
+                                          list(b.steps_to_threshold))
         verdict = ("helps" if p["ci_low"] > 0.5 else "hurts" if p["ci_high"] < 0.5
                    else "does not help")
         why = (f"P(faster) {p['p']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]")
-    text = (f"{env['env']}: {a['label']} vs {b['label']}: {verdict} ({why}; reached "
-            f"{a['reached']}/{n} vs {b['reached']}/{n}; final success {fa:.3f} vs {fb:.3f})")
-    return {"shaped": shaped, "baseline": base, "verdict": verdict,
-            "probability_of_improvement": p, "text": text}
+    text = (f"{env}: {a.label} vs {b.label}: {verdict} ({why}; reached "
+            f"{a.reached}/{n} vs {b.reached}/{n}; final success {fa:.3f} vs {fb:.3f})")
+    return Comparison(shaped, base, verdict, p, text)
 
 
-def summarize(fig_dir: Path, curves: Sequence[Curve], seeds: Sequence[int]) -> dict[str, Any]:
-    """The summary of the run files on disk.
+EXTRA_COMPARISONS: tuple[tuple[str, str], ...] = (
+    ("ours", "ours_unscaled"), ("ours_scaled", "ours_unscaled"),  # the reward-scale fixes
+    ("ours", "q_learning_eps_short"))  # against the stronger Q-learning baseline
+"""Comparisons besides each curve's against its baseline: (shaped, baseline), where both are."""
 
-    A curve with a run missing (an interrupted experiment) is left out and listed under
-    ``missing``; rerunning the experiment trains only what is missing.
-    """
-    envs: dict[str, dict[str, Any]] = {}
-    missing = [f"{c.env}/{c.name}" for c in curves
-               if not all(_run_path(fig_dir, c, s).exists() for s in seeds)]
+
+def summarize_runs(fig_dir: Path, curves: Sequence[Curve], seeds: Sequence[int]
+                   ) -> RunsSummary:
+    """The summary of the run files on disk, as typed records (:func:`summarize`'s)."""
+    missing = tuple(f"{c.env}/{c.name}" for c in curves
+                    if not all(_run_path(fig_dir, c, s).exists() for s in seeds))
+    envs: list[EnvSummary] = []
     for env in dict.fromkeys(c.env for c in curves):
         mine = [c for c in curves if c.env == env and f"{c.env}/{c.name}" not in missing]
         if not mine:
             continue
         results = {c.name: [_load(_run_path(fig_dir, c, s)) for s in seeds] for c in mine}
         first = results[mine[0].name][0]
-        optimal = float(first["optimal_success_rate"])
-        key = "steps_to_90pct_success" if optimal >= 0.9 else "steps_to_90pct_of_optimal"
-        entry: dict[str, Any] = {
-            "env": env, "env_kwargs": dict(mine[0].env_kwargs), "n_states": first["n_states"],
-            "abstract_states": first["abstract_states"], "time_limit": first["time_limit"],
-            "optimal_success_rate": optimal, "metric": key,
-            "threshold": 0.9 if optimal >= 0.9 else 0.9 * optimal,
-            "goal_reward_range": first.get("goal_reward_range"),
-            "curves": {c.name: _curve_summary(c, results[c.name], key) for c in mine}}
+        optimal = first.optimal_success_rate
+        metric = "steps_to_90pct_success" if optimal >= 0.9 else "steps_to_90pct_of_optimal"
+        by_name = {c.name: _curve_summary(c, results[c.name], metric) for c in mine}
         pairs = [(c.name, c.baseline) for c in mine
-                 if c.baseline is not None and c.baseline in entry["curves"]]
-        for fix in ("ours", "ours_scaled"):  # the reward-scale fixes against none
-            if fix in entry["curves"] and "ours_unscaled" in entry["curves"]:
-                pairs.append((fix, "ours_unscaled"))
-        entry["comparisons"] = [_compare(entry, a, b) for a, b in pairs if b is not None]
-        envs[env] = entry
-    return {"envs": envs, "missing": missing}
+                 if c.baseline is not None and c.baseline in by_name]
+        pairs += [(a, b) for a, b in EXTRA_COMPARISONS if a in by_name and b in by_name]
+        envs.append(EnvSummary(
+            env, mine[0].env_kwargs, first.n_states, first.abstract_states, first.time_limit,
+            optimal, metric, 0.9 if optimal >= 0.9 else 0.9 * optimal, first.goal_reward_range,
+            tuple(by_name.items()),
+            tuple(_compare(env, by_name, a, b) for a, b in pairs if b is not None)))
+    return RunsSummary(tuple(envs), missing)
+
+
+def summarize(fig_dir: Path, curves: Sequence[Curve], seeds: Sequence[int]) -> dict[str, Any]:
+    """The summary of the run files on disk (summary.json's ``envs`` and ``missing``).
+
+    A curve with a run missing (an interrupted experiment) is left out and listed under
+    ``missing``; rerunning the experiment trains only what is missing.
+    """
+    return summarize_runs(fig_dir, curves, seeds).to_dict()
 
 
 # ----------------------------------------------------------------------------- plots
@@ -363,6 +574,35 @@ def _fmt_steps(ci: dict[str, Any]) -> str:
     return f"{one(ci['iqm'])} [{one(ci['ci_low'])}, {one(ci['ci_high'])}]"
 
 
+def _curve_rows(entry: dict[str, Any]) -> list[str]:
+    rows = ["| curve | final success | stays ≥ threshold | IQM steps to threshold "
+            "[95% CI] | steps/s |", "|---|---|---|---|---|"]
+    for c in entry["curves"].values():
+        f = c["final_success"]
+        n = len(c["seeds"])
+        rows.append(f"| {c['label']} | {f['mean']:.3f} ± {f['std']:.3f} | "
+                    f"{c['reached']}/{n} | {_fmt_steps(c['steps_to_threshold_iqm'])} | "
+                    f"{c['steps_per_s']['mean']:,.0f} |")
+    return rows
+
+
+def _sb3_long_markdown(long: dict[str, Any]) -> list[str]:
+    """The optional SB3 stage's own tables (its budget and seeds differ from the main's)."""
+    lines = [f"### SB3 at {long['steps']:,} steps ({long['runs']} seeds): a separate budget", "",
+             f"Not the main table's budget: the SB3 curves of {', '.join(long['envs'])} at "
+             f"{long['steps']:,} steps per run and {long['runs']} seeds (the main tables: 10 "
+             "seeds), evaluated exactly as above; steps/s is training only, one process per "
+             "run, wall clock (on a shared machine it is the load's as much as SB3's).",
+             ""]
+    for entry in long["envs"].values():
+        lines += [f"#### {entry['env']}, SB3 at {long['steps']:,} steps", "",
+                  *_curve_rows(entry), ""]
+        lines += [f"- {c['text']}" for c in entry["comparisons"]] + [""]
+    if long.get("missing"):
+        lines += [f"**Incomplete**: {', '.join(long['missing'])} (rerun: it resumes).", ""]
+    return lines
+
+
 def section_markdown(summary: dict[str, Any]) -> str:
     """``OUT/envs/section.md``: the report's section (markdown, included verbatim)."""
     s = summary["settings"]
@@ -394,20 +634,14 @@ def section_markdown(summary: dict[str, Any]) -> str:
                   f"{entry['n_states']} states, {entry['abstract_states']} abstract states, "
                   f"time limit {entry['time_limit']}, optimal success "
                   f"{entry['optimal_success_rate']:.3f}; threshold "
-                  f"{entry['threshold']:.3g}.", "",
-                  "| curve | final success | stays ≥ threshold | IQM steps to threshold "
-                  "[95% CI] | steps/s |", "|---|---|---|---|---|"]
-        for c in entry["curves"].values():
-            f = c["final_success"]
-            n = len(c["seeds"])
-            lines.append(f"| {c['label']} | {f['mean']:.3f} ± {f['std']:.3f} | "
-                         f"{c['reached']}/{n} | {_fmt_steps(c['steps_to_threshold_iqm'])} | "
-                         f"{c['steps_per_s']['mean']:,.0f} |")
+                  f"{entry['threshold']:.3g}.", "", *_curve_rows(entry)]
         checks = [(c["label"], w) for c in entry["curves"].values() for w in c["warnings"]]
         if checks:
             lines += ["", "Checks warned about before training:", ""]
             lines += [f"- {label}: {w}" for label, w in checks]
         lines += ["", f"![{entry['env']}]({_slug(entry['env'])}.png)", ""]
+    if "sb3_long" in summary:
+        lines += _sb3_long_markdown(summary["sb3_long"])
     comps = [c for e in summary["envs"].values() for c in e["comparisons"]]
     not_help = [c for c in comps if c["verdict"] != "helps"]
     helps = [c for c in comps if c["verdict"] == "helps"]
@@ -454,7 +688,9 @@ def _history(path: Path) -> list[dict[str, Any]]:
 def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
              workers: int | None = None, progress: bool = True, on_change: str = "error",
              *, tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_STEPS,
-             envs: Sequence[str] | None = None) -> dict[str, Any]:
+             envs: Sequence[str] | None = None, sb3_long_steps: int | None = None,
+             sb3_long_seeds: int = SB3_LONG_SEEDS,
+             sb3_long_envs: Sequence[str] = SB3_LONG_ENVS) -> dict[str, Any]:
     """Run (or resume) the experiment and write ``OUT/envs/``: summary, plots, section.
 
     Args:
@@ -466,6 +702,12 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
         tabular_steps: env steps of a tabular run.
         sb3_steps: env steps of an SB3 run.
         envs: only these env ids (default: all six).
+        sb3_long_steps: with a budget, also the optional SB3 stage (:func:`sb3_long_curves`:
+            the SB3 curves of :data:`SB3_LONG_ENVS` at this many steps, ``sb3_long_seeds``
+            seeds), summarised apart under ``sb3_long`` and in its own table of the section;
+            None (default): no such stage, and no ``sb3_long`` key.
+        sb3_long_seeds: seeds per curve of that stage (0..sb3_long_seeds-1).
+        sb3_long_envs: that stage's envs (of :data:`SB3_LONG_ENVS`).
 
     Returns:
         The summary (also ``OUT/envs/summary.json``).
@@ -482,9 +724,18 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
     check_int("run_envs: sb3_steps", sb3_steps, 1)
     if workers is not None:
         check_int("run_envs: workers", workers, 1)
+    if sb3_long_steps is not None:
+        check_int("run_envs: sb3_long_steps", sb3_long_steps, 1)
+        check_int("run_envs: sb3_long_seeds", sb3_long_seeds, 1)
     check_choice("on_change", on_change, ON_CHANGE)
     curves = experiment_curves(tabular_steps, sb3_steps, envs)
-    if any(c.learner.startswith("sb3-") for c in curves):
+    for e in sb3_long_envs:
+        if e not in SB3_LONG_ENVS:
+            raise AbshapeError(f"sb3_long_envs: {e!r} is not one of {', '.join(SB3_LONG_ENVS)}")
+    wanted = [e for e in sb3_long_envs if envs is None or e in envs]
+    long_curves = () if sb3_long_steps is None else sb3_long_curves(sb3_long_steps, wanted)
+    long_seeds = list(range(sb3_long_seeds))
+    if any(c.learner.startswith("sb3-") for c in (*curves, *long_curves)):
         try:
             import stable_baselines3  # noqa: F401
         except ImportError:
@@ -499,8 +750,8 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
         remove_temporaries(fig_dir)
         todo: list[tuple[Curve, int, str, dict[str, Any]]] = []
         skipped = 0
-        for c in curves:
-            for s in seeds:
+        for c, c_seeds in [*((c, seeds) for c in curves), *((c, long_seeds) for c in long_curves)]:
+            for s in c_seeds:
                 spec = c.spec(s)
                 key = config_hash(spec)
                 if finished(_run_path(fig_dir, c, s), key, on_change):
@@ -509,7 +760,7 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
                     todo.append((c, s, key, spec))
         # the cheapest curves first, each curve's seeds together: an interrupted experiment
         # has as many complete curves as it can (the summary shows those; a rerun resumes)
-        order = {c: i for i, c in enumerate(curves)}
+        order = {c: i for i, c in enumerate((*curves, *long_curves))}
         todo.sort(key=lambda t: (_cost(t[0]), order[t[0]], t[1]))
         bar = progress_bar(len(todo), "envs", "run") if progress and todo else None
         t0 = time.perf_counter()
@@ -547,6 +798,9 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
                              "total_wall_s": time.perf_counter() - t_start,
                              "history": _history(fig_dir / "summary.json")}
         summary["plots"] = {env: _plot_env(e, fig_dir) for env, e in summary["envs"].items()}
+        if long_curves:
+            long = summarize_runs(fig_dir, long_curves, long_seeds).to_dict()
+            summary["sb3_long"] = {"steps": sb3_long_steps, "runs": sb3_long_seeds, **long}
         summary["timing"]["total_wall_s"] = time.perf_counter() - t_start
         atomic_write_json(fig_dir / "summary.json", summary)
         atomic_write_text(fig_dir / "section.md", section_markdown(summary))
