@@ -215,20 +215,6 @@ def test_the_raw_loop_is_the_wrapped_loop_bit_for_bit(algorithm: str, models: di
                 np.testing.assert_array_equal(a, b, err_msg=name)
 
 
-class _CountRenders:
-    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        from minigrid.minigrid_env import MiniGridEnv
-
-        self.n = 0
-        original = MiniGridEnv.gen_obs
-
-        def counting(env: Any) -> Any:
-            self.n += 1
-            return original(env)
-
-        monkeypatch.setattr(MiniGridEnv, "gen_obs", counting)
-
-
 class _ResetReader(gym.Wrapper):
     """A wrapper whose reset reads the observation (it must get a rendered one)."""
 
@@ -239,13 +225,13 @@ class _ResetReader(gym.Wrapper):
 
 
 def test_resets_are_rendered_only_where_something_may_read_them(
-        models: dict[str, Any], monkeypatch: pytest.MonkeyPatch) -> None:
+        models: dict[str, Any], count_renders: Any) -> None:
     from abshape.agents import TabularConfig, train_generic
 
     model = models["doorkey"]
     cfg = TabularConfig("q_learning", total_steps=3000, time_limit=40, eval_every=3000,
                         eval_episodes=2)
-    renders = _CountRenders(monkeypatch)
+    renders = count_renders
 
     def count(env: gym.Env, index: Any) -> tuple[int, int]:
         renders.n = 0

@@ -494,25 +494,9 @@ def test_a_potential_rebuilt_at_every_reset_matches_each_layout() -> None:
             assert last // 4 == goal[0] + FR_SIZE * goal[1]  # ended on this layout's goal
 
 
-class _CountRenders:
-    """Counts MiniGrid's renderings of the view (its class-level ``gen_obs``)."""
-
-    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        from minigrid.minigrid_env import MiniGridEnv
-
-        self.n = 0
-        original = MiniGridEnv.gen_obs
-
-        def counting(env: Any) -> Any:
-            self.n += 1
-            return original(env)
-
-        monkeypatch.setattr(MiniGridEnv, "gen_obs", counting)
-
-
 @needs_minigrid
 def test_rendering_is_skipped_where_the_index_reads_the_env(
-        monkeypatch: pytest.MonkeyPatch, models: dict[str, Any]) -> None:
+        count_renders: Any, models: dict[str, Any]) -> None:
     from minigrid.wrappers import ImgObsWrapper
 
     from abshape.agents import TabularConfig, train_generic
@@ -522,7 +506,7 @@ def test_rendering_is_skipped_where_the_index_reads_the_env(
     m = models[env_id]
     cfg = TabularConfig("q_learning", total_steps=2000, time_limit=200, eval_every=1000,
                         eval_episodes=2)
-    renders = _CountRenders(monkeypatch)
+    renders = count_renders
 
     def run(env: gym.Env, **kw: Any) -> Any:
         renders.n = 0
