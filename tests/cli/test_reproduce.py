@@ -36,6 +36,11 @@ def test_config_file_json_output(tmp_path, capsys):
     (["reproduce", "fig3a", "--runs", "0"], "--runs is 0"),
     (["reproduce", "fig3a", "--workers", "0"], "--workers is 0"),
     (["reproduce", "--config", "/nonexistent.json"], "neither a built-in"),
+    (["reproduce", "fig3a", "--sb3-long-steps", "100"], "--sb3-long-steps is for abshape "
+     "reproduce envs"),
+    (["reproduce", "envs", "--sb3-long-seeds", "3"], "--sb3-long-seeds needs --sb3-long-steps"),
+    (["reproduce", "envs", "--sb3-long-obs", "features"], "--sb3-long-obs needs"),
+    (["reproduce", "envs", "--sb3-long-steps", "0"], "--sb3-long-steps"),
 ])
 def test_bad_input_exits_2(argv, message, capsys):
     assert main(argv) == 2
@@ -96,3 +101,28 @@ def test_fig6_dispatch_passes_only_accepted_arguments(tmp_path, capsys, monkeypa
 def test_unknown_figure(capsys):
     assert main(["reproduce", "fig9"]) == 2
     assert "unknown figure 'fig9'" in capsys.readouterr().err
+
+
+def test_envs_dispatch_passes_the_sb3_stage(tmp_path, capsys, monkeypatch):
+    import types
+
+    calls = {}
+
+    def run_envs(out="results", runs=10, progress=True, *, sb3_long_steps=None,
+                 sb3_long_seeds=10, sb3_long_envs=(), sb3_long_obs="index"):
+        calls.update(out=out, sb3_long_steps=sb3_long_steps, sb3_long_seeds=sb3_long_seeds,
+                     sb3_long_envs=sb3_long_envs, sb3_long_obs=sb3_long_obs)
+        return {"ok": True}
+
+    fake = types.ModuleType("abshape.experiments.envs_experiment")
+    fake.run_envs = run_envs
+    monkeypatch.setitem(sys.modules, "abshape.experiments.envs_experiment", fake)
+    assert main(["reproduce", "envs", "--out", str(tmp_path), "--sb3-long-steps", "5000",
+                 "--sb3-long-envs", "MiniGrid-DoorKey-8x8-v0, MiniGrid-LavaGapS7-v0",
+                 "--sb3-long-obs", "features", "--json"]) == 0
+    assert calls == {"out": str(tmp_path), "sb3_long_steps": 5000, "sb3_long_seeds": 10,
+                     "sb3_long_envs": ["MiniGrid-DoorKey-8x8-v0", "MiniGrid-LavaGapS7-v0"],
+                     "sb3_long_obs": "features"}
+    calls.clear()
+    assert main(["reproduce", "envs", "--out", str(tmp_path), "--json"]) == 0
+    assert calls["sb3_long_steps"] is None and calls["sb3_long_obs"] == "index"  # defaults

@@ -120,6 +120,23 @@ def test_an_interrupted_run_resumes_and_other_settings_are_refused(tmp_path):
     assert changed["timing"]["runs_trained"] == 8
 
 
+def test_the_sb3_stage_steps_several_envs_and_may_observe_features():
+    index = ex.sb3_long_curves(50_000, ["MiniGrid-DoorKey-8x8-v0"])
+    features = ex.sb3_long_curves(50_000, ["MiniGrid-DoorKey-8x8-v0"], "features")
+    main = {c.name: c for c in ex.experiment_curves(sb3_steps=50_000,
+                                                    envs=["MiniGrid-DoorKey-8x8-v0"])}
+    for c, f in zip(index, features, strict=True):
+        base = main[c.name.removesuffix("_50000")]
+        assert dict(c.options) == {**dict(base.options), "sb3_envs": 8 if "ppo" in c.name else 4}
+        assert dict(f.options) == {**dict(c.options), "sb3_obs": "features"}
+        assert f.name == c.name + "_features" and f.label.endswith("(features)")
+        # three different runs: three different keys
+        keys = {ex.config_hash(x.spec(0)) for x in (base, c, f)}
+        assert len(keys) == 3
+    with pytest.raises(AbshapeError, match="sb3_long_obs is 'pixels'"):
+        ex.sb3_long_curves(50_000, obs="pixels")
+
+
 def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(AbshapeError, match="runs"):
         ex.run_envs(tmp_path, runs=0)

@@ -1,11 +1,14 @@
-"""SB3 in ``abshape env`` leaves no ``$TMPDIR/SB3-<date>`` folder (issue 11, item 4)."""
+"""SB3 in ``abshape env``: no ``$TMPDIR/SB3-<date>`` folder (issue 11, item 4), feature
+observations and several envs at once."""
 
 from __future__ import annotations
 
 import tempfile
 
+import numpy as np
 import pytest
 
+from abshape.core import AbshapeError
 from abshape.experiments import envs
 
 
@@ -50,3 +53,59 @@ def test_the_silent_logger_has_no_outputs():
     pytest.importorskip("stable_baselines3")
     logger = envs.silent_sb3_logger()
     assert logger.dir is None and logger.output_formats == []
+
+
+# ----------------------------------------------------------------- observations and vec envs
+@pytest.mark.parametrize("n_envs", [1, 2, 4, 8])
+def test_the_sb3_schedule_keeps_the_updates_per_env_step(n_envs):
+    dqn = envs.sb3_train_schedule("dqn", n_envs, 50_000)
+    # SB3's DQN trains every train_freq steps of all envs at once: 1 gradient step per 4
+    assert dqn["gradient_steps"] / (dqn["train_freq"] * n_envs) == 0.25
+    ppo = envs.sb3_train_schedule("ppo", n_envs, 50_000)
+    assert ppo["n_steps"] * n_envs == 512 and 512 % ppo["batch_size"] == 0
+    assert envs.sb3_train_schedule("ppo", 1, 100) == {"n_steps": 100, "batch_size": 64}
+
+
+def test_sb3_observation_settings_are_checked_before_any_work():
+    with pytest.raises(AbshapeError, match="--sb3-obs 'pixels': use index or features"):
+        envs.plan_env_run("FrozenLake-v1", learner="sb3-ppo", sb3_obs="pixels")
+    with pytest.raises(AbshapeError, match="--sb3-envs is 0"):
+        envs.plan_env_run("FrozenLake-v1", learner="sb3-ppo", sb3_envs=0)
+    with pytest.raises(AbshapeError, match="for the SB3 learners; ours is tabular"):
+        envs.plan_env_run("FrozenLake-v1", learner="ours", sb3_envs=2)
+    # Taxi's cells do not tell its states apart (passenger, destination): no features
+    with pytest.raises(AbshapeError, match="Taxi-v4 has no state features"):
+        envs.plan_env_run("Taxi-v4", learner="sb3-dqn", sb3_obs="features")
+
+
+def test_grid_cell_features_are_one_hot_x_and_y():
+    model = envs.load_env_model("FrozenLake-v1", {"map_name": "4x4"})
+    f = model.features()
+    s = np.arange(16)
+    assert f.shape == (16, 8)
+    assert np.array_equal(f.argmax(axis=1), s % 4) and np.array_equal(f[:, 4:].argmax(1), s // 4)
+    assert envs.load_env_model("Taxi-v4").features is None
+
+
+@pytest.mark.slow
+@pytest.mark.deep
+@pytest.mark.parametrize("learner", ["sb3-ppo", "sb3-dqn"])
+def test_sb3_on_features_and_several_envs_reproduces(learner, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("minigrid")
+    from abshape.envs import features
+
+    made = []
+
+    class Counting(features.IndexFeatures):
+        def __init__(self, env, table):
+            made.append(table.shape)
+            super().__init__(env, table)
+
+    monkeypatch.setattr(features, "IndexFeatures", Counting)
+    plan = envs.plan_env_run("MiniGrid-LavaGapS5-v0", learner=learner, steps=400, seeds=[0],
+                             eval_every=200, sb3_obs="features", sb3_envs=2)
+    a, b = envs.train_on_env(plan), envs.train_on_env(plan)
+    assert made == [(plan.model.mdp.n_states, 5 + 5 + 4)] * 4  # 2 envs per run, 2 runs
+    assert a.success_curves == b.success_curves and a.eval_steps == (0, 200, 400)
+    assert 0.0 <= a.success_rate <= 1.0

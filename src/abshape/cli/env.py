@@ -123,6 +123,14 @@ def register(sub: Any) -> None:
     p.add_argument("--no-shaping", action="store_true",
                    help="SB3 learners: train on the plain env, without PotentialShaping (their "
                         "unshaped baseline)")
+    p.add_argument("--sb3-obs", choices=("index", "features"), default="index",
+                   help="SB3 learners: what the network sees; index (default): the state index, "
+                        "one-hot encoded by SB3 (one column per state); features: a few one-hot "
+                        "blocks of the state's parts (MiniGrid: agent x, y, direction, doors, "
+                        "objects; 40 columns on DoorKey-8x8), 4-7x faster")
+    p.add_argument("--sb3-envs", type=int_at_least(1, "--sb3-envs"), default=1, metavar="N",
+                   help="SB3 learners: step N copies of the env at once (a DummyVecEnv), with "
+                        "the same updates per env step (default 1)")
     p.add_argument("--analyze-only", action="store_true",
                    help="print the checks (failure ends, reward scale against the potential, "
                         "success definition, optimal success) and stop: no training")
@@ -142,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers, failure_end_mode=args.failure_end_mode,
         goal_reward=args.goal_reward, potential_scale=args.potential_scale,
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
-        abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps)
+        abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
+        sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs)
     if args.analyze_only:
         report = env_checks(plan)
         print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),

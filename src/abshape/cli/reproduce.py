@@ -62,6 +62,18 @@ def register(subparsers: Any) -> None:
                    help="ray backend: cluster address (default: start a local Ray)")
     p.add_argument("--on-change", choices=("error", "rerun"), default="error",
                    help="what to do with run files made by a different config (default: error)")
+    p.add_argument("--sb3-long-steps", type=int_at_least(1, "--sb3-long-steps"), default=None,
+                   metavar="N", help="envs only: also the SB3 curves of the four MiniGrid envs "
+                   "at N steps (state features, several envs at once), summarised apart "
+                   "(default: no such stage)")
+    p.add_argument("--sb3-long-seeds", type=int_at_least(1, "--sb3-long-seeds"), default=None,
+                   metavar="K", help="envs only: seeds per curve of that stage (default 10)")
+    p.add_argument("--sb3-long-envs", default=None, metavar="ID,ID",
+                   help="envs only: that stage's MiniGrid ids, comma-separated (default: "
+                   "LavaGapS7 and FourRooms, whose one-hot index is small)")
+    p.add_argument("--sb3-long-obs", choices=("index", "features"), default=None,
+                   help="envs only: what that stage's SB3 learners see: the state index "
+                   "(default, as the main curves) or its feature row (4-7x faster on DoorKey)")
     p.add_argument("--no-report", action="store_true", help="skip report.md/report.html")
     p.add_argument("--json", action="store_true",
                    help="print the result as JSON on stdout; no progress bar")
@@ -96,7 +108,11 @@ def _success_driver() -> Any:
 def _call_deep(name: str, args: argparse.Namespace) -> Any:
     fn = _deep(name)
     offered = {"out": args.out, "runs": args.runs, "workers": args.workers,
-               "progress": not args.json, "on_change": args.on_change}
+               "progress": not args.json, "on_change": args.on_change,
+               "sb3_long_steps": args.sb3_long_steps, "sb3_long_seeds": args.sb3_long_seeds,
+               "sb3_long_obs": args.sb3_long_obs,
+               "sb3_long_envs": (None if args.sb3_long_envs is None
+                                 else [e.strip() for e in args.sb3_long_envs.split(",")])}
     params = inspect.signature(fn).parameters
     kwargs = {k: v for k, v in offered.items() if k in params and v is not None}
     return fn(**kwargs)
@@ -132,6 +148,14 @@ def handle(args: argparse.Namespace) -> int:
         raise AbshapeError(f"run the success-rate experiment {success[0].name} on its own (no "
                            "figure, no other --config)")
     deep = [f for f in args.figures if f in EXTRA]
+    long_flags = [flag for flag, v in (("--sb3-long-steps", args.sb3_long_steps),
+                                       ("--sb3-long-seeds", args.sb3_long_seeds),
+                                       ("--sb3-long-envs", args.sb3_long_envs),
+                                       ("--sb3-long-obs", args.sb3_long_obs)) if v is not None]
+    if long_flags and args.figures != ["envs"]:
+        raise AbshapeError(f"{long_flags[0]} is for abshape reproduce envs (alone)")
+    if long_flags and args.sb3_long_steps is None:
+        raise AbshapeError(f"{long_flags[0]} needs --sb3-long-steps N (the stage's budget)")
     if deep and (len(deep) != len(args.figures) or len(deep) > 1 or args.config):
         raise AbshapeError(f"run {deep[0]} on its own (no other figure, no --config)")
     if deep or success:

@@ -472,6 +472,43 @@ class MiniGridIndex:
         kinds = self.entry_kind.reshape(self.n_states, N_ACTIONS)[:, 0]
         return np.asarray(kinds == 1)
 
+    def features(self) -> np.ndarray:
+        """Each state's key as a short vector of one-hot blocks: ``(n_states, n_features)``.
+
+        Blocks, in key order: the agent's x (``width`` columns) and y (``height``), its
+        direction (4), each door's state (3: open, closed, locked), and per key or ball a
+        "carried" flag, its x and its y (all three 0 but the flag while it is carried). DoorKey-8x8
+        has 40 columns where a one-hot of the state index has 9210. Distinct states have distinct
+        rows (the blocks code the whole key), so a learner that reads them sees the full state;
+        nearby cells share columns, which an index's one-hot does not. For
+        Stable-Baselines3 through :class:`abshape.envs.features.IndexFeatures`.
+
+        Example:
+            >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
+            >>> m = minigrid_model("MiniGrid-DoorKey-5x5-v0", layout_seed=0, gamma=0.9)
+            >>> f = m.index.features()
+            >>> f.shape[1] == 5 + 5 + 4 + 3 + (1 + 5 + 5), len({r.tobytes() for r in f}) == len(f)
+            (True, True)
+            >>> s = m.index.state(0); x, y = s.pos
+            >>> bool(f[0, x] == f[0, 5 + y] == f[0, 10 + s.dir] == 1), float(f[0, :14].sum())
+            (True, 3.0)
+        """
+        from abshape.envs.features import one_hot
+
+        keys = np.asarray(self.keys, dtype=np.int64).reshape(self.n_states, -1)
+        w, h = self.width, self.height
+        cells = keys[:, 0]
+        blocks = [one_hot(cells % w, w), one_hot(cells // w, h), one_hot(keys[:, 1], 4)]
+        nd = len(self.door_cells)
+        blocks += [one_hot(keys[:, 2 + j], len(DOOR_STATES)) for j in range(nd)]
+        for j in range(2 + nd, keys.shape[1]):
+            c = keys[:, j]
+            on_grid = c >= 0
+            blocks += [(~on_grid).astype(np.float32)[:, None],
+                       one_hot(np.where(on_grid, c % w, -1), w),
+                       one_hot(np.where(on_grid, c // w, -1), h)]
+        return np.concatenate(blocks, axis=1)
+
     def set_state(self, env: Any, i: int) -> None:
         """Put a live env of this layout into state ``i`` (agent, doors, objects; step count 0).
 

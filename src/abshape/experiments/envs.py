@@ -140,6 +140,10 @@ class EnvModel:
         door_cells: MiniGrid only: per cell of ``grid``, whether it holds a door.
         carrying: MiniGrid only: per state, 1 if the agent carries an object (a key), else 0.
         event: MiniGrid only: per state, the class of its door states and carried object.
+        features: a function giving each state's feature row (``(S, d)`` float32, distinct
+            rows), for the SB3 learners' ``sb3_obs="features"``; None where the model has none.
+            MiniGrid: :meth:`abshape.envs.minigrid.MiniGridIndex.features`; a grid whose cells
+            are the states (FrozenLake, CliffWalking, abshape maps): one-hot x and y.
         goal_reward_range: where the live env's goal reward depends on time (MiniGrid's own,
             ``--goal-reward minigrid``: 1 - 0.9 t / max_steps for arriving at step t <= T), its
             smallest and largest value within the time limit; None where the model's rewards are
@@ -164,6 +168,7 @@ class EnvModel:
     carrying: IntArray | None = None
     event: IntArray | None = None
     goal_reward_range: tuple[float, float] | None = None
+    features: Callable[[], np.ndarray] | None = field(default=None, repr=False)
 
 
 MINIGRID_REWARD = "minigrid"
@@ -408,7 +413,7 @@ def _toy_text_model(env_id: str, env_kwargs: dict[str, Any], env: Any, gamma: fl
         return _make(env_id, env_kwargs, max_episode_steps=T)
 
     return EnvModel(env_id, "toy-text", env_kwargs, None, mdp, goal, goal_states, T, positions,
-                    None, None, make, phase)
+                    None, None, make, phase, features=_cell_features(positions))
 
 
 def _abshape_model(env_id: str, env_kwargs: dict[str, Any], gamma: float,
@@ -427,7 +432,22 @@ def _abshape_model(env_id: str, env_kwargs: dict[str, Any], gamma: float,
     return EnvModel(env_id, "abshape", env_kwargs, None, mdp, goal,
                     np.asarray(grid.is_goal_cell, dtype=bool), T,
                     np.asarray(grid.cells, dtype=np.int64), grid,
-                    np.arange(mdp.n_states, dtype=np.int64), make)
+                    np.arange(mdp.n_states, dtype=np.int64), make,
+                    features=_cell_features(np.asarray(grid.cells, dtype=np.int64)))
+
+
+def _cell_features(positions: IntArray | None) -> Callable[[], np.ndarray] | None:
+    """One-hot x and y of each state's cell, where the cells tell the states apart; else None."""
+    if positions is None or len(np.unique(positions, axis=0)) != len(positions):
+        return None  # Taxi: one cell, many states
+    pos = np.asarray(positions, dtype=np.int64)
+
+    def features() -> np.ndarray:
+        from abshape.envs.features import one_hot
+
+        return np.concatenate([one_hot(pos[:, 0], int(pos[:, 0].max()) + 1),
+                               one_hot(pos[:, 1], int(pos[:, 1].max()) + 1)], axis=1)
+    return features
 
 
 def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
@@ -487,7 +507,8 @@ def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, g
                     _entered(mdp, goal), T, positions, grid, cell_of_state, make,
                     door_cells=doors[grid.free_mask], carrying=carrying, event=event,
                     goal_reward_range=(minigrid_goal_reward_range(index.max_steps, T)
-                                       if own else None))
+                                       if own else None),
+                    features=index.features)
 
 
 def _constant_goal_reward_class() -> Any:
@@ -1083,6 +1104,34 @@ class EnvPlan:
     goal_potential: float | None = None
     truncation_end_mode: str | None = None
     epsilon_decay_steps: int | None = None
+    sb3_obs: str = "index"
+    sb3_envs: int = 1
+
+
+SB3_OBS: tuple[str, ...] = ("index", "features")
+"""``--sb3-obs``: what the SB3 learners see. ``index``: the state index (``Discrete``, which SB3
+one-hot encodes: one column per state); ``features``: the model's feature row of the state
+(:attr:`EnvModel.features`: a few one-hot blocks, e.g. 40 columns on DoorKey-8x8 against 9210)."""
+
+
+def sb3_train_schedule(algorithm: str, n_envs: int, steps: int) -> dict[str, int]:
+    """SB3's rollout and update settings for ``n_envs`` parallel envs: the same updates per step.
+
+    PPO collects ``min(512, steps)`` (at least 8) transitions per rollout, split over the envs;
+    DQN makes one gradient step per 4 transitions (``train_freq`` counts steps of all envs at
+    once in SB3, so it shrinks, and ``gradient_steps`` grows, with the envs). With one env these
+    are the settings the SB3 curves always had.
+
+    Example:
+        >>> sb3_train_schedule("dqn", 1, 50_000), sb3_train_schedule("dqn", 8, 50_000)
+        ({'train_freq': 4, 'gradient_steps': 1}, {'train_freq': 1, 'gradient_steps': 2})
+        >>> sb3_train_schedule("ppo", 1, 50_000), sb3_train_schedule("ppo", 8, 50_000)
+        ({'n_steps': 512, 'batch_size': 64}, {'n_steps': 64, 'batch_size': 64})
+    """
+    if algorithm == "dqn":
+        return {"train_freq": max(1, 4 // n_envs), "gradient_steps": max(1, n_envs // 4)}
+    n_steps = max(1, max(8, min(512, steps)) // n_envs)
+    return {"n_steps": n_steps, "batch_size": min(64, n_steps * n_envs)}
 
 
 POTENTIAL_SCALES: tuple[str, ...] = ("auto", "scale", "goal", "none")
@@ -1161,7 +1210,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  potential_scale: str = "auto", shaping: bool = True,
                  truncation_end_mode: str | None = None,
                  abstract_model: str = "neighbours",
-                 epsilon_decay_steps: int | None = None) -> EnvPlan:
+                 epsilon_decay_steps: int | None = None, sb3_obs: str = "index",
+                 sb3_envs: int = 1) -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -1174,12 +1224,22 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     are the ground's, so ``--potential-scale scale`` leaves it as it is: factor 1).
     ``epsilon_decay_steps``: the tabular ground learners' ε decays linearly over this many steps
     and then stays at its end value 0 (None: over the whole run, the default;
-    :attr:`abshape.agents.config.TabularConfig.epsilon_decay_steps`).
+    :attr:`abshape.agents.config.TabularConfig.epsilon_decay_steps`). ``sb3_obs``: what the
+    SB3 learners observe (:data:`SB3_OBS`); ``sb3_envs``: how many envs they step at once
+    (a ``DummyVecEnv``; :func:`sb3_train_schedule` keeps the updates per step).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
     """
     check_abstract_model(abstract_model)
+    if sb3_obs not in SB3_OBS:
+        raise AbshapeError(f"--sb3-obs {sb3_obs!r}: use {' or '.join(SB3_OBS)}"
+                           f"{did_you_mean(sb3_obs, SB3_OBS)}")
+    if isinstance(sb3_envs, bool) or not isinstance(sb3_envs, int | np.integer) or sb3_envs < 1:
+        raise AbshapeError(f"--sb3-envs is {sb3_envs!r}; give an integer >= 1")
+    if (sb3_obs != "index" or sb3_envs != 1) and not learner.startswith("sb3-"):
+        raise AbshapeError(f"--sb3-obs and --sb3-envs are for the SB3 learners; {learner} is "
+                           "tabular")
     if learner not in LEARNERS:
         raise AbshapeError(f"--learner {learner!r} is not one of {', '.join(LEARNERS)}"
                            f"{did_you_mean(learner, LEARNERS)}")
@@ -1217,6 +1277,10 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
             raise AbshapeError(f"--learner {learner} needs Stable-Baselines3; install "
                                "abshape[sb3]") from None
     model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit, goal_reward)
+    if sb3_obs == "features" and model.features is None:
+        raise AbshapeError(f"--sb3-obs features: {env_id} has no state features (MiniGrid "
+                           "layouts and grids whose cells are the states have); use --sb3-obs "
+                           "index")
     scale = potential_scale_for(model, potential_scale)
     if learner == "delayed_q" and (model.mdp.reward.min() < 0 or model.mdp.reward.max() > 1):
         raise AbshapeError(f"--learner delayed_q assumes rewards in [0, 1]; {env_id}'s span "
@@ -1254,7 +1318,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                    failing, scale, shaped, goal_potential,
                    truncation_end_mode if learner == "ours" or learner.startswith("sb3-")
                    else None,
-                   None if epsilon_decay_steps is None else int(epsilon_decay_steps))
+                   None if epsilon_decay_steps is None else int(epsilon_decay_steps),
+                   sb3_obs, int(sb3_envs))
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -1401,7 +1466,9 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     import torch
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from abshape.envs.features import IndexFeatures
     from abshape.shaping import PotentialShaping
 
     abstract_cfg, _ = _tabular_configs(plan)
@@ -1410,7 +1477,11 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     T = plan.model.time_limit
     S = plan.model.mdp.n_states
     points = _eval_points(plan.steps, plan.eval_every)
-    states = np.arange(S)
+    table = None
+    if plan.sb3_obs == "features":
+        assert plan.model.features is not None  # plan_env_run checked
+        table = plan.model.features()
+    states = np.arange(S) if table is None else table
     torch.set_num_threads(1)
     curves: list[list[float]] = []
     train_s = 0.0
@@ -1421,22 +1492,28 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     def evaluate(agent: Any) -> float:
         if walk is not None:  # follow the policy from the start: at most T predictions
             return _walk_success(success, walk,
-                                 lambda s: int(agent.predict(np.array([s]),
+                                 lambda s: int(agent.predict(states[s:s + 1],
                                                              deterministic=True)[0][0]), T)
         actions, _ = agent.predict(states, deterministic=True)
         return policy_success(success, np.asarray(actions, dtype=np.int64).reshape(S), T)
 
     for seed, v in zip(plan.seeds, values, strict=True):
-        if v is None:
-            env = plan.model.make_env()
-        else:
+        phi = None
+        if v is not None:
             phi = v[plan.abstraction.labels]
             phi[list(plan.failure_states)] = 0.0
             if plan.goal_potential is not None:
                 phi[plan.model.goal_states] = plan.goal_potential
-            env = PotentialShaping(plan.model.make_env(), potential=phi,
-                                   gamma=plan.gamma, end_mode=plan.end_mode,
-                                   truncation_end_mode=plan.truncation_end_mode)
+
+        def make(phi: np.ndarray | None = phi) -> Any:
+            env = plan.model.make_env()
+            if phi is not None:
+                env = PotentialShaping(env, potential=phi, gamma=plan.gamma,
+                                       end_mode=plan.end_mode,
+                                       truncation_end_mode=plan.truncation_end_mode)
+            return env if table is None else IndexFeatures(env, table)
+
+        env = make() if plan.sb3_envs == 1 else DummyVecEnv([make] * plan.sb3_envs)
         curve: list[float] = []
         spent = [0.0]
 
@@ -1454,18 +1531,19 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                     self.spent[0] += time.perf_counter() - t
                 return True
 
+        schedule: dict[str, Any] = dict(sb3_train_schedule(plan.learner[4:], plan.sb3_envs,
+                                                           plan.steps))
         if plan.learner == "sb3-dqn":
             agent: Any = DQN("MlpPolicy", env, gamma=plan.gamma, learning_rate=1e-3,
                              buffer_size=min(50_000, plan.steps), learning_starts=min(
-                                 1000, plan.steps // 10), batch_size=64, train_freq=4,
+                                 1000, plan.steps // 10), batch_size=64,
                              target_update_interval=500, exploration_fraction=0.5,
                              exploration_final_eps=0.05, policy_kwargs={"net_arch": [64, 64]},
-                             seed=seed, device="cpu", verbose=0)
+                             seed=seed, device="cpu", verbose=0, **schedule)
         else:
-            n_steps = max(8, min(512, plan.steps))
-            agent = PPO("MlpPolicy", env, gamma=plan.gamma, n_steps=n_steps,
-                        batch_size=min(64, n_steps), policy_kwargs={"net_arch": [64, 64]},
-                        seed=seed, device="cpu", verbose=0)
+            agent = PPO("MlpPolicy", env, gamma=plan.gamma,
+                        policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu",
+                        verbose=0, **schedule)
         agent.set_logger(silent_sb3_logger())
         t0 = time.perf_counter()
         curve.append(evaluate(agent))

@@ -28,8 +28,10 @@ settings (``key``: env, learner, options, steps, seed). A rerun skips every run 
 holds the same key, by :func:`abshape.experiments.runner.finished` (the tabular sweeps' rule:
 ``on_change="error"`` refuses a file of other settings, ``"rerun"`` retrains it).
 
-Optional SB3 stage (``run_envs(..., sb3_long_steps=N)``, :func:`sb3_long_curves`): the SB3
-curves of :data:`SB3_LONG_ENVS` at N steps and :data:`SB3_LONG_SEEDS` seeds, where SB3 can learn;
+Optional SB3 stage (``run_envs(..., sb3_long_steps=N)``, ``abshape reproduce envs
+--sb3-long-steps N``, :func:`sb3_long_curves`): the SB3 curves of :data:`SB3_LONG_DEFAULT_ENVS`
+(any of :data:`SB3_LONG_ENVS` with ``sb3_long_envs``) at N steps and :data:`SB3_LONG_SEEDS`
+seeds, where SB3 can learn, with several envs stepped at once (:data:`SB3_LONG_OPTIONS`);
 summarised apart (``summary.json``: ``sb3_long``; the section: a table of its own).
 
 The stages pass typed records (:class:`RunRecord` per run file, :class:`CurveSummary`,
@@ -92,11 +94,37 @@ SHORT_EPSILON_FRACTION = 0.1
 """The ``q_learning_eps_short`` curves: ε decays over this fraction of the run (20k of 200k
 steps) and then stays at 0, instead of over the whole run (``q_learning``)."""
 
-SB3_LONG_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-DoorKey-8x8-v0")
+SB3_LONG_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-DoorKey-8x8-v0",
+                                   "MiniGrid-FourRooms-v0", "MiniGrid-MultiRoom-N4-S5-v0")
 """The envs of the optional SB3 stage at a budget where SB3 can learn (``sb3_long_steps``)."""
 
-SB3_LONG_SEEDS = 3
+SB3_LONG_DEFAULT_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-FourRooms-v0")
+"""The envs that stage runs by default: those whose one-hot index is small (90 and 1040
+columns), where SB3 runs at ~1000-1900 steps/s with :data:`SB3_LONG_OPTIONS`. DoorKey-8x8 (9210)
+and MultiRoom-N4-S5 (5760) run at 250-330 (PPO's first layer is most of a gradient step): 10
+seeds x 4 curves x 50k steps would take about 3.5 hours of one core each; ask for them with
+``sb3_long_envs`` (``--sb3-long-envs``)."""
+
+SB3_LONG_SEEDS = 10
 """Seeds per curve of the optional SB3 stage (``sb3_long_seeds``)."""
+
+SB3_LONG_OPTIONS: dict[str, tuple[tuple[str, Any], ...]] = {
+    "sb3-ppo": (("sb3_envs", 8),), "sb3-dqn": (("sb3_envs", 4),)}
+"""The optional stage's SB3 settings (:func:`abshape.experiments.envs.plan_env_run`): several
+envs at once with the same updates per env step
+(:func:`abshape.experiments.envs.sb3_train_schedule`); the observation is the main curves' (the
+state index). Its rollouts are batched, so PPO runs 1.3-1.7x and DQN 2-4x faster."""
+
+SB3_LONG_OBS: tuple[str, ...] = ("index", "features")
+"""What the stage's SB3 learners observe (``sb3_long_obs``): the state index (default, as the
+main curves), or its feature row (:data:`abshape.experiments.envs.SB3_OBS`)."""
+
+SB3_FEATURES_STEPS_PER_S: dict[str, tuple[int, int]] = {
+    "MiniGrid-FourRooms-v0": (1423, 1281), "MiniGrid-MultiRoom-N4-S5-v0": (1061, 1211),
+    "MiniGrid-DoorKey-8x8-v0": (1800, 1300), "MiniGrid-LavaGapS7-v0": (1663, 1953)}
+"""SB3 steps/s per core with ``sb3_obs="features"`` (PPO with 8 envs, DQN with 4), measured on
+the shared 2-core machine, 8192 steps (the one-hot index with 1 env on DoorKey-8x8: 251 and
+279)."""
 
 EVALUATIONS = 50
 """Evaluations per tabular run (SB3: :data:`SB3_EVALUATIONS`)."""
@@ -214,23 +242,33 @@ def experiment_curves(tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_S
     return tuple(out)
 
 
-def sb3_long_curves(steps: int, envs: Sequence[str] | None = None) -> tuple[Curve, ...]:
+def sb3_long_curves(steps: int, envs: Sequence[str] | None = None,
+                    obs: str = "index") -> tuple[Curve, ...]:
     """The optional SB3 stage: the SB3 curves of :data:`SB3_LONG_ENVS` at ``steps`` steps.
 
     Their names carry the budget (``sb3-ppo_50000``), so they sit beside the main SB3 curves
-    in the same folder and a different budget is a different curve.
+    in the same folder and a different budget is a different curve. ``obs="features"``: SB3
+    sees the state's feature row (:data:`abshape.experiments.envs.SB3_OBS`), and the names end
+    in ``_features``.
 
     Example:
         >>> [c.name for c in sb3_long_curves(50_000, ["MiniGrid-LavaGapS7-v0"])]
         ['sb3-ppo_50000', 'sb3-ppo_shaped_50000', 'sb3-dqn_50000', 'sb3-dqn_shaped_50000']
+        >>> sb3_long_curves(50_000, ["MiniGrid-LavaGapS7-v0"], "features")[1].baseline
+        'sb3-ppo_50000_features'
     """
+    check_choice("sb3_long_obs", obs, SB3_LONG_OBS)
     wanted = SB3_LONG_ENVS if envs is None else [e for e in SB3_LONG_ENVS if e in envs]
+    tail = "" if obs == "index" else f"_{obs}"
+    extra: tuple[tuple[str, Any], ...] = () if obs == "index" else (("sb3_obs", obs),)
     out: list[Curve] = []
     for c in experiment_curves(sb3_steps=steps, envs=wanted):
         if c.learner.startswith("sb3-"):
-            out.append(Curve(c.env, c.env_kwargs, f"{c.name}_{steps}", c.label, c.learner,
-                             steps, c.options,
-                             None if c.baseline is None else f"{c.baseline}_{steps}"))
+            options = tuple(sorted((*c.options, *SB3_LONG_OPTIONS[c.learner], *extra)))
+            out.append(Curve(c.env, c.env_kwargs, f"{c.name}_{steps}{tail}",
+                             c.label + ("" if obs == "index" else f" ({obs})"), c.learner,
+                             steps, options,
+                             None if c.baseline is None else f"{c.baseline}_{steps}{tail}"))
     return tuple(out)
 
 
@@ -342,7 +380,9 @@ def _run_todo(item: tuple[Curve, int, str, dict[str, Any]]) -> dict[str, Any]:
 def _cost(curve: Curve) -> float:
     """A rough training time, to start the longest runs first."""
     if curve.learner.startswith("sb3-"):
-        ppo, dqn = SB3_MEASURED_STEPS_PER_S.get(curve.env, (500, 500))
+        rates = (SB3_FEATURES_STEPS_PER_S if dict(curve.options).get("sb3_obs") == "features"
+                 else SB3_MEASURED_STEPS_PER_S)
+        ppo, dqn = rates.get(curve.env, (500, 500))
         return curve.steps / (ppo if curve.learner == "sb3-ppo" else dqn)
     return curve.steps / (7e4 if curve.env.startswith("MiniGrid") else 1e6)
 
@@ -592,7 +632,13 @@ def _sb3_long_markdown(long: dict[str, Any]) -> list[str]:
              f"Not the main table's budget: the SB3 curves of {', '.join(long['envs'])} at "
              f"{long['steps']:,} steps per run and {long['runs']} seeds (the main tables: 10 "
              "seeds), evaluated exactly as above; steps/s is training only, one process per "
-             "run, wall clock (on a shared machine it is the load's as much as SB3's).",
+             "run, wall clock (on a shared machine it is the load's as much as SB3's)."
+             + "".join(f" {learner.upper()[4:]} steps {o['sb3_envs']} envs at once with the "
+                       "main curves' updates per env step."
+                       for learner, o in long.get("options", {}).items() if "sb3_envs" in o)
+             + ("" if "obs" not in long else " SB3 observes "
+                + ("the state index (one-hot, as the main curves)." if long["obs"] == "index"
+                   else "the state's feature row (one-hot blocks of its parts).")),
              ""]
     for entry in long["envs"].values():
         lines += [f"#### {entry['env']}, SB3 at {long['steps']:,} steps", "",
@@ -690,7 +736,8 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
              *, tabular_steps: int = TABULAR_STEPS, sb3_steps: int = SB3_STEPS,
              envs: Sequence[str] | None = None, sb3_long_steps: int | None = None,
              sb3_long_seeds: int = SB3_LONG_SEEDS,
-             sb3_long_envs: Sequence[str] = SB3_LONG_ENVS) -> dict[str, Any]:
+             sb3_long_envs: Sequence[str] = SB3_LONG_DEFAULT_ENVS,
+             sb3_long_obs: str = "index") -> dict[str, Any]:
     """Run (or resume) the experiment and write ``OUT/envs/``: summary, plots, section.
 
     Args:
@@ -707,7 +754,9 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
             seeds), summarised apart under ``sb3_long`` and in its own table of the section;
             None (default): no such stage, and no ``sb3_long`` key.
         sb3_long_seeds: seeds per curve of that stage (0..sb3_long_seeds-1).
-        sb3_long_envs: that stage's envs (of :data:`SB3_LONG_ENVS`).
+        sb3_long_envs: that stage's envs (of :data:`SB3_LONG_ENVS`; default
+            :data:`SB3_LONG_DEFAULT_ENVS`).
+        sb3_long_obs: what that stage's SB3 learners observe (:data:`SB3_LONG_OBS`).
 
     Returns:
         The summary (also ``OUT/envs/summary.json``).
@@ -731,9 +780,12 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
     curves = experiment_curves(tabular_steps, sb3_steps, envs)
     for e in sb3_long_envs:
         if e not in SB3_LONG_ENVS:
-            raise AbshapeError(f"sb3_long_envs: {e!r} is not one of {', '.join(SB3_LONG_ENVS)}")
+            raise AbshapeError(f"sb3_long_envs (--sb3-long-envs): {e!r} is not one of "
+                               f"{', '.join(SB3_LONG_ENVS)}")
     wanted = [e for e in sb3_long_envs if envs is None or e in envs]
-    long_curves = () if sb3_long_steps is None else sb3_long_curves(sb3_long_steps, wanted)
+    check_choice("sb3_long_obs", sb3_long_obs, SB3_LONG_OBS)
+    long_curves = (() if sb3_long_steps is None
+                   else sb3_long_curves(sb3_long_steps, wanted, sb3_long_obs))
     long_seeds = list(range(sb3_long_seeds))
     if any(c.learner.startswith("sb3-") for c in (*curves, *long_curves)):
         try:
@@ -800,7 +852,10 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
         summary["plots"] = {env: _plot_env(e, fig_dir) for env, e in summary["envs"].items()}
         if long_curves:
             long = summarize_runs(fig_dir, long_curves, long_seeds).to_dict()
-            summary["sb3_long"] = {"steps": sb3_long_steps, "runs": sb3_long_seeds, **long}
+            summary["sb3_long"] = {"steps": sb3_long_steps, "runs": sb3_long_seeds,
+                                   "obs": sb3_long_obs,
+                                   "options": {k: dict(v) for k, v in SB3_LONG_OPTIONS.items()},
+                                   **long}
         summary["timing"]["total_wall_s"] = time.perf_counter() - t_start
         atomic_write_json(fig_dir / "summary.json", summary)
         atomic_write_text(fig_dir / "section.md", section_markdown(summary))
