@@ -109,3 +109,32 @@ def test_sb3_on_features_and_several_envs_reproduces(learner, monkeypatch):
     assert made == [(plan.model.mdp.n_states, 5 + 5 + 4)] * 4  # 2 envs per run, 2 runs
     assert a.success_curves == b.success_curves and a.eval_steps == (0, 200, 400)
     assert 0.0 <= a.success_rate <= 1.0
+
+
+@pytest.mark.deep
+def test_every_evaluation_point_is_met_when_a_step_of_many_envs_passes_several(monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    import dataclasses
+
+    import gymnasium as gym
+
+    # 8 envs: each vec step is 8 env steps, so it passes 2 points 4 steps apart
+    plan = envs.plan_env_run("FrozenLake-v1", env_kwargs={"is_slippery": False},
+                             learner="sb3-dqn", steps=64, seeds=[0], eval_every=4, sb3_envs=8)
+    stepped = [0]
+
+    class Counting(gym.Wrapper):
+        def step(self, action):
+            stepped[0] += 1
+            return self.env.step(action)
+
+    make = plan.model.make_env
+    plan = dataclasses.replace(plan, model=dataclasses.replace(
+        plan.model, make_env=lambda: Counting(make())))
+    at = []
+    walk = envs._walk_success
+    monkeypatch.setattr(envs, "_walk_success", lambda *a: (at.append(stepped[0]), walk(*a))[1])
+    r = envs.train_on_env(plan)
+    assert r.eval_steps == tuple(range(0, 65, 4)) and len(r.success_curves[0]) == 17
+    # each point is evaluated by the first vec step that reaches it, not after training
+    assert at == [0] + [8 * ((p + 7) // 8) for p in range(4, 65, 4)]

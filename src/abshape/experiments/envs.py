@@ -1524,8 +1524,9 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                 self.spent = spent
 
             def _on_step(self) -> bool:
+                # a step of n envs may pass several points: each gets the policy of now
                 c = self.curve
-                if len(c) < len(points) and self.num_timesteps >= points[len(c)]:
+                while len(c) < len(points) and self.num_timesteps >= points[len(c)]:
                     t = time.perf_counter()
                     c.append(evaluate(self.model))
                     self.spent[0] += time.perf_counter() - t
