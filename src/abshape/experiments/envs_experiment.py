@@ -101,8 +101,8 @@ SB3_LONG_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-DoorKey-8x8
 SB3_LONG_DEFAULT_ENVS: tuple[str, ...] = ("MiniGrid-LavaGapS7-v0", "MiniGrid-FourRooms-v0")
 """The envs that stage runs by default: those whose one-hot index is small (90 and 1040
 columns), where SB3 runs at ~1000-1900 steps/s with :data:`SB3_LONG_OPTIONS`. DoorKey-8x8 (9210)
-and MultiRoom-N4-S5 (5760) run at 250-330 (PPO's first layer is most of a gradient step): 10
-seeds x 4 curves x 50k steps would take about 3.5 hours of one core each; ask for them with
+and MultiRoom-N4-S5 (5760) run at 230-530 (PPO's first layer is most of a gradient step): 10
+seeds x 4 curves x 50k steps would take about 2 hours of one core each; ask for them with
 ``sb3_long_envs`` (``--sb3-long-envs``)."""
 
 SB3_LONG_SEEDS = 10
