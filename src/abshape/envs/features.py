@@ -17,7 +17,7 @@ import numpy as np
 
 from abshape.core import AbshapeError
 
-__all__ = ["IndexFeatures", "one_hot"]
+__all__ = ["IndexFeatures", "cell_one_hot", "one_hot"]
 
 
 def one_hot(values: np.ndarray, n: int) -> np.ndarray:
@@ -36,6 +36,19 @@ def one_hot(values: np.ndarray, n: int) -> np.ndarray:
     rows = np.flatnonzero(v >= 0)
     out[rows, v[rows]] = 1.0
     return out
+
+
+def cell_one_hot(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Grid cells as two one-hot blocks, x then y: ``(len(x), width + height)``.
+
+    A negative x and y (no cell) give a 0 row.
+
+    Example:
+        >>> cell_one_hot(np.array([1, -1]), np.array([0, -1]), 2, 2)
+        array([[0., 1., 1., 0.],
+               [0., 0., 0., 0.]], dtype=float32)
+    """
+    return np.concatenate([one_hot(x, width), one_hot(y, height)], axis=1)
 
 
 class IndexFeatures(gym.ObservationWrapper[np.ndarray, Any, Any]):

@@ -493,20 +493,20 @@ class MiniGridIndex:
             >>> bool(f[0, x] == f[0, 5 + y] == f[0, 10 + s.dir] == 1), float(f[0, :14].sum())
             (True, 3.0)
         """
-        from abshape.envs.features import one_hot
+        from abshape.envs.features import cell_one_hot, one_hot
 
         keys = np.asarray(self.keys, dtype=np.int64).reshape(self.n_states, -1)
         w, h = self.width, self.height
         cells = keys[:, 0]
-        blocks = [one_hot(cells % w, w), one_hot(cells // w, h), one_hot(keys[:, 1], 4)]
+        blocks = [cell_one_hot(cells % w, cells // w, w, h), one_hot(keys[:, 1], 4)]
         nd = len(self.door_cells)
         blocks += [one_hot(keys[:, 2 + j], len(DOOR_STATES)) for j in range(nd)]
         for j in range(2 + nd, keys.shape[1]):
             c = keys[:, j]
             on_grid = c >= 0
             blocks += [(~on_grid).astype(np.float32)[:, None],
-                       one_hot(np.where(on_grid, c % w, -1), w),
-                       one_hot(np.where(on_grid, c // w, -1), h)]
+                       cell_one_hot(np.where(on_grid, c % w, -1),
+                                    np.where(on_grid, c // w, -1), w, h)]
         return np.concatenate(blocks, axis=1)
 
     def set_state(self, env: Any, i: int) -> None:

@@ -443,10 +443,10 @@ def _cell_features(positions: IntArray | None) -> Callable[[], np.ndarray] | Non
     pos = np.asarray(positions, dtype=np.int64)
 
     def features() -> np.ndarray:
-        from abshape.envs.features import one_hot
+        from abshape.envs.features import cell_one_hot
 
-        return np.concatenate([one_hot(pos[:, 0], int(pos[:, 0].max()) + 1),
-                               one_hot(pos[:, 1], int(pos[:, 1].max()) + 1)], axis=1)
+        return cell_one_hot(pos[:, 0], pos[:, 1], int(pos[:, 0].max()) + 1,
+                            int(pos[:, 1].max()) + 1)
     return features
 
 
