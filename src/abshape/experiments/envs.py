@@ -298,11 +298,10 @@ def _check_kwargs(env_id: str, env_kwargs: dict[str, Any], layout_seed: int | No
 def _make(env_id: str, env_kwargs: dict[str, Any], **extra: Any) -> Any:
     import gymnasium as gym
 
-    try:
-        return gym.make(env_id, **env_kwargs, **extra)
-    except (TypeError, ValueError, gym.error.Error) as err:
-        raise AbshapeError(f"cannot make {env_id} with --env-kwargs {json.dumps(env_kwargs)}: "
-                           f"{err}") from None
+    from abshape.envs.wall import env_wall
+
+    return env_wall("make", env_id, env_kwargs,
+                    lambda: gym.make(env_id, **env_kwargs, **extra))
 
 
 def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
@@ -386,7 +385,10 @@ def _limit(env: Any, given: int | None) -> int:
 
 def _toy_text_model(env_id: str, env_kwargs: dict[str, Any], env: Any, gamma: float,
                     time_limit: int | None) -> EnvModel:
-    mdp = TabularMDP.from_gymnasium(env, gamma)
+    from abshape.envs.wall import env_wall
+
+    mdp = env_wall("read the model (env.unwrapped.P) of", env_id, env_kwargs,
+                   lambda: TabularMDP.from_gymnasium(env, gamma), timeout_s=None)
     goal = goal_transitions(mdp, env_id)
     if not goal.any():
         raise AbshapeError(f"{env_id} has no goal: no transition terminates with a positive "
@@ -453,14 +455,21 @@ def _cell_features(positions: IntArray | None) -> Callable[[], np.ndarray] | Non
 def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
                     time_limit: int | None, goal_reward: float | str = 1.0) -> EnvModel:
     from abshape.envs.maps import GridMap
-    from abshape.envs.minigrid import MiniGridIndexEnv, minigrid_model
+    from abshape.envs.minigrid import DEFAULT_MAX_STATES, MiniGridIndexEnv, minigrid_model
+    from abshape.envs.wall import check_minigrid_args, env_wall
 
     if isinstance(layout_seed, bool) or int(layout_seed) < 0:
         raise AbshapeError(f"--layout-seed is {layout_seed}; give an integer >= 0")
+    check_minigrid_args(env_id, env_kwargs, DEFAULT_MAX_STATES)
     env = _make(env_id, env_kwargs)
     own = goal_reward == MINIGRID_REWARD
     constant = 1.0 if isinstance(goal_reward, str) else float(goal_reward)
-    model = minigrid_model(env, layout_seed, gamma, goal_reward=constant)
+    # the layout's generator first, under the wall's time bound (the model resets it again)
+    seed = f" (layout seed {layout_seed})"
+    env_wall("reset", env_id, env_kwargs, lambda: env.reset(seed=layout_seed), where=seed)
+    model = env_wall("enumerate the states of", env_id, env_kwargs,
+                     lambda: minigrid_model(env, layout_seed, gamma, goal_reward=constant),
+                     timeout_s=None, where=seed)
     mdp = model.mdp
     index = model.index
     goal = goal_transitions(mdp, env_id)
@@ -663,8 +672,9 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
     try:
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
-    except OSError as err:
-        raise AbshapeError(f"--abstraction {path!r}: cannot read it ({err.strerror}); give "
+    except (OSError, UnicodeDecodeError) as err:
+        why = err.strerror if isinstance(err, OSError) else f"not UTF-8 text: {err.reason}"
+        raise AbshapeError(f"--abstraction {path!r}: cannot read it ({why}); give "
                            f"{' or '.join(ABSTRACTIONS)} or a partition file") from None
     try:
         data = json.loads(text)
@@ -673,7 +683,7 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
         values = text.split()
     try:
         lab = np.array([int(v) for v in values], dtype=np.int64)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise AbshapeError(f"--abstraction {path!r}: a partition file holds one integer block "
                            "per state (a JSON list, {\"labels\": [...]}, or whitespace-separated"
                            " integers)") from None
