@@ -160,3 +160,44 @@ def check_choice(where: str, value: Any, choices: Sequence[str]) -> str:
         raise AbshapeError(f"{where} is {value!r}; use {options}"
                            f"{did_you_mean(str(value), tuple(choices))}")
     return str(value)
+
+
+INT64_MAX = 2 ** 63 - 1
+"""The largest integer numba's (and numpy's) int64 holds."""
+
+
+def memory_limit() -> int | None:
+    """Bytes one allocation may take: half the physical memory (None where it is unknown)."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES")) // 2
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - non-POSIX
+        return None
+
+
+def check_memory(what: str, need: float, fix: str, limit: int | None = None) -> None:
+    """Refuse, before it is allocated, work estimated to need more than ``limit`` bytes.
+
+    Args:
+        what: the work, for the message (``"the (B, B) adjacency of 90,000 blocks"``).
+        need: its estimated bytes.
+        fix: the flag or argument that changes it.
+        limit: the budget (default :func:`memory_limit`, half the physical memory).
+
+    Raises:
+        AbshapeError: ``WHAT needs about X GB, more than the Y GB allowed; FIX``.
+
+    Example:
+        >>> check_memory("a (90000, 90000) matrix", 90000 ** 2, "use fewer blocks",
+        ...              limit=10 ** 9)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: a (90000, 90000) matrix needs about 8.1 GB, more than the 1 \
+GB allowed (half the memory); use fewer blocks
+        >>> check_memory("a (10, 10) matrix", 100, "use fewer blocks", limit=10 ** 9)
+    """
+    budget = memory_limit() if limit is None else limit
+    if budget is not None and need > budget:
+        raise AbshapeError(f"{what} needs about {need / 1e9:.2g} GB, more than the "
+                           f"{budget / 1e9:.3g} GB allowed (half the memory); {fix}")

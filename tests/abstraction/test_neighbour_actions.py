@@ -202,3 +202,38 @@ def test_bad_actions_are_refused():
     cfg = TabularConfig("q_learning", total_steps=100, time_limit=10)
     with pytest.raises(AbshapeError, match="actions is 'moves'"):
         abstraction_levels(a, grid_mdp(grid), cfg, cfg, actions="moves")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("index", range(5))
+def test_the_sparse_path_builds_the_dense_paths_mdp_array_for_array(index, monkeypatch):
+    """partition_mdp(actions='neighbours') from edges equals block_graph_mdp of the matrix."""
+    from abshape.envs import rooms
+
+    grid = _maps()[index]
+    a = map_abstraction(grid)
+    for k in range(a.n_levels):
+        lab = a.cell_labels[k]
+        goal = a.goal_blocks(k)
+        initial = np.zeros(a.n_blocks(k))
+        initial[lab[grid.start_cell]] = 1.0
+        dense = block_graph_mdp(partition_adjacency(grid, lab), goal, initial,
+                                actions="neighbours")
+        with monkeypatch.context() as m:  # the sparse path never builds the (B, B) matrix
+            m.setattr(rooms, "partition_adjacency", lambda *a, **k: pytest.fail("dense"))
+            sparse = partition_mdp(grid, lab, actions="neighbours")
+        for name in ("ptr", "next_state", "prob", "reward", "terminated", "initial"):
+            assert np.array_equal(getattr(dense, name), getattr(sparse, name)), name
+        assert a.n_actions(k, "neighbours") == sparse.n_actions
+
+
+def test_the_dense_adjacency_is_refused_above_the_memory_budget(monkeypatch):
+    from abshape import validation
+
+    grid = generate_rooms_map(40, 40, 3, "random", seed=0)  # 1,600 rooms
+    lab = map_abstraction(grid).cell_labels[0]
+    monkeypatch.setattr(validation, "memory_limit", lambda: 1_000_000)  # 1 MB: 1,000 blocks
+    with pytest.raises(AbshapeError, match=r"the \(1600, 1600\) adjacency .* needs about "
+                                           r"0.0026 GB, more than the 0.001 GB allowed"):
+        partition_adjacency(grid, lab)
+    mdp = partition_mdp(grid, lab, actions="neighbours")  # sparse: (B, 4)-sized, passes
+    assert mdp.n_states == 1600 and mdp.n_actions <= 4

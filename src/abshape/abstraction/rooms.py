@@ -54,10 +54,10 @@ from abshape.core import AbshapeError, BoolArray, IntArray
 from abshape.envs.maps import GridMap, load_map
 from abshape.envs.rooms import (
     BlockActions,
-    block_neighbours,
     check_block_actions,
     check_goal_blocks,
-    partition_adjacency,
+    edge_neighbours,
+    partition_edges,
     partition_mdp,
 )
 from abshape.mdp import TabularMDP
@@ -404,8 +404,8 @@ class MapAbstraction:
         """
         if check_block_actions(actions) == "blocks":
             return self.n_blocks(k)
-        adj = partition_adjacency(self.grid, self.cell_labels[k])
-        return int(block_neighbours(adj, self.goal_blocks(k)).shape[1])
+        edges = partition_edges(self.grid, self.cell_labels[k])
+        return int(edge_neighbours(self.n_blocks(k), edges, self.goal_blocks(k)).shape[1])
 
     def level_mdp(self, k: int, fail_prob: float = 0.1, gamma: float = 0.9,
                   model: Literal["neighbours", "induced"] = "neighbours",

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from abshape.analysis.horizon import HorizonPlan, horizon_plan, plan_values
 from abshape.core import TIE_TOL as CORE_TIE_TOL
 from abshape.core import AbshapeError, BoolArray, FloatArray, IntArray
 from abshape.mdp import (
@@ -521,24 +522,24 @@ def biased_horizon_policies(mdp: TabularMDP, potential: FloatArray, time_limit: 
         >>> biased_horizon_policies(m, np.array([3.0, 0.0]), 3)[:, 0].tolist()
         [0, 0, 1]
     """
+    return biased_horizon_plan(mdp, potential, time_limit, end_mode, prefer, tie_tol,
+                               truncation_end_mode).full()
+
+
+def biased_horizon_plan(mdp: TabularMDP, potential: FloatArray, time_limit: int,
+                        end_mode: str = "kept", prefer: IntArray | None = None,
+                        tie_tol: float = TIE_TOL, truncation_end_mode: str | None = None
+                        ) -> HorizonPlan:
+    """:func:`biased_horizon_policies` in compact form: the steps before the values settle.
+
+    The induction stops, bit-identically, once a step repeats (:mod:`abshape.analysis.horizon`),
+    so a time limit of 10⁷ costs what the settling costs.
+    """
     if int(time_limit) != time_limit or time_limit < 1:
         raise AbshapeError(f"time_limit is {time_limit}; it must be an integer >= 1")
-    T = int(time_limit)
     middle = biased_mdp(mdp, potential, None, end_mode)
     last = biased_mdp(mdp, potential, 1, end_mode, truncation_end_mode)
-    out = np.empty((T, mdp.n_states), dtype=np.int64)
-    values = np.zeros(mdp.n_states)
-    rows = np.arange(mdp.n_states)
-    for t in range(T - 1, -1, -1):
-        q = q_from_values(last if t == T - 1 else middle, values)
-        best = q.max(axis=1)
-        optimal = q >= best[:, None] - tie_tol
-        pol = np.argmax(optimal, axis=1)
-        if prefer is not None:
-            pol = np.where(optimal[rows, prefer], prefer, pol)
-        out[t] = pol
-        values = best
-    return out
+    return horizon_plan(middle, last, int(time_limit), prefer, tie_tol)
 
 
 def nonstationary_values(mdp: TabularMDP, policies: IntArray, tail_values: FloatArray
@@ -891,18 +892,9 @@ def analyze(ground: TabularMDP, abstract: TabularMDP, mapping: TabularMapping,
     bound = theorem1_bound(dev.epsilon, approx.delta, ground.gamma, mapping.n_abstract)
     horizon: dict[str, Any] = {}
     if time_limit is not None:
-        steps = biased_horizon_policies(ground, potential, time_limit, end_mode, prefer=rho,
-                                        tie_tol=tie_tol)
-        differ = (steps != rho[None, :]).sum(axis=1)
-        v_h = nonstationary_values(ground, steps, v_star)
-        horizon = {
-            "horizon_value_loss": float(np.abs(v_star - v_h).max()),
-            "horizon_differ_first": int(differ[0]),
-            "horizon_differ_max": int(differ.max()),
-            "horizon_steps_differ": int(np.count_nonzero(differ)),
-            "horizon_first_differing_step": (int(np.flatnonzero(differ)[0]) if differ.any()
-                                             else None),
-        }
+        plan = biased_horizon_plan(ground, potential, time_limit, end_mode, prefer=rho,
+                                   tie_tol=tie_tol)
+        horizon = _horizon_stats(plan, rho, plan_values(ground, plan, v_star), v_star)
     problems = [f"ground: {p}" for p in goal_mdp_violations(ground, g, v_star)]
     problems += [f"abstract: {p}" for p in goal_mdp_violations(abstract, ga, abs_sol.values)]
 
@@ -935,6 +927,21 @@ def analyze(ground: TabularMDP, abstract: TabularMDP, mapping: TabularMapping,
 
 
 # ---------------------------------------------------------------------------------- helpers
+def _horizon_stats(plan: HorizonPlan, rho: IntArray, v_h: FloatArray, v_star: FloatArray
+                   ) -> dict[str, Any]:
+    """The report's horizon keys: where the per-step policies differ from ρ*, and the loss."""
+    stat, tail = plan.differ(rho)
+    nonzero = np.flatnonzero(tail)
+    first = 0 if stat else (plan.n_stationary + int(nonzero[0]) if nonzero.size else None)
+    return {
+        "horizon_value_loss": float(np.abs(v_star - v_h).max()),
+        "horizon_differ_first": stat,
+        "horizon_differ_max": max(stat, int(tail.max()) if tail.size else 0),
+        "horizon_steps_differ": (plan.n_stationary if stat else 0) + int(nonzero.size),
+        "horizon_first_differing_step": first,
+    }
+
+
 def _ends_text(time_limit: int | None, end_mode: str) -> str:
     if time_limit is None:
         return f"no time limit ({end_mode} potential at goals)"

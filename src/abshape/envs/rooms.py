@@ -36,6 +36,7 @@ from abshape.envs.maps import GridMap, load_map
 from abshape.envs.render import render_frame
 from abshape.mdp import TabularMDP
 from abshape.shaping import GoalConsistency, TabularMapping, goal_consistency
+from abshape.validation import check_memory
 
 MAX_BLOCKS = 4096
 """Most blocks :func:`partition_mdp` accepts with ``actions="blocks"``: one action per block (B²
@@ -153,27 +154,64 @@ def _check_labels(grid: GridMap, labels: Sequence[int] | np.ndarray) -> tuple[In
     return check_labels(labels, grid.n_cells, "cell", f" of map {grid.name!r}")
 
 
-def partition_adjacency(grid: GridMap, labels: Sequence[int] | np.ndarray,
-                        extra_edges: Sequence[tuple[int, int]] = ()) -> BoolArray:
-    """(B, B) symmetric connectivity of a partition: derived edges plus ``extra_edges``.
+def partition_edges(grid: GridMap, labels: Sequence[int] | np.ndarray,
+                    extra_edges: Sequence[tuple[int, int]] = ()) -> IntArray:
+    """(E, 2) the undirected block pairs (i, j), i < j, of a partition, sorted.
+
+    Derived edges plus ``extra_edges``: the sparse form of :func:`partition_adjacency` (E
+    pairs, not B²).
 
     Example:
-        >>> adj = partition_adjacency(load_map("rooms4"), load_map("rooms4").cell_region)
-        >>> adj.astype(int).tolist()        # regions g y r b
-        [[0, 1, 1, 0], [1, 0, 0, 1], [1, 0, 0, 1], [0, 1, 1, 0]]
+        >>> partition_edges(load_map("rooms4"), load_map("rooms4").cell_region).tolist()
+        [[0, 1], [0, 2], [1, 3], [2, 3]]
     """
     lab, n_blocks = _check_labels(grid, labels)
-    adj = np.zeros((n_blocks, n_blocks), dtype=bool)
-    for i, j in grid.label_edges(lab):
-        adj[i, j] = adj[j, i] = True
+    pairs = set(grid.label_edges(lab))
     for edge in extra_edges:
         i, j = (int(v) for v in edge)
         if not (0 <= i < n_blocks and 0 <= j < n_blocks) or i == j:
             raise AbshapeError(
                 f"extra edge {edge!r} must join two different blocks in [0, {n_blocks})"
             )
-        adj[i, j] = adj[j, i] = True
+        pairs.add((min(i, j), max(i, j)))
+    return np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
+
+
+def partition_adjacency(grid: GridMap, labels: Sequence[int] | np.ndarray,
+                        extra_edges: Sequence[tuple[int, int]] = ()) -> BoolArray:
+    """(B, B) symmetric connectivity of a partition: derived edges plus ``extra_edges``.
+
+    Raises:
+        AbshapeError: for bad labels or edges, or a (B, B) matrix above the memory budget
+            (:func:`abshape.validation.check_memory`; :func:`partition_edges` is the sparse
+            form).
+
+    Example:
+        >>> adj = partition_adjacency(load_map("rooms4"), load_map("rooms4").cell_region)
+        >>> adj.astype(int).tolist()        # regions g y r b
+        [[0, 1, 1, 0], [1, 0, 0, 1], [1, 0, 0, 1], [0, 1, 1, 0]]
+    """
+    edges = partition_edges(grid, labels, extra_edges)
+    n_blocks = int(np.asarray(labels).max()) + 1
+    check_memory(f"the ({n_blocks}, {n_blocks}) adjacency of a partition", n_blocks ** 2,
+                 "use larger blocks, or the sparse partition_edges (actions='neighbours')")
+    adj = np.zeros((n_blocks, n_blocks), dtype=bool)
+    adj[edges[:, 0], edges[:, 1]] = adj[edges[:, 1], edges[:, 0]] = True
     return adj
+
+
+class _CellNames(Sequence[str]):
+    """``cell (x, y)`` per cell index: a goal-consistency message's states are cells."""
+
+    def __init__(self, grid: GridMap) -> None:
+        self._cells = grid.cells
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    def __getitem__(self, i: Any) -> Any:
+        x, y = self._cells[int(i)]
+        return f"cell ({int(x)}, {int(y)})"
 
 
 def check_goal_blocks(grid: GridMap, labels: Sequence[int] | np.ndarray) -> GoalConsistency:
@@ -215,10 +253,38 @@ def block_neighbours(adjacency: np.ndarray, goal_blocks: np.ndarray) -> IntArray
         [[1, 0], [0, 2], [2, 2]]
     """
     adj, _ = _move_graph(adjacency, goal_blocks)
-    B = adj.shape[0]
     rows, cols = np.nonzero(adj)  # row-major: each row's neighbours in increasing order
+    return _neighbour_table(adj.shape[0], rows, cols)
+
+
+def edge_neighbours(n_blocks: int, edges: np.ndarray, goal_blocks: np.ndarray) -> IntArray:
+    """:func:`block_neighbours` of undirected edges (E, 2), in O(E) memory: the same table.
+
+    ``edges`` as :func:`partition_edges` gives them; no (B, B) matrix is built.
+
+    Example:
+        >>> edge_neighbours(3, np.array([[0, 1], [1, 2]]), np.array([False, False, True])
+        ...                 ).tolist()
+        [[1, 0], [0, 2], [2, 2]]
+    """
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    goal = np.asarray(goal_blocks, dtype=bool)
+    if goal.shape != (n_blocks,):
+        raise AbshapeError(f"goal_blocks has shape {goal.shape}, expected ({n_blocks},)")
+    rows = np.concatenate([e[:, 0], e[:, 1]])
+    cols = np.concatenate([e[:, 1], e[:, 0]])
+    keep = (rows != cols) & ~goal[rows]  # no self-loops, no moves out of goal blocks
+    order = np.unique(rows[keep] * np.int64(n_blocks) + cols[keep])  # sorted, row-major
+    return _neighbour_table(n_blocks, order // n_blocks, order % n_blocks)
+
+
+def _neighbour_table(B: int, rows: np.ndarray, cols: np.ndarray) -> IntArray:
+    """The (B, A) table of directed moves ``rows -> cols``, sorted row-major and unique."""
     degree = np.bincount(rows, minlength=B)
     n_actions = max(1, int(degree.max()) if B else 1)
+    check_memory(f"the ({B}, {n_actions}) neighbour-action table", 48 * B * n_actions,
+                 "use larger blocks (a coarser level): some block has "
+                 f"{n_actions} neighbours")
     first = np.zeros(B, dtype=np.int64)
     np.cumsum(degree[:-1], out=first[1:])
     table = np.repeat(np.arange(B, dtype=np.int64)[:, None], n_actions, axis=1)
@@ -273,11 +339,17 @@ def block_graph_mdp(adjacency: np.ndarray, goal_blocks: np.ndarray, initial: np.
             "actions='neighbours'")
     if kind == "blocks":
         target = np.broadcast_to(np.arange(B)[None, :], (B, B))
-        moves = adj
-    else:
-        target = block_neighbours(adj, goal)
-        moves = target != np.arange(B)[:, None]
-    A = target.shape[1]
+        return _moves_mdp(target, adj, goal, initial, f, gamma, state_names, kind)
+    target = block_neighbours(adj, goal)
+    return _moves_mdp(target, target != np.arange(B)[:, None], goal, initial, f, gamma,
+                      state_names, kind)
+
+
+def _moves_mdp(target: np.ndarray, moves: np.ndarray, goal: BoolArray, initial: np.ndarray,
+               f: float, gamma: float, state_names: Sequence[str] | None,
+               kind: BlockActions) -> TabularMDP:
+    """The block graph MDP of (B, A) targets and where each action moves (module docstring)."""
+    B, A = target.shape
     move_p = np.where(moves, 1.0 - f, 0.0)
     stay_p = 1.0 - move_p
     i_idx = np.broadcast_to(np.arange(B)[:, None], (B, A))
@@ -357,15 +429,20 @@ def partition_mdp(
     consistency = check_goal_blocks(grid, lab)
     if not consistency.ok and not allow_goal_mismatch:
         raise AbshapeError(
-            consistency.message(state_names) + "; make goal blocks hold only goal cells, or "
-            "pass allow_goal_mismatch=True"
+            consistency.message(_CellNames(grid)) + "; make goal blocks hold only goal cells, "
+            "or pass allow_goal_mismatch=True"
         )
     goal = np.zeros(B, dtype=bool)
     goal[lab[grid.is_goal_cell]] = True
     initial = np.zeros(B)
     initial[lab[grid.start_cell]] = 1.0
-    return block_graph_mdp(partition_adjacency(grid, lab, extra_edges), goal, initial, f, gamma,
-                           state_names=state_names, actions=kind)
+    if kind == "blocks":
+        return block_graph_mdp(partition_adjacency(grid, lab, extra_edges), goal, initial, f,
+                               gamma, state_names=state_names, actions=kind)
+    # the sparse path (it exists to pass MAX_BLOCKS): no (B, B) matrix, the same table
+    target = edge_neighbours(B, partition_edges(grid, lab, extra_edges), goal)
+    return _moves_mdp(target, target != np.arange(B)[:, None], goal, initial, f, gamma,
+                      state_names, kind)
 
 
 def _region_edge_indices(grid: GridMap, extra_edges: EdgeSpec) -> tuple[tuple[int, int], ...]:
