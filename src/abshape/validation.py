@@ -165,6 +165,29 @@ def check_choice(where: str, value: Any, choices: Sequence[str]) -> str:
 INT64_MAX = 2 ** 63 - 1
 """The largest integer numba's (and numpy's) int64 holds."""
 
+MAX_TIME_LIMIT = 10 ** 18
+"""The largest time limit accepted anywhere: numba's kernels count steps in int64 (up to about
+9.2 x 10^18), and sums of a few limits must still fit."""
+
+
+def check_time_limit(where: str, value: Any) -> int:
+    """``value`` as a time limit: an integer in [1, :data:`MAX_TIME_LIMIT`].
+
+    Example:
+        >>> check_time_limit("--time-limit", 100)
+        100
+        >>> check_time_limit("--time-limit", 10 ** 20)
+        Traceback (most recent call last):
+        ...
+        abshape.core.AbshapeError: --time-limit is 100000000000000000000; give an integer in \
+[1, 10**18] (the kernels count steps in 64-bit integers)
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not (
+            1 <= int(value) <= MAX_TIME_LIMIT):
+        raise AbshapeError(f"{where} is {value!r}; give an integer in [1, 10**18] (the kernels "
+                           "count steps in 64-bit integers)")
+    return int(value)
+
 
 def memory_limit() -> int | None:
     """Bytes one allocation may take: half the physical memory (None where it is unknown)."""

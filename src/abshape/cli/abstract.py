@@ -78,8 +78,10 @@ def _check(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if not 0.0 <= value <= 1.0:
             raise AbshapeError(f"--{name.replace('_', '-')} is {value}; it must be in [0, 1]")
-    if args.time_limit is not None and args.time_limit < 1:
-        raise AbshapeError(f"--time-limit is {args.time_limit}; it must be >= 1")
+    if args.time_limit is not None:
+        from abshape.validation import check_time_limit
+
+        check_time_limit("--time-limit", args.time_limit)
     if getattr(args, "abstract_actions", "blocks") != "blocks" and args.model == "induced":
         raise AbshapeError("--model induced has one 'go to block j' option per block; drop "
                            "--abstract-actions neighbours or use --model neighbours")

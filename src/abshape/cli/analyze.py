@@ -29,6 +29,7 @@ from abshape.cli.common import check_output_dir, int_at_least
 from abshape.core import AbshapeError
 from abshape.envs import TIME_LIMITS, GridMap, grid_mdp, load_map, parse_map
 from abshape.envs.maps import DEFAULT_TIME_LIMIT
+from abshape.validation import MAX_TIME_LIMIT
 
 GROUND_DEFAULTS = {"gamma": 0.95, "fail_prob": 0.05}
 """γ and failure probability of the ground level when neither a flag nor a run gives them."""
@@ -52,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--abstract-fail-prob", type=float, default=0.1,
                    help="room-level failure probability (default 0.1)")
     limit = p.add_mutually_exclusive_group()
-    limit.add_argument("--time-limit", type=int_at_least(1, "--time-limit"), default=None,
+    limit.add_argument("--time-limit", type=int_at_least(1, "--time-limit", MAX_TIME_LIMIT),
+                       default=None,
                        help="mean time limit T of the biased MDP (default: the runs' with --run, "
                             "else the map's: its time_limit: header, e.g. rooms8 100, else 100; "
                             "modelled as truncation w.p. 1/T per step)")

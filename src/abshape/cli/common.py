@@ -35,7 +35,13 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
 
 
-def int_at_least(lo: int, flag: str) -> Callable[[str], int]:
+def _power_text(n: int) -> str:
+    """``10**k`` for a power of ten, else the number."""
+    k = len(str(n)) - 1
+    return f"10**{k}" if n == 10 ** k and k > 3 else str(n)
+
+
+def int_at_least(lo: int, flag: str, hi: int | None = None) -> Callable[[str], int]:
     """An argparse ``type`` for an integer flag ``>= lo``, naming ``flag`` in its error.
 
     Example:
@@ -56,6 +62,10 @@ def int_at_least(lo: int, flag: str) -> Callable[[str], int]:
                 f"{flag} is {text!r}; give an integer >= {lo}") from None
         if value < lo:
             raise argparse.ArgumentTypeError(f"{flag} is {value}; give an integer >= {lo}")
+        if hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(
+                f"{flag} is {value}; give an integer in [{lo}, {_power_text(hi)}] (the "
+                "kernels count steps in 64-bit integers)")
         return value
 
     parse.__name__ = f"integer >= {lo}"

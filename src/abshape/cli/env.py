@@ -15,6 +15,7 @@ import sys
 from typing import Any
 
 from abshape.cli.common import int_at_least
+from abshape.validation import MAX_TIME_LIMIT
 
 
 def _rate(steps_per_s: float) -> str:
@@ -88,7 +89,8 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int_at_least(0, "--seed"), default=0,
                    help="first seed (default 0); run i uses seed + i")
     p.add_argument("--gamma", type=_gamma, default=0.99, help="ground discount (default 0.99)")
-    p.add_argument("--time-limit", type=int_at_least(1, "--time-limit"), default=None,
+    p.add_argument("--time-limit", type=int_at_least(1, "--time-limit", MAX_TIME_LIMIT),
+                   default=None,
                    help="episode time limit (default: the env's; 200 where it has none)")
     p.add_argument("--eval-every", type=int_at_least(1, "--eval-every"), default=None,
                    help="steps between evaluations (default: steps / 50)")

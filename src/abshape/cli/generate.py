@@ -72,6 +72,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
     limit_arg = str(args.time_limit)
     if limit_arg != "auto" and not (limit_arg.isdigit() and int(limit_arg) >= 1):
         raise AbshapeError(f"--time-limit is {limit_arg!r}; give an integer >= 1 or auto")
+    if limit_arg != "auto":
+        from abshape.validation import check_time_limit
+
+        check_time_limit("--time-limit", int(limit_arg))
     if args.out is not None:
         if os.path.isdir(args.out):
             raise AbshapeError(f"--out {args.out!r} is a folder; give a file name")

@@ -69,6 +69,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from abshape.core import AbshapeError, BoolArray, IntArray, did_you_mean
+from abshape.validation import MAX_TIME_LIMIT
 
 WALL = "#"
 
@@ -144,9 +145,10 @@ class GridMap:
     def __post_init__(self) -> None:
         limit = self.time_limit
         if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int | np.integer)
-                                  or limit < 1):
+                                  or not 1 <= limit <= MAX_TIME_LIMIT):
             raise AbshapeError(
-                f"map {self.name!r}: time_limit is {limit!r}; give an integer >= 1 (or None)"
+                f"map {self.name!r}: time_limit is {limit!r}; give an integer in [1, 10**18] (or "
+                "None)"
             )
         object.__setattr__(self, "time_limit", None if limit is None else int(limit))
         object.__setattr__(self, "rows", tuple(str(r) for r in self.rows))

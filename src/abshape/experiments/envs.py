@@ -69,6 +69,7 @@ from abshape.core import (
     did_you_mean,
 )
 from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, value_iteration
+from abshape.validation import check_time_limit
 
 LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
 """The learners of ``abshape env``."""
@@ -342,8 +343,8 @@ MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
     import abshape  # noqa: F401  (registers the abshape ids)
 
     env_kwargs = dict(env_kwargs or {})
-    if time_limit is not None and (isinstance(time_limit, bool) or int(time_limit) < 1):
-        raise AbshapeError(f"--time-limit is {time_limit}; give an integer >= 1")
+    if time_limit is not None:
+        time_limit = check_time_limit("--time-limit", time_limit)
     if _is_minigrid_id(env_id):
         try:
             import minigrid  # noqa: F401
@@ -906,7 +907,8 @@ def optimal_success_probability(success: TabularMDP, time_limit: int) -> float:
 
     Finite-horizon value iteration on the success model (γ = 1): V_0 = 0 and
     V_{k+1}(s) = max_a Σ_s' T(s, a, s') (g(s, a, s') + [not terminated] V_k(s')), k < T; the
-    optimal policy may depend on the time left, as the time limit makes it.
+    optimal policy may depend on the time left, as the time limit makes it. The iteration stops
+    when a step leaves V unchanged (bit for bit), so a huge T costs the steps V takes to settle.
 
     Example:
         A coin flip per step (heads: goal): within 3 steps, 1 - 1/8.
@@ -923,7 +925,10 @@ def optimal_success_probability(success: TabularMDP, time_limit: int) -> float:
     v = np.zeros(S)
     for _ in range(int(time_limit)):
         q = np.add.reduceat(gain + cont * v[success.next_state], starts).reshape(S, A)
-        v = q.max(axis=1)
+        new = q.max(axis=1)
+        if np.array_equal(new, v):  # settled: every further step repeats this one, bit for bit
+            break
+        v = new
     return float(success.initial @ v)
 
 
