@@ -145,13 +145,45 @@ def partition_abstract_mdp(
 
 
 # ------------------------------------------------------------------------ coarser partitions
+def _block_graph(adjacency: np.ndarray | Sequence[tuple[int, int]],
+                 sizes: Sequence[float] | np.ndarray, classes: Sequence[int] | np.ndarray | None
+                 ) -> tuple[FloatArray, IntArray, list[set[int]]]:
+    """Checked (sizes, classes, neighbour sets) of a block graph; one line for a bad shape."""
+    try:
+        w = np.asarray(sizes, dtype=np.float64)
+        cls = (np.zeros(w.size, dtype=np.int64) if classes is None
+               else np.asarray(classes, dtype=np.int64))
+    except (TypeError, ValueError, OverflowError) as err:
+        raise AbshapeError(f"sizes and classes must be numbers, one per block ({err})") from None
+    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or (w < 0).any():
+        raise AbshapeError(f"sizes has shape {w.shape}; give one finite size >= 0 per block")
+    if cls.shape != w.shape:
+        raise AbshapeError(f"classes has shape {cls.shape}, expected {w.shape}: one per block")
+    return w, cls, _neighbour_sets(adjacency, w.size)
+
+
 def _neighbour_sets(adjacency: np.ndarray | Sequence[tuple[int, int]], n: int
                     ) -> list[set[int]]:
     nbrs: list[set[int]] = [set() for _ in range(n)]
-    if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2:
+    if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2 and (
+            adjacency.dtype == bool or adjacency.shape == (n, n)):  # else an (E, 2) pair array
+        if adjacency.shape != (n, n):
+            raise AbshapeError(f"adjacency has shape {adjacency.shape}, expected ({n}, {n}) for "
+                               f"{n} blocks")
         pairs = np.argwhere(adjacency | adjacency.T)
     else:
-        pairs = np.asarray(list(adjacency), dtype=np.int64).reshape(-1, 2)
+        try:
+            pairs = np.asarray(list(adjacency), dtype=np.int64)
+        except (TypeError, ValueError, OverflowError) as err:
+            raise AbshapeError(f"adjacency must be a (B, B) matrix or (i, j) pairs ({err})"
+                               ) from None
+        if pairs.size and (pairs.ndim != 2 or pairs.shape[1] != 2):
+            raise AbshapeError(f"adjacency pairs have shape {pairs.shape}; give (i, j) pairs")
+        pairs = pairs.reshape(-1, 2)
+        outside = np.flatnonzero(((pairs < 0) | (pairs >= n)).any(axis=1))
+        if outside.size:
+            i, j = pairs[outside[0]].tolist()
+            raise AbshapeError(f"adjacency pair ({i}, {j}) joins a block outside [0, {n})")
     for i, j in pairs.tolist():
         if i != j:
             nbrs[i].add(j)
@@ -193,13 +225,11 @@ def coarsen(adjacency: np.ndarray | Sequence[tuple[int, int]], sizes: Sequence[f
         >>> coarsen([(0, 1), (1, 2), (2, 3)], [1, 1, 1, 1], factor=2).tolist()
         [0, 0, 1, 1]
     """
-    w = np.asarray(sizes, dtype=np.float64)
+    w, cls, nbrs = _block_graph(adjacency, sizes, classes)
     n = w.size
-    cls = np.zeros(n, dtype=np.int64) if classes is None else np.asarray(classes, np.int64)
     if not float(factor) > 1.0:
         raise AbshapeError(f"factor is {factor}; it must be > 1")
     target = max(2, math.ceil(n / float(factor)))
-    nbrs = _neighbour_sets(adjacency, n)
     group = np.arange(n, dtype=np.int64)
     while group.max() + 1 > target:
         g = _match_round(nbrs, w, cls)
@@ -252,9 +282,7 @@ def coarsen_levels(adjacency: np.ndarray | Sequence[tuple[int, int]],
         [[0, 0, 1, 1, 2, 2, 3, 3], [0, 0, 1, 1]]
     """
     want = parse_levels(levels)
-    w = np.asarray(sizes, dtype=np.float64)
-    cls = np.zeros(w.size, dtype=np.int64) if classes is None else np.asarray(classes, np.int64)
-    nbrs = _neighbour_sets(adjacency, w.size)
+    w, cls, nbrs = _block_graph(adjacency, sizes, classes)
     pairs = [(i, j) for i, s in enumerate(nbrs) for j in s if i < j]
     parents: list[IntArray] = []
     n = w.size

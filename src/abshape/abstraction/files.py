@@ -38,6 +38,7 @@ from abshape.abstraction.blocks import DEFAULT_FACTOR, DEFAULT_TOP, parse_levels
 from abshape.abstraction.rooms import MapAbstraction, map_abstraction
 from abshape.core import AbshapeError
 from abshape.envs.maps import BUILTIN_MAPS, GridMap, load_map
+from abshape.envs.rooms import CellNames
 
 LEVELS_SUFFIX = ".levels.json"
 """The levels file of map file ``F`` is ``F + LEVELS_SUFFIX``."""
@@ -148,9 +149,15 @@ def read_levels(map_path: str | os.PathLike[str], grid: GridMap | None = None
                                  f"{int(labels[-1].max()) + 1} blocks below")
             labels.append(p[labels[-1]])
         rooms = str(doc.get("rooms", "auto"))
-        return MapAbstraction(grid, tuple(labels), tuple(parents), names, rooms)
-    except (KeyError, TypeError, ValueError, IndexError) as err:
+        a = MapAbstraction(grid, tuple(labels), tuple(parents), names, rooms)
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError) as err:
         raise _bad(lv, f"is malformed ({err})") from err
+    for k in range(a.n_levels):  # what every abstract level assumes (Assumption 4)
+        consistency = a.goal_consistency(k)
+        if not consistency.ok:
+            raise _bad(lv, f"level {a.names[k]!r} has a block mixing goal and non-goal cells: "
+                           f"{consistency.message(CellNames(grid))}")
+    return a
 
 
 def load_abstraction(map_or_path: GridMap | str | os.PathLike[str], levels: int | str = "auto",

@@ -128,9 +128,20 @@ def check_labels(labels: Sequence[int] | np.ndarray, n_states: int,
         >>> check_labels([0, 2], 2)
         Traceback (most recent call last):
         ...
-        abshape.core.AbshapeError: block 1 has no states; number the blocks 0..B-1 without gaps
+        abshape.core.AbshapeError: block 1 has no states (the largest label is 2, with 2 blocks \
+in use); number the blocks 0..B-1 without gaps
     """
-    lab = np.asarray(labels)
+    try:
+        lab = np.asarray(labels)
+    except (OverflowError, ValueError) as err:
+        raise AbshapeError(f"the partition cannot be read as integers ({err}); give one block "
+                           f"index per {what}, 0..B-1") from None
+    if lab.dtype == object:  # Python ints beyond int64 (2**70) land here
+        big = next((v for v in lab.ravel() if isinstance(v, int) and not isinstance(v, bool)
+                    and not -2 ** 63 <= v < 2 ** 63), None)
+        if big is not None:
+            raise AbshapeError(f"label {big} is beyond 64-bit integers; number the blocks "
+                               "0..B-1")
     if lab.shape != (n_states,):
         raise AbshapeError(
             f"the partition has shape {lab.shape}, expected ({n_states},): one block per {what}"
@@ -143,10 +154,13 @@ def check_labels(labels: Sequence[int] | np.ndarray, n_states: int,
     if lab.min() < 0:
         raise AbshapeError(f"label[{int(np.argmin(lab))}] is {lab.min()}; blocks are >= 0")
     n_blocks = int(lab.max()) + 1
-    missing = np.setdiff1d(np.arange(n_blocks), lab)
-    if missing.size:
+    present = np.unique(lab)  # O(S) memory whatever the largest label (never an arange of it)
+    if present.size != n_blocks:
+        gaps = np.flatnonzero(present != np.arange(present.size))
+        first = int(gaps[0]) if gaps.size else int(present.size)
         raise AbshapeError(
-            f"block {int(missing[0])} has no {what}s; number the blocks 0..B-1 without gaps")
+            f"block {first} has no {what}s (the largest label is {n_blocks - 1}, with "
+            f"{present.size} blocks in use); number the blocks 0..B-1 without gaps")
     return lab, n_blocks
 
 
@@ -200,7 +214,7 @@ def partition_adjacency(grid: GridMap, labels: Sequence[int] | np.ndarray,
     return adj
 
 
-class _CellNames(Sequence[str]):
+class CellNames(Sequence[str]):
     """``cell (x, y)`` per cell index: a goal-consistency message's states are cells."""
 
     def __init__(self, grid: GridMap) -> None:
@@ -429,7 +443,7 @@ def partition_mdp(
     consistency = check_goal_blocks(grid, lab)
     if not consistency.ok and not allow_goal_mismatch:
         raise AbshapeError(
-            consistency.message(_CellNames(grid)) + "; make goal blocks hold only goal cells, "
+            consistency.message(CellNames(grid)) + "; make goal blocks hold only goal cells, "
             "or pass allow_goal_mismatch=True"
         )
     goal = np.zeros(B, dtype=bool)
