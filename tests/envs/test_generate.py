@@ -174,3 +174,27 @@ def test_generated_maps_get_a_time_limit_the_goal_fits_in(tmp_path, capsys):
     assert main(["maps", "generate", "--rooms", "2x2", "--room-size", "3", "--time-limit",
                  "soon"]) == 2
     assert "--time-limit is 'soon'; give an integer >= 1 or auto" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("w", "h", "doors"), [(1, 2, "middle"), (1, 5, "middle"),
+                                               (1, 4, "random"), (5, 1, "random"),
+                                               (3, 1, "middle")])
+def test_one_room_wide_or_high_maps_are_built(w, h, doors):
+    """With one room per row, rooms one above the other once looked side by side (issue 25)."""
+    k = 3
+    m = generate_rooms_map(w, h, k, doors, seed=2)
+    assert m.n_cells == w * h * k * k + (w * h - 1)   # a path of rooms: W H - 1 doors
+    assert n_components(m) == 1
+    n, edges = room_graph(m)
+    assert n == w * h and len(edges) == w * h - 1 and connected(n, edges)
+    for x, y in room_layout(w, h, k, doors, seed=2).door_cells.tolist():
+        assert 0 < x < m.width - 1 and 0 < y < m.height - 1  # never in the border wall
+
+
+def test_a_negative_seed_is_one_line(capsys):
+    for doors in ("middle", "random"):
+        with pytest.raises(AbshapeError, match=r"--seed is -1; give an integer >= 0"):
+            generate_rooms_map(2, 2, 3, doors, seed=-1)
+    assert main(["maps", "generate", "--rooms", "2x2", "--room-size", "3", "--seed=-1"]) == 2
+    assert capsys.readouterr().err.strip() == "abshape maps: error: --seed is -1; give an " \
+                                              "integer >= 0"

@@ -205,6 +205,8 @@ def room_layout(rooms_x: int, rooms_y: int, room_size: int, doors: DoorMode = "m
         (9, 8, 8)
     """
     check_generate_args(rooms_x, rooms_y, room_size, doors, extra_doors, memory=1 << 62)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise AbshapeError(f"--seed is {seed!r}; give an integer >= 0")
     nx, ny, k = int(rooms_x), int(rooms_y), int(room_size)
     edges = _room_edges(nx, ny)
     rng = np.random.default_rng(seed)
@@ -223,7 +225,9 @@ def room_layout(rooms_x: int, rooms_y: int, room_size: int, doors: DoorMode = "m
     step = k + 1
     a = pairs[:, 0]
     col, row = a % nx, a // nx
-    horizontal = pairs[:, 1] == a + 1  # rooms side by side: the door is in a vertical wall
+    # rooms side by side (the door is in a vertical wall): the first ny (nx - 1) edges. (Not
+    # "b == a + 1": with one room per row, rooms one above the other differ by 1 as well.)
+    horizontal = chosen < ny * (nx - 1)
     x = np.where(horizontal, (col + 1) * step, col * step + 1 + offsets)
     y = np.where(horizontal, row * step + 1 + offsets, (row + 1) * step)
     return RoomLayout(nx, ny, k, pairs, np.stack([x, y], axis=1).astype(np.int64), n_tree)
