@@ -152,7 +152,10 @@ def read_levels(map_path: str | os.PathLike[str], grid: GridMap | None = None
         a = MapAbstraction(grid, tuple(labels), tuple(parents), names, rooms)
     except (KeyError, TypeError, ValueError, IndexError, OverflowError) as err:
         raise _bad(lv, f"is malformed ({err})") from err
-    for k in range(a.n_levels):  # what every abstract level assumes (Assumption 4)
+    for k in range(a.n_levels):  # what every abstract level assumes (Assumption 4, coarser)
+        if k and a.n_blocks(k) >= a.n_blocks(k - 1):
+            raise _bad(lv, f"level {a.names[k]!r} has {a.n_blocks(k)} blocks, not fewer than "
+                           f"the {a.n_blocks(k - 1)} of the level below: each level is coarser")
         consistency = a.goal_consistency(k)
         if not consistency.ok:
             raise _bad(lv, f"level {a.names[k]!r} has a block mixing goal and non-goal cells: "
