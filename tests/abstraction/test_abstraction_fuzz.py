@@ -25,8 +25,12 @@ import warnings
 import numpy as np
 import pytest
 
-from abshape.abstraction import coarsen_levels, load_abstraction, map_abstraction
-from abshape.abstraction import write_abstraction
+from abshape.abstraction import (
+    coarsen_levels,
+    load_abstraction,
+    map_abstraction,
+    write_abstraction,
+)
 from abshape.abstraction.rooms import find_rooms
 from abshape.core import AbshapeError
 from abshape.envs import load_map, parse_map, partition_mdp
