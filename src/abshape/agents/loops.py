@@ -210,6 +210,9 @@ class EnvFactory:
                 env = gym.make(self.env, **self.kwargs)
             except gym.error.Error as err:
                 raise AbshapeError(f"cannot make {self.env!r}: {err}") from err
+            except Exception as err:  # the env's own checks (assert, KeyError, ...): one line
+                raise AbshapeError(f"cannot make {self.env!r} with {self.kwargs!r}: "
+                                   f"{type(err).__name__}: {err}") from err
         else:
             env = self.env(**self.kwargs)
         if not isinstance(env, gym.Env):
