@@ -236,7 +236,7 @@ def test_a_goal_reward_below_the_potential_is_measured_and_warned_about():
     (["FrozenLake-v1", "--env-kwargs", '{"map_name": 8x8}'], "line 1, column 15 (char 14)"),
     (["FrozenLake-v1", "--env-kwargs", "[1]"], "must be a JSON object"),
     (["FrozenLake-v1", "--env-kwargs", '{"colour": 1}'], "cannot make FrozenLake-v1"),
-    (["FrozenLake-v1", "--abstraction", "rooms"], "has none to find rooms in"),
+    (["FrozenLake-v1", "--abstraction", "rooms"], "has no grid with wall cells"),
     (["FrozenLake-v1", "--abstraction", "quadrant"], "did you mean 'quadrants'"),
     (["FrozenLake-v1", "--layout-seed", "2"], "--layout-seed is for MiniGrid"),
     (["Taxi-v4", "--learner", "delayed_q"], "rewards in [0, 1]"),

@@ -86,21 +86,22 @@ def test_a_map_file_as_the_config_is_pointed_to_map(tmp_path, capsys):
 
 
 def test_train_map_equals_the_preset_on_the_same_map(tmp_path, capsys):
-    """rooms8's own text as a file, with the default settings (rooms8-shaped's): the same runs."""
+    """rooms8's own text as a file, with the preset's settings named: the same runs."""
     from abshape.envs import BUILTIN_MAPS
 
     path = tmp_path / "eight.txt"
     path.write_text(BUILTIN_MAPS["rooms8"])
     args = ["--seeds", "2", "--seed", "3", "--steps", "6000", "--json"]
-    assert main(["train", "--map", str(path), *args]) == 0
+    assert main(["train", "rooms8-shaped", "--map", str(path), *args]) == 0
     mine = json.loads(capsys.readouterr().out)
     assert main(["train", "rooms8-shaped", *args]) == 0
     preset = json.loads(capsys.readouterr().out)
     for key in ("final_expected_lengths", "episodes_to_optimum", "optimal_expected_length",
                 "learner", "levels", "seeds", "ground"):
         assert mine[key] == preset[key], key
-    assert mine["config"] == "fig3b" and mine["curve"] == "shaped"
+    assert mine["config"] == "rooms8-shaped" and mine["curve"] == "shaped"
     assert mine["map_file"] == str(path) and preset["map_file"] is None
+    assert mine["map_defaults"] is None and mine["steps_auto"] is False
     assert mine["ground"] == {"fail_prob": 0.05, "gamma": 0.98, "time_limit": 100}
     # the keys of the JSON contract are all still there (added to, never renamed)
     old = {"config", "experiment", "curve", "algorithm", "map", "seeds", "steps",
@@ -193,28 +194,27 @@ def test_levels_1_on_rooms4_trains_bit_identically_to_its_hand_drawn_rooms(capsy
     """rooms4's automatic rooms are its regions, so --levels 1 is the paper's two levels."""
     import numpy as np
 
-    import abshape.experiments.tasks as tasks
     import abshape.hierarchy as hierarchy
     from abshape.abstraction import find_rooms
     from abshape.envs import load_map
 
     assert (find_rooms("rooms4") == load_map("rooms4").cell_region).all()
-    args = ["--map", "rooms4", "--seeds", "2", "--seed", "5", "--steps", "6000"]
+    args = ["rooms4-shaped", "--map", "rooms4", "--seeds", "2", "--seed", "5", "--steps",
+            "6000"]
     hier = _capture(monkeypatch, hierarchy, "train_hierarchy")
     auto = _train_json(capsys, [*args, "--levels", "1"])
-    specs = _capture(monkeypatch, tasks, "execute_spec")
     hand = _train_json(capsys, args)
     for key in ("final_expected_lengths", "episodes_to_optimum", "steps_to_optimum",
                 "optimal_expected_length", "learner", "levels", "seeds", "ground", "map"):
         assert auto[key] == hand[key], key
     assert auto["levels"] == ["rooms", "grid"] and hand["levels_detail"] is None
-    # the same potentials and the same Q tables, to the bit
-    res = hier[0][1]  # (the hand path trains through train_hierarchy too, one seed per call)
-    assert len(specs) == 2
-    for (text,), (run, pot) in specs:  # threads: in any order
-        i = auto["seeds"].index(json.loads(text)["seed"])
-        assert np.array_equal(res.potentials[-1][i], pot)
-        assert np.array_equal(res.ground[i].q_passive, run.q_passive)
+    # the same potentials and the same Q tables, to the bit (both train through
+    # train_hierarchy: the automatic rooms, then the spec's hand-drawn regions)
+    (_, res), (_, res_hand) = hier
+    assert len(res.ground) == len(res_hand.ground) == 2
+    for i in range(2):
+        assert np.array_equal(res.potentials[-1][i], res_hand.potentials[-1][i])
+        assert np.array_equal(res.ground[i].q_passive, res_hand.ground[i].q_passive)
 
 
 def test_levels_1_from_a_levels_file_of_the_hand_rooms_is_bit_identical_on_rooms8(
@@ -231,7 +231,7 @@ def test_levels_1_from_a_levels_file_of_the_hand_rooms_is_bit_identical_on_rooms
                  "--out", str(out), "--json"]) == 0
     capsys.readouterr()
     args = ["--seeds", "2", "--steps", "6000"]
-    auto = _train_json(capsys, ["--map", str(out), "--levels", "1", *args])
+    auto = _train_json(capsys, ["rooms8-shaped", "--map", str(out), "--levels", "1", *args])
     preset = _train_json(capsys, ["rooms8-shaped", *args])
     for key in ("final_expected_lengths", "episodes_to_optimum", "optimal_expected_length",
                 "learner", "levels", "seeds", "ground"):

@@ -167,13 +167,28 @@ def run(args: argparse.Namespace) -> int:
     print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}, abstraction "
           f"{r.abstraction} ({r.abstract_states} blocks"
           f"{', induced model' if r.abstract_model == 'induced' else ''}): "
-          f"{len(r.seeds)} seeds x {r.steps} "
+          f"{_count(len(r.seeds), 'seed')} x {r.steps} "
           f"steps in {r.wall_s:.2f} s ({_rate(r.steps_per_s)})", file=out)
     print(f"  success within {r.time_limit} steps (greedy, exact)  {r.success_rate:.3f} "
           f"(per seed {', '.join(f'{x:.3f}' for x in r.success_rate_per_seed)})", file=out)
     if r.optimal_success_rate is not None:
         print(f"  optimal success within {r.time_limit} steps      {r.optimal_success_rate:.3f}",
               file=out)
-    print(f"  stays >= 90% success: {len(reached)}/{len(r.seeds)} seeds"
+    print(f"  stays >= 90% success: {len(reached)}/{_count(len(r.seeds), 'seed')}"
           + (f", from step {min(reached)} to {max(reached)}" if reached else ""), file=out)
+    if r.optimal_success_rate is not None and r.optimal_success_rate < 0.9:
+        near = [s for s in r.steps_to_90pct_of_optimal if s is not None]
+        print(f"  stays >= 90% of the optimum ({0.9 * r.optimal_success_rate:.3f}, the optimum "
+              f"is below 0.9): {len(near)}/{_count(len(r.seeds), 'seed')}"
+              + (f", from step {min(near)} to {max(near)}" if near else ""), file=out)
     return 0
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 seed``, ``3 seeds``.
+
+    Example:
+        >>> _count(1, "seed"), _count(3, "seed")
+        ('1 seed', '3 seeds')
+    """
+    return f"{n} {noun}{'s' * (n != 1)}"

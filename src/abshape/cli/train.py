@@ -43,6 +43,12 @@ from typing import Any
 import numpy as np
 
 from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_file
+from abshape.cli.train_checks import (
+    checks_json,
+    print_checks,
+    save_level_tables,
+    warn_failed_levels,
+)
 from abshape.core import AbshapeError, available_cores, did_you_mean, progress_bar
 
 PRESETS: dict[str, tuple[str, str]] = {
@@ -85,6 +91,13 @@ def level_time_limit(configured: int, hops: int) -> int:
     return max(int(configured), HOPS_FACTOR * int(hops))
 
 
+def _steps_arg(text: str) -> int | str:
+    """``--steps``: an integer >= 1, or ``auto``."""
+    if text == "auto":
+        return "auto"
+    return int_at_least(1, "--steps")(text)
+
+
 def register(sub: Any) -> None:
     """Add the ``train`` command."""
     p = sub.add_parser(
@@ -110,18 +123,30 @@ def register(sub: Any) -> None:
                    help="with --map: train the map's automatic hierarchy (its levels file "
                         "beside FILE, else rooms from the walls and coarser groups of rooms): "
                         "auto or K abstract levels (1: the rooms only)")
-    p.add_argument("--abstract-actions", choices=("blocks", "neighbours"), default="blocks",
+    p.add_argument("--abstract-actions", choices=("blocks", "neighbours"), default=None,
                    help="with --levels: every abstract level's actions, one 'go to block j' per "
-                        "block (blocks, default) or one 'go to the k-th neighbouring block' per "
-                        "neighbour (neighbours: the same values, far fewer actions)")
+                        "block (blocks) or one 'go to the k-th neighbouring block' per "
+                        "neighbour (neighbours: the same values, far fewer actions); default: "
+                        "with --map alone, neighbours when the rooms are more than 16, else "
+                        "blocks")
+    p.add_argument("--abstract-solver", choices=("auto", "learn", "exact"), default="auto",
+                   help="how the abstract levels' values are obtained. Every abstract level "
+                        "is checked against its exact model after it trains (learnt vs exact "
+                        "V(start), its greedy policy's exact success). auto (default): a level "
+                        "that did not learn is retrained with 4x, then 16x the steps, then "
+                        "replaced by its exact values, with a warning; learn: the paper's "
+                        "method, the check only reported; exact: value iteration, no training")
     p.add_argument("--curve", help="the curve of the experiment config (not needed for presets; "
                                    "with --map alone, a curve of fig3b: default shaped)")
     p.add_argument("--seeds", type=int_at_least(1, "--seeds"), default=10,
                    help="number of seeds (default 10)")
     p.add_argument("--seed", type=int_at_least(0, "--seed"), default=None,
                    help="first seed, >= 0 (default: the config's); run i uses seed + i")
-    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=None,
-                   help="ground-level env steps per seed")
+    p.add_argument("--steps", type=_steps_arg, default=None, metavar="N|auto",
+                   help="ground-level env steps per seed, or auto: train until the exact "
+                        "evaluation says converged (the last 3 evaluations within the "
+                        "tolerance of the optimum), budgets cap/4, cap/2, cap with the cap "
+                        "the configured budget (default with --map alone; else the config's)")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
     p.add_argument("--out", type=Path, default=None,
@@ -157,7 +182,12 @@ def _resolve(config_arg: str, curve: str | None) -> tuple[Any, str]:
     return config, curve
 
 
-def _with_steps(config: Any, curve: str, steps: int) -> Any:
+def _with_steps(config: Any, curve: str, steps: int, evals: int | None = None) -> Any:
+    """``config`` narrowed to ``curve`` with ``steps`` ground steps.
+
+    ``evals``: and ``steps // evals`` steps between evaluations (None: the config's
+    ``eval_every``).
+    """
     from abshape.experiments.config import from_dict
 
     if steps < 1:
@@ -165,6 +195,9 @@ def _with_steps(config: Any, curve: str, steps: int) -> Any:
     d = config.to_dict()
     d["defaults"]["total_steps"] = steps
     d["curves"][curve]["agent"].pop("total_steps", None)
+    if evals is not None:
+        d["defaults"]["eval_every"] = max(1, steps // evals)
+        d["curves"][curve]["agent"].pop("eval_every", None)
     d["curves"] = {curve: d["curves"][curve]}
     d["claims"] = []
     return from_dict(d, config.source)
@@ -179,8 +212,18 @@ def _shortest(n: int, src: Any, dst: Any, start: int) -> Any:
     return shortest_path(graph, directed=False, unweighted=True, indices=start)
 
 
-def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True) -> Any:
+def _check_goals(grid: Any) -> None:
+    """Refuse a map without goal regions (one line, with the fix)."""
+    if not grid.goal_regions:
+        raise AbshapeError(f"map {grid.name!r} has no goal regions; add a header line "
+                           "'goal: R' naming the goal region(s)")
+
+
+def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True,
+              time_limit: int | None = None) -> Any:
     """``config`` narrowed to ``curve``, on the map ``map_arg`` with the map's time limit.
+
+    ``time_limit``: the ground's (default :func:`abshape.envs.maps.map_time_limit`).
 
     Refuses, before any training, a map without goals, a goal the ground episode cannot reach
     within its time limit, or (``room_level``: the config's room level over the map's regions is
@@ -191,10 +234,8 @@ def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True) ->
     from abshape.experiments.config import from_dict
 
     grid = load_map(map_arg)
-    if not grid.goal_regions:
-        raise AbshapeError(f"map {grid.name!r} has no goal regions; add a header line "
-                           "'goal: R' naming the goal region(s)")
-    limit = map_time_limit(grid)
+    _check_goals(grid)
+    limit = map_time_limit(grid) if time_limit is None else int(time_limit)
     nearest = goal_distance(grid)
     if nearest >= limit:
         raise AbshapeError(
@@ -244,8 +285,14 @@ def _check_levels(args: argparse.Namespace, config: Any, curve: str) -> None:
                            "rooms8-shaped) or drop --levels")
 
 
-def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any) -> Any:
+def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any,
+                 defaults: Any = None) -> Any:
     """The levels of the automatic hierarchy (abstract ones first) and their facts.
+
+    ``defaults`` (``--map`` alone, :class:`~abshape.experiments.map_defaults.MapDefaults`):
+    every level's actions, budget and time limit from its size
+    (:func:`abshape.experiments.map_defaults.level_defaults`); else the config's learner and
+    :func:`level_time_limit`, with ``--abstract-actions`` (default blocks).
 
     Returns ``(abstraction, levels, facts)``: the
     :class:`~abshape.abstraction.MapAbstraction`, the :class:`~abshape.hierarchy.Level` list and,
@@ -257,10 +304,12 @@ def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any)
 
     from abshape.abstraction import load_abstraction
     from abshape.envs.rooms import check_block_actions
+    from abshape.experiments.map_defaults import SETTINGS, level_defaults
     from abshape.hierarchy.auto import abstraction_levels
 
-    actions = check_block_actions(getattr(args, "abstract_actions", "blocks"))
     a = load_abstraction(args.map, args.levels)
+    actions = check_block_actions(args.abstract_actions or (
+        "blocks" if defaults is None else level_defaults(a, 0)[0]))
     n = a.n_levels
     cfg = config.curve_config(curve)
     top = config.abstract_config()
@@ -279,6 +328,10 @@ def _auto_levels(args: argparse.Namespace, config: Any, curve: str, ground: Any)
                                "reachable from the start's block; check the map's doors and goal")
         limit = level_time_limit(config.abstract.time_limit, hops)
         base = top if k == n - 1 else middle
+        if defaults is not None:
+            _, steps, limit = level_defaults(a, k)
+            base = base.replace(total_steps=steps,
+                                eval_every=max(1, steps // SETTINGS.abstract_evals))
         configs.append(base if limit == base.time_limit
                        else dataclasses.replace(base, time_limit=limit))
         facts.append({"name": a.names[k], "states": a.n_blocks(k), "blocks": a.n_blocks(k),
@@ -387,12 +440,12 @@ def _seed_meta(config: Any, curve: str, index: int, seed: int, spec: str) -> dic
             "command": "abshape train"}
 
 
-def run(args: argparse.Namespace) -> int:
-    """Train, then print the summary."""
-    from abshape.experiments.metrics import optimal_expected_length, run_metrics
-    from abshape.experiments.results import atomic_write_json, save_run
-    from abshape.experiments.tasks import execute_spec, ground_model, level_names, make_spec
+def _resolve_args(args: argparse.Namespace) -> tuple[Any, str, Any]:
+    """Validate the flags and build the config: ``(config, curve, map_defaults or None)``.
 
+    ``--map`` without a preset or config takes the settings derived from the map
+    (:mod:`abshape.experiments.map_defaults`); a preset or config keeps its own.
+    """
     if args.seeds < 1:
         raise AbshapeError(f"--seeds is {args.seeds}; give at least 1")
     if args.workers is not None and args.workers < 1:
@@ -403,19 +456,93 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(args.out, "--out")
     if args.config is None and args.map is None:
         raise AbshapeError("name a preset or config (e.g. rooms8-shaped), or give --map FILE")
-    if getattr(args, "abstract_actions", "blocks") != "blocks" and args.levels is None:
+    if args.abstract_actions not in (None, "blocks") and args.levels is None:
         raise AbshapeError(f"--abstract-actions {args.abstract_actions} applies to the automatic "
                            "hierarchy; add --levels auto (and --map FILE)")
-    if args.config is None:  # --map alone: Fig. 3b's settings, curve shaped unless --curve
+    if args.config is None:  # --map alone: Fig. 3b's learners, settings from the map
         config, curve = _resolve(PRESETS[MAP_PRESET][0], args.curve or PRESETS[MAP_PRESET][1])
     else:
         config, curve = _resolve(args.config, args.curve)
     if args.levels is not None:
         _check_levels(args, config, curve)
+    defaults = None
     if args.map is not None:
-        config = _with_map(config, curve, args.map, room_level=args.levels is None)
-    if args.steps is not None:
-        config = _with_steps(config, curve, args.steps)
+        if args.config is None:
+            from abshape.envs.maps import load_map
+            from abshape.experiments.map_defaults import map_defaults, with_map_defaults
+
+            grid = load_map(args.map)
+            _check_goals(grid)
+            defaults = map_defaults(grid)
+            config = _with_map(config, curve, args.map, room_level=False,
+                               time_limit=defaults.time_limit)
+            config = with_map_defaults(config, curve, defaults, levels=args.levels is not None)
+        else:
+            config = _with_map(config, curve, args.map, room_level=args.levels is None)
+    if isinstance(args.steps, int):
+        cfg = config.curve_config(curve)
+        evals = max(1, cfg.total_steps // cfg.eval_every) if defaults is not None else None
+        config = _with_steps(config, curve, args.steps, evals)
+    return config, curve, defaults
+
+
+def _train_levels(args: argparse.Namespace, config: Any, curve: str, seeds: list[int],
+                  spec: Any, ground: Any, workers: int, progress: Any, defaults: Any = None
+                  ) -> tuple[Any, list[dict[str, Any]] | None, Any, str | None]:
+    """Build and train the hierarchy: ``(hres, facts, abstraction, exact_note)``.
+
+    ``--levels``: the map's automatic hierarchy (``facts`` per level); else the levels the
+    spec's domain builds (the paper's two levels, ``facts`` None).
+    """
+    from abshape.experiments.domains import get_domain
+    from abshape.hierarchy import train_hierarchy
+
+    facts = abstraction = exact_note = None
+    if args.levels is not None:
+        abstraction, levels, facts = _auto_levels(args, config, curve, ground, defaults)
+        levels, exact_note = _exact_eval_rule(levels)
+    else:
+        levels = get_domain(spec.domain).levels(spec)
+    _check_memory(levels, ground, config.curve_config(curve), len(seeds), workers)
+    started: list[float] = []
+
+    def on_level(k: int, level: Any) -> None:
+        started.append(time.perf_counter())
+        if progress is not None and k:
+            progress.update(1)
+
+    hres = train_hierarchy(levels, seeds, workers=workers, on_level=on_level,
+                           abstract_solver=args.abstract_solver)
+    if facts is not None:
+        ends = [*started[1:], time.perf_counter()]
+        for f, begin, end in zip(facts, started, ends, strict=True):
+            f["wall_s"] = end - begin
+    if progress is not None:
+        progress.update(1)
+    return hres, facts, abstraction, exact_note
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train, then print the summary."""
+    from abshape.experiments.converge import train_until_converged
+    from abshape.experiments.metrics import optimal_expected_length, run_metrics
+    from abshape.experiments.results import atomic_write_json, save_run
+    from abshape.experiments.tasks import (
+        TaskSpec,
+        execute_spec,
+        ground_model,
+        level_names,
+        make_spec,
+    )
+
+    config, curve, defaults = _resolve_args(args)
+    steps_auto = args.steps == "auto" or (args.steps is None and defaults is not None)
+    cap = config.curve_config(curve).total_steps
+    if steps_auto:  # the configured budget is the cap; the first runs get a quarter of it
+        from abshape.experiments.converge import auto_budgets
+
+        config = _with_steps(config, curve, auto_budgets(cap)[0],
+                             max(1, cap // config.curve_config(curve).eval_every))
     first = config.seed if args.seed is None else args.seed
     seeds = [first + i for i in range(args.seeds)]
     specs = [make_spec(config, curve, s) for s in seeds]
@@ -424,85 +551,56 @@ def run(args: argparse.Namespace) -> int:
     time_limit = config.ground.time_limit
     cfg = config.curve_config(curve)
     names = level_names(specs[0])
-    facts: list[dict[str, Any]] | None = None
-    quality_note = None
-    exact_note = None
-    if args.levels is not None:
-        abstraction, levels, facts = _auto_levels(args, config, curve, ground)
-        names = [lv.name for lv in levels]
-        levels, exact_note = _exact_eval_rule(levels)
-    _check_memory(levels if facts is not None else None, ground, cfg, len(seeds),
-                  args.workers or min(len(seeds), available_cores()))
-    optimal = optimal_expected_length(ground, time_limit)
-
     workers = args.workers or min(len(seeds), available_cores())
+    tabular = specs[0].get("kind") != "dqn"
+    hres = facts = abstraction = quality_note = exact_note = None
+    if not tabular:
+        _check_memory(None, ground, cfg, len(seeds), workers)
+    optimal = optimal_expected_length(ground, time_limit)
     progress = None
     if not args.json:
-        if facts is None:
-            progress = progress_bar(len(seeds), f"train {curve}", "run", leave=False)
-        else:
-            progress = progress_bar(len(facts), f"train {curve}", "level", leave=False)
+        progress = progress_bar(len(names) if tabular else len(seeds), f"train {curve}",
+                                "level" if tabular else "run", leave=False)
     t0 = time.perf_counter()
     results: list[Any] = []
-    if facts is None:
+    if tabular:
+        spec = TaskSpec.from_dict(specs[0])
+        hres, facts, abstraction, exact_note = _train_levels(
+            args, config, curve, seeds, spec, ground, workers, progress, defaults)
+        names = [lv.name for lv in hres.levels]
+        pots = hres.potentials[-1]
+        ground_runs = list(hres.ground)
+        if steps_auto:
+            ground_runs = train_until_converged(ground, cfg, cap, ground_runs, pots, optimal,
+                                                config.eval_tolerance, workers)
+        results = [(r, None if pots is None else pots[i]) for i, r in enumerate(ground_runs)]
+    else:
         with ThreadPoolExecutor(max(1, workers)) as pool:
             for res in pool.map(execute_spec, texts):
                 results.append(res)
                 if progress is not None:
                     progress.update(1)
-    else:
-        from abshape.hierarchy import train_hierarchy
-
-        started: list[float] = []
-
-        def on_level(k: int, level: Any) -> None:
-            started.append(time.perf_counter())
-            if progress is not None and k:
-                progress.update(1)
-
-        hres = train_hierarchy(levels, seeds, workers=workers, on_level=on_level)
-        ends = [*started[1:], time.perf_counter()]
-        for f, begin, end in zip(facts, started, ends, strict=True):
-            f["wall_s"] = end - begin
-        potentials = hres.potentials[-1]
-        assert potentials is not None  # the ground is shaped
-        results = [(run, potentials[i]) for i, run in enumerate(hres.ground)]
-        if progress is not None:
-            progress.update(1)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress.close()
     if facts is not None:
-        quality_note = _level_quality(abstraction, levels, facts, ground, time_limit,
+        assert hres is not None
+        quality_note = _level_quality(abstraction, hres.levels, facts, ground, time_limit,
                                       cfg.end_mode)
-
-    ground_steps = cfg.total_steps * len(seeds)
+    warnings = [] if hres is None else warn_failed_levels(hres, args.abstract_solver)
+    steps_used = [int(r.config.total_steps) for r, _ in results]
     metrics = [run_metrics(run, optimal, config.eval_tolerance) for run, _ in results]
-    summary: dict[str, Any] = {
-        "config": args.config if args.config is not None else PRESETS[MAP_PRESET][0],
-        "experiment": config.name,
-        "curve": curve,
-        "algorithm": cfg.algorithm,
-        "map": config.map,
-        "seeds": seeds,
-        "steps": cfg.total_steps,
-        "optimal_expected_length": optimal,
-        "final_expected_length": float(np.mean([m["final_expected_length"] for m in metrics])),
-        "final_expected_lengths": [m["final_expected_length"] for m in metrics],
-        "episodes_to_optimum": [m["episodes_to_optimum"] for m in metrics],
-        "steps_to_optimum": [m["steps_to_optimum"] for m in metrics],
-        "steps_per_s": ground_steps / wall,
-        "wall_s": wall,
-        "workers": workers,
-        "learner": cfg.to_dict(),
-        "levels": names,
-        "ground": config.ground.to_dict(),
-        "map_file": args.map,
-        "levels_detail": facts,
-    }
+    summary = _summary(args, config, curve, cfg, seeds, names, facts, optimal, metrics, wall,
+                       workers, steps_used)
+    summary.update({"steps_auto": steps_auto, "steps_cap": cap if steps_auto else None,
+                    "steps_used": steps_used, "map_defaults":
+                    None if defaults is None else defaults.to_dict(),
+                    "abstract_solver": args.abstract_solver,
+                    "abstract_levels": [] if hres is None else checks_json(hres),
+                    "warnings": warnings})
     if facts is not None:
         summary["levels_arg"] = str(args.levels)
-        summary["abstract_actions"] = getattr(args, "abstract_actions", "blocks")
+        summary["abstract_actions"] = _actions_of(args, defaults)
         summary["quality_note"] = quality_note
         summary["exact_eval_note"] = exact_note
     if args.out is not None:
@@ -514,28 +612,82 @@ def run(args: argparse.Namespace) -> int:
                 meta["levels_arg"] = str(args.levels)
                 meta["abstract_actions"] = summary["abstract_actions"]
             save_run(out / f"seed-{i:04d}.npz", run_result, meta)
+        if hres is not None:
+            save_level_tables(out, hres, seeds)
         atomic_write_json(out / "train.json", summary)
     if args.json:
         print(json.dumps(summary))
         return 0
+    _print_summary(args, config, curve, cfg, summary, facts, hres, wall, optimal)
+    return 0
+
+
+def _actions_of(args: argparse.Namespace, defaults: Any) -> str:
+    """The abstract levels' actions of ``--levels``: the flag's, else the map's default."""
+    if args.abstract_actions is not None:
+        return str(args.abstract_actions)
+    return "blocks" if defaults is None else str(defaults.actions)
+
+
+def _summary(args: argparse.Namespace, config: Any, curve: str, cfg: Any, seeds: list[int],
+             names: list[str], facts: Any, optimal: float, metrics: list[dict[str, Any]],
+             wall: float, workers: int, steps_used: list[int]) -> dict[str, Any]:
+    """The JSON summary's keys of before issue 21."""
+    return {
+        "config": args.config if args.config is not None else PRESETS[MAP_PRESET][0],
+        "experiment": config.name,
+        "curve": curve,
+        "algorithm": cfg.algorithm,
+        "map": config.map,
+        "seeds": seeds,
+        "steps": max(steps_used),
+        "optimal_expected_length": optimal,
+        "final_expected_length": float(np.mean([m["final_expected_length"] for m in metrics])),
+        "final_expected_lengths": [m["final_expected_length"] for m in metrics],
+        "episodes_to_optimum": [m["episodes_to_optimum"] for m in metrics],
+        "steps_to_optimum": [m["steps_to_optimum"] for m in metrics],
+        "steps_per_s": sum(steps_used) / wall,
+        "wall_s": wall,
+        "workers": workers,
+        "learner": cfg.to_dict(),
+        "levels": names,
+        "ground": config.ground.to_dict(),
+        "map_file": args.map,
+        "levels_detail": facts,
+    }
+
+
+def _print_summary(args: argparse.Namespace, config: Any, curve: str, cfg: Any,
+                   summary: dict[str, Any], facts: Any, hres: Any, wall: float,
+                   optimal: float) -> None:
+    """The human summary."""
+    seeds = summary["seeds"]
+    n = len(seeds)
     reached = [e for e in summary["episodes_to_optimum"] if e is not None]
-    print(f"{config.name}/{curve} ({cfg.algorithm}) on {config.map}: {len(seeds)} seeds x "
-          f"{cfg.total_steps} steps in {wall:.2f} s ({summary['steps_per_s'] / 1e6:.1f}M "
-          "ground steps/s)")
+    used = summary["steps_used"]
+    budget = (f"{min(used)}-{max(used)} steps (--steps auto: until converged, cap "
+              f"{summary['steps_cap']})" if summary["steps_auto"] else f"{cfg.total_steps} steps")
+    print(f"{config.name}/{curve} ({cfg.algorithm}) on {config.map}: {n} seed{'s' * (n != 1)} "
+          f"x {budget} in {wall:.2f} s ({summary['steps_per_s'] / 1e6:.1f}M ground steps/s)")
+    if summary["map_defaults"] is not None:
+        d = summary["map_defaults"]
+        print(f"  settings from the map            room level: {d['reason']}, {d['actions']} "
+              f"actions, {d['abstract_steps']} steps; ground budget {d['ground_steps']}")
     print(f"  levels, from the top             {' -> '.join(summary['levels'])}")
     for f in facts or []:
         q = ("" if f.get("delta") is None else
-             f", δ {f['delta']:.3g}, value loss {f['value_loss']:.3g}")
+             f", δ {f['delta']:.3g}, value loss {f['value_loss']:.3g} "
+             f"(ground γ {config.ground.gamma})")
         print(f"    {f['name']:10s} {f['states']:>8d} states, {f['actions']} actions, time "
               f"limit {f['time_limit']}, {f['steps']} steps, {f['wall_s']:.2f} s{q}")
+    if hres is not None:
+        print_checks(hres)
     print(f"  ground γ, failure, time limit    {config.ground.gamma}, {config.ground.fail_prob}, "
           f"{config.ground.time_limit}")
     print(f"  optimal expected episode length  {optimal:.2f}")
     print(f"  final expected length (mean)     {summary['final_expected_length']:.2f}")
     print(f"  reached the optimum (within {config.eval_tolerance:.0%}): "
-          f"{len(reached)}/{len(seeds)} seeds"
+          f"{len(reached)}/{n} seed{'s' * (n != 1)}"
           + (f", median {int(np.median(reached))} episodes" if reached else ""))
     if args.out is not None:
-        print(f"  runs saved in {args.out}")
-    return 0
-
+        print(f"  runs saved in {args.out} (abstract levels' tables in {args.out}/levels)")

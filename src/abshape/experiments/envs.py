@@ -83,9 +83,8 @@ TOY_TEXT_IDS: tuple[str, ...] = ("FrozenLake-v1", "FrozenLake8x8-v1", "Taxi-v4",
                                  "CliffWalkingSlippery-v1")
 """Gymnasium's toy-text ids whose env publishes its model (``env.unwrapped.P``)."""
 
-SUPPORTED = ("toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1), abshape "
-             "(abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. "
-             "MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])")
+SUPPORTED = (f"toy-text ({', '.join(TOY_TEXT_IDS)}), abshape ({', '.join(ABSHAPE_IDS)}) "
+             "and MiniGrid layouts (MiniGrid-*, e.g. MiniGrid-DoorKey-8x8-v0; abshape[minigrid])")
 """The supported families, as error messages name them."""
 
 DEFAULT_TIME_LIMIT = 200
@@ -353,8 +352,8 @@ MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
                                "install abshape[minigrid] (pip install 'abshape[minigrid]')"
                                ) from None
     if env_id not in gym.registry:
-        raise AbshapeError(f"unknown env id {env_id!r}{did_you_mean(env_id, _registered_ids())}"
-                           f"; supported are {SUPPORTED}")
+        raise AbshapeError(f"unknown env id {env_id!r}; supported are {SUPPORTED}"
+                           f"{did_you_mean(env_id, _registered_ids())}")
     if goal_reward is not None and not _is_minigrid_id(env_id):
         raise AbshapeError(f"--goal-reward is for MiniGrid ids; {env_id}'s rewards are its own")
     goal_reward = parse_goal_reward(goal_reward)
@@ -621,8 +620,8 @@ def _room_labels(model: EnvModel) -> IntArray:
     from abshape.abstraction import find_rooms
 
     if model.grid is None or model.cell_of_state is None:
-        raise AbshapeError(f"rooms need walls; {model.env_id} has none to find rooms in: use "
-                           "--abstraction quadrants or a partition FILE")
+        raise AbshapeError(f"rooms are found from wall cells; {model.env_id}'s model has no grid "
+                           "with wall cells: use --abstraction quadrants or a partition FILE")
     grid = model.grid
     if model.family == "abshape":
         cell_labels = np.asarray(grid.cell_region, dtype=np.int64)  # the paper's rooms
@@ -856,7 +855,8 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
             f"{model.env_id}'s goal reward{when} (min {float(r_goal.min()):.3g}) is below the "
             f"potential before the goal (max Φ {float(phi[src[goal]].max()):.3g}): the last "
             f"step into the goal is shaped to {checks_min:.3g} < 0, so reaching the goal is "
-            "punished; use --potential-scale auto (the default)")
+            + ("punished; use --potential-scale auto (the default)" if r_goal.min() > 0 else
+               "punished; a goal reward <= 0 is a cost no --potential-scale changes"))
     return ModelChecks(n_fail, fail_phi, float(r_goal.min()) if goal.any() else math.nan,
                        float(phi[src[goal]].max()) if goal.any() else math.nan, checks_min,
                        tuple(out))

@@ -245,6 +245,20 @@ class ScalingSettings:
             return max(self.abstract_min_steps, self.abstract_steps_per_pair * blocks * blocks)
         return max(self.abstract_min_steps, self.neighbour_steps_per_pair * blocks * actions)
 
+    def abstract_time_limit(self, hops: int, actions: int) -> int:
+        """The time limit of an abstract level of ``actions`` actions, ``hops`` from its goal.
+
+        ``max(abstract_min_time_limit, hops * max(hops_factor, actions // actions_per_move))``:
+        room to try about half of the actions in each block on the way.
+
+        Example:
+            >>> s = ScalingSettings()
+            >>> s.abstract_time_limit(2, 4), s.abstract_time_limit(18, 400)
+            (30, 3600)
+        """
+        per_hop = max(self.hops_factor, int(actions) // self.actions_per_move)
+        return max(self.abstract_min_time_limit, int(hops) * per_hop)
+
     def n_evals(self, cells: int) -> int:
         """Exact evaluations of a ground run on a map of ``cells`` cells."""
         return self.evals if cells <= self.large_cells else self.evals_large
@@ -464,8 +478,7 @@ def make_spec(settings: ScalingSettings, facts: MapFacts, curve: str, seed: int)
         return facts.neighbour_actions[k] if neighbours else facts.blocks[k]
 
     def level(k: int) -> tuple[LevelSpec, int]:
-        per_hop = max(s.hops_factor, n_actions(k) // s.actions_per_move)
-        limit = max(s.abstract_min_time_limit, facts.hops[k] * per_hop)
+        limit = s.abstract_time_limit(facts.hops[k], n_actions(k))
         return LevelSpec(s.abstract_fail_prob, s.abstract_gamma, limit), limit
 
     def learner(k: int, algorithm: str, epsilon: float, used: bool = True) -> TabularConfig:

@@ -8,6 +8,7 @@ the values of the level above through its mapping, with the same result records.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -24,6 +25,15 @@ from abshape.agents.registry import learner_spec
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, FloatArray, available_cores, check_seed
 from abshape.core import derive_seed as _derive_seed
+from abshape.hierarchy.checks import (
+    ABSTRACT_SOLVERS,
+    AbstractSolver,
+    LevelCheck,
+    check_run,
+    exact_level,
+    exact_run,
+    retrain_budgets,
+)
 from abshape.mdp import TabularMDP, value_iteration
 from abshape.shaping import TabularMapping
 
@@ -84,12 +94,19 @@ class HierarchyResult:
         seeds: the user's seeds, one per run.
         runs: ``runs[k][i]`` is the result of level k for seed i.
         potentials: per level, the (n_seeds, S_k) potentials used, or None (top level).
+        checks: per level, its runs judged against its exact model, one
+            :class:`~abshape.hierarchy.checks.LevelCheck` per seed
+            (:mod:`abshape.hierarchy.checks`); None for the ground and for a level without a
+            model or with an env.
+        abstract_solver: how the abstract levels' values were obtained.
     """
 
     levels: tuple[Level, ...]
     seeds: tuple[int, ...]
     runs: tuple[tuple[RunResult, ...], ...]
     potentials: tuple[FloatArray | None, ...]
+    checks: tuple[tuple[LevelCheck, ...] | None, ...] = ()
+    abstract_solver: str = "learn"
 
     @property
     def ground(self) -> tuple[RunResult, ...]:
@@ -205,13 +222,69 @@ def _train_env_level(level: Level, seeds: Sequence[int], potentials: Sequence[Fl
         eval_time_limit=e.eval_time_limit, skip_render=e.skip_render)
 
 
-def _values_above(level: Level, above: Level, runs_above: Sequence[RunResult]) -> FloatArray:
-    """Per-seed V of the level above, shape (n_seeds, S_above)."""
+def _values_above(level: Level, above: Level, tables_above: Sequence[FloatArray]) -> FloatArray:
+    """Per-seed V of the level above, shape (n_seeds, S_above).
+
+    ``tables_above``: per seed, the table the level above passes down (its passive table, or
+    Q* where its check replaced it).
+    """
     if level.potential_source == "exact":
         assert above.mdp is not None  # checked by validate_levels
         v = value_iteration(above.mdp).values
-        return np.tile(v, (len(runs_above), 1))
-    return np.stack([run.q_passive.max(axis=1) for run in runs_above])
+        return np.tile(v, (len(tables_above), 1))
+    return np.stack([np.asarray(q).max(axis=1) for q in tables_above])
+
+
+def _train_level(level: Level, config: TabularConfig, level_seeds: Sequence[int],
+                 pots: FloatArray | None, workers: int | None) -> tuple[RunResult, ...]:
+    """The runs of a level with a model, one per seed (``pots``: per-seed potentials)."""
+    mdp = level.mdp
+    assert mdp is not None  # checked by validate_levels
+    if pots is None:
+        return tuple(train_tabular(mdp, config, level_seeds, workers=workers))
+
+    def one(i: int) -> RunResult:
+        return train_tabular(mdp, config, [level_seeds[i]], potential=pots[i], workers=1)[0]
+
+    n_threads = max(1, min(len(level_seeds), workers or available_cores()))
+    with ThreadPoolExecutor(n_threads) as pool:
+        return tuple(pool.map(one, range(len(level_seeds))))
+
+
+def _check_level(level: Level, seeds: Sequence[int], level_seeds: Sequence[int],
+                 runs: tuple[RunResult, ...], pots: FloatArray | None, solver: str,
+                 workers: int | None
+                 ) -> tuple[tuple[RunResult, ...], tuple[LevelCheck, ...], list[FloatArray]]:
+    """Judge an abstract level's runs; under ``auto``, retrain or replace the failed ones.
+
+    Returns the runs (retrained ones in place), the checks and, per seed, the table the level
+    passes down (Q* where replaced).
+    """
+    mdp = level.mdp
+    assert mdp is not None
+    exact = exact_level(mdp, level.config.time_limit)
+    if solver == "exact":
+        checks = tuple(check_run(level.name, s, r, exact, mdp, "exact (not trained)")
+                       for s, r in zip(seeds, runs, strict=True))
+        return runs, checks, [exact.q] * len(runs)
+    out = list(runs)
+    checks_l = [check_run(level.name, s, r, exact, mdp) for s, r in zip(seeds, runs, strict=True)]
+    if solver == "auto":
+        for cfg in retrain_budgets(level.config):
+            failed = [i for i, c in enumerate(checks_l) if not c.learnt]
+            if not failed:
+                break
+            sub = None if pots is None else pots[failed]
+            again = _train_level(level, cfg, [level_seeds[i] for i in failed], sub, workers)
+            for i, run in zip(failed, again, strict=True):
+                out[i] = run
+                checks_l[i] = check_run(level.name, seeds[i], run, exact, mdp,
+                                        f"retrained: {cfg.total_steps} steps")
+        for i, c in enumerate(checks_l):
+            if not c.learnt:
+                checks_l[i] = dataclasses.replace(c, action="exact values")
+    tables = [exact.q if c.replaced else r.q_passive for c, r in zip(checks_l, out, strict=True)]
+    return tuple(out), tuple(checks_l), tables
 
 
 def train_hierarchy(
@@ -219,8 +292,13 @@ def train_hierarchy(
     seeds: Sequence[int],
     workers: int | None = None,
     on_level: Callable[[int, Level], None] | None = None,
+    abstract_solver: AbstractSolver = "learn",
 ) -> HierarchyResult:
     """Train every level top-down, each shaped by the values of the level above.
+
+    Every abstract level with a model is checked against it after training
+    (:mod:`abshape.hierarchy.checks`: learnt vs exact V(start), the greedy policy's exact
+    success); ``abstract_solver`` says what is done with a level that did not learn.
 
     Args:
         levels: most abstract first; each but the first has a mapping to the one before it.
@@ -228,6 +306,10 @@ def train_hierarchy(
         workers: threads for the seeds (the kernels release the GIL), processes for a level
             with an env (the generic path holds it); default: all cores.
         on_level: called with (k, level) before level k is trained (progress reporting).
+        abstract_solver: ``"learn"`` (the paper's method, the default: checks reported only),
+            ``"auto"`` (a failed run is retrained with a larger budget, then replaced by the
+            exact values) or ``"exact"`` (the abstract levels are solved by value iteration,
+            not trained).
 
     Returns:
         The :class:`HierarchyResult`.
@@ -239,6 +321,9 @@ def train_hierarchy(
     """
     if isinstance(seeds, int | np.integer):
         raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. [{int(seeds)}]")
+    if abstract_solver not in ABSTRACT_SOLVERS:
+        raise AbshapeError(f"abstract_solver is {abstract_solver!r}; use one of "
+                           f"{', '.join(ABSTRACT_SOLVERS)}")
     seeds = tuple(check_seed(s) for s in seeds)
     if not seeds:
         raise AbshapeError("give at least one seed")
@@ -250,39 +335,42 @@ def train_hierarchy(
     check_hierarchy_memory(levels, len(seeds), workers)
     runs: list[tuple[RunResult, ...]] = []
     potentials: list[FloatArray | None] = []
+    checks: list[tuple[LevelCheck, ...] | None] = []
+    tables: list[FloatArray] = []  # what the level just trained passes down, per seed
+    last = len(levels) - 1
     for k, level in enumerate(levels):
         if on_level is not None:
             on_level(k, level)
         level_seeds = [derive_seed(s, k) for s in seeds]
-        if k == 0:
-            potentials.append(None)
-            if level.env is not None:
-                runs.append(_train_env_level(level, level_seeds, [None] * len(seeds), workers))
-                continue
-            assert level.mdp is not None  # checked by validate_levels
-            runs.append(tuple(train_tabular(level.mdp, level.config, level_seeds,
-                                            workers=workers)))
-            continue
-        phi = level.mapping
-        assert phi is not None  # checked by validate_levels
-        values = _values_above(level, levels[k - 1], runs[k - 1])
-        pots = np.stack([phi.potential(v) for v in values])
-        if level.failure_states:
-            pots[:, list(level.failure_states)] = 0.0
+        pots = None
+        if k > 0:
+            phi = level.mapping
+            assert phi is not None  # checked by validate_levels
+            values = _values_above(level, levels[k - 1], tables)
+            pots = np.stack([phi.potential(v) for v in values])
+            if level.failure_states:
+                pots[:, list(level.failure_states)] = 0.0
         potentials.append(pots)
         if level.env is not None:
-            runs.append(_train_env_level(level, level_seeds, list(pots), workers))
+            runs.append(_train_env_level(level, level_seeds, [None] * len(seeds)
+                                         if pots is None else list(pots), workers))
+            checks.append(None)
+            tables = [r.q_passive for r in runs[-1]]
             continue
-        ground = level.mdp
-        assert ground is not None  # checked by validate_levels
-
-        def one(i: int, level: Level = level, pots: FloatArray = pots,
-                level_seeds: list[int] = level_seeds, ground: TabularMDP = ground) -> RunResult:
-            return train_tabular(ground, level.config, [level_seeds[i]],
-                                 potential=pots[i], workers=1)[0]
-
-        n_threads = max(1, min(len(seeds), workers or available_cores()))
-        with ThreadPoolExecutor(n_threads) as pool:
-            runs.append(tuple(pool.map(one, range(len(seeds)))))
-    return HierarchyResult(tuple(levels), seeds, tuple(runs), tuple(potentials))
+        checked = k < last and level.mdp is not None
+        if checked and abstract_solver == "exact":
+            exact_q = value_iteration(level.mdp).q_values  # type: ignore[arg-type]
+            level_runs = tuple(exact_run(s, level.config, exact_q) for s in level_seeds)
+        else:
+            level_runs = _train_level(level, level.config, level_seeds, pots, workers)
+        if checked:
+            level_runs, level_checks, tables = _check_level(
+                level, seeds, level_seeds, level_runs, pots, abstract_solver, workers)
+            checks.append(level_checks)
+        else:
+            checks.append(None)
+            tables = [r.q_passive for r in level_runs]
+        runs.append(level_runs)
+    return HierarchyResult(tuple(levels), seeds, tuple(runs), tuple(potentials), tuple(checks),
+                           abstract_solver)
 
