@@ -157,9 +157,12 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
               end="\n" if args.json else "")
         return 0
+    said = _before_the_run(plan, args.json)
     result = train_on_env(plan)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        d = result.to_dict()
+        d["warnings"] = [*d["warnings"], *said]
+        print(json.dumps(d))
         return 0
     r = result
     reached = [s for s in r.steps_to_90pct_success if s is not None]
@@ -182,6 +185,34 @@ def run(args: argparse.Namespace) -> int:
               f"is below 0.9): {len(near)}/{_count(len(r.seeds), 'seed')}"
               + (f", from step {min(near)} to {max(near)}" if near else ""), file=out)
     return 0
+
+
+def _before_the_run(plan: Any, quiet: bool) -> list[str]:
+    """Say the learner's known traps before training (on stderr); return the warnings.
+
+    Delayed Q: :func:`abshape.agents.traps.delayed_q_traps` (its budget and resolution
+    against m, ε1, γ and the model's size). SB3: the first line says whether the run is shaped
+    (and, below it, a progress bar over its evaluations).
+    """
+    from abshape.agents.traps import delayed_q_traps
+    from abshape.experiments.envs import _tabular_configs  # the run's own learner
+    from abshape.mdp import value_iteration
+
+    said: list[str] = []
+    if plan.learner == "delayed_q":
+        mdp = plan.model.mdp  # built with the run's γ
+        v = value_iteration(mdp).values
+        said = delayed_q_traps(mdp.n_states, mdp.n_actions, _tabular_configs(plan)[1],
+                               plan.gamma, float(mdp.initial @ v))
+    for line in said:
+        print(f"abshape env: warning: {line}", file=sys.stderr)
+    if plan.learner.startswith("sb3-") and not quiet:
+        how = (f"shaped by PotentialShaping (Φ from {plan.abstraction.name}, "
+               f"{plan.abstraction.n_blocks} blocks)" if plan.shaped
+               else "unshaped (--no-shaping: the plain env)")
+        print(f"abshape env: {plan.learner} on {plan.model.env_id}, {how}; "
+              f"{len(plan.seeds)} x {plan.steps} steps", file=sys.stderr)
+    return said
 
 
 def _count(n: int, noun: str) -> str:

@@ -557,6 +557,7 @@ def run(args: argparse.Namespace) -> int:
     if not tabular:
         _check_memory(None, ground, cfg, len(seeds), workers)
     optimal = optimal_expected_length(ground, time_limit)
+    traps = _say_traps(ground, cfg)
     progress = None
     if not args.json:
         progress = progress_bar(len(names) if tabular else len(seeds), f"train {curve}",
@@ -587,7 +588,7 @@ def run(args: argparse.Namespace) -> int:
         assert hres is not None
         quality_note = _level_quality(abstraction, hres.levels, facts, ground, time_limit,
                                       cfg.end_mode)
-    warnings = [] if hres is None else warn_failed_levels(hres, args.abstract_solver)
+    warnings = [*traps, *([] if hres is None else warn_failed_levels(hres, args.abstract_solver))]
     steps_used = [int(r.config.total_steps) for r, _ in results]
     metrics = [run_metrics(run, optimal, config.eval_tolerance) for run, _ in results]
     summary = _summary(args, config, curve, cfg, seeds, names, facts, optimal, metrics, wall,
@@ -620,6 +621,27 @@ def run(args: argparse.Namespace) -> int:
         return 0
     _print_summary(args, config, curve, cfg, summary, facts, hres, wall, optimal)
     return 0
+
+
+def _say_traps(ground: Any, cfg: Any) -> list[str]:
+    """The learner's known traps, said on stderr before training.
+
+    Delayed Q's budget and resolution (:func:`abshape.agents.traps.delayed_q_traps`).
+    """
+    import sys
+
+    from abshape.agents.config import TabularConfig
+    from abshape.agents.traps import delayed_q_traps
+    from abshape.mdp import value_iteration
+
+    if not isinstance(cfg, TabularConfig) or cfg.algorithm != "delayed_q":
+        return []
+    v = value_iteration(ground).values
+    said = delayed_q_traps(ground.n_states, ground.n_actions, cfg, ground.gamma,
+                           float(ground.initial @ v))
+    for line in said:
+        print(f"abshape train: warning: {line}", file=sys.stderr)
+    return said
 
 
 def _actions_of(args: argparse.Namespace, defaults: Any) -> str:

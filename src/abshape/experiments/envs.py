@@ -1468,6 +1468,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from abshape.core import progress_bar
     from abshape.envs.features import IndexFeatures
     from abshape.shaping import PotentialShaping
 
@@ -1518,10 +1519,9 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
         spent = [0.0]
 
         class Evaluations(BaseCallback):
-            def __init__(self, curve: list[float], spent: list[float]) -> None:
+            def __init__(self, curve: list[float], spent: list[float], bar: Any) -> None:
                 super().__init__()
-                self.curve = curve
-                self.spent = spent
+                self.curve, self.spent, self.bar = curve, spent, bar
 
             def _on_step(self) -> bool:
                 # a step of n envs may pass several points: each gets the policy of now
@@ -1530,6 +1530,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                     t = time.perf_counter()
                     c.append(evaluate(self.model))
                     self.spent[0] += time.perf_counter() - t
+                    self.bar.update(1)
                 return True
 
         schedule: dict[str, Any] = dict(sb3_train_schedule(plan.learner[4:], plan.sb3_envs,
@@ -1546,13 +1547,15 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                         policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu",
                         verbose=0, **schedule)
         agent.set_logger(silent_sb3_logger())
+        bar = progress_bar(len(points), f"{plan.learner} seed {seed}", "eval", leave=False)
         t0 = time.perf_counter()
         curve.append(evaluate(agent))
         spent[0] = time.perf_counter() - t0
-        agent.learn(total_timesteps=plan.steps, callback=Evaluations(curve, spent))
+        agent.learn(total_timesteps=plan.steps, callback=Evaluations(curve, spent, bar))
         total = time.perf_counter() - t0
         while len(curve) < len(points):  # PPO collects whole rollouts: evaluate what is left
             curve.append(evaluate(agent))
+        bar.close()
         curves.append(curve)
         eval_s += spent[0]
         train_s += total - spent[0]
