@@ -4,6 +4,7 @@ import dataclasses
 import json
 
 import numpy as np
+
 from abshape.agents.results import RunResult
 from abshape.cli import main
 from abshape.envs.generate import generate_rooms_map

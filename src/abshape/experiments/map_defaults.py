@@ -146,7 +146,8 @@ def map_defaults(grid: GridMap) -> MapDefaults:
     else:
         domain = DOMAIN if actions == "blocks" else DOMAIN_NB
     return MapDefaults(
-        rooms=blocks, abstraction="regions" if a.rooms == "regions" else "rooms", reason=reason, domain=domain, actions=actions,
+        rooms=blocks, abstraction="regions" if a.rooms == "regions" else "rooms",
+        reason=reason, domain=domain, actions=actions,
         hops=int(hops), time_limit=ground_time_limit(grid),
         ground_steps=SETTINGS.ground_steps(blocks),
         abstract_steps=SETTINGS.abstract_steps(blocks,
