@@ -21,7 +21,8 @@ def run(capsys, *argv):
 
 
 def test_json_against_the_analysis(capsys):
-    status, out, _ = run(capsys, "abstract", "rooms8", "--levels", "2", "--json")
+    status, out, _ = run(capsys, "abstract", "rooms8", "--levels", "2", "--gamma", "0.95",
+                         "--json")
     assert status == 0
     d = json.loads(out)
     assert [lv["name"] for lv in d["levels"]] == ["rooms", "groups1"]
@@ -31,7 +32,7 @@ def test_json_against_the_analysis(capsys):
         assert (lv["blocks"], lv["delta"], lv["value_loss"]) == (q.blocks, q.delta, q.value_loss)
     # the rooms level with the map's own regions is analyze's room abstraction
     status, out, _ = run(capsys, "abstract", "rooms8", "--levels", "1", "--rooms", "regions",
-                         "--json")
+                         "--gamma", "0.95", "--json")
     lv = json.loads(out)["levels"][0]
     r = analyze_map("rooms8")
     assert (lv["blocks"], lv["delta"], lv["value_loss"]) == (8, r.delta, r.value_loss)

@@ -79,3 +79,19 @@ def test_a_room_level_that_learns_nothing_is_said_and_replaced(tmp_path, capsys)
     assert out["abstract_solver"] == "auto" and out["warnings"]
     saved = np.load(tmp_path / "o" / "levels" / "rooms" / "seed-0000.npz", allow_pickle=False)
     assert saved["q_passive"].shape == (4, 4)
+
+
+def test_abstract_and_train_report_one_delta_and_loss_by_default(tmp_path, capsys):
+    """One default for both (ground γ 0.99, the map's time limit), and both show γ."""
+    path = tmp_path / "maze.txt"
+    path.write_text(generate_rooms_map(3, 2, 5, "random", seed=1).to_text())
+    assert main(["abstract", str(path), "--levels", "1", "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert main(["train", "--map", str(path), "--levels", "1", "--seeds", "1", "--steps",
+                 "2000", "--json"]) == 0
+    t = json.loads(capsys.readouterr().out)
+    assert a["gamma"] == t["ground"]["gamma"] == 0.99
+    assert a["time_limit"] == t["ground"]["time_limit"]
+    top = t["levels_detail"][0]
+    assert (top["delta"], top["value_loss"]) == (a["levels"][0]["delta"],
+                                                 a["levels"][0]["value_loss"])

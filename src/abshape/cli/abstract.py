@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="rooms found from the walls (auto, default) or the map's own regions")
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write FILE (the map, rooms as regions) and FILE.levels.json")
-    p.add_argument("--gamma", type=float, default=0.95, help="ground discount (default 0.95)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="ground discount (default 0.99, that of 'abshape train --map FILE')")
     p.add_argument("--fail-prob", type=float, default=0.05,
                    help="ground failure probability (default 0.05)")
     p.add_argument("--abstract-gamma", type=float, default=0.9,
@@ -46,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="failure probability of every abstract level (default 0.1)")
     limit = p.add_mutually_exclusive_group()
     limit.add_argument("--time-limit", type=int, default=None,
-                       help="mean time limit T of the biased MDP (default: the map's, else 100)")
+                       help="mean time limit T of the biased MDP (default: 'abshape train --map "
+                            "FILE''s: the map's time_limit: header, else max(100, 3 x the moves "
+                            "from the start to the goal))")
     limit.add_argument("--no-time-limit", action="store_true",
                        help="no truncation in the biased MDP (then the loss is 0)")
     p.add_argument("--end-mode", choices=("kept", "zeroed"), default="kept",
@@ -70,6 +73,10 @@ def _check(args: argparse.Namespace) -> None:
     from abshape.abstraction import parse_levels
 
     parse_levels(args.levels)
+    if args.gamma is None:  # one default with train --map (abshape.experiments.map_defaults)
+        from abshape.experiments.map_defaults import SETTINGS
+
+        args.gamma = SETTINGS.ground_gamma
     for name in ("gamma", "abstract_gamma"):
         value = getattr(args, name)
         if not 0.0 <= value < 1.0:
@@ -92,15 +99,15 @@ def abstract_summary(args: argparse.Namespace) -> dict[str, Any]:
     """Build the hierarchy, its quality and (with ``--out``) its files; the JSON-ready summary."""
     from abshape.abstraction import load_abstraction, write_abstraction
     from abshape.analysis.levels import analyze_levels
-    from abshape.analysis.maps import map_time_limit
     from abshape.envs.rooms import MAX_BLOCKS, check_block_actions
+    from abshape.experiments.map_defaults import ground_time_limit
 
     _check(args)
     actions = check_block_actions(getattr(args, "abstract_actions", "blocks"))
     a = load_abstraction(args.map, args.levels, args.rooms)
     grid = a.grid
     limit = (None if args.no_time_limit else
-             args.time_limit if args.time_limit is not None else map_time_limit(grid))
+             args.time_limit if args.time_limit is not None else ground_time_limit(grid))
     note = None
     if args.no_quality:
         note = "skipped (--no-quality)"
@@ -123,6 +130,7 @@ def abstract_summary(args: argparse.Namespace) -> dict[str, Any]:
         q["actions"] = a.n_actions(k, actions)
     out: dict[str, Any] = {
         "map": grid.name, "cells": grid.n_cells, "rooms": a.rooms, "time_limit": limit,
+        "gamma": args.gamma, "fail_prob": args.fail_prob, "abstract_gamma": args.abstract_gamma,
         "end_mode": args.end_mode, "model": args.model, "abstract_actions": actions,
         "levels": quality, "quality_note": note, "files": None,
     }
@@ -143,7 +151,9 @@ def cmd_abstract(args: argparse.Namespace) -> int:
         return 0
     print(f"{out['map']}: {out['cells']} cells, {len(out['levels'])} abstract level(s), rooms "
           f"{'from the walls' if out['rooms'] == 'auto' else 'from the regions'}"
-          + ("" if out["time_limit"] is None else f", biased time limit {out['time_limit']}"))
+          + ("" if out["time_limit"] is None else f", biased time limit {out['time_limit']}")
+          + f"; ground γ {out['gamma']}, failure {out['fail_prob']}, abstract γ "
+            f"{out['abstract_gamma']}")
     print(f"  {'level':10s} {'blocks':>7s} {'actions':>7s} {'Assm. 4':>8s} {'delta':>10s} "
           f"{'value loss':>11s}")
     for q in out["levels"]:

@@ -69,10 +69,12 @@ def register(sub: Any) -> None:
                         "'{\"map_name\": \"8x8\"}'")
     p.add_argument("--layout-seed", type=int_at_least(0, "--layout-seed"), default=None,
                    help="MiniGrid: the seed of the layout (default 0)")
-    p.add_argument("--abstraction", metavar="rooms|quadrants|FILE", default=None,
+    p.add_argument("--abstraction", metavar="auto|rooms|quadrants|FILE", default="auto",
                    help="rooms (from the walls), quadrants (of the grid; Taxi: taxi quadrant x "
                         "passenger), or a file with one block per state (JSON list or "
-                        "integers); default rooms where the env has walls, else quadrants")
+                        "integers); auto (default): rooms where their potential carries "
+                        "direction (takes two values or more off the goal), else quadrants; "
+                        "the choice and its reason are printed")
     p.add_argument("--abstract-model", choices=ABSTRACT_MODELS, default="neighbours",
                    help="the abstraction's abstract MDP: neighbours (default; 'go to a "
                         "neighbouring block', failure 0.1) or induced (induced from the ground "
@@ -152,16 +154,18 @@ def run(args: argparse.Namespace) -> int:
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
         abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
         sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs)
+    choice = _say_choice(plan, args)
     if args.analyze_only:
         report = env_checks(plan)
-        print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
-              end="\n" if args.json else "")
+        print(json.dumps({**report.to_dict(), "abstraction_choice": choice}, allow_nan=False)
+              if args.json else report.to_text(), end="\n" if args.json else "")
         return 0
     said = _before_the_run(plan, args.json)
     result = train_on_env(plan)
     if args.json:
         d = result.to_dict()
         d["warnings"] = [*d["warnings"], *said]
+        d["abstraction_choice"] = choice
         print(json.dumps(d))
         return 0
     r = result
@@ -185,6 +189,18 @@ def run(args: argparse.Namespace) -> int:
               f"is below 0.9): {len(near)}/{_count(len(r.seeds), 'seed')}"
               + (f", from step {min(near)} to {max(near)}" if near else ""), file=out)
     return 0
+
+
+def _say_choice(plan: Any, args: argparse.Namespace) -> dict[str, Any] | None:
+    """``--abstraction auto``: say which abstraction was chosen and why (stderr, JSON)."""
+    if args.abstraction != "auto":
+        return None
+    from abshape.experiments.abstraction_choice import choose_abstraction
+
+    c = choose_abstraction(plan.model)
+    if not args.json:
+        print(f"abshape env: abstraction auto: {c.name} ({c.reason})", file=sys.stderr)
+    return {"chosen": c.name, "reason": c.reason, "blocks": c.blocks}
 
 
 def _before_the_run(plan: Any, quiet: bool) -> list[str]:

@@ -73,7 +73,7 @@ from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, va
 LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
 """The learners of ``abshape env``."""
 
-ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants")
+ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants", "blocks", "auto")
 """The built-in abstractions (besides a partition FILE)."""
 
 ABSHAPE_IDS: tuple[str, ...] = ("abshape/Rooms4-v0", "abshape/Rooms8-v0")
@@ -671,11 +671,12 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
     except json.JSONDecodeError:
         values = text.split()
     try:
-        lab = np.array([int(v) for v in values], dtype=np.int64)  # type: ignore[union-attr]
+        lab = np.array([int(v) if not isinstance(v, float) or v.is_integer() else None
+                        for v in values], dtype=np.int64)  # type: ignore[union-attr]
     except (TypeError, ValueError):
         raise AbshapeError(f"--abstraction {path!r}: a partition file holds one integer block "
                            "per state (a JSON list, {\"labels\": [...]}, or whitespace-separated"
-                           " integers)") from None
+                           " integers; no fractions)") from None
     S = model.mdp.n_states
     if lab.shape != (S,):
         raise AbshapeError(f"--abstraction {path!r} has {lab.size} labels, but {model.env_id} "
@@ -743,6 +744,10 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
         labels = _quadrant_labels(model)
     elif spec == "rooms":
         labels = _room_labels(model)
+    elif spec == "blocks":  # squares sized to the grid (abstraction_choice)
+        from abshape.experiments.abstraction_choice import grid_block_labels
+
+        labels = grid_block_labels(model)
     elif os.path.exists(spec):
         labels = _file_labels(model, spec)
     else:
@@ -764,7 +769,8 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
             amdp = partition_abstract_mdp(model.mdp, labels, ABSTRACT_FAIL_PROB, ABSTRACT_GAMMA,
                                           goals=model.goal_states)
     except AbshapeError as err:
-        raise AbshapeError(f"--abstraction {spec}: {err}") from None
+        raise AbshapeError(f"--abstraction {spec}: "  # the library's flag is no CLI option
+                           + str(err).replace(", or pass allow_goal_mismatch=True", "")) from None
     if scale != 1.0:
         amdp = TabularMDP(amdp.n_states, amdp.n_actions, amdp.ptr, amdp.next_state, amdp.prob,
                           amdp.reward * scale, amdp.terminated, amdp.initial, amdp.gamma,
@@ -1286,8 +1292,10 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         raise AbshapeError(f"--learner delayed_q assumes rewards in [0, 1]; {env_id}'s span "
                            f"[{model.mdp.reward.min():g}, {model.mdp.reward.max():g}]: use "
                            "another learner")
-    if abstraction is None:
-        abstraction = "rooms" if model.grid is not None else "quadrants"
+    if abstraction is None or abstraction == "auto":  # the one choice: abstraction_choice
+        from abshape.experiments.abstraction_choice import default_abstraction
+
+        abstraction = default_abstraction(model, abstraction)
     if abstract_model == "induced":
         scale = 1.0  # the induced model pays the ground's own rewards
     abst = build_abstraction(model, abstraction, scale, abstract_model)

@@ -57,7 +57,9 @@ def block_actions(blocks: int) -> str:
 
 
 def ground_time_limit(grid: GridMap) -> int:
-    """The map's ``time_limit:`` header, else ``max(100, 3 · start-goal moves)``.
+    """The ground's time limit: the map's header, else ``max(100, 3 · start-goal moves)``.
+
+    100 where no goal can be reached (the callers refuse such a map).
 
     Example:
         >>> from abshape.envs.maps import load_map
@@ -69,9 +71,8 @@ def ground_time_limit(grid: GridMap) -> int:
     if grid.time_limit is not None:
         return int(grid.time_limit)
     d = goal_distance(grid)
-    if d == float("inf"):
-        raise AbshapeError(f"map {grid.name!r}: no goal cell can be reached from the start; "
-                           "check the map's walls and its 'goal:' header")
+    if d == float("inf"):  # no goal to reach: the callers say so
+        return DEFAULT_TIME_LIMIT
     return max(DEFAULT_TIME_LIMIT, SETTINGS.hops_factor * int(d))
 
 
