@@ -70,10 +70,12 @@ def register(sub: Any) -> None:
                         "'{\"map_name\": \"8x8\"}'")
     p.add_argument("--layout-seed", type=int_at_least(0, "--layout-seed"), default=None,
                    help="MiniGrid: the seed of the layout (default 0)")
-    p.add_argument("--abstraction", metavar="rooms|quadrants|FILE", default=None,
+    p.add_argument("--abstraction", metavar="auto|rooms|quadrants|FILE", default="auto",
                    help="rooms (from the walls), quadrants (of the grid; Taxi: taxi quadrant x "
                         "passenger), or a file with one block per state (JSON list or "
-                        "integers); default rooms where the env has walls, else quadrants")
+                        "integers); auto (default): rooms where their potential carries "
+                        "direction (takes two values or more off the goal), else quadrants; "
+                        "the choice and its reason are printed")
     p.add_argument("--abstract-model", choices=ABSTRACT_MODELS, default="neighbours",
                    help="the abstraction's abstract MDP: neighbours (default; 'go to a "
                         "neighbouring block', failure 0.1) or induced (induced from the ground "
@@ -154,14 +156,19 @@ def run(args: argparse.Namespace) -> int:
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
         abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
         sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs)
+    choice = _say_choice(plan, args)
     if args.analyze_only:
         report = env_checks(plan)
-        print(json.dumps(report.to_dict(), allow_nan=False) if args.json else report.to_text(),
-              end="\n" if args.json else "")
+        print(json.dumps({**report.to_dict(), "abstraction_choice": choice}, allow_nan=False)
+              if args.json else report.to_text(), end="\n" if args.json else "")
         return 0
+    said = _before_the_run(plan, args.json)
     result = train_on_env(plan)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        d = result.to_dict()
+        d["warnings"] = [*d["warnings"], *said]
+        d["abstraction_choice"] = choice
+        print(json.dumps(d))
         return 0
     r = result
     reached = [s for s in r.steps_to_90pct_success if s is not None]
@@ -169,13 +176,68 @@ def run(args: argparse.Namespace) -> int:
     print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}, abstraction "
           f"{r.abstraction} ({r.abstract_states} blocks"
           f"{', induced model' if r.abstract_model == 'induced' else ''}): "
-          f"{len(r.seeds)} seeds x {r.steps} "
+          f"{_count(len(r.seeds), 'seed')} x {r.steps} "
           f"steps in {r.wall_s:.2f} s ({_rate(r.steps_per_s)})", file=out)
     print(f"  success within {r.time_limit} steps (greedy, exact)  {r.success_rate:.3f} "
           f"(per seed {', '.join(f'{x:.3f}' for x in r.success_rate_per_seed)})", file=out)
     if r.optimal_success_rate is not None:
         print(f"  optimal success within {r.time_limit} steps      {r.optimal_success_rate:.3f}",
               file=out)
-    print(f"  stays >= 90% success: {len(reached)}/{len(r.seeds)} seeds"
+    print(f"  stays >= 90% success: {len(reached)}/{_count(len(r.seeds), 'seed')}"
           + (f", from step {min(reached)} to {max(reached)}" if reached else ""), file=out)
+    if r.optimal_success_rate is not None and r.optimal_success_rate < 0.9:
+        near = [s for s in r.steps_to_90pct_of_optimal if s is not None]
+        print(f"  stays >= 90% of the optimum ({0.9 * r.optimal_success_rate:.3f}, the optimum "
+              f"is below 0.9): {len(near)}/{_count(len(r.seeds), 'seed')}"
+              + (f", from step {min(near)} to {max(near)}" if near else ""), file=out)
     return 0
+
+
+def _say_choice(plan: Any, args: argparse.Namespace) -> dict[str, Any] | None:
+    """``--abstraction auto``: say which abstraction was chosen and why (stderr, JSON)."""
+    if args.abstraction != "auto":
+        return None
+    from abshape.experiments.abstraction_choice import choose_abstraction
+
+    c = choose_abstraction(plan.model)
+    if not args.json:
+        print(f"abshape env: abstraction auto: {c.name} ({c.reason})", file=sys.stderr)
+    return {"chosen": c.name, "reason": c.reason, "blocks": c.blocks}
+
+
+def _before_the_run(plan: Any, quiet: bool) -> list[str]:
+    """Say the learner's known traps before training (on stderr); return the warnings.
+
+    Delayed Q: :func:`abshape.agents.traps.delayed_q_traps` (its budget and resolution
+    against m, ε1, γ and the model's size). SB3: the first line says whether the run is shaped
+    (and, below it, a progress bar over its evaluations).
+    """
+    from abshape.agents.traps import delayed_q_traps
+    from abshape.experiments.envs import _tabular_configs  # the run's own learner
+    from abshape.mdp import value_iteration
+
+    said: list[str] = []
+    if plan.learner == "delayed_q":
+        mdp = plan.model.mdp  # built with the run's γ
+        v = value_iteration(mdp).values
+        said = delayed_q_traps(mdp.n_states, mdp.n_actions, _tabular_configs(plan)[1],
+                               plan.gamma, float(mdp.initial @ v))
+    for line in said:
+        print(f"abshape env: warning: {line}", file=sys.stderr)
+    if plan.learner.startswith("sb3-") and not quiet:
+        how = (f"shaped by PotentialShaping (Φ from {plan.abstraction.name}, "
+               f"{plan.abstraction.n_blocks} blocks)" if plan.shaped
+               else "unshaped (--no-shaping: the plain env)")
+        print(f"abshape env: {plan.learner} on {plan.model.env_id}, {how}; "
+              f"{len(plan.seeds)} x {plan.steps} steps", file=sys.stderr)
+    return said
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 seed``, ``3 seeds``.
+
+    Example:
+        >>> _count(1, "seed"), _count(3, "seed")
+        ('1 seed', '3 seeds')
+    """
+    return f"{n} {noun}{'s' * (n != 1)}"

@@ -74,7 +74,7 @@ from abshape.validation import check_time_limit
 LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
 """The learners of ``abshape env``."""
 
-ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants")
+ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants", "blocks", "auto")
 """The built-in abstractions (besides a partition FILE)."""
 
 ABSHAPE_IDS: tuple[str, ...] = ("abshape/Rooms4-v0", "abshape/Rooms8-v0")
@@ -84,9 +84,8 @@ TOY_TEXT_IDS: tuple[str, ...] = ("FrozenLake-v1", "FrozenLake8x8-v1", "Taxi-v4",
                                  "CliffWalkingSlippery-v1")
 """Gymnasium's toy-text ids whose env publishes its model (``env.unwrapped.P``)."""
 
-SUPPORTED = ("toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1), abshape "
-             "(abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. "
-             "MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])")
+SUPPORTED = (f"toy-text ({', '.join(TOY_TEXT_IDS)}), abshape ({', '.join(ABSHAPE_IDS)}) "
+             "and MiniGrid layouts (MiniGrid-*, e.g. MiniGrid-DoorKey-8x8-v0; abshape[minigrid])")
 """The supported families, as error messages name them."""
 
 DEFAULT_TIME_LIMIT = 200
@@ -353,8 +352,8 @@ MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
                                "install abshape[minigrid] (pip install 'abshape[minigrid]')"
                                ) from None
     if env_id not in gym.registry:
-        raise AbshapeError(f"unknown env id {env_id!r}{did_you_mean(env_id, _registered_ids())}"
-                           f"; supported are {SUPPORTED}")
+        raise AbshapeError(f"unknown env id {env_id!r}; supported are {SUPPORTED}"
+                           f"{did_you_mean(env_id, _registered_ids())}")
     if goal_reward is not None and not _is_minigrid_id(env_id):
         raise AbshapeError(f"--goal-reward is for MiniGrid ids; {env_id}'s rewards are its own")
     goal_reward = parse_goal_reward(goal_reward)
@@ -631,8 +630,8 @@ def _room_labels(model: EnvModel) -> IntArray:
     from abshape.abstraction import find_rooms
 
     if model.grid is None or model.cell_of_state is None:
-        raise AbshapeError(f"rooms need walls; {model.env_id} has none to find rooms in: use "
-                           "--abstraction quadrants or a partition FILE")
+        raise AbshapeError(f"rooms are found from wall cells; {model.env_id}'s model has no grid "
+                           "with wall cells: use --abstraction quadrants or a partition FILE")
     grid = model.grid
     if model.family == "abshape":
         cell_labels = np.asarray(grid.cell_region, dtype=np.int64)  # the paper's rooms
@@ -683,11 +682,12 @@ def _file_labels(model: EnvModel, path: str) -> IntArray:
     except json.JSONDecodeError:
         values = text.split()
     try:
-        lab = np.array([int(v) for v in values], dtype=np.int64)  # type: ignore[union-attr]
+        lab = np.array([int(v) if not isinstance(v, float) or v.is_integer() else None
+                        for v in values], dtype=np.int64)  # type: ignore[union-attr]
     except (TypeError, ValueError, OverflowError):
         raise AbshapeError(f"--abstraction {path!r}: a partition file holds one integer block "
                            "per state (a JSON list, {\"labels\": [...]}, or whitespace-separated"
-                           " integers)") from None
+                           " integers; no fractions)") from None
     S = model.mdp.n_states
     if lab.shape != (S,):
         raise AbshapeError(f"--abstraction {path!r} has {lab.size} labels, but {model.env_id} "
@@ -755,6 +755,10 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
         labels = _quadrant_labels(model)
     elif spec == "rooms":
         labels = _room_labels(model)
+    elif spec == "blocks":  # squares sized to the grid (abstraction_choice)
+        from abshape.experiments.abstraction_choice import grid_block_labels
+
+        labels = grid_block_labels(model)
     elif os.path.exists(spec):
         labels = _file_labels(model, spec)
     else:
@@ -776,7 +780,8 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
             amdp = partition_abstract_mdp(model.mdp, labels, ABSTRACT_FAIL_PROB, ABSTRACT_GAMMA,
                                           goals=model.goal_states)
     except AbshapeError as err:
-        raise AbshapeError(f"--abstraction {spec}: {err}") from None
+        raise AbshapeError(f"--abstraction {spec}: "  # the library's flag is no CLI option
+                           + str(err).replace(", or pass allow_goal_mismatch=True", "")) from None
     if scale != 1.0:
         amdp = TabularMDP(amdp.n_states, amdp.n_actions, amdp.ptr, amdp.next_state, amdp.prob,
                           amdp.reward * scale, amdp.terminated, amdp.initial, amdp.gamma,
@@ -867,7 +872,8 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
             f"{model.env_id}'s goal reward{when} (min {float(r_goal.min()):.3g}) is below the "
             f"potential before the goal (max Φ {float(phi[src[goal]].max()):.3g}): the last "
             f"step into the goal is shaped to {checks_min:.3g} < 0, so reaching the goal is "
-            "punished; use --potential-scale auto (the default)")
+            + ("punished; use --potential-scale auto (the default)" if r_goal.min() > 0 else
+               "punished; a goal reward <= 0 is a cost no --potential-scale changes"))
     return ModelChecks(n_fail, fail_phi, float(r_goal.min()) if goal.any() else math.nan,
                        float(phi[src[goal]].max()) if goal.any() else math.nan, checks_min,
                        tuple(out))
@@ -1301,8 +1307,10 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         raise AbshapeError(f"--learner delayed_q assumes rewards in [0, 1]; {env_id}'s span "
                            f"[{model.mdp.reward.min():g}, {model.mdp.reward.max():g}]: use "
                            "another learner")
-    if abstraction is None:
-        abstraction = "rooms" if model.grid is not None else "quadrants"
+    if abstraction is None or abstraction == "auto":  # the one choice: abstraction_choice
+        from abshape.experiments.abstraction_choice import default_abstraction
+
+        abstraction = default_abstraction(model, abstraction)
     if abstract_model == "induced":
         scale = 1.0  # the induced model pays the ground's own rewards
     abst = build_abstraction(model, abstraction, scale, abstract_model)
@@ -1483,6 +1491,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from abshape.core import progress_bar
     from abshape.envs.features import IndexFeatures
     from abshape.shaping import PotentialShaping
 
@@ -1533,10 +1542,9 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
         spent = [0.0]
 
         class Evaluations(BaseCallback):
-            def __init__(self, curve: list[float], spent: list[float]) -> None:
+            def __init__(self, curve: list[float], spent: list[float], bar: Any) -> None:
                 super().__init__()
-                self.curve = curve
-                self.spent = spent
+                self.curve, self.spent, self.bar = curve, spent, bar
 
             def _on_step(self) -> bool:
                 # a step of n envs may pass several points: each gets the policy of now
@@ -1545,6 +1553,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                     t = time.perf_counter()
                     c.append(evaluate(self.model))
                     self.spent[0] += time.perf_counter() - t
+                    self.bar.update(1)
                 return True
 
         schedule: dict[str, Any] = dict(sb3_train_schedule(plan.learner[4:], plan.sb3_envs,
@@ -1561,13 +1570,15 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                         policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu",
                         verbose=0, **schedule)
         agent.set_logger(silent_sb3_logger())
+        bar = progress_bar(len(points), f"{plan.learner} seed {seed}", "eval", leave=False)
         t0 = time.perf_counter()
         curve.append(evaluate(agent))
         spent[0] = time.perf_counter() - t0
-        agent.learn(total_timesteps=plan.steps, callback=Evaluations(curve, spent))
+        agent.learn(total_timesteps=plan.steps, callback=Evaluations(curve, spent, bar))
         total = time.perf_counter() - t0
         while len(curve) < len(points):  # PPO collects whole rollouts: evaluate what is left
             curve.append(evaluate(agent))
+        bar.close()
         curves.append(curve)
         eval_s += spent[0]
         train_s += total - spent[0]
