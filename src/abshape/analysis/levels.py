@@ -16,11 +16,11 @@ from typing import Any, Literal
 import numpy as np
 
 from abshape.abstraction.rooms import MapAbstraction
+from abshape.analysis.frontier import frontier_delta
 from abshape.analysis.maps import map_time_limit
 from abshape.analysis.quality import (
     TIE_TOL,
     VI_TOL,
-    abstract_value_approximation,
     aligned_greedy,
     biased_mdp,
     value_loss,
@@ -79,10 +79,10 @@ def level_quality(ground: TabularMDP, abstract: TabularMDP, mapping: TabularMapp
     b_sol = value_iteration(biased_mdp(ground, potential, time_limit, end_mode), tol=VI_TOL)
     rho, rho_b = aligned_greedy(sol.q_values, b_sol.q_values, tie_tol)
     v_star = policy_evaluation(ground, rho)
-    approx = abstract_value_approximation(ground, mapping, v_star)
+    delta = frontier_delta(ground, mapping, v_star)  # sparse: no (B, B) table on big levels
     loss = value_loss(ground, rho_b, v_star)
     start = int(np.argmax(ground.initial))
-    return LevelQuality(name, mapping.n_abstract, approx.delta, loss.loss, goal_consistent,
+    return LevelQuality(name, mapping.n_abstract, delta, loss.loss, goal_consistent,
                         float(v_star[start]), float(loss.policy_values[start]))
 
 

@@ -65,6 +65,7 @@ from abshape.mdp import (
 )
 from abshape.shaping import TabularMapping, end_mode_code, goal_consistency
 from abshape.shaping.bonus import shaping_bonus_array
+from abshape.validation import check_memory
 
 VI_TOL = 1e-12
 """Value-iteration tolerance used by the analysis (ties are then resolved at ``TIE_TOL``)."""
@@ -206,6 +207,8 @@ def abstract_value_approximation(mdp: TabularMDP, mapping: TabularMapping,
     b_from, b_to = phi[src], phi[mdp.next_state]
     cross = (mdp.prob > 0) & (b_from != b_to)
     n = mapping.n_abstract
+    check_memory(f"the ({n}, {n}) tables of W_δ (Def. 3)", 48.0 * n * n,
+                 "skip δ (--no-quality), or take δ alone from analysis.frontier.frontier_delta")
     low = np.full(n * n, np.inf)
     high = np.full(n * n, -np.inf)
     key = b_from[cross] * n + b_to[cross]
