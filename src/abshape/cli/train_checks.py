@@ -18,7 +18,8 @@ def checks_json(hres: Any) -> list[dict[str, Any]]:
     """Per abstract level with a check: its name, exact values and, per seed, what was found.
 
     Keys: ``name``, ``exact_v_start``, ``exact_success``, ``learnt_v_start``,
-    ``greedy_success``, ``learnt``, ``action``, ``steps`` (the last five one per seed).
+    ``greedy_success``, ``coverage``, ``learnt``, ``action``, ``steps`` (the last six one per
+    seed).
     """
     out = []
     for level, checks in zip(hres.levels, hres.checks, strict=True):
@@ -30,6 +31,7 @@ def checks_json(hres: Any) -> list[dict[str, Any]]:
             "exact_success": checks[0].exact_success,
             "learnt_v_start": [c.learnt_v_start for c in checks],
             "greedy_success": [c.greedy_success for c in checks],
+            "coverage": [c.coverage for c in checks],
             "learnt": [c.learnt for c in checks],
             "action": [c.action for c in checks],
             "steps": [c.steps for c in checks],
@@ -42,7 +44,7 @@ def warn_failed_levels(hres: Any, solver: str) -> list[str]:
 
     Returns the lines (also in the JSON's ``warnings``).
     """
-    from abshape.hierarchy.checks import SUCCESS_FRACTION, VALUE_FRACTION
+    from abshape.hierarchy.checks import COVERAGE_FRACTION, SUCCESS_FRACTION, VALUE_FRACTION
 
     lines = []
     for checks in hres.checks:
@@ -66,9 +68,10 @@ def warn_failed_levels(hres: Any, solver: str) -> list[str]:
         v = min(c.learnt_v_start for c in bad)
         lines.append(
             f"warning: level {c0.level!r} did not learn in {len(bad)}/{len(checks)} seeds "
-            f"(learnt V(start) down to {v:.3g}, exact {c0.exact_v_start:.3g}; rule: greedy "
-            f"success >= {SUCCESS_FRACTION:g} x exact and V(start) >= {VALUE_FRACTION:g} x "
-            f"exact): {what}")
+            f"(learnt V(start) down to {v:.3g}, exact {c0.exact_v_start:.3g}; coverage down to "
+            f"{min(c.coverage for c in bad):.3g}; rule: greedy success >= {SUCCESS_FRACTION:g} "
+            f"x exact, V(start) >= {VALUE_FRACTION:g} x exact, coverage >= "
+            f"{COVERAGE_FRACTION:g}): {what}")
     for line in lines:
         print(f"abshape train: {line}", file=sys.stderr)
     return lines

@@ -7,12 +7,18 @@ reaching the goal within the level's time limit against the optimal policy's. Th
 
     a level **learnt** iff its greedy policy reaches the goal within the time limit with at
     least :data:`SUCCESS_FRACTION` (0.9) of the probability of value iteration's greedy
-    policy, and its learnt V(start) is at least :data:`VALUE_FRACTION` (0.5) of V*(start).
+    policy, its learnt V(start) is at least :data:`VALUE_FRACTION` (0.5) of V*(start), and
+    in at least :data:`COVERAGE_FRACTION` (0.9) of its states with V* > 0 the learnt V is at
+    least :data:`VALUE_FRACTION` of V* (the *coverage*).
 
 The first part catches a table whose greedy policy loops; the second a table that is nearly
 zero (V ≡ 0: every action tied, a random walk that may still reach a small level's goal), whose
-potential carries no direction. A level whose V*(start) is 0 (no goal reachable) trivially
-learnt.
+potential carries no direction; the third a table learnt only along the level's own route from
+its start: the blocks off it keep V ≈ 0, and the level below, shaped away from them, settles on
+a longer route where the shortest one crosses them (a generated 4x4-room map: 5 of 15 rooms at
+V ≈ 0, the ground at 56.3 steps against the optimum's 51.7 in 8 of 10 seeds; with the exact
+values, 10 of 10 at the optimum). A level whose V* is 0 everywhere (no goal reachable)
+trivially learnt.
 
 What is done with a level that did not learn is the *abstract solver*
 (:data:`AbstractSolver`), per seed:
@@ -53,6 +59,9 @@ probability (both within the level's time limit)."""
 VALUE_FRACTION = 0.5
 """A learnt V(start) is at least this fraction of V*(start)."""
 
+COVERAGE_FRACTION = 0.9
+"""At least this fraction of the states with V* > 0 have a learnt V of VALUE_FRACTION x V*."""
+
 RETRAIN_FACTOR = 4
 """``auto``: a failed run is retrained with this many times its previous budget."""
 
@@ -75,6 +84,8 @@ class LevelCheck:
         greedy_success: P(goal within the time limit) of the learnt greedy policy (uniform
             over ties, as the engine's exact evaluation).
         exact_success: the same for value iteration's greedy policy.
+        coverage: the fraction of states with V* > 0 whose learnt V is at least
+            :data:`VALUE_FRACTION` of V*.
         learnt: :func:`did_learn`.
         action: what was done: ``"kept"`` (learnt), ``"not learnt (kept: --abstract-solver
             learn)"``, ``"retrained: N steps"`` (learnt after retraining), ``"exact values"``
@@ -88,6 +99,7 @@ class LevelCheck:
     exact_v_start: float
     greedy_success: float
     exact_success: float
+    coverage: float
     learnt: bool
     action: str
     steps: int
@@ -103,7 +115,7 @@ class LevelCheck:
 
 
 def did_learn(learnt_v: float, exact_v: float, greedy_success: float,
-              exact_success: float) -> bool:
+              exact_success: float, coverage: float = 1.0) -> bool:
     """The rule of the module docstring: did a level learn?
 
     Example:
@@ -111,9 +123,26 @@ def did_learn(learnt_v: float, exact_v: float, greedy_success: float,
         (True, False)
         >>> did_learn(0.43, 0.44, 0.30, 1.0), did_learn(0.0, 0.0, 0.0, 0.0)
         (False, True)
+        >>> did_learn(0.55, 0.55, 1.0, 1.0, coverage=10 / 15)
+        False
     """
     return (greedy_success >= SUCCESS_FRACTION * exact_success - 1e-12
-            and learnt_v >= VALUE_FRACTION * exact_v - 1e-12)
+            and learnt_v >= VALUE_FRACTION * exact_v - 1e-12
+            and coverage >= COVERAGE_FRACTION - 1e-12)
+
+
+def coverage(learnt_values: FloatArray, exact_values: FloatArray) -> float:
+    """The fraction of states with V* > 0 whose learnt V is at least VALUE_FRACTION x V*.
+
+    Example:
+        >>> coverage(np.array([0.5, 0.0, 0.3, 0.0]), np.array([0.6, 0.5, 0.4, 0.0]))
+        0.6666666666666666
+    """
+    live = np.asarray(exact_values) > 0
+    if not live.any():
+        return 1.0
+    ok = np.asarray(learnt_values)[live] >= VALUE_FRACTION * np.asarray(exact_values)[live]
+    return float(np.mean(ok))
 
 
 def success_mdp(mdp: TabularMDP) -> TabularMDP:
@@ -131,6 +160,7 @@ class ExactLevel:
 
     Attributes:
         q: Q* (S, A) by value iteration.
+        values: V* (S,).
         v_start: V*(start).
         success: P(goal within the time limit) of Q*'s greedy policy.
         success_model: :func:`success_mdp` of the level.
@@ -138,6 +168,7 @@ class ExactLevel:
     """
 
     q: FloatArray
+    values: FloatArray
     v_start: float
     success: float
     success_model: TabularMDP
@@ -150,7 +181,7 @@ def exact_level(mdp: TabularMDP, time_limit: int) -> ExactLevel:
 
     sol = value_iteration(mdp)
     model = success_mdp(mdp)
-    return ExactLevel(sol.q_values, float(mdp.initial @ sol.values),
+    return ExactLevel(sol.q_values, sol.values, float(mdp.initial @ sol.values),
                       greedy_success(model, sol.q_values, time_limit), model, int(time_limit))
 
 
@@ -167,13 +198,15 @@ def check_run(name: str, seed: int, run: RunResult, exact: ExactLevel, mdp: Tabu
     if q.shape != exact.q.shape:
         raise AbshapeError(f"level {name!r}: the run's table has shape {q.shape}, the level's "
                            f"model {exact.q.shape}")
-    learnt_v = float(mdp.initial @ q.max(axis=1))
+    v = q.max(axis=1)
+    learnt_v = float(mdp.initial @ v)
     success = greedy_success(exact.success_model, q, exact.time_limit)
-    ok = did_learn(learnt_v, exact.v_start, success, exact.success)
+    cov = coverage(v, exact.values)
+    ok = did_learn(learnt_v, exact.v_start, success, exact.success, cov)
     if action is None:
         action = "kept" if ok else "not learnt (kept: --abstract-solver learn)"
-    return LevelCheck(name, int(seed), learnt_v, exact.v_start, success, exact.success, ok,
-                      action, int(run.config.total_steps))
+    return LevelCheck(name, int(seed), learnt_v, exact.v_start, success, exact.success, cov,
+                      ok, action, int(run.config.total_steps))
 
 
 def retrain_budgets(config: TabularConfig) -> list[TabularConfig]:
@@ -212,9 +245,9 @@ def check_summary(checks: tuple[LevelCheck, ...]) -> str:
     """One line for a level's checks over its seeds.
 
     Example:
-        >>> c = LevelCheck("rooms", 0, 0.0, 0.44, 0.2, 1.0, False, "exact values", 50_000)
+        >>> c = LevelCheck("rooms", 0, 0.0, 0.44, 0.2, 1.0, 0.0, False, "exact values", 50_000)
         >>> print(check_summary((c,)))  # doctest: +NORMALIZE_WHITESPACE
-        level 'rooms': learnt V(start) 0 vs exact 0.44, greedy success 0.2 vs 1;
+        level 'rooms': learnt V(start) 0 vs exact 0.44, greedy success 0.2 vs 1, coverage 0;
         0/1 seeds learnt; exact values: 1
     """
     if not checks:
@@ -227,7 +260,8 @@ def check_summary(checks: tuple[LevelCheck, ...]) -> str:
         actions[key] = actions.get(key, 0) + 1
     v = float(np.mean([c.learnt_v_start for c in checks]))
     s = float(np.mean([c.greedy_success for c in checks]))
+    cov = float(np.mean([c.coverage for c in checks]))
     what = ", ".join(f"{k}: {n}" for k, n in actions.items())
     return (f"level {name!r}: learnt V(start) {v:.3g} vs exact {checks[0].exact_v_start:.3g}, "
-            f"greedy success {s:.3g} vs {checks[0].exact_success:.3g}; {learnt}/{len(checks)} "
-            f"seeds learnt; {what}")
+            f"greedy success {s:.3g} vs {checks[0].exact_success:.3g}, coverage {cov:.3g}; "
+            f"{learnt}/{len(checks)} seeds learnt; {what}")
