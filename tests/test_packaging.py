@@ -149,8 +149,47 @@ def _as_nobody(py: Path) -> list[str]:
     return prefix
 
 
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:  # another file system
+        shutil.copy2(src, dst)
+
+
+def _deps_nobody_can_read(py: Path, nobody: list[str], work: Path) -> None:
+    """Give the fresh venv dependencies that nobody can read, wherever this checkout lies.
+
+    The venv sees this venv's site-packages through a ``.pth`` file; under a folder that nobody
+    cannot enter (a clone in a fresh ``mktemp -d``, mode 0700) nobody could not import them.
+    Then the packages the kernel's import loads (and their vendored ``*.libs``) are linked (or
+    copied) into ``work/deps``, which the ``.pth`` file names instead.
+    """
+    ok = subprocess.run([*nobody, str(py), "-c", "import numba, numpy"], capture_output=True,
+                        text=True, timeout=120, check=False)
+    if ok.returncode == 0:
+        return
+    deps = sysconfig.get_path("purelib")
+    names = run(py, "-c", "import os, sys\nfrom abshape.shaping.bonus import shaping_bonus\n"
+                f"d = {deps!r}\n"
+                "print('\\n'.join(sorted({os.path.relpath(m.__file__, d).split(os.sep)[0] for m "
+                "in list(sys.modules.values()) if (getattr(m, '__file__', None) or '')"
+                ".startswith(d + os.sep)})))", cwd=work).split()
+    target = work / "deps"
+    target.mkdir()
+    for name in {*names, *(f"{n}.libs" for n in names)}:
+        src = Path(deps) / name
+        if src.is_dir():
+            shutil.copytree(src, target / name, copy_function=_link_or_copy, symlinks=True)
+        elif src.is_file():
+            _link_or_copy(str(src), str(target / name))
+    purelib = Path(run(py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))",
+                       cwd=work).strip())
+    (purelib / "_abshape_test_deps.pth").write_text(f"{target}\n")
+
+
 def test_numba_cache_of_a_read_only_install_goes_to_the_user_cache(venv: Path, work: Path):
     py = venv / "bin" / "python"
+    _deps_nobody_can_read(py, _as_nobody(py), work)
     pkg = Path(run(py, "-c", "import abshape, os; print(os.path.dirname(abshape.__file__))",
                    cwd=work).strip())
     purelib = pkg.parent
