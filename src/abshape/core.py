@@ -303,3 +303,36 @@ def did_you_mean(name: str, choices: Any) -> str:
 
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def lazy_exports(package: str, modules: dict[str, tuple[str, ...]]) -> Any:
+    """A module ``__getattr__`` that imports a public name from its module on first use.
+
+    A package's ``__init__`` re-exports its public names through it, so that importing one of
+    its light submodules (``abshape.envs.maps``) does not import the heavy ones (numba, scipy,
+    Gymnasium) behind the others; type checkers see the same names in an ``if TYPE_CHECKING:``
+    block.
+
+    Args:
+        package: the package's ``__name__``, for the error message.
+        modules: module path -> the public names it defines.
+
+    Example:
+        >>> getattr_ = lazy_exports("pkg", {"math": ("sqrt",)})
+        >>> getattr_("sqrt")(4.0)
+        2.0
+        >>> getattr_("cbrt")
+        Traceback (most recent call last):
+        AttributeError: module 'pkg' has no attribute 'cbrt'
+    """
+    import importlib
+
+    table = {name: module for module, names in modules.items() for name in names}
+
+    def lazy_getattr(name: str) -> Any:
+        module = table.get(name)
+        if module is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        return getattr(importlib.import_module(module), name)
+
+    return lazy_getattr

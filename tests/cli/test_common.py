@@ -56,7 +56,6 @@ def test_argparse_errors_are_one_line_too(capsys):
 ])
 def test_unwritable_out_fails_before_any_work(tmp_path, capsys, monkeypatch, argv):
     import abshape.analysis
-    import abshape.cli.analyze
     import abshape.experiments.reproduce
     import abshape.experiments.tasks as tasks
 
@@ -65,7 +64,7 @@ def test_unwritable_out_fails_before_any_work(tmp_path, capsys, monkeypatch, arg
 
     monkeypatch.setattr(tasks, "execute_spec", no_work)
     monkeypatch.setattr(abshape.experiments.reproduce, "reproduce", no_work)
-    monkeypatch.setattr(abshape.cli.analyze, "analyze_map", no_work)
+    monkeypatch.setattr(abshape.analysis, "analyze_map", no_work)  # cmd_analyze imports it
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     bad = blocker / "out"

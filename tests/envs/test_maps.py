@@ -285,3 +285,36 @@ def test_split_regions_match_a_flood_fill_and_builtins_are_whole():
         assert m.split_regions() == expected
     for name in BUILTIN_MAPS:
         assert load_map(name).split_regions() == {}
+
+
+def _partition(labels: np.ndarray) -> set[frozenset[int]]:
+    return {frozenset(np.flatnonzero(labels == k).tolist()) for k in np.unique(labels)}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cell_components_is_the_same_partition_with_and_without_scipy(monkeypatch, seed):
+    """Small maps are labelled in Python (no scipy import), large ones by scipy: the same parts,
+    on the free-cell graph and on each region's own graph."""
+    import abshape.envs.maps as maps
+
+    rng = np.random.default_rng(seed)
+    inner = rng.choice(list("ab#"), size=(30, 40), p=[0.35, 0.35, 0.3])
+    rows = tuple(["#" * 42] + ["#" + "".join(r) + "#" for r in inner] + ["#" * 42])
+    m = GridMap("r", rows, tuple(int(v) + 1 for v in np.argwhere(inner != "#")[0][::-1]))
+    nb = m.neighbours
+    same = np.where((nb >= 0) & (m.cell_region[nb] == m.cell_region[:, None]), nb, -1)
+    python = [maps.cell_components(t) for t in (nb, same)]
+    monkeypatch.setattr(maps, "_SCIPY_COMPONENTS_FROM", 1)
+    assert [_partition(maps.cell_components(t)) for t in (nb, same)] == [
+        _partition(p) for p in python]
+    assert len(_partition(python[1])) > len(_partition(python[0])) > 1  # the test can fail
+
+
+@pytest.mark.parametrize("scipy_from", [1, 10**9])
+def test_goal_reachability_on_both_paths(monkeypatch, scipy_from):
+    import abshape.envs.maps as maps
+
+    monkeypatch.setattr(maps, "_SCIPY_COMPONENTS_FROM", scipy_from)
+    assert parse_map("start: 1 1\ngoal: b\n\n######\n#aa#b#\n#aabb#\n######\n").n_cells == 7
+    with pytest.raises(AbshapeError, match="reachable from the start"):
+        parse_map("start: 1 1\ngoal: b\n\n######\n#aa#b#\n#aa#b#\n######\n")

@@ -24,11 +24,9 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
-from abshape.analysis import abstraction_figure, analyze_map, learned_policy_check
 from abshape.cli.common import check_output_dir, int_at_least
 from abshape.core import AbshapeError
-from abshape.envs import TIME_LIMITS, GridMap, grid_mdp, load_map, parse_map
-from abshape.envs.maps import DEFAULT_TIME_LIMIT
+from abshape.envs.maps import DEFAULT_TIME_LIMIT, TIME_LIMITS, GridMap, load_map, parse_map
 from abshape.validation import MAX_TIME_LIMIT
 
 GROUND_DEFAULTS = {"gamma": 0.95, "fail_prob": 0.05}
@@ -87,6 +85,8 @@ def _run_setting(run_info: list[dict[str, Any]], key: str, flag: str,
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run the analysis of one map and print it."""
+    from abshape.analysis import abstraction_figure, analyze_map  # numba, scipy: this command's
+
     if args.png:
         check_output_dir(args.png, "--png")
     try:
@@ -217,6 +217,9 @@ def _run_info(path: str, grid: GridMap) -> dict[str, Any]:
 def _run_check(info: dict[str, Any], grid: GridMap, gamma: float,
                fail_prob: float) -> dict[str, Any]:
     """Greedy-policy losses of one saved run's tables on the ground MDP (Def. 4)."""
+    from abshape.analysis import learned_policy_check
+    from abshape.envs import grid_mdp
+
     path, run = info["path"], info["run"]
     ground = grid_mdp(grid, fail_prob, gamma)
     if run.q_passive.shape != (ground.n_states, ground.n_actions):

@@ -17,18 +17,14 @@ import numpy as np
 
 from abshape.cli.common import check_output_file
 from abshape.core import AbshapeError
-from abshape.envs import (
+from abshape.envs.maps import (
     ABSTRACT_TIME_LIMIT,
     BUILTIN_MAPS,
     TIME_LIMITS,
     GridMap,
-    grid_mdp,
     load_map,
-    parse_edges,
-    room_mdp,
+    map_time_limit,
 )
-from abshape.envs.maps import map_time_limit
-from abshape.mdp import expected_steps, finite_horizon_evaluation, value_iteration
 
 DEFAULTS = {"ground": {"gamma": 0.95, "fail_prob": 0.05},
             "abstract": {"gamma": 0.9, "fail_prob": 0.1}}
@@ -142,6 +138,10 @@ def _finite_or_none(x: float) -> float | None:
 def solve_level(grid: GridMap, level: str, gamma: float, fail_prob: float,
                 extra_edges: str = "", tol: float = 1e-10) -> dict[str, Any]:
     """Solve one level exactly and describe the solution as a JSON-ready dict."""
+    # Here, not at the top: numba and scipy (0.6 s) are for this command only.
+    from abshape.envs import grid_mdp, parse_edges, room_mdp
+    from abshape.mdp import expected_steps, finite_horizon_evaluation, value_iteration
+
     t0 = time.perf_counter()
     if level == "ground":
         if parse_edges(extra_edges):

@@ -50,7 +50,7 @@ def _goal_reward(text: str) -> float | str:
 
 def register(sub: Any) -> None:
     """Add the ``env`` command."""
-    from abshape.experiments.envs import ABSTRACT_MODELS, LEARNERS, SUPPORTED
+    from abshape.experiments.env_choices import ABSTRACT_MODELS, LEARNERS, SUPPORTED
 
     p = sub.add_parser(
         "env",

@@ -56,6 +56,7 @@ Header errors name the 1-based line of the text; grid errors name the 0-based ro
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import warnings
@@ -64,9 +65,6 @@ from importlib import resources
 
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from abshape.core import AbshapeError, BoolArray, IntArray, did_you_mean
 from abshape.validation import MAX_TIME_LIMIT
@@ -231,8 +229,13 @@ class GridMap:
                 "start outside the goal regions"
             )
         if self.goal_regions:
-            labels, _ = ndimage.label(self.free_mask)
-            reach = labels[self.cell_index >= 0][self.is_goal_cell] == labels[y0, x0]
+            if self.n_cells >= _SCIPY_COMPONENTS_FROM:  # scipy's labelling: fast on big grids
+                from scipy import ndimage
+
+                labels = ndimage.label(self.free_mask)[0][self.free_mask]  # cells in order
+            else:
+                labels = cell_components(self.neighbours)
+            reach = labels[self.goal_cells] == labels[self.start_cell]
             if not reach.any():
                 raise AbshapeError(
                     f"map {name!r}: no cell of goal region(s) {' '.join(self.goal_regions)} is "
@@ -405,14 +408,10 @@ class GridMap:
             {'a': ((1, (1, 1)), (1, (5, 1)))}
         """
         n = self.n_cells
-        src = np.concatenate([np.arange(n), np.arange(n)])
-        dst = np.concatenate([self.neighbours[:, 2], self.neighbours[:, 3]])
-        keep = dst >= 0
-        src, dst = src[keep], dst[keep]
-        same = self.cell_region[src] == self.cell_region[dst]
-        graph = coo_matrix((np.ones(int(same.sum()), dtype=np.int8), (src[same], dst[same])),
-                           shape=(n, n))
-        n_parts, part = connected_components(graph, directed=False)
+        nb = self.neighbours
+        same = (nb >= 0) & (self.cell_region[nb] == self.cell_region[:, None])
+        part = cell_components(np.where(same, nb, -1))
+        n_parts = int(part.max()) + 1 if n else 0
         part_region = np.zeros(n_parts, dtype=np.int64)
         part_region[part] = self.cell_region
         per_region = np.bincount(part_region, minlength=self.n_regions)
@@ -438,6 +437,60 @@ class GridMap:
         if self.time_limit is not None:  # only then: the texts of other maps keep their hashes
             head += f"time_limit: {self.time_limit}\n"
         return head + "\n" + "\n".join(self.rows) + "\n"
+
+
+_SCIPY_COMPONENTS_FROM = 20_000
+"""From this many cells :func:`cell_components` uses scipy (fast per cell, 0.3 s to import)."""
+
+
+def cell_components(neighbours: IntArray) -> IntArray:
+    """The connected component of each cell of a graph given by its neighbour table.
+
+    Args:
+        neighbours: (n_cells, k) ints, the cells each cell is joined to, -1 for none; the graph
+            is undirected (``j`` in row ``i`` iff ``i`` in row ``j``), as
+            :attr:`GridMap.neighbours` and its masks are.
+
+    Returns:
+        An int label per cell, from 0: two cells share a label iff a path joins them.
+
+    Small graphs (every built-in map) are labelled by a depth-first walk in Python, so that
+    loading a map imports no scipy (``abshape maps`` starts in a fraction of a second); from
+    :data:`_SCIPY_COMPONENTS_FROM` cells, by :func:`scipy.sparse.csgraph.connected_components`
+    (and the start's reachability check of :class:`GridMap` by :func:`scipy.ndimage.label`, as
+    before). Both give the same partition (tests/envs/test_maps.py checks it); only the
+    numbering of the parts may differ, and no caller reads it.
+
+    Example:
+        >>> cell_components(np.array([[1, -1], [0, -1], [-1, -1]])).tolist()
+        [0, 0, 1]
+    """
+    n = neighbours.shape[0]
+    if n >= _SCIPY_COMPONENTS_FROM:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        src = np.repeat(np.arange(n), neighbours.shape[1])
+        dst = neighbours.ravel()
+        keep = dst > src  # each undirected edge once (and no -1)
+        graph = coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (src[keep], dst[keep])),
+                           shape=(n, n))
+        return connected_components(graph, directed=False)[1].astype(np.int64)
+    table = neighbours.tolist()
+    label = [-1] * n
+    count = 0
+    for first in range(n):
+        if label[first] >= 0:
+            continue
+        label[first] = count
+        todo = [first]
+        while todo:
+            for d in table[todo.pop()]:
+                if d >= 0 and label[d] < 0:
+                    label[d] = count
+                    todo.append(d)
+        count += 1
+    return np.array(label, dtype=np.int64)
 
 
 def map_time_limit(grid: GridMap) -> int:
@@ -606,7 +659,7 @@ def load_map(name_or_path: str | os.PathLike[str] | GridMap) -> GridMap:
         return name_or_path
     key = os.fspath(name_or_path)
     if key in BUILTIN_MAPS:
-        return parse_map(BUILTIN_MAPS[key], key)
+        return _builtin_map(key, BUILTIN_MAPS[key])
     if not os.path.exists(key):
         raise AbshapeError(
             f"map {key!r} is neither a built-in map ({', '.join(BUILTIN_MAPS)}) nor an "
@@ -620,6 +673,16 @@ def load_map(name_or_path: str | os.PathLike[str] | GridMap) -> GridMap:
         raise AbshapeError(f"cannot read map file {key!r}: {err}") from err
     stem = os.path.splitext(os.path.basename(key))[0] or key
     return parse_map(text, stem)
+
+
+@functools.cache
+def _builtin_map(name: str, text: str) -> GridMap:
+    """A built-in map, parsed once per process and text.
+
+    A sweep asks for it once per run; a :class:`GridMap` is frozen, its arrays read-only, so
+    one object serves every caller.
+    """
+    return parse_map(text, name)
 
 
 def tiled_rooms_map(nx: int, ny: int, room: int = 9, name: str | None = None) -> GridMap:

@@ -68,25 +68,18 @@ from abshape.core import (
     available_cores,
     did_you_mean,
 )
+from abshape.experiments.env_choices import (
+    ABSHAPE_IDS,
+    ABSTRACT_MODELS,
+    LEARNERS,
+    SUPPORTED,
+    TOY_TEXT_IDS,  # noqa: F401  (a public name of this module: re-exported)
+)
 from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, value_iteration
 from abshape.validation import check_time_limit
 
-LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
-"""The learners of ``abshape env``."""
-
 ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants", "blocks", "auto")
 """The built-in abstractions (besides a partition FILE)."""
-
-ABSHAPE_IDS: tuple[str, ...] = ("abshape/Rooms4-v0", "abshape/Rooms8-v0")
-"""The abshape ids with an exact model (the ground grids)."""
-
-TOY_TEXT_IDS: tuple[str, ...] = ("FrozenLake-v1", "FrozenLake8x8-v1", "Taxi-v4", "CliffWalking-v1",
-                                 "CliffWalkingSlippery-v1")
-"""Gymnasium's toy-text ids whose env publishes its model (``env.unwrapped.P``)."""
-
-SUPPORTED = (f"toy-text ({', '.join(TOY_TEXT_IDS)}), abshape ({', '.join(ABSHAPE_IDS)}) "
-             "and MiniGrid layouts (MiniGrid-*, e.g. MiniGrid-DoorKey-8x8-v0; abshape[minigrid])")
-"""The supported families, as error messages name them."""
 
 DEFAULT_TIME_LIMIT = 200
 """The ground time limit of an env registered without one (CliffWalking)."""
@@ -97,11 +90,6 @@ ABSTRACT_TIME_LIMIT = 30
 ABSTRACT_STEPS = 50_000
 """The abstract level: the paper's room MDP (failure 0.1, γ 0.9, time limit 30), learnt by
 Q-learning for 50k steps (Fig. 3b's)."""
-
-ABSTRACT_MODELS: tuple[str, ...] = ("neighbours", "induced")
-"""``--abstract-model``: the abstract MDP of the partition, ``neighbours`` ("go to a neighbouring
-block", :func:`abshape.abstraction.partition_abstract_mdp`, the default) or ``induced`` (induced
-from the ground model, :func:`abshape.abstraction.induced.induced_abstract_mdp`)."""
 
 INDUCED_MAX_PAIRS = 16_384
 INDUCED_MAX_WORK = 100_000_000
