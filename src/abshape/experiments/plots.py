@@ -14,17 +14,29 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.figure import Figure
 
 from abshape.core import atomic_path
 from abshape.experiments.config import ExperimentConfig
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+def _pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend, imported on first drawing (0.3 s).
+
+    So a ``reproduce`` whose plots are all up to date (:mod:`abshape.experiments.freshness`)
+    never imports matplotlib.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _arr(values: list[float | None]) -> np.ndarray:
@@ -116,7 +128,7 @@ def length_figure(config: ExperimentConfig, summary: dict[str, Any], x: str = "e
     """
     zoom = zoom_episodes(config, summary) if x == "episodes" else None
     rows = 1 if zoom is None else 2
-    fig, grid = plt.subplots(rows, 2, figsize=(11, 4 if rows == 1 else 6.8), sharey=True,
+    fig, grid = _pyplot().subplots(rows, 2, figsize=(11, 4 if rows == 1 else 6.8), sharey=True,
                              squeeze=False, gridspec_kw={"height_ratios": [1.0] * rows
                                                          if rows == 1 else [1.0, 0.8]})
     # A fixed layout: constrained_layout costs more than the drawing itself.
@@ -188,7 +200,7 @@ def length_figure(config: ExperimentConfig, summary: dict[str, Any], x: str = "e
 def returns_before_goal_figure(config: ExperimentConfig, summary: dict[str, Any]) -> Figure:
     """Fig. 4b: shaped (discounted) training return of each episode before the first goal."""
     names = list(config.curve_names)
-    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
+    fig, axes = _pyplot().subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
     fig.subplots_adjust(left=0.08, right=0.99, bottom=0.12, top=0.86, wspace=0.22)
     for i, name in enumerate(names):
         ax = axes[0, i]
@@ -220,24 +232,36 @@ def save_figure(fig: Figure, stem: Path) -> list[Path]:
     """Save ``stem.png`` (150 dpi) and ``stem.svg``; closes the figure."""
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
-    for ext in ("png", "svg"):
+    for ext in FORMATS:
         p = stem.with_suffix(f".{ext}")
         with atomic_path(p) as tmp:
             fig.savefig(tmp, dpi=150, format=ext)
         paths.append(p)
-    plt.close(fig)
+    _pyplot().close(fig)
     return paths
+
+
+FORMATS = ("png", "svg")
+"""The formats :func:`save_figure` writes, each figure in both."""
+
+
+def plot_stems(config: ExperimentConfig, fig_dir: Path) -> dict[str, Path]:
+    """The figures of one experiment: name -> file path without its suffix.
+
+    Example:
+        >>> from abshape.experiments.config import load_config
+        >>> {k: v.name for k, v in plot_stems(load_config("fig4b"), Path("out")).items()}
+        {'returns': 'fig4b_returns', 'episodes': 'fig4b_episodes', 'steps': 'fig4b_steps'}
+    """
+    names = (("returns",) if config.plot == "returns_before_goal" else ()) + ("episodes", "steps")
+    return {name: fig_dir / f"{config.name}_{name}" for name in names}
 
 
 def plot_figure(config: ExperimentConfig, summary: dict[str, Any], fig_dir: Path,
                 ) -> dict[str, Path]:
     """Write every figure of one experiment; returns name -> PNG path."""
-    out: dict[str, Path] = {}
-    if config.plot == "returns_before_goal":
-        out["returns"] = save_figure(returns_before_goal_figure(config, summary),
-                                     fig_dir / f"{config.name}_returns")[0]
-    out["episodes"] = save_figure(length_figure(config, summary, "episodes"),
-                                  fig_dir / f"{config.name}_episodes")[0]
-    out["steps"] = save_figure(length_figure(config, summary, "steps"),
-                               fig_dir / f"{config.name}_steps")[0]
-    return out
+    draw = {"returns": lambda: returns_before_goal_figure(config, summary),
+            "episodes": lambda: length_figure(config, summary, "episodes"),
+            "steps": lambda: length_figure(config, summary, "steps")}
+    return {name: save_figure(draw[name](), stem)[0]
+            for name, stem in plot_stems(config, fig_dir).items()}

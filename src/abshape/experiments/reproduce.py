@@ -8,26 +8,57 @@ Example::
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from abshape.core import AbshapeError, available_cores
+from abshape.experiments import freshness
 from abshape.experiments import provenance as prov
 from abshape.experiments.backends import DEFAULT_POOL
 from abshape.experiments.config import ExperimentConfig
-from abshape.experiments.plots import plot_figure
+from abshape.experiments.plots import FORMATS, plot_figure, plot_stems
 from abshape.experiments.report import write_report
 from abshape.experiments.results import atomic_write_json
 from abshape.experiments.runner import out_lock, run_sweep
 from abshape.experiments.summary import summarize_figure
+from abshape.experiments.tasks import make_tasks
+
+SUMMARY_FILES = ("summary.json", "analysis.json")
+"""What :func:`abshape.experiments.summary.summarize_figure` writes in a figure's folder."""
 
 
 def _summarize_and_plot(config: ExperimentConfig, out: Path, runs: int | None,
-                        ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Path]]:
-    summary, analysis = summarize_figure(config, out, runs)
-    return summary, analysis, plot_figure(config, summary, out / config.name)
+                        redone: dict[str, int]) -> tuple[dict[str, Any], dict[str, Any],
+                                                         dict[str, Path]]:
+    """A figure's summary and plots, each rebuilt only where its inputs changed.
+
+    :mod:`abshape.experiments.freshness` decides; ``redone`` counts the stages rebuilt.
+    """
+    fig_dir = out / config.name
+    tasks = make_tasks(config, runs)
+    inputs = freshness.digest("summary", config.to_dict(), len(tasks), freshness.run_files_identity(
+        fig_dir, {str(t.relpath()): t.key for t in tasks}))
+    if freshness.is_fresh(fig_dir, "summary", inputs):
+        summary, analysis = (json.loads((fig_dir / f).read_text(encoding="utf-8"))
+                             for f in SUMMARY_FILES)
+    else:
+        summary, analysis = summarize_figure(config, out, runs)
+        freshness.record(fig_dir, "summary", inputs, SUMMARY_FILES)
+        redone["summaries"] += 1
+    stems = plot_stems(config, fig_dir)
+    inputs = freshness.digest("plots", config.to_dict(),
+                              (fig_dir / SUMMARY_FILES[0]).read_text(encoding="utf-8"))
+    if freshness.is_fresh(fig_dir, "plots", inputs):
+        plots = {name: stem.with_suffix(f".{FORMATS[0]}") for name, stem in stems.items()}
+    else:
+        plots = plot_figure(config, summary, fig_dir)
+        freshness.record(fig_dir, "plots", inputs, [stem.with_suffix(f".{ext}")
+                                                    for stem in stems.values() for ext in FORMATS])
+        redone["plots"] += 1
+    return summary, analysis, plots
 
 
 def reproduce(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
@@ -62,7 +93,8 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
     figures: dict[str, Any] = {}
     # Serial: measured faster than a process per figure (each would re-import numba and
     # matplotlib before drawing).
-    done = [_summarize_and_plot(c, out, runs) for c in configs]
+    redone = {"summaries": 0, "plots": 0}
+    done = [_summarize_and_plot(c, out, runs, redone) for c in configs]
     for c, (summary, analysis, plots) in zip(configs, done, strict=True):
         summaries[c.name] = summary
         figures[c.name] = {
@@ -84,6 +116,9 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
         "train_wall_s": stats.wall_s,
         "summaries_plots_s": 0.0,
         "total_wall_s": 0.0,
+        "figures": len(configs),
+        "summaries_rebuilt": redone["summaries"],
+        "plots_rebuilt": redone["plots"],
     }
     timing["summaries_plots_s"] = time.perf_counter() - t_train
     timing["total_wall_s"] = time.perf_counter() - t0

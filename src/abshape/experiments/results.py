@@ -47,10 +47,13 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         handle.write(text)
 
 
-def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, keep_if_same: bool = False,
+                      ) -> None:
     """Write ``obj`` as indented JSON to ``path`` atomically.
 
-    NaN and infinities are refused (they are not JSON); use ``None`` for "missing".
+    NaN and infinities are refused (they are not JSON); use ``None`` for "missing". With
+    ``keep_if_same``, a file that already holds exactly this text is left alone (its
+    modification time too, which :mod:`abshape.experiments.freshness` reads).
 
     Example:
         >>> import tempfile, pathlib
@@ -65,6 +68,10 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
         raise AbshapeError(
             f"cannot write {os.fspath(path)}: {err}; replace NaN/inf by None before saving"
         ) from err
+    if keep_if_same:
+        with contextlib.suppress(OSError, UnicodeDecodeError):
+            if Path(path).read_text(encoding="utf-8") == text + "\n":
+                return
     atomic_write_text(path, text + "\n")
 
 

@@ -164,7 +164,7 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
         fig_dir = out / config.name
         remove_temporaries(fig_dir)
         atomic_write_json(fig_dir / "config.json", {**config.to_dict(), "runs": len(tasks)
-                                                    // len(config.curves)})
+                                                    // len(config.curves)}, keep_if_same=True)
         figures.append((config.name, tasks))
     return run_pending(figures, out, backend, workers, pool, address, progress, on_change)
 

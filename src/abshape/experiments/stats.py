@@ -9,11 +9,21 @@ reported as ``None`` ("not reached").
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from scipy import stats as sps
 
 from abshape.core import AbshapeError
+
+
+def _sps() -> Any:
+    """``scipy.stats``, imported on first use (0.3-0.5 s).
+
+    A report whose summaries are all up to date needs none of it.
+    """
+    from scipy import stats
+
+    return stats
 
 NEVER = 1e15
 NEVER_THRESHOLD = 1e14
@@ -45,11 +55,11 @@ def iqm(values: np.ndarray) -> float:
     arr = np.asarray(values, dtype=np.float64)
     if arr.size == 0:
         raise AbshapeError("iqm of an empty sample")
-    return float(sps.trim_mean(arr, 0.25, axis=None))
+    return float(_sps().trim_mean(arr, 0.25, axis=None))
 
 
 def _iqm_axis(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    return np.asarray(sps.trim_mean(x, 0.25, axis=axis))
+    return np.asarray(_sps().trim_mean(x, 0.25, axis=axis))
 
 
 def iqm_ci(values: Sequence[float | int | None], confidence: float = 0.95, n_resamples: int = 2000,
@@ -75,7 +85,7 @@ def iqm_ci(values: Sequence[float | int | None], confidence: float = 0.95, n_res
     point = iqm(x)
     if x.size < 2 or np.all(x == x[0]):
         return {"iqm": _uncensor(point), "ci_low": _uncensor(point), "ci_high": _uncensor(point)}
-    res = sps.bootstrap((x,), _iqm_axis, confidence_level=confidence, n_resamples=n_resamples,
+    res = _sps().bootstrap((x,), _iqm_axis, confidence_level=confidence, n_resamples=n_resamples,
                         method="percentile", vectorized=True,
                         rng=np.random.default_rng(seed))
     return {"iqm": _uncensor(point), "ci_low": _uncensor(float(res.confidence_interval.low)),
@@ -136,7 +146,7 @@ def probability_of_improvement_ci(x: Sequence[float | int | None],
         vv = np.moveaxis(v, axis, -1)[..., None, :]
         return np.asarray(((uu < vv) + 0.5 * (uu == vv)).mean(axis=(-2, -1)))
 
-    res = sps.bootstrap((a, b), stat, confidence_level=confidence, n_resamples=n_resamples,
+    res = _sps().bootstrap((a, b), stat, confidence_level=confidence, n_resamples=n_resamples,
                         method="percentile", vectorized=True, paired=False,
                         rng=np.random.default_rng(seed))
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
