@@ -26,8 +26,9 @@ lint: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
 
+# The docs step has just built site/ with --strict: tests/test_docs_site.py checks that build.
 test: lint docs
-	$(BIN)/python -m pytest
+	ABSHAPE_DOCS_SITE=site $(BIN)/python -m pytest
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow

@@ -84,6 +84,13 @@ def test_public_api_definition_finds_known_names():
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    # `make test` builds the site (`make docs`, --strict) just before pytest and names it in
+    # ABSHAPE_DOCS_SITE: the checks below read that build instead of building it again (half
+    # a minute). Without the variable the test builds the site itself.
+    built = os.environ.get("ABSHAPE_DOCS_SITE")
+    if built:
+        assert (Path(built) / "index.html").is_file(), f"ABSHAPE_DOCS_SITE={built}: no site there"
+        return Path(built)
     out = tmp_path_factory.mktemp("site")
     done = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet", "--site-dir", str(out)],

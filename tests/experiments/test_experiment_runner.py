@@ -85,6 +85,7 @@ def _sweep_cmd(cfg: Path, out: Path) -> list[str]:
             str(out), "--workers", "1", "--json", "--no-report"]
 
 
+@pytest.mark.slow  # 12-37 s; resuming is also test_sweep_writes_one_file_per_run_and_resumes
 def test_sigkill_midway_then_resume_equals_uninterrupted(tmp_path):
     # Runs long enough (8-rooms, 200k steps each) that the sweep can be killed between files.
     d = tiny_dict("fig4a", steps=200_000, abstract_steps=5000, eval_every=2000, runs=8)
@@ -133,7 +134,8 @@ def test_ray_equals_local(tmp_path):
     assert summarize_figure(c, tmp_path / "local")[0] == summarize_figure(c, tmp_path / "ray")[0]
 
 
-test_ray_equals_local = pytest.mark.ray(test_ray_equals_local)
+# Slow: starting Ray alone takes 10-20 s (60 s on a loaded machine); no faster check of Ray.
+test_ray_equals_local = pytest.mark.slow(pytest.mark.ray(test_ray_equals_local))
 
 
 def test_second_sweep_into_the_same_folder_fails_fast(tmp_path):

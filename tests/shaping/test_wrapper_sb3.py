@@ -53,6 +53,10 @@ def greedy_length(model: Any, env: gym.Env[Any, Any], limit: int = 40) -> int | 
     return None
 
 
+# Slow (about 15 s of torch and SB3 on a quiet machine, 40 s loaded); the fast test of SB3
+# through PotentialShaping is tests/cli/test_env.py::test_sb3_learners_run_and_reproduce, the
+# wrapper's rewards are tests/shaping/test_wrapper_end_modes.py's.
+@pytest.mark.slow
 def test_sb3_dqn_learns_through_the_shaping_wrapper() -> None:
     import torch
     torch.set_num_threads(1)

@@ -1,0 +1,170 @@
+"""Instructions per env step: the compiled engine against its C copy, immune to machine load.
+
+Wall-clock ratios of the engine and ``reference_loop.c`` swing from 0.38x to 0.58x on a shared
+2-core machine (issue 24). An instruction count does not: this benchmark runs both programs
+under valgrind (``cachegrind --cache-sim=no``, which counts every instruction executed, "I
+refs") at two step budgets and divides the difference by the difference of steps, so start-up
+(Python, numba's cache, reading the model) cancels out. Same loop for both: 8-rooms, γ .98,
+fail .05, time limit 100, active-passive, one thread, no evaluation (``bench_tabular.py``'s
+``compiled_active_passive_one_core_no_eval`` and ``reference_c_*``); the schedules decay over
+each budget in both programs alike.
+
+valgrind does not run AVX-512, which this machine has and ``-march=native`` would use: both
+programs are built for ``haswell`` (AVX2) here, the C loop by ``-march=haswell`` and the
+engine by ``NUMBA_CPU_NAME=haswell`` with haswell's features (its kernels compiled once,
+outside valgrind, into a fresh numba cache), so the counts compare the same instruction set.
+
+Instructions are not cycles: a loop can run fewer instructions and still wait longer on
+memory or mispredicted branches. Hardware counters (``perf stat -e instructions,cycles``) give
+both where the machine exposes them; this container's virtual machine does not (``perf`` reports
+``<not supported>``), so ``perf_stat`` below says whether it could be used, and the wall-clock
+ratio, best of alternating rounds, stands beside the count.
+
+    python benchmarks/bench_instructions.py --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+CPU = "haswell"
+"""The instruction set of both programs: AVX2, which valgrind runs (it has no AVX-512)."""
+CPU_FEATURES = ("+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fsgsbase,+fxsr,"
+                "+lzcnt,+mmx,+movbe,+pclmul,+popcnt,+rdrnd,+sahf,+sse,+sse2,+sse3,+sse4.1,"
+                "+sse4.2,+ssse3,+x87,+xsave,+xsaveopt")
+"""Haswell's features, written out: numba would otherwise ask the CPU, which answers
+differently under valgrind, and miss its cache (compiling under valgrind takes many minutes)."""
+SETTINGS = {"time_limit": 100, "gamma": 0.98, "alpha_start": 0.02, "alpha_end": 0.002,
+            "epsilon_start": 0.5, "epsilon_end": 0.0}
+
+ENGINE = """
+import sys
+import numpy as np
+from abshape.agents import TabularConfig, train_tabular
+from abshape.envs.grid import grid_mdp
+from abshape.envs.maps import load_map
+from abshape.mdp import value_iteration
+steps = int(sys.argv[1])
+mdp = grid_mdp(load_map("rooms8"), 0.05, {gamma})
+phi = value_iteration(mdp).values
+cfg = TabularConfig("active_passive", total_steps=steps, time_limit={time_limit},
+                    alpha_start={alpha_start}, alpha_end={alpha_end},
+                    epsilon_start={epsilon_start}, epsilon_end={epsilon_end},
+                    eval_every=steps, eval_episodes=0)
+run = train_tabular(mdp, cfg, [0], potential=phi, workers=1)[0]
+np.save(sys.argv[2], np.stack([run.q_passive, run.q_active]))
+"""
+
+
+def model_file(path: Path) -> tuple[int, int]:
+    """Write the C loop's model file (as bench_tabular.py does); returns (states, actions)."""
+    from abshape.agents.engine import model_arrays
+    from abshape.agents.kernels import seed_state
+    from abshape.envs.grid import grid_mdp
+    from abshape.envs.maps import load_map
+    from abshape.mdp import value_iteration
+
+    mdp = grid_mdp(load_map("rooms8"), 0.05, SETTINGS["gamma"])
+    phi = value_iteration(mdp).values
+    ptr, cum, nxt, _, rew, term, init_cum, _ = model_arrays(mdp)
+    with open(path, "wb") as f:
+        for array in (np.array([mdp.n_states, mdp.n_actions, nxt.shape[0]]), ptr, cum,
+                      nxt.astype(np.int64), rew, term.astype(np.uint8), init_cum, phi,
+                      seed_state(0, 0)):
+            f.write(np.ascontiguousarray(array).tobytes())
+    return mdp.n_states, mdp.n_actions
+
+
+def instructions(cmd: list[str], env: dict[str, str]) -> int:
+    """Instructions the command executes, all of it, counted by valgrind."""
+    done = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                           "--cachegrind-out-file=/dev/null", *cmd], env=env,
+                          capture_output=True, text=True, check=True)
+    match = re.search(r"I\s+refs:\s+([\d,]+)", done.stderr)
+    if match is None:
+        raise RuntimeError(f"no instruction count in valgrind's output:\n{done.stderr[-2000:]}")
+    return int(match.group(1).replace(",", ""))
+
+
+def perf_available() -> bool:
+    if shutil.which("perf") is None:
+        return False
+    done = subprocess.run(["perf", "stat", "-x,", "-e", "instructions", "true"],
+                          capture_output=True, text=True, check=False)
+    return done.returncode == 0 and "not supported" not in done.stderr
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=1_000_000, help="the larger budget")
+    ap.add_argument("--base-steps", type=int, default=100_000, help="the smaller budget")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    if shutil.which("valgrind") is None:
+        sys.exit("valgrind is not on PATH (apt-get install valgrind)")
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        sys.exit("no C compiler (cc or gcc) on PATH")
+    cache = tempfile.mkdtemp(prefix="numba-haswell-")
+    env = dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=CPU,
+               NUMBA_CPU_FEATURES=CPU_FEATURES, NUMBA_CACHE_DIR=cache)
+    out: dict = {"cpu": CPU, "domain": "rooms8", "learner": "active_passive", "evaluation": False,
+                 "steps": args.steps, "base_steps": args.base_steps,
+                 "load_before": os.getloadavg()[0], "perf_stat": perf_available()}
+    s = SETTINGS
+    with tempfile.TemporaryDirectory() as tmp:
+        exe, model, tables = (os.path.join(tmp, n) for n in ("loop", "model", "q"))
+        subprocess.run([cc, "-O3", f"-march={CPU}", "-ffp-contract=off",
+                        str(HERE / "reference_loop.c"), "-o", exe], check=True)
+        n_states, n_actions = model_file(Path(model))
+        script = os.path.join(tmp, "engine.py")
+        Path(script).write_text(ENGINE.format(**s), encoding="utf-8")
+        t0 = time.perf_counter()  # compile the engine's kernels for CPU, outside valgrind
+        subprocess.run([sys.executable, script, "1000", os.path.join(tmp, "q_engine.npy")],
+                       env=env, check=True)
+        out["engine_compile_s"] = round(time.perf_counter() - t0, 1)
+        counts: dict[str, dict[int, int]] = {"c": {}, "engine": {}}
+        walls: dict[str, dict[int, float]] = {"c": {}, "engine": {}}
+        for steps in (args.base_steps, args.steps):
+            c_cmd = [exe, model, tables, str(steps), str(s["time_limit"]), str(s["gamma"]),
+                     str(s["alpha_start"]), str(s["alpha_end"]), str(s["epsilon_start"]),
+                     str(s["epsilon_end"])]
+            e_cmd = [sys.executable, script, str(steps), os.path.join(tmp, "q_engine.npy")]
+            for name, cmd in (("c", c_cmd), ("engine", e_cmd)):
+                t0 = time.perf_counter()
+                counts[name][steps] = instructions(cmd, env)
+                walls[name][steps] = time.perf_counter() - t0
+            q_c = np.fromfile(tables).reshape(2, n_states, n_actions)
+            out[f"tables_equal_at_{steps}"] = bool(np.array_equal(
+                q_c, np.load(os.path.join(tmp, "q_engine.npy"))))
+    steps = args.steps - args.base_steps
+    for name in ("c", "engine"):
+        out[f"{name}_instructions"] = {str(k): v for k, v in counts[name].items()}
+        out[f"{name}_instructions_per_step"] = round(
+            (counts[name][args.steps] - counts[name][args.base_steps]) / steps, 2)
+        out[f"{name}_valgrind_wall_s"] = {str(k): round(v, 1) for k, v in walls[name].items()}
+    out["engine_over_c_instructions"] = round(
+        out["engine_instructions_per_step"] / out["c_instructions_per_step"], 3)
+    out["load_after"] = os.getloadavg()[0]
+    shutil.rmtree(cache, ignore_errors=True)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
