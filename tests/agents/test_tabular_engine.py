@@ -143,6 +143,77 @@ def test_without_exact_evaluation_only_the_exact_columns_change(algorithm: str) 
     assert TabularConfig.from_dict(cfg.replace(exact_eval=False).to_dict()).exact_eval is False
 
 
+@pytest.mark.parametrize("algorithm", ["q_learning", "active_passive", "delayed_q"])
+def test_an_evaluation_model_changes_only_the_exact_columns(algorithm: str) -> None:
+    """``eval_mdp``: the exact evaluation runs on another model of the same states and actions
+    (at its own γ), and nothing else of the run changes."""
+    mdp = random_mdp(4)
+    rng = np.random.default_rng(2)
+    other = TabularMDP(mdp.n_states, mdp.n_actions, mdp.ptr, mdp.next_state, mdp.prob,
+                       rng.random(mdp.nnz), mdp.terminated, mdp.initial, 1.0)
+    cfg = _cfg(algorithm=algorithm, eval_every=300, eval_episodes=3)
+    plain, = train_tabular(mdp, cfg, [5])
+    run, = train_tabular(mdp, cfg, [5], eval_mdp=other)
+    for name in ("q_passive", "q_active", "eval_length", "eval_return", "episode_return",
+                 "eval_step", "episode_length"):
+        assert np.array_equal(getattr(plain, name), getattr(run, name)), name
+    # the independent expectation: finite-horizon evaluation of each greedy table on ``other``
+    ret, length = finite_horizon_evaluation(other, greedy_policy(run.q_passive), 12)
+    assert run.exact_return[-1] == float(other.initial @ ret)
+    assert run.exact_length[-1] == pytest.approx(float(other.initial @ length), abs=1e-12)
+    assert not np.array_equal(run.exact_return, plain.exact_return)
+
+
+def _two_region_model(seed: int) -> TabularMDP:
+    """Starts in a region whose rows have 4 entries; an unreachable one has rows of 6: the
+    start's chain alone would take the 4-entry sums, the whole model's the general ones."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(14):
+        region = range(8) if s < 8 else range(8, 14)
+        k = 4 if s < 8 else 6
+        targets = rng.choice(region, k, replace=False)
+        probs = rng.dirichlet(np.ones(k))
+        ends = rng.random(k) < 0.15
+        for a in range(2):
+            for s2, p, end in zip(targets, probs, ends, strict=True):
+                rows.append((s, a, int(s2), float(p), float(end) * (1.0 + a), bool(end)))
+    initial = np.zeros(14)
+    initial[rng.choice(8, 3, replace=False)] = rng.dirichlet(np.ones(3))
+    return TabularMDP.from_transitions(14, 2, rows, initial=initial, gamma=1.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_an_evaluation_model_gives_finite_horizon_evaluation_bit_for_bit(seed: int) -> None:
+    """At every evaluation the exact return on ``eval_mdp`` is ``initial @ J_0`` of
+    :func:`finite_horizon_evaluation` of that step's greedy table, to the last bit. With
+    constant schedules a run stopped at step t is the full run's prefix, which gives the table."""
+    other = _two_region_model(seed)
+    mdp = TabularMDP(other.n_states, other.n_actions, other.ptr, other.next_state, other.prob,
+                     other.reward, other.terminated, other.initial, 0.9)
+    cfg = _cfg(algorithm="q_learning", total_steps=1200, eval_every=200, eval_episodes=0,
+               alpha_start=0.3, alpha_end=0.3, epsilon_start=0.3, epsilon_end=0.3)
+    run, = train_tabular(mdp, cfg, [seed], eval_mdp=other)
+    for k, t in enumerate(run.eval_step.tolist()):
+        if t == 0:
+            q = np.zeros((mdp.n_states, mdp.n_actions))
+        else:
+            q = train_tabular(mdp, cfg.replace(total_steps=t), [seed])[0].q_passive
+        ret, _ = finite_horizon_evaluation(other, greedy_policy(q), cfg.time_limit)
+        assert run.exact_return[k] == float(other.initial @ ret), t
+
+
+def test_a_bad_evaluation_model_is_refused_before_training() -> None:
+    mdp = random_mdp(4)
+    with pytest.raises(AbshapeError, match=r"eval_mdp has \d+ states"):
+        train_tabular(mdp, _cfg(), [0], eval_mdp=TabularMDP.from_transitions(
+            1, 1, [(0, 0, 0, 1.0, 0.0, True)], initial=[1.0], gamma=1.0))
+    with pytest.raises(AbshapeError, match="exact_eval is False"):
+        train_tabular(mdp, _cfg(exact_eval=False), [0], eval_mdp=mdp)
+    with pytest.raises(AbshapeError, match="eval_mdp must be a TabularMDP"):
+        train_tabular(mdp, _cfg(), [0], eval_mdp="success")  # type: ignore[arg-type]
+
+
 def test_evaluation_points_and_exact_values() -> None:
     mdp = random_mdp(5)
     [run] = train_tabular(mdp, _cfg(total_steps=2300, eval_every=500), [1])

@@ -130,20 +130,29 @@ def test_success_is_reaching_a_goal_not_any_termination():
     assert length[0] < 50  # the random walk does terminate, early: in holes
 
 
-def test_replays_reproduce_the_engine_run_at_every_evaluation():
+def test_the_success_curve_is_measured_inside_the_run_on_the_success_model():
+    # With constant schedules a run stopped at step t is the full run's prefix, so its final
+    # table is the full run's at t: the in-run exact evaluation on the success model at t must
+    # be that table's success by finite_horizon_evaluation (greedy_success), bit for bit: the
+    # evaluation reads the success model's own arrays, in the order that function sums.
     model = envs.load_env_model("FrozenLake-v1", {"map_name": "8x8"})
-    mdp = model.mdp
+    mdp, success = model.mdp, envs.success_mdp(model)
     phi = np.linspace(0.0, 1.0, 64)
     for algorithm, pot in (("q_learning", None), ("active_passive", phi), ("delayed_q", None)):
         cfg = TabularConfig(algorithm, 6000, 100, eval_every=1000, eval_episodes=0,
-                            delayed_m=5)
-        [run] = train_tabular(mdp, cfg, [3], potential=pot, workers=1)
-        assert np.array_equal(envs.replay_q(mdp, cfg, 3, pot, 6000), run.q_passive)
-        # the engine's own exact evaluation at step t is that of the table replayed to t
-        for k, t in enumerate(run.eval_step.tolist()):
-            q = envs.replay_q(mdp, cfg, 3, pot, t)
-            ret, _ = finite_horizon_evaluation(mdp, greedy_policy(q), 100)
-            assert ret[0] == pytest.approx(run.exact_return[k], abs=1e-9), (algorithm, t)
+                            delayed_m=5, alpha_start=0.3, alpha_end=0.3, epsilon_start=0.2,
+                            epsilon_end=0.2)
+        [run] = train_tabular(mdp, cfg, [3], potential=pot, workers=1, eval_mdp=success)
+        assert run.exact_return[-1] == envs.greedy_success(success, run.q_passive, 100)
+        for k, t in enumerate(run.eval_step.tolist()[1:-1], start=1):
+            [prefix] = train_tabular(mdp, cfg.replace(total_steps=t), [3], potential=pot,
+                                     workers=1)
+            expected = envs.greedy_success(success, prefix.q_passive, 100)
+            assert run.exact_return[k] == expected, (algorithm, t)  # bit for bit
+        # the evaluation model changes nothing of the training
+        [plain] = train_tabular(mdp, cfg, [3], potential=pot, workers=1)
+        assert np.array_equal(plain.q_passive, run.q_passive)
+        assert not np.array_equal(plain.exact_return, run.exact_return)
 
 
 # ----------------------------------------------------------------------------- abstractions

@@ -164,3 +164,27 @@ def test_failure_states_get_a_zero_potential_and_nothing_else_changes():
     with pytest.raises(AbshapeError, match="failure_states of level 'grid' holds 999"):
         train_hierarchy([lv[0], Level("grid", lv[1].mdp, lv[1].config, lv[1].mapping,
                                       failure_states=(999,))], seeds=[0])
+
+
+def test_a_level_evaluates_on_its_evaluation_model_and_trains_the_same():
+    """``Level.eval_mdp``: the ground level's exact evaluation on a goal-only model at γ 1 (its
+    value is P(goal within the limit)), the runs otherwise those of the plain hierarchy."""
+    from abshape.agents.loops import GenericEnv
+    from abshape.mdp import TabularMDP
+
+    lv = two_levels(ground_steps=2000)
+    g = lv[1].mdp
+    assert g is not None
+    goal_only = TabularMDP(g.n_states, g.n_actions, g.ptr, g.next_state, g.prob,
+                           (g.reward > 0).astype(np.float64), g.terminated, g.initial, 1.0)
+    evaluated = Level("grid", g, lv[1].config, lv[1].mapping, eval_mdp=goal_only)
+    plain = train_hierarchy(lv, seeds=[0])
+    res = train_hierarchy([lv[0], evaluated], seeds=[0])
+    np.testing.assert_array_equal(res.ground[0].q_passive, plain.ground[0].q_passive)
+    ret, _ = finite_horizon_evaluation(goal_only, greedy_policy(res.ground[0].q_passive), 50)
+    assert res.ground[0].exact_return[-1] == float(goal_only.initial @ ret)
+    assert 0.0 <= res.ground[0].exact_return.min() <= res.ground[0].exact_return.max() <= 1.0
+    env_level = Level("grid", g, lv[1].config, lv[1].mapping, eval_mdp=goal_only,
+                      env=GenericEnv("FrozenLake-v1"))
+    with pytest.raises(AbshapeError, match="give the model of its exact evaluation"):
+        train_hierarchy([lv[0], env_level], seeds=[0])

@@ -35,6 +35,8 @@ in ``src/abshape/agents/__pycache__`` or the old inlined code keeps running.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import threading
 import time
 import weakref
@@ -69,6 +71,7 @@ from abshape.mdp.kernels import (
     greedy_policy_into,
     pad_rows,
     reachable_chain_into,
+    whole_chain_is_four,
 )
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import end_mode_code
@@ -76,7 +79,8 @@ from abshape.shaping.bonus import end_mode_code
 __all__ = ["EXACT_EVAL_BUDGET", "DelayedParams", "EngineArrays", "EvalScratch", "Model",
            "ModelArrays", "RunSettings", "cached_engine_arrays", "cached_model_arrays",
            "check_potential", "engine_arrays", "eval_scratch", "exact_eval_cost",
-           "exact_greedy_value", "index_dtype", "model_arrays", "train_tabular"]
+           "exact_greedy_value", "index_dtype", "model_arrays", "own_model_arrays",
+           "train_tabular"]
 
 
 class Model(NamedTuple):
@@ -131,7 +135,15 @@ class EngineArrays(NamedTuple):
         init_cum: the running sums of the start distribution (last exactly 1).
         initial: the start distribution.
         exact: the sorted copies the exact evaluation reads (:func:`model_arrays`), or a
-            :class:`Model` of empty entry arrays for a run without exact evaluation.
+            :class:`Model` of empty entry arrays for a run without exact evaluation; for a
+            separate evaluation model (:func:`train_tabular`'s ``eval_mdp``, e.g. the
+            success model of ``abshape env``: reward 1 on goal entries, γ 1), that model's
+            own arrays (:func:`own_model_arrays`).
+        exact_gamma: the evaluation model's γ (NaN: the learner's γ, the trained model's).
+        exact_starts: empty, or an (evaluations, start states) buffer that each evaluation
+            fills with the exact values at the start distribution's support (in state
+            order): :func:`train_tabular` weighs them by the start distribution with numpy,
+            for an evaluation model (module docstring of :func:`own_model_arrays`).
     """
 
     ptr: np.ndarray
@@ -143,6 +155,8 @@ class EngineArrays(NamedTuple):
     init_cum: np.ndarray
     initial: np.ndarray
     exact: Model
+    exact_gamma: float = math.nan
+    exact_starts: np.ndarray = np.empty((0, 0))
 
 
 class RunSettings(NamedTuple):
@@ -343,6 +357,26 @@ def engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
         full = _no_exact(ptr, mdp.n_states, init_cum, initial)
     return EngineArrays(ptr, _entry_ranks(ptr, prob), nxt, prob, rew, term, init_cum, initial,
                         full)
+
+
+def own_model_arrays(mdp: TabularMDP) -> Model:
+    """``mdp``'s own arrays as a :class:`Model`: what an evaluation model's evaluation reads.
+
+    No copies, in the model's order (:func:`train_tabular`'s ``eval_mdp``): the exact
+    evaluation then sums in the order :func:`abshape.mdp.finite_horizon_evaluation` does, so
+    its value is that function's, bit for bit where the chains agree (``abshape env``'s success
+    curves, as the former replays computed them), not the sorted copies' (:func:`model_arrays`
+    rounds differently in the last bit). Nothing samples it: its ``cum`` is empty.
+
+    Example:
+        >>> from abshape.envs import grid_mdp
+        >>> m = grid_mdp("rooms4")
+        >>> own_model_arrays(m).nxt is m.next_state, own_model_arrays(m).cum.size
+        (True, 0)
+    """
+    ptr, nxt, prob, rew, term = mdp.kernel_arrays()
+    return Model(ptr, np.empty(0), nxt, prob, rew, term, _start_sums(mdp.initial),
+                 np.ascontiguousarray(mdp.initial))
 
 
 def _as_engine_arrays(model: EngineArrays | Model) -> EngineArrays:
@@ -569,7 +603,8 @@ def cached_engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
 
 # --------------------------------------------------------------------------- evaluation
 @njit(cache=True, nogil=True)
-def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit, scratch):  # type: ignore[no-untyped-def]
+def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit, scratch,  # type: ignore[no-untyped-def]
+                       as_whole=False):
     """Expected discounted return and E[min(τ, T)] from the start of the greedy policy of ``q``.
 
     The greedy policy is uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`,
@@ -580,6 +615,10 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
     when the greedy policy is unchanged on the states the last evaluation reached (the reachable
     set, and so the result, is then the same: exact, and nearly free late in training).
     ``scratch``: :func:`eval_scratch`, one per run (it remembers the last evaluation).
+    ``as_whole``: sum as :func:`~abshape.mdp.finite_horizon_evaluation` sums the whole model's
+    chain (:func:`abshape.mdp.kernels.whole_chain_is_four`), so the values at the start states
+    are that function's bit for bit (an evaluation model's runs: :func:`train_tabular`); it
+    costs one pass over the model's entries per evaluation that is not reused.
 
     Returns:
         (expected return, expected length).
@@ -618,19 +657,25 @@ def exact_greedy_value(ptr, nxt, prob, rew, term, initial, gamma, q, time_limit,
             if not same:
                 break
     if not same:
+        four = not as_whole or whole_chain_is_four(
+            ptr, nxt, prob, rew, term, policy, scratch.local, reach, scratch.slot,
+            scratch.c_nxt, scratch.c_prob, scratch.c_rew, scratch.c_term, row, succ, weight,
+            scratch.r_pi, scratch.level_end)
         n, n_init, n_levels = reachable_chain_into(
             ptr, nxt, prob, rew, term, policy, initial, scratch.local, reach, scratch.slot,
             scratch.c_nxt, scratch.c_prob, scratch.c_rew, scratch.c_term, row, succ, weight,
             scratch.r_pi, scratch.level_end)
         pad_rows(row, succ, weight, n)
         out = chain_horizon_into(row, succ, weight, scratch.r_pi, n, gamma, time_limit,
-                                 scratch.b1, scratch.b2, scratch.level_end[:n_levels])
+                                 scratch.b1, scratch.b2, scratch.level_end[:n_levels], four)
         er = 0.0
         el = 0.0
+        start_values = scratch.start_values
         for i in range(n_init):
             w = initial[reach[i]]
             er += w * out[i, 0]
             el += w * out[i, 1]
+            start_values[i] = out[i, 0]
         last_exact[0] = er
         last_exact[1] = el
         n_last[0] = n
@@ -649,7 +694,8 @@ def evaluate_greedy(model, gamma, q, time_limit, n_episodes, eval_rng, scratch, 
     Rollouts pick argmax Q with random ties (from ``eval_rng``) and sample the model by rank
     (:func:`~abshape.agents.kernels.sample_ranked_entry`); the exact evaluation uses the
     greedy policy uniform over exact ties (:func:`abshape.mdp.kernels.greedy_policy_into`, tol
-    0) from the start, by :func:`exact_greedy_value` on the sorted copies (``model.exact``).
+    0) from the start, by :func:`exact_greedy_value` on the sorted copies (``model.exact``)
+    of the evaluation model, at its γ (``model.exact_gamma``; NaN: ``gamma``).
 
     ``model``: the :class:`EngineArrays`; ``q`` the evaluated table, ``n_episodes`` the
     rollouts, ``scratch`` the buffers of :func:`eval_scratch`.
@@ -695,8 +741,13 @@ def evaluate_greedy(model, gamma, q, time_limit, n_episodes, eval_rng, scratch, 
         success = np.nan
     if exact:
         x = model.exact
-        er, el = exact_greedy_value(x.ptr, x.nxt, x.prob, x.rew, x.term, x.initial, gamma, q,
-                                    time_limit, scratch)
+        eval_gamma = model.exact_gamma
+        if eval_gamma != eval_gamma:  # NaN: the evaluation model is the trained one
+            eval_gamma = gamma
+        # an evaluation model's start values are summed as finite_horizon_evaluation sums them
+        er, el = exact_greedy_value(x.ptr, x.nxt, x.prob, x.rew, x.term, x.initial,
+                                    eval_gamma, q, time_limit, scratch,
+                                    model.exact_starts.shape[0] > 0)
     else:
         er = np.nan
         el = np.nan
@@ -733,7 +784,8 @@ class EvalScratch(NamedTuple):
     ``policy`` the greedy policy; ``last_policy``, ``last_exact`` (return, length), ``n_last``
     (states reached, -1 before the first) and ``last_reach`` the last evaluation; ``local`` to
     ``r_pi`` and ``level_end`` the chain (:func:`abshape.mdp.kernels.chain_buffers`); ``b1``,
-    ``b2`` the backward-induction buffers.
+    ``b2`` the backward-induction buffers; ``start_values`` the last evaluation's values at the
+    start states (the first ``n_init`` chain states, in state order).
     """
 
     policy: np.ndarray
@@ -755,6 +807,7 @@ class EvalScratch(NamedTuple):
     b1: np.ndarray
     b2: np.ndarray
     level_end: np.ndarray
+    start_values: np.ndarray
 
 
 @njit(cache=True, nogil=True)
@@ -770,7 +823,8 @@ def eval_scratch(n_states, n_actions, nnz):  # type: ignore[no-untyped-def]
     return EvalScratch(np.empty((n_states, n_actions)), np.full((n_states, n_actions), -1.0),
                        np.zeros(2), np.full(1, -1, np.int64), np.empty(n_states, np.int64),
                        local, reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
-                       r_pi, np.empty((n_states, 2)), np.empty((n_states, 2)), level_end)
+                       r_pi, np.empty((n_states, 2)), np.empty((n_states, 2)), level_end,
+                       np.empty(n_states))
 
 
 # --------------------------------------------------------------------------- episode log
@@ -812,10 +866,15 @@ def _log_episode(log, n, length, ret, shaped, done, start, last):  # type: ignor
 def _log_evaluation(log, i, step, n_episodes_done, model, gamma, q, run, eval_rng, scratch):  # type: ignore[no-untyped-def]
     """Evaluate the greedy policy of ``q`` (:func:`evaluate_greedy`) into row ``i``.
 
-    ``model``: the :class:`EngineArrays`; ``run``: the :class:`RunSettings`. Returns ``i + 1``.
+    ``model``: the :class:`EngineArrays`; ``run``: the :class:`RunSettings`; the exact values
+    at the start states go to row ``i`` of ``model.exact_starts`` where it is given. Returns
+    ``i + 1``.
     """
     res = evaluate_greedy(model, gamma, q, run.time_limit, run.eval_episodes, eval_rng, scratch,
                           run.exact_eval)
+    starts = model.exact_starts
+    for j in range(starts.shape[1] if starts.shape[0] > 0 else 0):
+        starts[i, j] = scratch.start_values[j]
     log[i, 0] = step
     log[i, 1] = n_episodes_done
     log[i, 2], log[i, 3], log[i, 4], log[i, 5], log[i, 6] = res
@@ -918,8 +977,9 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
     total_steps = run.total_steps
     time_limit = run.time_limit
     eval_every = run.eval_every
-    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0],
-                                run.exact_eval)
+    # the scratch fits the evaluation model's entries (the trained model's by default)
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
+                                model.exact.nxt.shape[0], run.exact_eval)
     n_ep = 0
 
     ei = _log_evaluation(ev, 0, 0, 0, model, gamma, q_p, run, eval_rng, scratch)
@@ -1016,8 +1076,9 @@ def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore
     attempts = 0
     successes = 0
 
-    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions, nxt.shape[0],
-                                run.exact_eval)
+    # the scratch fits the evaluation model's entries (the trained model's by default)
+    ev, ep, scratch = _new_logs(total_steps, eval_every, n_states, n_actions,
+                                model.exact.nxt.shape[0], run.exact_eval)
     n_ep = 0
     n_eval = ev.shape[0]
 
@@ -1123,6 +1184,23 @@ def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> Non
         spec.check_model(mdp)
 
 
+def _check_eval_model(mdp: TabularMDP, config: TabularConfig,
+                      eval_mdp: TabularMDP | None) -> None:
+    """The evaluation model of :func:`train_tabular`: None, or one over ``mdp``'s pairs."""
+    if eval_mdp is None:
+        return
+    if not isinstance(eval_mdp, TabularMDP):
+        raise AbshapeError(f"eval_mdp must be a TabularMDP, got {type(eval_mdp).__name__}")
+    if (eval_mdp.n_states, eval_mdp.n_actions) != (mdp.n_states, mdp.n_actions):
+        raise AbshapeError(
+            f"eval_mdp has {eval_mdp.n_states} states and {eval_mdp.n_actions} actions, the "
+            f"trained model {mdp.n_states} and {mdp.n_actions}: the evaluated policy is one "
+            "over the trained model's states and actions")
+    if not config.exact_eval:
+        raise AbshapeError("eval_mdp is the model of the exact evaluation, but "
+                           "config.exact_eval is False; set exact_eval=True or drop eval_mdp")
+
+
 def run_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
           phi: np.ndarray) -> tuple[np.ndarray, ...]:
     """The compiled run of the Q-learning family (:func:`run_q_kernel`): a registry runner.
@@ -1155,9 +1233,30 @@ def _run_one(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: 
     return RunResult.from_logs(seed, config, q_p, q_b, ev, ep_log[:int(n_ep)], wall)
 
 
+def _run_evaluated(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
+                   phi: np.ndarray, initial: np.ndarray) -> RunResult:
+    """:func:`_run_one` with an evaluation model: its exact return is ``initial @ V_0``.
+
+    The kernel records the exact values at the start states (``exact_starts``); numpy weighs
+    them as ``initial @ finite_horizon_evaluation(...)[0]`` does, so a start distribution of
+    several states gives that product's bits (the kernel's own sum runs in another order).
+    """
+    support = np.flatnonzero(initial > 0.0)
+    starts = np.full((_n_evaluations(config.total_steps, config.eval_every), support.size),
+                     np.nan)
+    run = _run_one(model._replace(exact_starts=starts), mdp, config, seed, phi)
+    v = np.zeros(initial.shape[0])
+    exact = np.empty(starts.shape[0])
+    for k in range(starts.shape[0]):  # one dot product per evaluation, as policy_success's
+        v[support] = starts[k]
+        exact[k] = float(initial @ v)
+    return dataclasses.replace(run, exact_return=exact)
+
+
 def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
                   potential: np.ndarray | Sequence[float] | None = None,
-                  workers: int | None = None) -> list[RunResult]:
+                  workers: int | None = None, *,
+                  eval_mdp: TabularMDP | None = None) -> list[RunResult]:
     """Train one learner on a tabular model, one compiled run per seed, seeds spread on threads.
 
     Args:
@@ -1169,12 +1268,18 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
             table; Delayed Q takes none.
         workers: threads (default: all cores, at most ``len(seeds)``). Results do not depend on
             it: each seed's run is bit-identical whatever ``workers``.
+        eval_mdp: the model of the exact evaluation (``config.exact_eval``), at its own γ:
+            the same states and actions as ``mdp``, other rewards or terminations (e.g.
+            ``abshape env``'s success model, whose value is the probability of reaching a
+            goal). None: ``mdp`` itself. The rollouts (``config.eval_episodes``) always sample
+            ``mdp``. Training is the same, bit for bit, whatever the evaluation model.
 
     Returns:
         One :class:`RunResult` per seed, in the order of ``seeds``.
 
     Raises:
-        AbshapeError: for a bad model, potential, seed list or worker count, or a call whose
+        AbshapeError: for a bad model, evaluation model, potential, seed list or worker
+            count, or a call whose
             logs and tables cannot fit in memory (the estimate of
             :func:`abshape.agents.memory.estimate_training_bytes`, a lower bound, above 80% of
             the physical memory), before any allocation.
@@ -1189,8 +1294,18 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
         >>> [run] = train_tabular(m, cfg, seeds=[0], potential=[5.0, 0.0])
         >>> round(float(run.q_passive[0, 0]), 6), run.n_episodes, float(run.exact_length[-1])
         (1.0, 200, 1.0)
+
+        Evaluated on a model that pays 2 at the goal instead: the same run, another return.
+
+        >>> pays2 = TabularMDP.from_transitions(
+        ...     2, 1, [(0, 0, 1, 1.0, 2.0, True), (1, 0, 1, 1.0, 0.0, True)], initial=[1, 0],
+        ...     gamma=1.0)
+        >>> [other] = train_tabular(m, cfg, seeds=[0], potential=[5.0, 0.0], eval_mdp=pays2)
+        >>> float(other.exact_return[-1]), bool((other.q_passive == run.q_passive).all())
+        (2.0, True)
     """
     _check_model(mdp, config, potential is not None)
+    _check_eval_model(mdp, config, eval_mdp)
     seed_list = _check_seeds(seeds)
     phi = check_potential(potential, mdp.n_states)
     if workers is None:
@@ -1199,10 +1314,20 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
         raise AbshapeError(f"workers is {workers!r}; it must be an integer >= 1")
     workers = min(int(workers), len(seed_list))
     check_training_memory(estimate_training_bytes(
-        mdp.n_states, mdp.n_actions, mdp.nnz, config.total_steps, config.time_limit,
+        mdp.n_states, mdp.n_actions, mdp.nnz if eval_mdp is None else max(mdp.nnz, eval_mdp.nnz),
+        config.total_steps, config.time_limit,
         config.eval_every, len(seed_list), workers, config.algorithm, config.exact_eval))
-    arrays = cached_engine_arrays(mdp, config.exact_eval)
+    arrays = cached_engine_arrays(mdp, config.exact_eval and eval_mdp is None)
+    if eval_mdp is not None:
+        arrays = arrays._replace(exact=own_model_arrays(eval_mdp),
+                                 exact_gamma=float(eval_mdp.gamma))
+
+    def one(seed: int) -> RunResult:
+        if eval_mdp is None:
+            return _run_one(arrays, mdp, config, seed, phi)
+        return _run_evaluated(arrays, mdp, config, seed, phi, eval_mdp.initial)
+
     if workers == 1:
-        return [_run_one(arrays, mdp, config, s, phi) for s in seed_list]
+        return [one(s) for s in seed_list]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(lambda s: _run_one(arrays, mdp, config, s, phi), seed_list))
+        return list(pool.map(one, seed_list))

@@ -37,12 +37,13 @@ One path from an env id to a result (:func:`train_on_env`):
    as the engine's exact evaluation; ``optimal_success_rate`` is its maximum over policies, by
    finite-horizon value iteration on the success model (:func:`optimal_success_probability`).
 
-The success curve of a tabular learner needs its Q table at every evaluation; the compiled runs
-keep only the last one. Each evaluation's table is recomputed by replaying the seed's run up to
-that step (:func:`replay_q`): the engine's kernels draw training randomness from their own
-stream and their learning-rate and exploration schedules are set by the full run's length, so a
-run stopped at step t holds, bit for bit, the full run's table at step t (checked at the end:
-the replay to the last step must equal the run's final table).
+The success curve of a tabular learner is measured inside its run: the compiled engine
+evaluates the greedy policy exactly at every evaluation on the success model
+(:func:`abshape.agents.engine.train_tabular`'s ``eval_mdp``, through
+:class:`abshape.hierarchy.Level`'s ``eval_mdp`` for ``ours``), as the generic path does
+(:func:`abshape.agents.loops.train_generic`'s ``mdp``): its exact return at γ = 1 is the
+probability of success. (Before, the curves were recomputed after training by replaying each
+run to each evaluation step, 64x the training's time on DoorKey-8x8; the numbers are the same.)
 """
 
 from __future__ import annotations
@@ -54,7 +55,6 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -934,42 +934,6 @@ steps_to_success([0, 10], [1.0, 0.5])
     return int(steps[first])
 
 
-# ----------------------------------------------------------------------------- replays
-def replay_q(mdp: TabularMDP, config: Any, seed: int, potential: np.ndarray | None,
-             steps: int, arrays: Any = None) -> np.ndarray:
-    """The evaluated table of the engine's run (``config``, ``seed``) after ``steps`` steps.
-
-    The run's kernel stopped at ``steps``, its schedules those of the full run
-    (``config.total_steps``): bit for bit the full run's table at that step (module
-    docstring), without any evaluation.
-    """
-    from abshape.agents.engine import (
-        DelayedParams,
-        RunSettings,
-        model_arrays,
-        q_params,
-        run_delayed_q_kernel,
-        run_q_kernel,
-    )
-    from abshape.agents.kernels import seed_state
-    from abshape.agents.registry import learner_spec
-
-    model = model_arrays(mdp) if arrays is None else arrays
-    run = RunSettings(int(steps), config.time_limit, max(1, int(steps)), 0, False)
-    if steps == 0:
-        init = 1.0 / (1.0 - mdp.gamma) if config.algorithm == "delayed_q" else config.q_init
-        return np.full((mdp.n_states, mdp.n_actions), float(init))
-    if config.algorithm == "delayed_q":
-        out = run_delayed_q_kernel(model, mdp.n_states, seed_state(seed, 0), seed_state(seed, 1),
-                                   DelayedParams.of(config, mdp.gamma), run)
-    else:
-        phi = np.zeros(mdp.n_states) if potential is None else np.asarray(potential, np.float64)
-        out = run_q_kernel(model, phi, learner_spec(config.algorithm).two_tables,
-                           float(config.q_init), seed_state(seed, 0), seed_state(seed, 1),
-                           q_params(config, mdp.gamma), run)
-    return np.asarray(out[0])
-
-
 # ----------------------------------------------------------------------------- the run
 @dataclass(frozen=True)
 class EnvResult:
@@ -1007,7 +971,8 @@ class EnvResult:
         optimal_success_rate: the best success any policy reaches within the time limit.
         steps_per_s: ground training steps per second (all seeds; evaluation excluded).
         wall_s: seconds of the training.
-        eval_s: seconds of the evaluation (replays included).
+        eval_s: seconds spent evaluating after training (SB3); the tabular learners evaluate
+            inside their runs, counted in ``wall_s``.
         warnings: the broken assumptions (:class:`ModelChecks`).
         checks: the measured checks.
         success_definition: what counts as success.
@@ -1335,9 +1300,9 @@ def _tabular_configs(plan: EnvPlan) -> tuple[Any, Any]:
     T = plan.model.time_limit
     abstract = TabularConfig("q_learning", ABSTRACT_STEPS, ABSTRACT_TIME_LIMIT,
                              eval_every=1000, eval_episodes=0, exact_eval=False)
-    # no evaluation inside the runs: the success curve comes from the replays
+    # the ground runs evaluate exactly, on the success model, inside the run
     ground = TabularConfig("q_learning", plan.steps, T, eval_every=plan.eval_every,
-                           eval_episodes=0, exact_eval=False,
+                           eval_episodes=0, exact_eval=True,
                            epsilon_decay_steps=plan.epsilon_decay_steps)
     if plan.learner == "ours":
         ground = ground.replace(algorithm="active_passive", epsilon_start=0.5,
@@ -1358,8 +1323,8 @@ def _abstract_values(plan: EnvPlan, config: Any) -> list[FloatArray]:
     return [np.asarray(r.q_passive.max(axis=1)) for r in runs]
 
 
-def _train_tabular(plan: EnvPlan) -> tuple[list[np.ndarray], list[int], list[Any], float, Any]:
-    """(final tables, run seeds, potentials, training seconds, ground config)."""
+def _train_tabular(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float]:
+    """(success curves, training seconds): the compiled runs, evaluated on ``success`` inside."""
     from abshape.agents.engine import train_tabular
     from abshape.hierarchy import Level, train_hierarchy
     from abshape.shaping import TabularMapping
@@ -1372,17 +1337,13 @@ def _train_tabular(plan: EnvPlan) -> tuple[list[np.ndarray], list[int], list[Any
         levels = [Level("abstract", a.mdp, abstract_cfg),
                   Level("ground", mdp, ground_cfg,
                         mapping=TabularMapping(a.labels, a.n_blocks, require_surjective=True),
-                        failure_states=plan.failure_states)]
-        res = train_hierarchy(levels, plan.seeds, workers=plan.workers)
-        runs = list(res.ground)
-        pots = res.potentials[1]
-        assert pots is not None
-        potentials: list[Any] = [pots[i] for i in range(len(runs))]
+                        failure_states=plan.failure_states, eval_mdp=success)]
+        runs = list(train_hierarchy(levels, plan.seeds, workers=plan.workers).ground)
     else:
-        runs = train_tabular(mdp, ground_cfg, plan.seeds, workers=plan.workers)
-        potentials = [None] * len(runs)
+        runs = train_tabular(mdp, ground_cfg, plan.seeds, workers=plan.workers, eval_mdp=success)
     wall = time.perf_counter() - t0
-    return [r.q_passive for r in runs], [r.seed for r in runs], potentials, wall, ground_cfg
+    # the exact return on the success model (γ 1) is the probability of success
+    return [[float(x) for x in r.exact_return] for r in runs], wall
 
 
 def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
@@ -1397,8 +1358,7 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
     from abshape.agents.generic import train_generic
     from abshape.hierarchy import derive_seed
 
-    abstract_cfg, ground_cfg = _tabular_configs(plan)
-    cfg = ground_cfg.replace(exact_eval=True)
+    abstract_cfg, cfg = _tabular_configs(plan)
     ours = plan.learner == "ours"
     values = _abstract_values(plan, abstract_cfg) if ours else [None] * len(plan.seeds)
     curves: list[list[float]] = []
@@ -1420,34 +1380,11 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
 
 
 def _tabular_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
-    from abshape.agents.engine import model_arrays
-
+    """(success curves, training seconds, seconds after training): each exact inside its run."""
     if plan.model.goal_reward_range is not None:
         return _generic_curves(plan, success)
-    finals, run_seeds, potentials, wall, cfg = _train_tabular(plan)
-    t0 = time.perf_counter()
-    mdp = plan.model.mdp
-    arrays = model_arrays(mdp)
-    points = _eval_points(plan.steps, plan.eval_every)
-    T = plan.model.time_limit
-    jobs = [(i, t) for i in range(len(finals)) for t in points]
-
-    def one(job: tuple[int, int]) -> float:
-        i, t = job
-        q = finals[i] if t == plan.steps else replay_q(mdp, cfg, run_seeds[i], potentials[i], t,
-                                                       arrays)
-        return greedy_success(success, q, T)
-
-    with ThreadPoolExecutor(max(1, plan.workers)) as pool:
-        values = list(pool.map(one, jobs))
-    # the replays' promise, checked where it is cheapest: the replay to the end is the run
-    if len(points) > 1:
-        q_end = replay_q(mdp, cfg, run_seeds[0], potentials[0], plan.steps, arrays)
-        if not np.array_equal(q_end, finals[0]):
-            raise AbshapeError("internal: replaying the engine's run did not reproduce it; the "
-                               "success curve cannot be computed (please report this)")
-    curves = [values[i * len(points):(i + 1) * len(points)] for i in range(len(finals))]
-    return curves, wall, time.perf_counter() - t0
+    curves, wall = _train_tabular(plan, success)
+    return curves, wall, 0.0
 
 
 def silent_sb3_logger() -> Any:

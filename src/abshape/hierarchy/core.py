@@ -50,6 +50,9 @@ class Level:
         env: a Gymnasium env to train on instead of sampling ``mdp``: the generic path, with
             its state indices (``env.obs_index``) as this level's states; ``mdp``, if given, is
             the env's exact model (exact evaluation, γ, the state count).
+        eval_mdp: the model of a compiled level's exact evaluation (``config.exact_eval``),
+            None for ``mdp`` itself: :func:`~abshape.agents.engine.train_tabular`'s
+            ``eval_mdp``, e.g. a success model (reward 1 on goal entries, γ 1).
     """
 
     name: str
@@ -59,6 +62,7 @@ class Level:
     potential_source: PotentialSource = "passive"
     failure_states: tuple[int, ...] = ()
     env: GenericEnv | None = None
+    eval_mdp: TabularMDP | None = None
 
     @property
     def n_states(self) -> int:
@@ -180,6 +184,9 @@ def _check_env_level(level: Level) -> None:
             raise AbshapeError(f"level {level.name!r} needs a model (mdp) or an env "
                                "(GenericEnv)")
         return
+    if level.eval_mdp is not None:
+        raise AbshapeError(f"level {level.name!r} trains on its env: give the model of its "
+                           "exact evaluation as the level's mdp, not eval_mdp")
     if not isinstance(level.env, GenericEnv):
         raise AbshapeError(f"the env of level {level.name!r} must be a GenericEnv, got "
                            f"{type(level.env).__name__}")
@@ -261,7 +268,7 @@ def train_hierarchy(
                 continue
             assert level.mdp is not None  # checked by validate_levels
             runs.append(tuple(train_tabular(level.mdp, level.config, level_seeds,
-                                            workers=workers)))
+                                            workers=workers, eval_mdp=level.eval_mdp)))
             continue
         phi = level.mapping
         assert phi is not None  # checked by validate_levels
@@ -279,7 +286,7 @@ def train_hierarchy(
         def one(i: int, level: Level = level, pots: FloatArray = pots,
                 level_seeds: list[int] = level_seeds, ground: TabularMDP = ground) -> RunResult:
             return train_tabular(ground, level.config, [level_seeds[i]],
-                                 potential=pots[i], workers=1)[0]
+                                 potential=pots[i], workers=1, eval_mdp=level.eval_mdp)[0]
 
         n_threads = max(1, min(len(seeds), workers or available_cores()))
         with ThreadPoolExecutor(n_threads) as pool:

@@ -180,6 +180,31 @@ def reachable_chain_into(ptr, nxt, prob, rew, term, policy, initial, local, reac
 
 
 @njit(cache=True, nogil=True)
+def whole_chain_is_four(ptr, nxt, prob, rew, term, policy, local, reach, slot, c_nxt, c_prob,  # type: ignore[no-untyped-def]
+                        c_rew, c_term, row, succ, weight, r_pi, level_end):
+    """Whether :func:`finite_horizon_evaluation` sums ``policy``'s chain on the 4-entry path.
+
+    The path of :func:`chain_horizon_into` for rows padded to 4 (:func:`pad_rows`). It
+    builds the whole model's chain (every state a start), as that function does, in the
+    buffers of :func:`chain_buffers` (overwritten), and applies :func:`pad_rows`' rule: rows of
+    at most 4 entries, padded where 4 per state fit the buffers. A chain on fewer states
+    (:func:`reachable_chain_into` from the start) with ``allow_four`` set to this sums its
+    start states' values as the whole chain does, bit for bit.
+    """
+    n_states = policy.shape[0]
+    n, _, _ = reachable_chain_into(ptr, nxt, prob, rew, term, policy, np.ones(n_states), local,
+                                   reach, slot, c_nxt, c_prob, c_rew, c_term, row, succ, weight,
+                                   r_pi, level_end)
+    exactly_four = True
+    for s in range(n):
+        d = row[s + 1] - row[s]
+        if d > 4:
+            return False
+        exactly_four = exactly_four and d == 4
+    return exactly_four or 4 * n <= succ.shape[0]
+
+
+@njit(cache=True, nogil=True)
 def pad_rows(row, succ, weight, n):  # type: ignore[no-untyped-def]
     """Pad the first ``n`` rows of a chain in place to one length D (weight 0, own successor).
 
@@ -255,7 +280,8 @@ def _chain_horizon4(succ, weight, r_pi, gamma, horizon, cur, new, level_end):  #
 
 
 @njit(cache=True, nogil=True)
-def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new, level_end):  # type: ignore[no-untyped-def]
+def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, new, level_end,  # type: ignore[no-untyped-def]
+                       allow_four=True):
     """Backward induction over ``horizon`` steps on a policy's chain, in the given buffers.
 
     The one definition of the finite-horizon backup used by :func:`finite_horizon_evaluation`
@@ -290,6 +316,9 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
     episode plus the steps its values need to settle to the last bit (γ^k below 2^-53 of them);
     one that loops (L_t grows by 1 per step) runs all ``horizon`` steps, as before.
 
+    ``allow_four`` False keeps a chain of 4-entry rows on the general loop, whose sums are
+    those of a chain that has longer rows (:func:`whole_chain_is_four`).
+
     Returns:
         The buffer holding (J_0, L_0) in its columns 0 and 1 (``cur`` or ``new`` depending on
         the parity of the number of steps run), valid on its first ``n_states`` rows for a
@@ -298,8 +327,8 @@ def chain_horizon_into(row, succ, weight, r_pi, n_states, gamma, horizon, cur, n
     for s in range(n_states):
         cur[s, 0] = 0.0
         cur[s, 1] = 0.0
-    four = row[0] == 0
-    for s in range(n_states):
+    four = allow_four and row[0] == 0
+    for s in range(n_states if four else 0):
         if row[s + 1] != 4 * (s + 1):
             four = False
             break
