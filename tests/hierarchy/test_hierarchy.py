@@ -188,3 +188,27 @@ def test_a_level_evaluates_on_its_evaluation_model_and_trains_the_same():
                       env=GenericEnv("FrozenLake-v1"))
     with pytest.raises(AbshapeError, match="give the model of its exact evaluation"):
         train_hierarchy([lv[0], env_level], seeds=[0])
+
+
+def test_failure_states_take_the_mask_that_mdp_failure_states_returns():
+    """A boolean mask (what abshape.mdp.failure_states gives) means its True states: the same
+    hierarchy as their indices; a mask of the wrong length is refused when the level is made."""
+    from abshape.mdp import failure_states
+
+    lv = two_levels(ground_steps=1000)
+    g = lv[1].mdp
+    assert g is not None
+    mask = np.zeros(g.n_states, dtype=bool)
+    mask[[20, 3, 7]] = True
+    by_mask = Level("grid", g, lv[1].config, lv[1].mapping, failure_states=mask)
+    assert by_mask.failure_states == (3, 7, 20)
+    by_index = Level("grid", g, lv[1].config, lv[1].mapping, failure_states=(20, 3, 7))
+    a = train_hierarchy([lv[0], by_mask], seeds=[0])
+    b = train_hierarchy([lv[0], by_index], seeds=[0])
+    np.testing.assert_array_equal(a.potentials[1], b.potentials[1])
+    assert (a.potentials[1][:, [3, 7, 20]] == 0).all() and a.potentials[1].max() > 0
+    found = failure_states(g)
+    assert Level("grid", g, lv[1].config, lv[1].mapping,
+                 failure_states=found).failure_states == tuple(np.flatnonzero(found).tolist())
+    with pytest.raises(AbshapeError, match=r"mask has shape \(5,\), but there are \d+ states"):
+        Level("grid", g, lv[1].config, lv[1].mapping, failure_states=np.zeros(5, dtype=bool))

@@ -69,6 +69,7 @@ from abshape.core import (
     did_you_mean,
 )
 from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, value_iteration
+from abshape.shaping.failures import zero_at_failures
 
 LEARNERS: tuple[str, ...] = ("ours", "q_learning", "delayed_q", "sb3-dqn", "sb3-ppo")
 """The learners of ``abshape env``."""
@@ -1268,8 +1269,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
             raise AbshapeError("--potential-scale goal is for the live-env learners: SB3, or "
                                "ours with --goal-reward minigrid; use auto or none")
         goal_potential = 1.0
-    potential = abst.potential.copy()
-    potential[list(failing)] = 0.0
+    potential = zero_at_failures(abst.potential, failing)
     if goal_potential is not None:
         potential[model.goal_states] = goal_potential
     checks = model_checks(model, potential, gamma, end_mode, shaped)
@@ -1367,8 +1367,7 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
     for seed, v in zip(plan.seeds, values, strict=True):
         phi = None
         if v is not None:
-            phi = v[plan.abstraction.labels]
-            phi[list(plan.failure_states)] = 0.0
+            phi = zero_at_failures(v[plan.abstraction.labels], plan.failure_states)
             if plan.goal_potential is not None:
                 phi[plan.model.goal_states] = plan.goal_potential
         run = train_generic(plan.model.make_env(), cfg, derive_seed(seed, 1) if ours else seed,
@@ -1437,8 +1436,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     for seed, v in zip(plan.seeds, values, strict=True):
         phi = None
         if v is not None:
-            phi = v[plan.abstraction.labels]
-            phi[list(plan.failure_states)] = 0.0
+            phi = zero_at_failures(v[plan.abstraction.labels], plan.failure_states)
             if plan.goal_potential is not None:
                 phi[plan.model.goal_states] = plan.goal_potential
 

@@ -25,7 +25,7 @@ from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, FloatArray, available_cores, check_seed
 from abshape.core import derive_seed as _derive_seed
 from abshape.mdp import TabularMDP, value_iteration
-from abshape.shaping import TabularMapping
+from abshape.shaping import TabularMapping, failure_indices, zero_at_failures
 
 PotentialSource = Literal["passive", "exact"]
 
@@ -46,7 +46,10 @@ class Level:
         failure_states: states whose potential is set to 0, for the failure ends of envs that
             are not goal MDPs (:func:`abshape.mdp.failure_states`: holes, lava): with the
             potential kept at episode ends, a failure's end is then zeroed, so the shaping never
-            pays for dying in a valuable block, while goal and truncation ends keep it.
+            pays for dying in a valuable block, while goal and truncation ends keep it
+            (:func:`abshape.shaping.zero_at_failures`). A boolean mask over the level's states
+            (what :func:`abshape.mdp.failure_states` returns) or state indices; kept as the
+            sorted indices.
         env: a Gymnasium env to train on instead of sampling ``mdp``: the generic path, with
             its state indices (``env.obs_index``) as this level's states; ``mdp``, if given, is
             the env's exact model (exact evaluation, γ, the state count).
@@ -63,6 +66,13 @@ class Level:
     failure_states: tuple[int, ...] = ()
     env: GenericEnv | None = None
     eval_mdp: TabularMDP | None = None
+
+    def __post_init__(self) -> None:
+        n = (self.mdp.n_states if self.mdp is not None
+             else self.env.n_states if self.env is not None else None)
+        states = failure_indices(self.failure_states, None if n is None else int(n),
+                                 name=f"failure_states of level {self.name!r}")
+        object.__setattr__(self, "failure_states", states)
 
     @property
     def n_states(self) -> int:
@@ -273,9 +283,8 @@ def train_hierarchy(
         phi = level.mapping
         assert phi is not None  # checked by validate_levels
         values = _values_above(level, levels[k - 1], runs[k - 1])
-        pots = np.stack([phi.potential(v) for v in values])
-        if level.failure_states:
-            pots[:, list(level.failure_states)] = 0.0
+        pots = zero_at_failures(np.stack([phi.potential(v) for v in values]),
+                                level.failure_states)
         potentials.append(pots)
         if level.env is not None:
             runs.append(_train_env_level(level, level_seeds, list(pots), workers))

@@ -11,6 +11,7 @@ from abshape.shaping.bonus import (
     potential_value,
     shaping_bonus,
 )
+from abshape.shaping.failures import failure_indices, zero_at_failures
 from abshape.shaping.mapping import (
     FunctionMapping,
     GoalConsistency,
@@ -33,7 +34,9 @@ __all__ = [
     "TabularMapping",
     "end_mode_code",
     "failure_by_reward",
+    "failure_indices",
     "goal_consistency",
     "potential_value",
     "shaping_bonus",
+    "zero_at_failures",
 ]

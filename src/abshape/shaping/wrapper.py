@@ -14,6 +14,7 @@ import numpy as np
 
 from abshape.core import AbshapeError, check_finite
 from abshape.shaping.bonus import EndModes, FailureTest, end_mode_code, potential_value
+from abshape.shaping.failures import failure_indices
 
 
 class PotentialShaping(gym.Wrapper[Any, Any, Any, Any]):
@@ -169,21 +170,6 @@ def _state_failures(space: gym.Space[Any], states: Any) -> FailureTest:
             f"failure_states needs a Discrete observation space, but the env's is {space}; "
             "pass is_failure, a callable (obs, reward, info) -> bool, instead")
     n, start = int(space.n), int(space.start)
-    raw = np.asarray(states)
-    if raw.dtype == bool:
-        if raw.shape != (n,):
-            raise AbshapeError(
-                f"the failure_states mask has shape {raw.shape}, but the env has {n} "
-                f"observations: give one flag per observation, shape ({n},), or their indices")
-        mask = raw.copy()
-    else:
-        index = raw.reshape(-1)
-        if index.size and (not np.issubdtype(index.dtype, np.integer)
-                           or index.min() < start or index.max() >= start + n):
-            raise AbshapeError(
-                f"failure_states holds {states!r}; give observations in [{start}, {start + n})"
-                " or a boolean mask of shape "
-                f"({n},)")
-        mask = np.zeros(n, dtype=bool)
-        mask[index.astype(np.int64) - start] = True
+    mask = np.zeros(n, dtype=bool)
+    mask[list(failure_indices(states, n, start, unit="observations"))] = True
     return lambda obs, reward, info: bool(mask[int(obs) - start])
