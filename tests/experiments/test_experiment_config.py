@@ -214,3 +214,22 @@ def test_the_helper_is_the_one_the_layers_import():
     for module in (tabular, dqn, experiment):
         assert module.check_number is validation.check_number
     assert old_path.check_keys is validation.check_keys  # the import path before the move
+
+
+@pytest.mark.parametrize("edge, ok", [("p-G", True), ("--p", True), ("p-p", False),
+                                      ("pG", False), ("p-G-b", False), ("p - G", False)])
+def test_a_config_and_parse_edges_read_one_edge_grammar(edge: str, ok: bool) -> None:
+    """An experiment config's ``abstractions`` accepts exactly the edges ``--extra-edges``
+    (abshape.envs.parse_edges) accepts: ``--p`` joins region ``-`` to ``p``, ``p-p`` is no edge."""
+    from abshape.envs import parse_edges
+
+    d = raw("fig7")
+    d["abstractions"]["m2b"] = [edge]
+    if ok:
+        assert parse_edges([edge]) == ((edge[0], edge[2]),)
+        assert from_dict(d).abstractions["m2b"] == (edge,)
+    else:
+        with pytest.raises(AbshapeError, match="extra edge"):
+            parse_edges([edge])
+        with pytest.raises(AbshapeError, match=r"fig7: abstractions.m2b: extra edge"):
+            from_dict(d)

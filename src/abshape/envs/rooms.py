@@ -60,8 +60,12 @@ def check_block_actions(actions: str) -> BlockActions:
 def parse_edges(spec: EdgeSpec) -> tuple[tuple[str, str], ...]:
     """Parse extra abstract edges: ``"p-G,b-p"``, ``["p-G", "b-p"]`` or ``[("p", "G")]``.
 
-    Each edge joins two region characters (``a-b``, exactly three characters, so ``-`` may itself
-    be a region). Whitespace around edges is ignored; an empty spec gives no edges.
+    The one edge grammar (``abshape domains --extra-edges``, ``train --extra-edges``, an
+    experiment config's ``abstractions``): an edge is exactly three characters ``a-b``, two
+    region characters joined by ``-``; any map character but ``#`` names a region, ``-`` too
+    (``--p`` joins region ``-`` to ``p``); ``a`` and ``b`` differ (``p-p`` is refused: a region
+    is always connected to itself). A string spec holds edges separated by commas, whitespace
+    around each ignored; an empty spec gives no edges.
 
     Raises:
         AbshapeError: for a malformed edge, naming it.
@@ -71,6 +75,8 @@ def parse_edges(spec: EdgeSpec) -> tuple[tuple[str, str], ...]:
         (('p', 'G'), ('b', 'p'))
         >>> parse_edges("")
         ()
+        >>> parse_edges(["--p"])
+        (('-', 'p'),)
     """
     items: list[Any]
     if isinstance(spec, str):

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, overload
 
 from abshape.core import AbshapeError, did_you_mean
+from abshape.envs.rooms import parse_edges
 from abshape.validation import (
     check_bool,
     check_choice,
@@ -524,13 +525,10 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
             raise AbshapeError(
                 f"{name}: abstractions.{key} must be a list of edges like \"p-G\" (may be empty)"
             )
-        for e in edges:
-            parts = e.split("-")
-            if len(parts) != 2 or not all(len(p) == 1 for p in parts):
-                raise AbshapeError(
-                    f"{name}: abstractions.{key} edge {e!r} must be two region characters "
-                    "joined by '-', e.g. \"p-G\""
-                )
+        try:  # the one edge grammar (abshape.envs.parse_edges)
+            parse_edges(edges)
+        except AbshapeError as err:
+            raise AbshapeError(f"{name}: abstractions.{key}: {err}") from None
         abstractions[key] = tuple(edges)
     curves_raw = d["curves"]
     if not isinstance(curves_raw, Mapping) or not curves_raw:

@@ -1237,8 +1237,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         raise AbshapeError("give at least one seed, each >= 0")
     if learner.startswith("sb3-"):
         try:
-            import stable_baselines3  # noqa: F401
-            import torch  # noqa: F401
+            import stable_baselines3  # noqa: F401  (it needs torch)
         except ImportError:
             raise AbshapeError(f"--learner {learner} needs Stable-Baselines3; install "
                                "abshape[sb3]") from None
@@ -1399,11 +1398,11 @@ def silent_sb3_logger() -> Any:
 
 
 def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
-    import torch
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from abshape.agents.dqn import set_torch_threads
     from abshape.envs.features import IndexFeatures
     from abshape.shaping import PotentialShaping
 
@@ -1418,7 +1417,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
         assert plan.model.features is not None  # plan_env_run checked
         table = plan.model.features()
     states = np.arange(S) if table is None else table
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     curves: list[list[float]] = []
     train_s = 0.0
     eval_s = 0.0

@@ -34,8 +34,8 @@ Optional SB3 stage (``run_envs(..., sb3_long_steps=N)``, ``abshape reproduce env
 seeds, where SB3 can learn, with several envs stepped at once (:data:`SB3_LONG_OPTIONS`);
 summarised apart (``summary.json``: ``sb3_long``; the section: a table of its own).
 
-The stages pass typed records (:class:`RunRecord` per run file, :class:`CurveSummary`,
-:class:`Comparison`, :class:`EnvSummary`, :class:`RunsSummary`); ``to_dict`` gives
+The stages pass typed records (:class:`RunRecord` per run file, :class:`EnvCurveSummary`,
+:class:`EnvComparison`, :class:`EnvSummary`, :class:`RunsSummary`); ``to_dict`` gives
 summary.json's objects, the same keys and bytes as before the records.
 
 Outputs: ``OUT/envs/summary.json``, one plot per env (``OUT/envs/ENV.png``/``.svg``: success
@@ -394,7 +394,7 @@ returns it (and as summary.json holds it)."""
 
 
 @dataclass(frozen=True)
-class CurveSummary:
+class EnvCurveSummary:
     """One curve's statistics over its seeds (``summary.json``: ``envs.ENV.curves.NAME``)."""
 
     label: str
@@ -433,7 +433,7 @@ class CurveSummary:
 
 
 @dataclass(frozen=True)
-class Comparison:
+class EnvComparison:
     """A shaped curve against its baseline (``summary.json``: ``envs.ENV.comparisons``)."""
 
     shaped: str
@@ -462,10 +462,10 @@ class EnvSummary:
     metric: str
     threshold: float
     goal_reward_range: Any
-    curves: tuple[tuple[str, CurveSummary], ...]
-    comparisons: tuple[Comparison, ...]
+    curves: tuple[tuple[str, EnvCurveSummary], ...]
+    comparisons: tuple[EnvComparison, ...]
 
-    def curve(self, name: str) -> CurveSummary | None:
+    def curve(self, name: str) -> EnvCurveSummary | None:
         """The curve ``name``, or None."""
         return dict(self.curves).get(name)
 
@@ -492,13 +492,13 @@ class RunsSummary:
         return {"envs": {e.env: e.to_dict() for e in self.envs}, "missing": list(self.missing)}
 
 
-def _curve_summary(curve: Curve, results: Sequence[RunRecord], metric: str) -> CurveSummary:
+def _curve_summary(curve: Curve, results: Sequence[RunRecord], metric: str) -> EnvCurveSummary:
     steps = results[0].eval_steps
     matrix = np.array([r.success_curve for r in results], dtype=np.float64)
     mean, std = curve_mean_std(matrix)
     finals = [r.success_rate for r in results]
     reach = [r.steps_to(metric) for r in results]
-    return CurveSummary(
+    return EnvCurveSummary(
         curve.label, curve.learner, curve.steps, curve.options, curve.baseline,
         tuple(r.seed for r in results), mean_std(finals), tuple(finals), tuple(reach),
         int(sum(x is not None for x in reach)), iqm_ci(reach),
@@ -508,7 +508,7 @@ def _curve_summary(curve: Curve, results: Sequence[RunRecord], metric: str) -> C
         tuple(mean.tolist()), tuple(std.tolist()))
 
 
-def _compare(env: str, curves: dict[str, CurveSummary], shaped: str, base: str) -> Comparison:
+def _compare(env: str, curves: dict[str, EnvCurveSummary], shaped: str, base: str) -> EnvComparison:
     a, b = curves[shaped], curves[base]
     fa, fb = a.final_success["mean"], b.final_success["mean"]
     n = len(a.steps_to_threshold)
@@ -525,7 +525,7 @@ def _compare(env: str, curves: dict[str, CurveSummary], shaped: str, base: str) 
         why = (f"P(faster) {p['p']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]")
     text = (f"{env}: {a.label} vs {b.label}: {verdict} ({why}; reached "
             f"{a.reached}/{n} vs {b.reached}/{n}; final success {fa:.3f} vs {fb:.3f})")
-    return Comparison(shaped, base, verdict, p, text)
+    return EnvComparison(shaped, base, verdict, p, text)
 
 
 EXTRA_COMPARISONS: tuple[tuple[str, str], ...] = (
@@ -860,3 +860,13 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
         atomic_write_json(fig_dir / "summary.json", summary)
         atomic_write_text(fig_dir / "section.md", section_markdown(summary))
     return summary
+
+
+
+def __getattr__(name: str) -> Any:
+    """``CurveSummary`` and ``Comparison``: the former names of the two records, deprecated."""
+    new = {"CurveSummary": "EnvCurveSummary", "Comparison": "EnvComparison"}.get(name)
+    if new is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warnings.warn(f"{__name__}.{name} is now {new}", DeprecationWarning, stacklevel=2)
+    return globals()[new]

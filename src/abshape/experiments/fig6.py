@@ -268,11 +268,9 @@ def _train_robot(spec: Mapping[str, Any]) -> DQNRunResult:
     if a complete checkpoint with the same settings hash is there, resumes from it
     (bit-identical to an uninterrupted run).
     """
-    import torch
+    from abshape.agents.dqn import load_checkpoint, save_checkpoint, set_torch_threads, train_dqn
 
-    from abshape.agents.dqn import load_checkpoint, save_checkpoint, train_dqn
-
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     cfg = DQNConfig.from_dict(spec["config"])
     env, head = make_robot_env(spec["time_limit"])
     eval_env, _ = make_robot_env(spec["time_limit"])

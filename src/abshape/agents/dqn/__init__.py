@@ -28,6 +28,7 @@ _LAZY = {
     "load_checkpoint": "abshape.agents.dqn.checkpoint",
     "tensorboard_logger": "abshape.agents.dqn.checkpoint",
     "CorridorEnv": "abshape.agents.dqn.testing",
+    "set_torch_threads": "abshape.agents.dqn.threads",
 }
 
 __all__ = ["DQNConfig", *sorted(_LAZY)]
