@@ -35,7 +35,7 @@ from abshape.hierarchy.checks import (
     retrain_budgets,
 )
 from abshape.mdp import TabularMDP, value_iteration
-from abshape.shaping import TabularMapping
+from abshape.shaping import TabularMapping, failure_indices, zero_at_failures
 
 PotentialSource = Literal["passive", "exact"]
 
@@ -56,10 +56,16 @@ class Level:
         failure_states: states whose potential is set to 0, for the failure ends of envs that
             are not goal MDPs (:func:`abshape.mdp.failure_states`: holes, lava): with the
             potential kept at episode ends, a failure's end is then zeroed, so the shaping never
-            pays for dying in a valuable block, while goal and truncation ends keep it.
+            pays for dying in a valuable block, while goal and truncation ends keep it
+            (:func:`abshape.shaping.zero_at_failures`). A boolean mask over the level's states
+            (what :func:`abshape.mdp.failure_states` returns) or state indices; kept as the
+            sorted indices.
         env: a Gymnasium env to train on instead of sampling ``mdp``: the generic path, with
             its state indices (``env.obs_index``) as this level's states; ``mdp``, if given, is
             the env's exact model (exact evaluation, γ, the state count).
+        eval_mdp: the model of a compiled level's exact evaluation (``config.exact_eval``),
+            None for ``mdp`` itself: :func:`~abshape.agents.engine.train_tabular`'s
+            ``eval_mdp``, e.g. a success model (reward 1 on goal entries, γ 1).
     """
 
     name: str
@@ -69,6 +75,14 @@ class Level:
     potential_source: PotentialSource = "passive"
     failure_states: tuple[int, ...] = ()
     env: GenericEnv | None = None
+    eval_mdp: TabularMDP | None = None
+
+    def __post_init__(self) -> None:
+        n = (self.mdp.n_states if self.mdp is not None
+             else self.env.n_states if self.env is not None else None)
+        states = failure_indices(self.failure_states, None if n is None else int(n),
+                                 name=f"failure_states of level {self.name!r}")
+        object.__setattr__(self, "failure_states", states)
 
     @property
     def n_states(self) -> int:
@@ -197,6 +211,9 @@ def _check_env_level(level: Level) -> None:
             raise AbshapeError(f"level {level.name!r} needs a model (mdp) or an env "
                                "(GenericEnv)")
         return
+    if level.eval_mdp is not None:
+        raise AbshapeError(f"level {level.name!r} trains on its env: give the model of its "
+                           "exact evaluation as the level's mdp, not eval_mdp")
     if not isinstance(level.env, GenericEnv):
         raise AbshapeError(f"the env of level {level.name!r} must be a GenericEnv, got "
                            f"{type(level.env).__name__}")
@@ -241,10 +258,12 @@ def _train_level(level: Level, config: TabularConfig, level_seeds: Sequence[int]
     mdp = level.mdp
     assert mdp is not None  # checked by validate_levels
     if pots is None:
-        return tuple(train_tabular(mdp, config, level_seeds, workers=workers))
+        return tuple(train_tabular(mdp, config, level_seeds, workers=workers,
+                                    eval_mdp=level.eval_mdp))
 
     def one(i: int) -> RunResult:
-        return train_tabular(mdp, config, [level_seeds[i]], potential=pots[i], workers=1)[0]
+        return train_tabular(mdp, config, [level_seeds[i]], potential=pots[i], workers=1,
+                             eval_mdp=level.eval_mdp)[0]
 
     n_threads = max(1, min(len(level_seeds), workers or available_cores()))
     with ThreadPoolExecutor(n_threads) as pool:
@@ -347,9 +366,8 @@ def train_hierarchy(
             phi = level.mapping
             assert phi is not None  # checked by validate_levels
             values = _values_above(level, levels[k - 1], tables)
-            pots = np.stack([phi.potential(v) for v in values])
-            if level.failure_states:
-                pots[:, list(level.failure_states)] = 0.0
+            pots = zero_at_failures(np.stack([phi.potential(v) for v in values]),
+                                    level.failure_states)
         potentials.append(pots)
         if level.env is not None:
             runs.append(_train_env_level(level, level_seeds, [None] * len(seeds)
