@@ -135,6 +135,12 @@ def register(sub: Any) -> None:
     p.add_argument("--sb3-envs", type=int_at_least(1, "--sb3-envs"), default=1, metavar="N",
                    help="SB3 learners: step N copies of the env at once (a DummyVecEnv), with "
                         "the same updates per env step (default 1)")
+    p.add_argument("--bonus", choices=("none", "count"), default="none",
+                   help="SB3 learners on MiniGrid: an exploration bonus; count: MiniGrid's "
+                        "PositionBonus, scale/sqrt(visits of the cell), added outside the "
+                        "shaping (reward r + F + b; default none)")
+    p.add_argument("--bonus-scale", type=float, default=None, metavar="S",
+                   help="the count bonus's scale (default 0.01)")
     p.add_argument("--analyze-only", action="store_true",
                    help="print the checks (failure ends, reward scale against the potential, "
                         "success definition, optimal success) and stop: no training")
@@ -155,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
         goal_reward=args.goal_reward, potential_scale=args.potential_scale,
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
         abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
-        sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs)
+        sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs, bonus=args.bonus,
+        bonus_scale=args.bonus_scale)
     choice = _say_choice(plan, args)
     if args.analyze_only:
         report = env_checks(plan)
@@ -173,7 +180,8 @@ def run(args: argparse.Namespace) -> int:
     r = result
     reached = [s for s in r.steps_to_90pct_success if s is not None]
     out = sys.stdout
-    print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}, abstraction "
+    bonus = "" if r.bonus is None else f" + count bonus {r.bonus.scale:g}"
+    print(f"{r.env} ({r.n_states} states, {r.n_actions} actions), {r.learner}{bonus}, abstraction "
           f"{r.abstraction} ({r.abstract_states} blocks"
           f"{', induced model' if r.abstract_model == 'induced' else ''}): "
           f"{_count(len(r.seeds), 'seed')} x {r.steps} "

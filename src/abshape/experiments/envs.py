@@ -572,8 +572,9 @@ class EnvAbstraction:
 
 
 def _compact(labels: np.ndarray) -> IntArray:
-    _, inv = np.unique(labels, return_inverse=True)
-    return np.asarray(inv.ravel(), dtype=np.int64)
+    from abshape.abstraction.grid_rooms import compact_labels
+
+    return compact_labels(labels)
 
 
 def _quadrant_labels(model: EnvModel) -> IntArray:
@@ -593,41 +594,9 @@ def _quadrant_labels(model: EnvModel) -> IntArray:
     return _compact(lab)
 
 
-def _split_at_doors(grid: Any, cell_labels: IntArray, doors: BoolArray | None) -> IntArray:
-    """Rooms split where a door separates them; each door joins a neighbouring room.
-
-    A room narrower than 3 cells has no core, so :func:`~abshape.abstraction.find_rooms` joins it
-    to the room behind its door. A door joins the room of its first free neighbour (left, up,
-    right, down).
-    """
-    from scipy import ndimage
-
-    if doors is None or not doors.any():
-        return cell_labels
-    idx = grid.cell_index
-    lab2d = np.full(idx.shape, -1, dtype=np.int64)
-    lab2d[grid.free_mask] = cell_labels
-    door2d = np.zeros(idx.shape, dtype=bool)
-    door2d[grid.free_mask] = doors
-    out = np.full(idx.shape, -1, dtype=np.int64)
-    nxt = 0
-    for b in range(int(cell_labels.max()) + 1):
-        comp, n = ndimage.label((lab2d == b) & ~door2d)
-        out[comp > 0] = comp[comp > 0] - 1 + nxt
-        nxt += n
-    for y, x in zip(*np.nonzero(door2d), strict=True):
-        for dx, dy in ((-1, 0), (0, -1), (1, 0), (0, 1)):
-            if out[y + dy, x + dx] >= 0:
-                out[y, x] = out[y + dy, x + dx]
-                break
-        else:
-            out[y, x] = nxt
-            nxt += 1
-    return _compact(out[grid.free_mask])
-
-
 def _room_labels(model: EnvModel) -> IntArray:
     from abshape.abstraction import find_rooms
+    from abshape.abstraction.grid_rooms import split_at_doors, spread_labels
 
     if model.grid is None or model.cell_of_state is None:
         raise AbshapeError(f"rooms are found from wall cells; {model.env_id}'s model has no grid "
@@ -636,29 +605,10 @@ def _room_labels(model: EnvModel) -> IntArray:
     if model.family == "abshape":
         cell_labels = np.asarray(grid.cell_region, dtype=np.int64)  # the paper's rooms
     else:
-        cell_labels = _split_at_doors(grid, find_rooms(grid), model.door_cells)
+        cell_labels = split_at_doors(grid, find_rooms(grid), model.door_cells)
     cells = model.cell_of_state
     # states off the map's cells (on lava): the room of the nearest cell, goal rooms excluded
-    idx = grid.cell_index
-    lab2d = np.full(idx.shape, -1, dtype=np.int64)
-    ok = grid.free_mask.copy()
-    ok[grid.free_mask] = ~grid.is_goal_cell
-    lab2d[ok] = cell_labels[idx[ok]]
-    while True:
-        todo = (lab2d < 0) & ~grid.free_mask
-        grown = lab2d.copy()
-        for dy, dx in ((0, -1), (-1, 0), (0, 1), (1, 0)):
-            shifted = np.full_like(lab2d, -1)
-            ys = slice(max(dy, 0), lab2d.shape[0] + min(dy, 0))
-            yd = slice(max(-dy, 0), lab2d.shape[0] + min(-dy, 0))
-            xs = slice(max(dx, 0), lab2d.shape[1] + min(dx, 0))
-            xd = slice(max(-dx, 0), lab2d.shape[1] + min(-dx, 0))
-            shifted[yd, xd] = lab2d[ys, xs]
-            take = todo & (grown < 0) & (shifted >= 0)
-            grown[take] = shifted[take]
-        if np.array_equal(grown, lab2d):
-            break
-        lab2d = grown
+    lab2d = spread_labels(grid, cell_labels)
     pos = model.positions
     assert pos is not None
     lab = np.where(cells >= 0, cell_labels[np.maximum(cells, 0)], lab2d[pos[:, 1], pos[:, 0]])
@@ -1004,6 +954,8 @@ class EnvResult:
         abstraction: the abstraction's name (its potential shapes ``ours`` and SB3).
         abstract_model: its abstract MDP, ``neighbours`` or ``induced`` (:data:`ABSTRACT_MODELS`).
         epsilon_decay_steps: the tabular learners' ε decay length (None: the whole run).
+        bonus: the SB3 learners' exploration bonus
+            (:class:`abshape.envs.exploration.ExplorationBonus`), or None.
         seeds: the seeds, one run each.
         steps: ground env steps per seed.
         time_limit: the ground time limit.
@@ -1066,6 +1018,7 @@ class EnvResult:
     goal_reward_range: tuple[float, float] | None = None
     abstract_model: str = "neighbours"
     epsilon_decay_steps: int | None = None
+    bonus: Any = None
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -1077,6 +1030,7 @@ class EnvResult:
             "learner": self.learner, "abstraction": self.abstraction,
             "abstract_model": self.abstract_model,
             "epsilon_decay_steps": self.epsilon_decay_steps,
+            "bonus": None if self.bonus is None else self.bonus.to_dict(),
             "seeds": list(self.seeds), "steps": self.steps, "time_limit": self.time_limit,
             "gamma": self.gamma, "end_mode": self.end_mode,
             "failure_end_mode": self.failure_end_mode, "failure_states": self.failure_states,
@@ -1127,6 +1081,7 @@ class EnvPlan:
     epsilon_decay_steps: int | None = None
     sb3_obs: str = "index"
     sb3_envs: int = 1
+    bonus: Any = None  # abshape.envs.exploration.ExplorationBonus | None
 
 
 SB3_OBS: tuple[str, ...] = ("index", "features")
@@ -1232,7 +1187,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  truncation_end_mode: str | None = None,
                  abstract_model: str = "neighbours",
                  epsilon_decay_steps: int | None = None, sb3_obs: str = "index",
-                 sb3_envs: int = 1) -> EnvPlan:
+                 sb3_envs: int = 1, bonus: str = "none",
+                 bonus_scale: float | None = None) -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -1247,12 +1203,21 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     and then stays at its end value 0 (None: over the whole run, the default;
     :attr:`abshape.agents.config.TabularConfig.epsilon_decay_steps`). ``sb3_obs``: what the
     SB3 learners observe (:data:`SB3_OBS`); ``sb3_envs``: how many envs they step at once
-    (a ``DummyVecEnv``; :func:`sb3_train_schedule` keeps the updates per step).
+    (a ``DummyVecEnv``; :func:`sb3_train_schedule` keeps the updates per step). ``bonus``:
+    ``count``, the SB3 learners on MiniGrid with MiniGrid's count bonus of ``bonus_scale``
+    (:mod:`abshape.envs.exploration`: reward r + F + b).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
     """
     check_abstract_model(abstract_model)
+    from abshape.envs.exploration import check_bonus
+
+    bonus_record = check_bonus(bonus, bonus_scale)
+    if bonus_record is not None and (not learner.startswith("sb3-")
+                                     or not _is_minigrid_id(env_id)):
+        raise AbshapeError(f"--bonus {bonus} is for the SB3 learners on MiniGrid ids (it counts "
+                           f"MiniGrid cells); not for {learner} on {env_id}")
     if sb3_obs not in SB3_OBS:
         raise AbshapeError(f"--sb3-obs {sb3_obs!r}: use {' or '.join(SB3_OBS)}"
                            f"{did_you_mean(sb3_obs, SB3_OBS)}")
@@ -1342,7 +1307,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                    truncation_end_mode if learner == "ours" or learner.startswith("sb3-")
                    else None,
                    None if epsilon_decay_steps is None else int(epsilon_decay_steps),
-                   sb3_obs, int(sb3_envs))
+                   sb3_obs, int(sb3_envs), bonus_record)
 
 
 def _eval_points(steps: int, every: int) -> list[int]:
@@ -1492,6 +1457,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from abshape.core import progress_bar
+    from abshape.envs.exploration import with_bonus
     from abshape.envs.features import IndexFeatures
     from abshape.shaping import PotentialShaping
 
@@ -1535,6 +1501,7 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
                 env = PotentialShaping(env, potential=phi, gamma=plan.gamma,
                                        end_mode=plan.end_mode,
                                        truncation_end_mode=plan.truncation_end_mode)
+            env = with_bonus(env, plan.bonus)  # outside the shaping: r + F + b
             return env if table is None else IndexFeatures(env, table)
 
         env = make() if plan.sb3_envs == 1 else DummyVecEnv([make] * plan.sb3_envs)
@@ -1684,7 +1651,8 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         success_definition=_success_definition(model),
         failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
         failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range,
-        abstract_model=plan.abstraction.model, epsilon_decay_steps=plan.epsilon_decay_steps)
+        abstract_model=plan.abstraction.model, epsilon_decay_steps=plan.epsilon_decay_steps,
+        bonus=plan.bonus)
 
 
 # ----------------------------------------------------------------------------- the checks alone
