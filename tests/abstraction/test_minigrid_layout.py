@@ -56,6 +56,8 @@ def _layout_potential_per_state(env_id: str, seed: int, index: Any) -> np.ndarra
     for s in range(index.n_states):
         index.set_state(base, s)
         out[s] = layout.potential(base)
+    # the same Φ from the states' descriptions (what a learner on state indices uses)
+    np.testing.assert_array_equal(layout.table(index), out)
     return out
 
 
@@ -180,3 +182,27 @@ def test_refuses_what_it_cannot_model() -> None:
     env.reset(seed=0)
     with pytest.raises(AbshapeError, match=r"overrides MiniGridEnv\.step"):
         layout_abstraction(env)
+
+
+def test_abshapes_own_generic_learner_trains_the_same_with_the_layout_factory() -> None:
+    """train_generic with potential_factory=layout_potential_factory(index=...) (Φ rebuilt at
+    every reset, as a table over the index's states) is the same run as with the fixed-layout
+    exact potential table."""
+    from abshape.abstraction.minigrid_layout import layout_potential_factory
+    from abshape.agents.config import TabularConfig
+    from abshape.agents.loops import train_generic
+    from abshape.envs.minigrid import minigrid_layout_env
+
+    env_id = "MiniGrid-DoorKey-5x5-v0"
+    exact, index = _exact_potential(env_id, 0)
+    cfg = TabularConfig("active_passive", total_steps=3000, time_limit=60, alpha_start=0.5,
+                        alpha_end=0.05, epsilon_start=0.5, eval_every=1000, eval_episodes=1)
+    table = train_generic(minigrid_layout_env(env_id, 0), cfg, 0, gamma=GAMMA,
+                          potential=exact, obs_index=index.obs_index, n_states=index.n_states)
+    factory = train_generic(minigrid_layout_env(env_id, 0), cfg, 0, gamma=GAMMA,
+                            potential_factory=layout_potential_factory(index=index),
+                            obs_index=index.obs_index, n_states=index.n_states)
+    assert int(table.episode_length.size) > 1  # several episodes, so several rebuilds
+    np.testing.assert_array_equal(factory.episode_shaped_return, table.episode_shaped_return)
+    np.testing.assert_array_equal(factory.q_active, table.q_active)
+    np.testing.assert_array_equal(factory.q_passive, table.q_passive)

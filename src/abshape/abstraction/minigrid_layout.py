@@ -65,6 +65,7 @@ ABSTRACT_GAMMA = 0.9
 _STATIC = frozenset({"wall", "floor", "goal", "lava", "door"})
 _MOVABLE = frozenset({"key", "ball"})
 _OPEN, _CLOSED, _LOCKED = 0, 1, 2
+_DOOR_CODES = {"open": _OPEN, "closed": _CLOSED, "locked": _LOCKED}
 
 Event = tuple[tuple[int, ...], int]
 """The events of a state: (each event door's state, the carried kind: 0 nothing, else 1 + k)."""
@@ -128,6 +129,30 @@ class LayoutAbstraction:
         """Φ of a live (unwrapped) env's state: V* of its block."""
         cell = int(base.agent_pos[0]) + self.width * int(base.agent_pos[1])
         return float(self.values[self.block(cell, self.event(base))])
+
+    def state_potential(self, state: Any) -> float:
+        """Φ of a described state (:class:`abshape.envs.minigrid.MiniGridState`) of this layout.
+
+        The carried object is told by its type and colour (a carried target, KeyCorridor's
+        ball, is the target's kind).
+        """
+        (x, y), w = state.pos, self.width
+        doors = dict(((dx + w * dy), _DOOR_CODES[st]) for (dx, dy), st in state.doors)
+        carried = 0
+        if state.carrying is not None:
+            t, c = state.carrying
+            target = (t, c, True) in self.kinds and self.goal_kind == "pickup"
+            carried = 1 + self.kinds.index((t, c, target))
+        event: Event = (tuple(doors[q] for q in self.event_doors), carried)
+        return float(self.values[self.block(x + w * y, event)])
+
+    def table(self, index: Any) -> FloatArray:
+        """Φ over the states of an exact model of this layout (its ``MiniGridIndex``).
+
+        For learners that call Φ with a state index (``train_generic``'s potential factory):
+        ``layout_potential_factory(index=...)``.
+        """
+        return np.array([self.state_potential(index.state(s)) for s in range(index.n_states)])
 
 
 def _door_state(door: Any) -> int:
@@ -549,11 +574,16 @@ class LayoutPotential:
         return self.abstraction.potential(self._base)
 
 
-def layout_potential_factory(scale: float = 1.0) -> Callable[[Any], LayoutPotential]:
+def layout_potential_factory(scale: float = 1.0, index: Any = None) -> Callable[[Any], Any]:
     """A ``potential_factory`` for :class:`~abshape.shaping.PotentialShaping`: Φ per layout.
 
     ``PotentialShaping`` calls it after every reset with its env; it returns that env's
-    :class:`LayoutPotential` (one per env, kept across resets, rebuilt on a new grid).
+    :class:`LayoutPotential` (one per env, kept across resets, rebuilt on a new grid), which
+    reads the env's state when called. That is right for callers that ask Φ of the state the
+    env is in (``PotentialShaping``, the Dueling DQN). Learners that ask Φ of a state index
+    after the env has moved on (``train_generic``'s fused loop reads Φ(s) and Φ(s') after the
+    step) need a table: give ``index``, the ``MiniGridIndex`` of the layout's exact model, and
+    the factory returns Φ over its states (:meth:`LayoutAbstraction.table`).
 
     Example:
         >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
@@ -566,11 +596,13 @@ def layout_potential_factory(scale: float = 1.0) -> Callable[[Any], LayoutPotent
     """
     made: dict[int, tuple[Any, LayoutPotential]] = {}
 
-    def factory(env: Any) -> LayoutPotential:
+    def factory(env: Any) -> Any:
         base = getattr(env, "unwrapped", env)
         entry = made.get(id(base))
         if entry is None or entry[0] is not base:
             entry = made[id(base)] = (base, LayoutPotential(base, scale))
+        if index is not None:
+            return entry[1].abstraction.table(index)
         return entry[1]
 
     return factory
