@@ -198,7 +198,7 @@ def _goal_kind(base: Any) -> str:
 
 
 @dataclass
-class _Layout:
+class _LiveGrid:
     """The fixed part of a layout, flat over positions ``x + width * y``."""
 
     width: int
@@ -217,7 +217,7 @@ class _Layout:
     obj_cells: tuple[int, ...]  # where each movable object lies at reset (-1 carried)
 
 
-def _scan(base: Any, goal_kind: str) -> _Layout:
+def _scan(base: Any, goal_kind: str) -> _LiveGrid:
     grid = base.grid
     w, h = int(grid.width), int(grid.height)
     n = w * h
@@ -263,7 +263,7 @@ def _scan(base: Any, goal_kind: str) -> _Layout:
     idx = np.arange(n)
     nb = np.stack([np.where(xs > 0, idx - 1, -1), np.where(ys > 0, idx - w, -1),
                    np.where(xs < w - 1, idx + 1, -1), np.where(ys < h - 1, idx + w, -1)], 1)
-    return _Layout(w, h, passable, goal | lava, goal, lava, droppable, door, nb,
+    return _LiveGrid(w, h, passable, goal | lava, goal, lava, droppable, door, nb,
                    tuple(c for c, _ in events), tuple(col for _, col in events), kinds,
                    tuple(kinds.index(k) for k, _ in movable), tuple(c for _, c in movable))
 
@@ -282,7 +282,7 @@ class _Search:
     goals: set[tuple[int, Event]] = field(default_factory=set)  # goal states (cell, ev)
 
 
-def _normal(lay: _Layout, cells: list[int]) -> tuple[int, ...]:
+def _normal(lay: _LiveGrid, cells: list[int]) -> tuple[int, ...]:
     """Positions of identical objects sorted (swapping them is the same state)."""
     k = lay.obj_kind
     out = list(cells)
@@ -297,7 +297,7 @@ def _normal(lay: _Layout, cells: list[int]) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _event(lay: _Layout, sl: Slice) -> Event:
+def _event(lay: _LiveGrid, sl: Slice) -> Event:
     for i, c in enumerate(sl[1]):
         if c < 0:
             return sl[0], lay.obj_kind[i] + 1
@@ -309,7 +309,7 @@ class _SliceGrid:
 
     __slots__ = ("covered", "passable")
 
-    def __init__(self, lay: _Layout, sl: Slice, passable: bytearray) -> None:
+    def __init__(self, lay: _LiveGrid, sl: Slice, passable: bytearray) -> None:
         p = bytearray(passable)
         for c, s in zip(lay.event_doors, sl[0], strict=True):
             p[c] = s == _OPEN
@@ -327,7 +327,7 @@ def _neighbour_lists(w: int, h: int) -> list[tuple[int, ...]]:
                                   (p + w, p < w * (h - 1))) if ok) for p in range(w * h)]
 
 
-def _search(lay: _Layout, start: int, goal_kind: str) -> _Search:
+def _search(lay: _LiveGrid, start: int, goal_kind: str) -> _Search:
     """Breadth-first over (slice, component) from the start (module docstring).
 
     Pure Python over sets: on grids of 50-600 cells this is several times faster than numpy
@@ -367,7 +367,7 @@ def _search(lay: _Layout, start: int, goal_kind: str) -> _Search:
     return out
 
 
-def _object_events(lay: _Layout, sl: Slice, ev: Event, comp: list[int], g: _SliceGrid,
+def _object_events(lay: _LiveGrid, sl: Slice, ev: Event, comp: list[int], g: _SliceGrid,
                    nbrs: list[tuple[int, ...]], out: _Search,
                    queue: deque[tuple[Slice, int]], goal_kind: str) -> None:
     """Pickups, drops and toggles from the component ``comp`` of slice ``sl``."""
@@ -418,7 +418,7 @@ def _object_events(lay: _Layout, sl: Slice, ev: Event, comp: list[int], g: _Slic
                 queue.append(((nxt_doors, cells), a))
 
 
-def _room_grid(base: Any, lay: _Layout, found: _Search, name: str
+def _room_grid(base: Any, lay: _LiveGrid, found: _Search, name: str
                ) -> tuple[GridMap, IntArray]:
     """The map of the cells the agent can stand on, and each position's room.
 
