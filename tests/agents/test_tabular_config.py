@@ -58,3 +58,10 @@ def test_numpy_scalars_become_plain_numbers() -> None:
     c = TabularConfig("q_learning", np.int64(50), np.int32(5), alpha_start=np.float64(0.5))
     assert type(c.total_steps) is int and type(c.alpha_start) is float
     json.dumps(c.to_dict())
+
+
+def test_a_time_limit_beyond_the_kernels_int64_is_refused():
+    assert TabularConfig("q_learning", total_steps=10, time_limit=10 ** 18).time_limit == 10 ** 18
+    with pytest.raises(AbshapeError, match=r"time_limit is 10000000000000000000; give an integer "
+                                           r"in \[1, 10\*\*18\]"):
+        TabularConfig("q_learning", total_steps=10, time_limit=10 ** 19)

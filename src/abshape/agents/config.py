@@ -15,7 +15,7 @@ import numpy as np
 
 from abshape.agents.registry import LEARNERS
 from abshape.core import AbshapeError
-from abshape.validation import check_bool, check_int, check_number
+from abshape.validation import check_bool, check_int, check_number, check_time_limit
 
 Algorithm = Literal["q_learning", "active_passive", "delayed_q"]
 """The registered learners' names, for type checkers (the registry is the source)."""
@@ -112,6 +112,7 @@ class TabularConfig:
             )
         _positive_int("total_steps", self.total_steps)
         _positive_int("time_limit", self.time_limit)
+        check_time_limit("time_limit", self.time_limit)  # the kernels count steps in int64
         _positive_int("eval_every", self.eval_every)
         _positive_int("delayed_m", self.delayed_m)
         check_int("eval_episodes", self.eval_episodes, 0, compact=True)
