@@ -158,7 +158,8 @@ def test_abstract_cli_with_the_induced_model(capsys):
     from abshape.analysis.levels import level_quality
     from abshape.cli import main
 
-    assert main(["abstract", "rooms8", "--levels", "2", "--model", "induced", "--json"]) == 0
+    assert main(["abstract", "rooms8", "--levels", "2", "--model", "induced", "--gamma", "0.95",
+                 "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["model"] == "induced"
     a = map_abstraction("rooms8", 2)

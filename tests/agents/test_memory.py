@@ -246,7 +246,8 @@ def test_cli_levels_auto_refuses_huge_steps_with_the_estimate_before_any_work(
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t = time.perf_counter()
     for extra in (["--levels", "auto"], []):
-        assert main(["train", "--map", str(path), *extra, "--steps", "100000000000",
+        assert main(["train", "rooms8-shaped", "--map", str(path), *extra, "--steps",
+                     "100000000000",
                      "--seeds", "2", "--json"]) != 0
         lines = capsys.readouterr().err.strip().splitlines()
         if extra:  # first the one-line note of the exact evaluation's rule (1e11 steps)
@@ -268,7 +269,8 @@ def test_cli_levels_skips_exact_evaluation_above_its_budget_and_says_so(
     from abshape.cli import main
 
     path = _map_file(tmp_path)
-    args = ["train", "--map", str(path), "--levels", "auto", "--steps", "3000", "--seeds", "1",
+    args = ["train", "rooms8-shaped", "--map", str(path), "--levels", "auto", "--steps", "3000",
+            "--seeds", "1",
             "--json"]
     assert main(args) == 0
     kept = json.loads(capsys.readouterr().out)

@@ -67,8 +67,9 @@ def test_frozenlake_4x4_deterministic_q_learning_reaches_the_goal(capsys):
                 "optimal_success_rate", "warnings", "failure_terminations",
                 "goal_reward_vs_potential", "steps_to_90pct_of_optimal"):
         assert key in out
+    # --abstraction auto: 4 squares of 2x2 cells, the holes and the goal
     assert (out["env"], out["learner"], out["n_states"], out["abstract_states"]) == (
-        "FrozenLake-v1", "q_learning", 16, 5)
+        "FrozenLake-v1", "q_learning", 16, 6)
     assert out["warnings"] == []  # nothing is shaped
     # each curve's last point is the final success, and steps_to_90pct is read off the curve
     for curve, final, first in zip(out["success_curves"], out["success_rate_per_seed"],
@@ -213,7 +214,7 @@ def test_failure_terminations_are_counted_and_warned_about(capsys):
     # training, one line, and puts it in the JSON
     out = run_json(capsys, "FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}',
                    "--learner", "ours", "--steps", "2000", "--seeds", "1",
-                   "--failure-end-mode", "kept")
+                   "--failure-end-mode", "kept", "--abstraction", "quadrants")
     assert out["warnings"] == list(checks.warnings)
     assert out["failure_terminations"]["transitions"] == 9
     assert (out["failure_end_mode"], out["failure_states"]) == ("kept", 0)
@@ -440,7 +441,7 @@ def test_analyze_only_reports_every_check_without_training(capsys, monkeypatch):
 
     monkeypatch.setattr(envs, "_tabular_curves", no_training)
     assert main(["env", "FrozenLake-v1", "--analyze-only", "--failure-end-mode", "kept",
-                 "--json"]) == 0
+                 "--abstraction", "quadrants", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     plan = envs.plan_env_run("FrozenLake-v1", failure_end_mode="kept")
     c = plan.checks
@@ -554,7 +555,7 @@ def test_the_induced_abstract_level_is_the_model_induced_from_the_ground(slipper
 
 def test_abstract_model_neighbours_is_the_default_and_induced_trains(capsys):
     args = ("FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--steps", "2000",
-            "--seeds", "1")
+            "--seeds", "1", "--abstraction", "quadrants")
     default = run_json(capsys, *args)
     explicit = run_json(capsys, *args, "--abstract-model", "neighbours")
     induced = run_json(capsys, *args, "--abstract-model", "induced")

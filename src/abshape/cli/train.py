@@ -486,16 +486,16 @@ def _resolve_args(args: argparse.Namespace) -> tuple[Any, str, Any]:
     return config, curve, defaults
 
 
-def _train_levels(args: argparse.Namespace, config: Any, curve: str, seeds: list[int],
-                  spec: Any, ground: Any, workers: int, progress: Any, defaults: Any = None
+def _build_levels(args: argparse.Namespace, config: Any, curve: str, seeds: list[int],
+                  spec: Any, ground: Any, workers: int, defaults: Any = None
                   ) -> tuple[Any, list[dict[str, Any]] | None, Any, str | None]:
-    """Build and train the hierarchy: ``(hres, facts, abstraction, exact_note)``.
+    """The hierarchy's levels, memory-checked: ``(levels, facts, abstraction, exact_note)``.
 
     ``--levels``: the map's automatic hierarchy (``facts`` per level); else the levels the
-    spec's domain builds (the paper's two levels, ``facts`` None).
+    spec's domain builds (the paper's two levels, ``facts`` None). Before any other work,
+    a training whose runs cannot fit in memory is refused (:func:`_check_memory`).
     """
     from abshape.experiments.domains import get_domain
-    from abshape.hierarchy import train_hierarchy
 
     facts = abstraction = exact_note = None
     if args.levels is not None:
@@ -504,6 +504,14 @@ def _train_levels(args: argparse.Namespace, config: Any, curve: str, seeds: list
     else:
         levels = get_domain(spec.domain).levels(spec)
     _check_memory(levels, ground, config.curve_config(curve), len(seeds), workers)
+    return levels, facts, abstraction, exact_note
+
+
+def _train_levels(args: argparse.Namespace, levels: Any, seeds: list[int], workers: int,
+                  facts: list[dict[str, Any]] | None, progress: Any) -> Any:
+    """Train the hierarchy (the abstract levels checked, :mod:`abshape.hierarchy.checks`)."""
+    from abshape.hierarchy import train_hierarchy
+
     started: list[float] = []
 
     def on_level(k: int, level: Any) -> None:
@@ -519,7 +527,7 @@ def _train_levels(args: argparse.Namespace, config: Any, curve: str, seeds: list
             f["wall_s"] = end - begin
     if progress is not None:
         progress.update(1)
-    return hres, facts, abstraction, exact_note
+    return hres
 
 
 def run(args: argparse.Namespace) -> int:
@@ -553,8 +561,11 @@ def run(args: argparse.Namespace) -> int:
     names = level_names(specs[0])
     workers = args.workers or min(len(seeds), available_cores())
     tabular = specs[0].get("kind") != "dqn"
-    hres = facts = abstraction = quality_note = exact_note = None
-    if not tabular:
+    hres = facts = abstraction = quality_note = exact_note = levels = None
+    if tabular:
+        levels, facts, abstraction, exact_note = _build_levels(
+            args, config, curve, seeds, TaskSpec.from_dict(specs[0]), ground, workers, defaults)
+    else:
         _check_memory(None, ground, cfg, len(seeds), workers)
     optimal = optimal_expected_length(ground, time_limit)
     traps = _say_traps(ground, cfg)
@@ -565,9 +576,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     results: list[Any] = []
     if tabular:
-        spec = TaskSpec.from_dict(specs[0])
-        hres, facts, abstraction, exact_note = _train_levels(
-            args, config, curve, seeds, spec, ground, workers, progress, defaults)
+        hres = _train_levels(args, levels, seeds, workers, facts, progress)
         names = [lv.name for lv in hres.levels]
         pots = hres.potentials[-1]
         ground_runs = list(hres.ground)

@@ -88,8 +88,8 @@ def grid_block_labels(model: EnvModel) -> IntArray:
 
     Example:
         >>> from abshape.experiments.envs import load_env_model
-        >>> grid_block_labels(load_env_model("FrozenLake-v1")).reshape(4, 4).tolist()
-        [[0, 0, 1, 1], [0, 0, 1, 1], [2, 2, 3, 3], [2, 2, 3, 4]]
+        >>> grid_block_labels(load_env_model("FrozenLake-v1")).reshape(4, 4).tolist()  # 4: holes
+        [[0, 0, 1, 1], [0, 4, 1, 4], [2, 2, 3, 4], [4, 2, 3, 5]]
     """
     from scipy import ndimage
 

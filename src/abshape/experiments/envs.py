@@ -322,9 +322,9 @@ def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
         Traceback (most recent call last):
         ...
         abshape.core.AbshapeError: CartPole-v1 has no exact model and no index: supported are \
-toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1), abshape \
-(abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. \
-MiniGrid-DoorKey-8x8-v0, with abshape[minigrid])
+toy-text (FrozenLake-v1, FrozenLake8x8-v1, Taxi-v4, CliffWalking-v1, CliffWalkingSlippery-v1), \
+abshape (abshape/Rooms4-v0, abshape/Rooms8-v0) and MiniGrid layouts (MiniGrid-*, e.g. \
+MiniGrid-DoorKey-8x8-v0; abshape[minigrid])
     """
     import gymnasium as gym
 
