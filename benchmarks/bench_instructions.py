@@ -2,9 +2,12 @@
 
 Wall-clock ratios of the engine and ``reference_loop.c`` swing from 0.38x to 0.58x on a shared
 2-core machine (issue 24). An instruction count does not: this benchmark runs both programs
-under valgrind (``cachegrind --cache-sim=no``, which counts every instruction executed, "I
-refs") at two step budgets and divides the difference by the difference of steps, so start-up
-(Python, numba's cache, reading the model) cancels out. Same loop for both: 8-rooms, γ .98,
+under valgrind (``callgrind``, which counts every instruction executed) at
+two step budgets and divides the difference by the difference of steps. The C loop is counted
+whole (its start-up is exactly the same at both budgets); the engine only inside its
+``train_tabular`` call, after a warm-up call (callgrind's collection switched on and off around
+it through a two-line C helper), because Python's and numba's start-up vary by tens of millions
+of instructions from one process to the next. Same loop for both: 8-rooms, γ .98,
 fail .05, time limit 100, active-passive, one thread, no evaluation (``bench_tabular.py``'s
 ``compiled_active_passive_one_core_no_eval`` and ``reference_c_*``); the schedules decay over
 each budget in both programs alike.
@@ -17,8 +20,8 @@ outside valgrind, into a fresh numba cache), so the counts compare the same inst
 Instructions are not cycles: a loop can run fewer instructions and still wait longer on
 memory or mispredicted branches. Hardware counters (``perf stat -e instructions,cycles``) give
 both where the machine exposes them; this container's virtual machine does not (``perf`` reports
-``<not supported>``), so ``perf_stat`` below says whether it could be used, and the wall-clock
-ratio, best of alternating rounds, stands beside the count.
+``<not supported>``), so ``perf_stat`` below says whether it could be used; the wall-clock
+rates of ``bench_tabular.py`` (best of rounds) stand beside the count.
 
     python benchmarks/bench_instructions.py --json
 """
@@ -49,7 +52,13 @@ differently under valgrind, and miss its cache (compiling under valgrind takes m
 SETTINGS = {"time_limit": 100, "gamma": 0.98, "alpha_start": 0.02, "alpha_end": 0.002,
             "epsilon_start": 0.5, "epsilon_end": 0.0}
 
+TOGGLE = """
+#include <valgrind/callgrind.h>
+void toggle_collect(void) { CALLGRIND_TOGGLE_COLLECT; }
+"""
+
 ENGINE = """
+import ctypes
 import sys
 import numpy as np
 from abshape.agents import TabularConfig, train_tabular
@@ -57,13 +66,17 @@ from abshape.envs.grid import grid_mdp
 from abshape.envs.maps import load_map
 from abshape.mdp import value_iteration
 steps = int(sys.argv[1])
+toggle = ctypes.CDLL(sys.argv[3]).toggle_collect if len(sys.argv) > 3 else lambda: None
 mdp = grid_mdp(load_map("rooms8"), 0.05, {gamma})
 phi = value_iteration(mdp).values
 cfg = TabularConfig("active_passive", total_steps=steps, time_limit={time_limit},
                     alpha_start={alpha_start}, alpha_end={alpha_end},
                     epsilon_start={epsilon_start}, epsilon_end={epsilon_end},
                     eval_every=steps, eval_episodes=0)
+train_tabular(mdp, cfg.replace(total_steps=1000, eval_every=1000), [0], potential=phi, workers=1)
+toggle()
 run = train_tabular(mdp, cfg, [0], potential=phi, workers=1)[0]
+toggle()
 np.save(sys.argv[2], np.stack([run.q_passive, run.q_active]))
 """
 
@@ -87,15 +100,16 @@ def model_file(path: Path) -> tuple[int, int]:
     return mdp.n_states, mdp.n_actions
 
 
-def instructions(cmd: list[str], env: dict[str, str]) -> int:
-    """Instructions the command executes, all of it, counted by valgrind."""
-    done = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
-                           "--cachegrind-out-file=/dev/null", *cmd], env=env,
+def instructions(cmd: list[str], env: dict[str, str], at_start: bool) -> int:
+    """Instructions the command executes, counted by callgrind: all of them (``at_start``), or
+    only between the command's own two toggles of the collection."""
+    done = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                           f"--collect-atstart={'yes' if at_start else 'no'}", *cmd], env=env,
                           capture_output=True, text=True, check=True)
-    match = re.search(r"I\s+refs:\s+([\d,]+)", done.stderr)
+    match = re.search(r"Collected\s*:\s*(\d+)", done.stderr)
     if match is None:
         raise RuntimeError(f"no instruction count in valgrind's output:\n{done.stderr[-2000:]}")
-    return int(match.group(1).replace(",", ""))
+    return int(match.group(1))
 
 
 def perf_available() -> bool:
@@ -129,6 +143,10 @@ def main() -> None:
         subprocess.run([cc, "-O3", f"-march={CPU}", "-ffp-contract=off",
                         str(HERE / "reference_loop.c"), "-o", exe], check=True)
         n_states, n_actions = model_file(Path(model))
+        toggle = os.path.join(tmp, "toggle.so")
+        Path(tmp, "toggle.c").write_text(TOGGLE, encoding="utf-8")
+        subprocess.run([cc, "-O2", "-shared", "-fPIC", os.path.join(tmp, "toggle.c"), "-o",
+                        toggle], check=True)
         script = os.path.join(tmp, "engine.py")
         Path(script).write_text(ENGINE.format(**s), encoding="utf-8")
         t0 = time.perf_counter()  # compile the engine's kernels for CPU, outside valgrind
@@ -141,10 +159,11 @@ def main() -> None:
             c_cmd = [exe, model, tables, str(steps), str(s["time_limit"]), str(s["gamma"]),
                      str(s["alpha_start"]), str(s["alpha_end"]), str(s["epsilon_start"]),
                      str(s["epsilon_end"])]
-            e_cmd = [sys.executable, script, str(steps), os.path.join(tmp, "q_engine.npy")]
+            e_cmd = [sys.executable, script, str(steps), os.path.join(tmp, "q_engine.npy"),
+                     toggle]
             for name, cmd in (("c", c_cmd), ("engine", e_cmd)):
                 t0 = time.perf_counter()
-                counts[name][steps] = instructions(cmd, env)
+                counts[name][steps] = instructions(cmd, env, at_start=name == "c")
                 walls[name][steps] = time.perf_counter() - t0
             q_c = np.fromfile(tables).reshape(2, n_states, n_actions)
             out[f"tables_equal_at_{steps}"] = bool(np.array_equal(

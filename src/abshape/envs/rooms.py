@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from abshape.core import AbshapeError, BoolArray, IntArray
+from abshape.envs.edges import EdgeSpec, parse_edges
 from abshape.envs.grid import check_fail_prob
 from abshape.envs.maps import GridMap, load_map
 from abshape.envs.render import render_frame
@@ -41,8 +42,6 @@ from abshape.validation import check_memory
 MAX_BLOCKS = 4096
 """Most blocks :func:`partition_mdp` accepts with ``actions="blocks"``: one action per block (B²
 pairs)."""
-
-EdgeSpec = str | Sequence[str] | Sequence[tuple[str, str]]
 
 BlockActions = Literal["blocks", "neighbours"]
 """A block graph MDP's actions: one "go to block j" per block, or "go to the k-th neighbour"."""
@@ -56,55 +55,6 @@ def check_block_actions(actions: str) -> BlockActions:
         raise AbshapeError(f"actions is {actions!r}; use 'blocks' (one 'go to block j' action "
                            "per block) or 'neighbours' (one per neighbour)")
     return actions
-
-
-def parse_edges(spec: EdgeSpec) -> tuple[tuple[str, str], ...]:
-    """Parse extra abstract edges: ``"p-G,b-p"``, ``["p-G", "b-p"]`` or ``[("p", "G")]``.
-
-    The one edge grammar (``abshape domains --extra-edges``, ``train --extra-edges``, an
-    experiment config's ``abstractions``): an edge is exactly three characters ``a-b``, two
-    region characters joined by ``-``; any map character but ``#`` names a region, ``-`` too
-    (``--p`` joins region ``-`` to ``p``); ``a`` and ``b`` differ (``p-p`` is refused: a region
-    is always connected to itself). A string spec holds edges separated by commas, whitespace
-    around each ignored; an empty spec gives no edges.
-
-    Raises:
-        AbshapeError: for a malformed edge, naming it.
-
-    Example:
-        >>> parse_edges("p-G, b-p")
-        (('p', 'G'), ('b', 'p'))
-        >>> parse_edges("")
-        ()
-        >>> parse_edges(["--p"])
-        (('-', 'p'),)
-    """
-    items: list[Any]
-    if isinstance(spec, str):
-        items = [s for s in (part.strip() for part in spec.split(",")) if s]
-    else:
-        items = list(spec)
-    out: list[tuple[str, str]] = []
-    for item in items:
-        if isinstance(item, str):
-            edge = item.strip()
-            if len(edge) != 3 or edge[1] != "-":
-                raise AbshapeError(
-                    f"extra edge {item!r} is not of the form 'a-b' (two region characters "
-                    "joined by '-'); write e.g. 'p-G,b-p'"
-                )
-            a, b = edge[0], edge[2]
-        elif isinstance(item, tuple | list) and len(item) == 2 and all(
-                isinstance(c, str) and len(c) == 1 for c in item):
-            a, b = item[0], item[1]
-        else:
-            raise AbshapeError(
-                f"extra edge {item!r} is neither 'a-b' nor a pair of region characters"
-            )
-        if a == b:
-            raise AbshapeError(f"extra edge {a}-{b} joins a region to itself; drop it")
-        out.append((a, b))
-    return tuple(out)
 
 
 def region_mapping(grid: GridMap | str) -> TabularMapping:

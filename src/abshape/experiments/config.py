@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, overload
 
 from abshape.core import AbshapeError, did_you_mean
-from abshape.envs.rooms import parse_edges
+from abshape.envs.edges import parse_edges
 from abshape.validation import (
     check_bool,
     check_choice,
