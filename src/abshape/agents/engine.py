@@ -986,7 +986,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
 
     s = sample_state(init_cum, rng)
     s0 = s
-    phi_s = potential[s]
+    potential_s = potential[s]
     t_ep = 0
     g_raw = 0.0
     g_shaped = 0.0
@@ -1002,10 +1002,10 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
             done = term[k]
             t_ep += 1
             trunc = (not done) and t_ep >= time_limit
-            phi_s2 = potential[s2]
+            potential_s2 = potential[s2]
             alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, alpha_steps)
-            f = q_step(q_b, q_p, two_tables, s, a, r, s2, phi_s, phi_s2, done, trunc, alpha,
-                       gamma, end_mode, boot_b, boot_p, trunc_mode)
+            f = q_step(q_b, q_p, two_tables, s, a, r, s2, potential_s, potential_s2, done, trunc,
+                       alpha, gamma, end_mode, boot_b, boot_p, trunc_mode)
             g_raw += disc * r
             g_shaped += disc * (r + f)
             disc *= gamma
@@ -1014,14 +1014,14 @@ def _q_run(q_b, q_p, model, potential, two_tables, rng, eval_rng, p, run):  # ty
                 n_ep += 1
                 s = sample_state(init_cum, rng)
                 s0 = s
-                phi_s = potential[s]
+                potential_s = potential[s]
                 t_ep = 0
                 g_raw = 0.0
                 g_shaped = 0.0
                 disc = 1.0
             else:
                 s = s2
-                phi_s = phi_s2
+                potential_s = potential_s2
         ei = _log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, run, eval_rng, scratch)
     return q_p, q_b, ev, ep, n_ep
 
@@ -1147,15 +1147,15 @@ def check_potential(potential: np.ndarray | Sequence[float] | None, n_states: in
     if potential is None:
         return np.zeros(n_states)
     try:
-        phi = np.ascontiguousarray(np.asarray(potential, dtype=np.float64))
+        values = np.ascontiguousarray(np.asarray(potential, dtype=np.float64))
     except (TypeError, ValueError) as err:
         raise AbshapeError(f"potential must be an array of numbers: {err}") from err
-    if phi.shape != (n_states,):
+    if values.shape != (n_states,):
         raise AbshapeError(
-            f"potential has shape {phi.shape}, expected ({n_states},): one value per state"
+            f"potential has shape {values.shape}, expected ({n_states},): one value per state"
         )
-    check_finite("potential", phi)
-    return phi
+    check_finite("potential", values)
+    return values
 
 
 def _check_seeds(seeds: Iterable[int] | int) -> list[int]:
@@ -1169,7 +1169,7 @@ def _check_seeds(seeds: Iterable[int] | int) -> list[int]:
     return out
 
 
-def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> None:
+def _check_model(mdp: TabularMDP, config: TabularConfig, potential_given: bool) -> None:
     if not isinstance(mdp, TabularMDP):
         raise AbshapeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
     if not isinstance(config, TabularConfig):
@@ -1178,7 +1178,7 @@ def _check_model(mdp: TabularMDP, config: TabularConfig, phi_given: bool) -> Non
             "use TabularConfig.from_dict for dicts"
         )
     spec = learner_spec(config.algorithm)
-    if phi_given and not spec.takes_potential:
+    if potential_given and not spec.takes_potential:
         raise AbshapeError(f"{spec.name} does not use a potential; pass potential=None")
     if spec.check_model is not None:
         spec.check_model(mdp)
@@ -1202,20 +1202,20 @@ def _check_eval_model(mdp: TabularMDP, config: TabularConfig,
 
 
 def run_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
-          phi: np.ndarray) -> tuple[np.ndarray, ...]:
+          potential: np.ndarray) -> tuple[np.ndarray, ...]:
     """The compiled run of the Q-learning family (:func:`run_q_kernel`): a registry runner.
 
     Returns:
         ``(q_passive, q_behaviour, evaluation log, episode log, n_episodes)``.
     """
-    return run_q_kernel(model, phi, learner_spec(config.algorithm).two_tables,
+    return run_q_kernel(model, potential, learner_spec(config.algorithm).two_tables,
                         float(config.q_init), seed_state(seed, 0), seed_state(seed, 1),
                         q_params(config, mdp.gamma), RunSettings.of(config))[:5]
 
 
 def run_delayed_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
-                  phi: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The compiled run of Delayed Q (:func:`run_delayed_q_kernel`; ``phi`` unused).
+                  potential: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The compiled run of Delayed Q (:func:`run_delayed_q_kernel`; ``potential`` unused).
 
     Returns:
         Like :func:`run_q` (the behaviour table is the evaluated one).
@@ -1225,16 +1225,16 @@ def run_delayed_q(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, s
 
 
 def _run_one(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
-             phi: np.ndarray) -> RunResult:
+             potential: np.ndarray) -> RunResult:
     runner = learner_spec(config.algorithm).runner_function()
     t0 = time.perf_counter()
-    q_p, q_b, ev, ep_log, n_ep = runner(model, mdp, config, seed, phi)
+    q_p, q_b, ev, ep_log, n_ep = runner(model, mdp, config, seed, potential)
     wall = time.perf_counter() - t0
     return RunResult.from_logs(seed, config, q_p, q_b, ev, ep_log[:int(n_ep)], wall)
 
 
 def _run_evaluated(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, seed: int,
-                   phi: np.ndarray, initial: np.ndarray) -> RunResult:
+                   potential: np.ndarray, initial: np.ndarray) -> RunResult:
     """:func:`_run_one` with an evaluation model: its exact return is ``initial @ V_0``.
 
     The kernel records the exact values at the start states (``exact_starts``); numpy weighs
@@ -1244,7 +1244,7 @@ def _run_evaluated(model: EngineArrays, mdp: TabularMDP, config: TabularConfig, 
     support = np.flatnonzero(initial > 0.0)
     starts = np.full((_n_evaluations(config.total_steps, config.eval_every), support.size),
                      np.nan)
-    run = _run_one(model._replace(exact_starts=starts), mdp, config, seed, phi)
+    run = _run_one(model._replace(exact_starts=starts), mdp, config, seed, potential)
     v = np.zeros(initial.shape[0])
     exact = np.empty(starts.shape[0])
     for k in range(starts.shape[0]):  # one dot product per evaluation, as policy_success's
@@ -1307,7 +1307,7 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
     _check_model(mdp, config, potential is not None)
     _check_eval_model(mdp, config, eval_mdp)
     seed_list = _check_seeds(seeds)
-    phi = check_potential(potential, mdp.n_states)
+    potential = check_potential(potential, mdp.n_states)
     if workers is None:
         workers = available_cores()
     if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
@@ -1324,8 +1324,8 @@ def train_tabular(mdp: TabularMDP, config: TabularConfig, seeds: Iterable[int],
 
     def one(seed: int) -> RunResult:
         if eval_mdp is None:
-            return _run_one(arrays, mdp, config, seed, phi)
-        return _run_evaluated(arrays, mdp, config, seed, phi, eval_mdp.initial)
+            return _run_one(arrays, mdp, config, seed, potential)
+        return _run_evaluated(arrays, mdp, config, seed, potential, eval_mdp.initial)
 
     if workers == 1:
         return [one(s) for s in seed_list]

@@ -209,8 +209,8 @@ def q_update(q, s, a, reward, discount, next_s, alpha):  # type: ignore[no-untyp
 
 
 @njit(cache=True, nogil=True, inline="always")
-def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end, end_mode,  # type: ignore[no-untyped-def]
-                    discount, alpha, truncated=False, truncation_end_mode=-1):
+def shaped_q_update(q, s, a, reward, next_s, potential_s, potential_next, gamma, episode_end,  # type: ignore[no-untyped-def]
+                    end_mode, discount, alpha, truncated=False, truncation_end_mode=-1):
     """Q-learning on the shaped reward r + F, F from :func:`abshape.shaping.shaping_bonus`.
 
     Args:
@@ -219,8 +219,8 @@ def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end
         a: action.
         reward: raw reward r.
         next_s: successor.
-        phi_s: Φ(s).
-        phi_next: Φ(s').
+        potential_s: Φ(s).
+        potential_next: Φ(s').
         gamma: the level's γ (used by F).
         episode_end: s' ends the episode (terminated or truncated): the end mode applies.
         end_mode: ``KEPT`` or ``ZEROED``.
@@ -237,15 +237,15 @@ def shaped_q_update(q, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end
         >>> shaped_q_update(q, 0, 0, 0.0, 1, 0.5, 1.0, 0.9, False, 0, 0.0, 1.0)  # F = .9 - .5
         0.4
     """
-    f = shaping_bonus(phi_s, phi_next, gamma, episode_end, end_mode, truncated,
+    f = shaping_bonus(potential_s, potential_next, gamma, episode_end, end_mode, truncated,
                       truncation_end_mode)
     q_update(q, s, a, reward + f, discount, next_s, alpha)
     return f
 
 
 @njit(cache=True, nogil=True, inline="always")
-def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_next, gamma,  # type: ignore[no-untyped-def]
-                          episode_end, end_mode, active_discount, passive_discount,
+def active_passive_update(q_active, q_passive, s, a, reward, next_s, potential_s, potential_next,  # type: ignore[no-untyped-def]
+                          gamma, episode_end, end_mode, active_discount, passive_discount,
                           alpha, truncated=False, truncation_end_mode=-1):
     """Active-passive Q-learning on one transition (SPEC §2.3).
 
@@ -263,8 +263,9 @@ def active_passive_update(q_active, q_passive, s, a, reward, next_s, phi_s, phi_
         >>> float(qa[0, 0]), float(qp[0, 0])
         (0.5, 1.0)
     """
-    f = shaped_q_update(q_active, s, a, reward, next_s, phi_s, phi_next, gamma, episode_end,
-                        end_mode, active_discount, alpha, truncated, truncation_end_mode)
+    f = shaped_q_update(q_active, s, a, reward, next_s, potential_s, potential_next, gamma,
+                        episode_end, end_mode, active_discount, alpha, truncated,
+                        truncation_end_mode)
     q_update(q_passive, s, a, reward, passive_discount, next_s, alpha)
     return f
 
@@ -377,7 +378,7 @@ def q_step_params(gamma: float, end_mode: int, boot_behaviour: bool, boot_passiv
 
 
 @njit(cache=True, nogil=True, inline="always")
-def q_step(q_b, q_p, two_tables, s, a, reward, next_s, phi_s, phi_next, terminated,  # type: ignore[no-untyped-def]
+def q_step(q_b, q_p, two_tables, s, a, reward, next_s, potential_s, potential_next, terminated,  # type: ignore[no-untyped-def]
            truncated, alpha, gamma, end_mode, boot_behaviour, boot_passive,
            truncation_end_mode):
     """The update of one (active-passive) Q-learning step: the one definition.
@@ -412,16 +413,16 @@ def q_step(q_b, q_p, two_tables, s, a, reward, next_s, phi_s, phi_next, terminat
     disc_b = step_discount(terminated, truncated, boot_behaviour, gamma)
     if two_tables:
         disc_p = step_discount(terminated, truncated, boot_passive, gamma)
-        return active_passive_update(q_b, q_p, s, a, reward, next_s, phi_s, phi_next, gamma,
-                                     end, end_mode, disc_b, disc_p, alpha, truncated,
+        return active_passive_update(q_b, q_p, s, a, reward, next_s, potential_s, potential_next,
+                                     gamma, end, end_mode, disc_b, disc_p, alpha, truncated,
                                      truncation_end_mode)
-    return shaped_q_update(q_b, s, a, reward, next_s, phi_s, phi_next, gamma, end, end_mode,
-                           disc_b, alpha, truncated, truncation_end_mode)
+    return shaped_q_update(q_b, s, a, reward, next_s, potential_s, potential_next, gamma, end,
+                           end_mode, disc_b, alpha, truncated, truncation_end_mode)
 
 
 @njit(cache=True, nogil=True)
-def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,  # type: ignore[no-untyped-def]
-                   terminated, truncated, step, params, state):
+def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, potential_s,  # type: ignore[no-untyped-def]
+                   potential_next, terminated, truncated, step, params, state):
     """One step of (active-passive) Q-learning for Python drivers, then the next action.
 
     :func:`q_step` (the compiled engine's step) with α at time ``step``, then, unless the episode
@@ -444,7 +445,7 @@ def q_learner_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s,
     """
     p = params[0]
     alpha = linear_value(p.alpha_start, p.alpha_slope, p.alpha_end, step, p.alpha_steps)
-    f = q_step(q_active, q_passive, two_tables, s, a, reward, next_s, phi_s, phi_next,
+    f = q_step(q_active, q_passive, two_tables, s, a, reward, next_s, potential_s, potential_next,
                terminated, truncated, alpha, p.gamma, p.end_mode, p.boot_behaviour,
                p.boot_passive, p.truncation_end_mode)
     if terminated or truncated:

@@ -51,8 +51,8 @@ _masked_discount = masked_step_discount.py_func
 
 
 @njit(cache=True, nogil=True)
-def q_one_table_step(q, s, a, reward, next_s, phi_s, phi_next, terminated, truncated, step,  # type: ignore[no-untyped-def]
-                     params, state):
+def q_one_table_step(q, s, a, reward, next_s, potential_s, potential_next, terminated,  # type: ignore[no-untyped-def]
+                     truncated, step, params, state):
     """:func:`~abshape.agents.kernels.q_learner_step` of plain Q-learning: one table, q.
 
     ``q_learner_step(q, q, False, ...)``, the very same step (it is called here), with two
@@ -67,8 +67,8 @@ def q_one_table_step(q, s, a, reward, next_s, phi_s, phi_next, terminated, trunc
         >>> q_one_table_step(q, 0, 0, 0.0, 1, 0.0, 0.0, False, False, 0, p, seed_state(0))
         (0.0, 1)
     """
-    return q_learner_step(q, q, False, s, a, reward, next_s, phi_s, phi_next, terminated,
-                          truncated, step, params, state)
+    return q_learner_step(q, q, False, s, a, reward, next_s, potential_s, potential_next,
+                          terminated, truncated, step, params, state)
 
 
 class Learner(Protocol):
@@ -150,7 +150,7 @@ class FusedQ(NamedTuple):
         record: ``params`` as :func:`~abshape.agents.kernels.q_step_record` (what ``step``
             takes).
         rng: the exploration stream.
-        phi: Φ per state index, a list.
+        potential: Φ per state index, a list.
         step: the compiled entry of :func:`~abshape.agents.kernels.q_learner_step` for these
             arrays and ``int`` indices.
         slow_step: the same step for any index type (numpy integers converted).
@@ -164,7 +164,7 @@ class FusedQ(NamedTuple):
     params: QStepParams
     record: np.ndarray
     rng: np.ndarray
-    phi: list[float]
+    potential: list[float]
     step: Callable[..., tuple[float, int]]
     slow_step: Callable[..., tuple[float, int]]
     explore: Callable[..., int]
@@ -229,26 +229,27 @@ class QLearner:
         self._pending_s: Any = None
         self._pending_a = -1
         self._pending_step = -1
-        self._phi_list: list[float] | None = None
-        self._phi_fn: PotentialFn | None = None
+        self._potential_list: list[float] | None = None
+        self._potential_fn: PotentialFn | None = None
         if potential is None or isinstance(potential, np.ndarray | list | tuple):
-            self._phi_list = check_potential(potential, n_states).tolist()
+            self._potential_list = check_potential(potential, n_states).tolist()
         elif callable(potential):
-            self._phi_fn = potential
+            self._potential_fn = potential
         else:
             raise AbshapeError("potential must be an array over states or a callable of the obs")
 
-    def _phi_of(self, obs: Any) -> float:
-        assert self._phi_fn is not None
-        return potential_value(self._phi_fn, obs)
+    def _potential_of(self, obs: Any) -> float:
+        assert self._potential_fn is not None
+        return potential_value(self._potential_fn, obs)
 
     def _ours(self) -> bool:
         f = self._fast_tables
         return self.q_active is f[0] and self.q_passive is f[1] and self.rng is f[2]
 
     def _slow_step(self, qa: np.ndarray, qp: np.ndarray, two: bool, s: Any, a: Any, r: float,
-                   s2: Any, phi_s: float, phi_s2: float, terminated: bool, truncated: bool,
-                   step: int, record: np.ndarray, rng: np.ndarray) -> tuple[float, int]:
+                   s2: Any, potential_s: float, potential_s2: float, terminated: bool,
+                   truncated: bool, step: int, record: np.ndarray, rng: np.ndarray
+                   ) -> tuple[float, int]:
         """:func:`q_learner_step` for indices that are not all Python ints.
 
         Numpy integers are converted (to the values numba would use), so the entry point
@@ -261,8 +262,8 @@ class QLearner:
             step_fn = self._fast_step
         else:
             step_fn = q_learner_step
-        out: tuple[float, int] = step_fn(qa, qp, two, s, a, r, s2, phi_s, phi_s2, terminated,
-                                         truncated, step, record, rng)
+        out: tuple[float, int] = step_fn(qa, qp, two, s, a, r, s2, potential_s, potential_s2,
+                                         terminated, truncated, step, record, rng)
         return out
 
     def take_pending(self, obs: Any) -> int:
@@ -281,20 +282,20 @@ class QLearner:
         A fused loop needs state-index observations and a potential given as an array; with an
         ``obs_index`` or a potential function, drive the learner through ``act``/``update``.
         """
-        if self._index is not None or self._phi_list is None:
+        if self._index is not None or self._potential_list is None:
             return None
         return FusedQ(self.q_active, self.q_passive, self.two_tables, self._params,
                       self._record, self.rng,
-                      self._phi_list, self._fast_step if self._ours() else self._slow_step,
+                      self._potential_list, self._fast_step if self._ours() else self._slow_step,
                       self._slow_step, epsilon_greedy, _schedule)
 
     def one_table_step(self) -> Callable[..., tuple[float, int]] | None:
         """The compiled entry of :func:`q_one_table_step` for this learner's arrays, or None.
 
         A fused loop may call it instead of :class:`FusedQ`'s ``step`` as
-        ``step(q_active, s, a, r, s2, phi_s, phi_s2, terminated, truncated, steps, record,
-        rng)``, with ``int`` indices: the same update. None for active-passive (two tables) or
-        where the tables are no longer this learner's own.
+        ``step(q_active, s, a, r, s2, potential_s, potential_s2, terminated, truncated, steps,
+        record, rng)``, with ``int`` indices: the same update. None for active-passive (two
+        tables) or where the tables are no longer this learner's own.
         """
         if self.two_tables or not self._ours() or self.q_active is not self.q_passive:
             return None
@@ -353,12 +354,12 @@ class QLearner:
             s, s2 = obs, next_obs
         else:
             s, s2 = self._index(obs), self._index(next_obs)
-        if self._phi_list is not None:
-            phi_s = self._phi_list[s]
-            phi_s2 = self._phi_list[s2]
+        if self._potential_list is not None:
+            potential_s = self._potential_list[s]
+            potential_s2 = self._potential_list[s2]
         else:
-            phi_s = self._phi_of(obs)
-            phi_s2 = self._phi_of(next_obs)
+            potential_s = self._potential_of(obs)
+            potential_s2 = self._potential_of(next_obs)
         if s.__class__ is not int or s2.__class__ is not int or a.__class__ is not int:
             # numpy integers as the ints numba would make of them: then the entry point
             # applies (the dispatcher's typing of the record array costs ~100 µs per call)
@@ -374,8 +375,9 @@ class QLearner:
                   if qa is fast[0] and qp is fast[1] and rng is fast[2] and s.__class__ is int
                   and s2.__class__ is int and a.__class__ is int
                   else q_learner_step)
-        self.last_bonus, next_a = kernel(qa, qp, self.two_tables, s, a, r, s2, phi_s, phi_s2,
-                                         terminated, truncated, step, self._record, rng)
+        self.last_bonus, next_a = kernel(qa, qp, self.two_tables, s, a, r, s2, potential_s,
+                                         potential_s2, terminated, truncated, step, self._record,
+                                         rng)
         self.steps = step + 1
         if next_a >= 0:
             self._pending_s = s2

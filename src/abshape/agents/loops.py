@@ -946,17 +946,17 @@ def _run(env: Any, eval_env: Any, user_env: gym.Env[Any, Any], learner: QLearner
         ev.append((step, len(log.rows), length, ret, succ, *exact))
 
     pf = opts.potential_factory
-    new_phi = None if pf is None else (lambda: _episode_potential(pf(user_env), S))
+    new_potential = None if pf is None else (lambda: _episode_potential(pf(user_env), S))
     t0 = time.perf_counter()
     evaluate(0)
     every = config.eval_every
     fused = learner.fused() if isinstance(learner, QLearner) else None
-    if new_phi is not None and fused is None:  # pragma: no cover - _prepare refuses these
+    if new_potential is not None and fused is None:  # pragma: no cover - _prepare refuses these
         raise AbshapeError("potential_factory needs q_learning or active_passive")
     if fused is not None:
         assert isinstance(learner, QLearner)
         _fused_q_loop(env, learner, fused, config.total_steps, seed, T, every, evaluate, log,
-                      new_phi)
+                      new_potential)
     else:
         start = -1
         next_eval = every
@@ -981,33 +981,33 @@ def _run(env: Any, eval_env: Any, user_env: gym.Env[Any, Any], learner: QLearner
 
 def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, total_steps: int,
                   seed: int, time_limit: int, every: int, evaluate: Callable[[int], None],
-                  log: EpisodeLog, new_phi: Callable[[], Any] | None = None) -> None:
+                  log: EpisodeLog, new_potential: Callable[[], Any] | None = None) -> None:
     """:func:`run_loop` of a :class:`QLearner` on state-index observations, and the log, fused.
 
     The same calls in the same order as ``run_loop`` + ``QLearner.act``/``update`` (so the
     same result, bit for bit; tests/agents/test_generic_fused_loop.py), without the generator,
     the transitions and the method calls: the interpreter's per-step overhead is most of the
     generic path's time. The learner's parts come from :meth:`QLearner.fused`; the episode log
-    is the slow loop's :class:`~abshape.agents.episodes.EpisodeLog`. ``new_phi`` (a
+    is the slow loop's :class:`~abshape.agents.episodes.EpisodeLog`. ``new_potential`` (a
     ``potential_factory``) gives Φ anew after every reset.
     """
     raw = env.raw_parts() if isinstance(env, _IndexedEnv) else None
     if raw is not None:
         assert isinstance(env, _IndexedEnv)
         _fused_q_raw_loop(env, raw, learner, parts, total_steps, seed, time_limit, every,
-                          evaluate, log, new_phi)
+                          evaluate, log, new_potential)
         return
     env_step = env.step
     reset = env.reset
-    qa, qp, two, params, record, rng, phi, fast, slow, explore, schedule = parts
+    qa, qp, two, params, record, rng, potential, fast, slow, explore, schedule = parts
     e0, de, e1, n_eps = (params.epsilon_start, params.epsilon_slope, params.epsilon_end,
                          params.epsilon_steps)
     rows_append = log.rows.append
     step0 = learner.steps
     limit = time_limit
     obs, _ = reset(seed=seed)
-    if new_phi is not None:
-        phi = new_phi()
+    if new_potential is not None:
+        potential = new_potential()
     a = learner.take_pending(obs)
     bonus = learner.last_bonus
     t_ep = 0
@@ -1028,7 +1028,7 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
         r = float(r)
         kernel = (fast if obs.__class__ is int and next_obs.__class__ is int
                   and a.__class__ is int else slow)
-        bonus, a = kernel(qa, qp, two, obs, a, r, next_obs, phi[obs], phi[next_obs],
+        bonus, a = kernel(qa, qp, two, obs, a, r, next_obs, potential[obs], potential[next_obs],
                           terminated, truncated, step, record, rng)
         # EpisodeLog.step and .end written out (the calls cost 2.5% of a step): the same
         # sums, the same rows
@@ -1041,8 +1041,8 @@ def _fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, tota
             disc = 1.0
             t_ep = 0
             obs, _ = reset()
-            if new_phi is not None:
-                phi = new_phi()
+            if new_potential is not None:
+                potential = new_potential()
         else:
             obs = next_obs
         if step + 1 == next_eval:
@@ -1055,7 +1055,7 @@ def _fused_q_raw_loop(env: _IndexedEnv,
                       raw: tuple[Callable[[Any], Any], Callable[[], int], int | None],
                       learner: QLearner, parts: FusedQ, total_steps: int, seed: int,
                       time_limit: int, every: int, evaluate: Callable[[int], None],
-                      log: EpisodeLog, new_phi: Callable[[], Any] | None) -> None:
+                      log: EpisodeLog, new_potential: Callable[[], Any] | None) -> None:
     """:func:`_fused_q_loop` stepping the unwrapped MiniGrid env itself (rendering skipped).
 
     What ``_fused_q_loop`` does through :meth:`_IndexedEnv.step`, with that step written out:
@@ -1071,14 +1071,14 @@ def _fused_q_raw_loop(env: _IndexedEnv,
     # checks of the wrapped loop cut it (both count the steps since the last reset)
     limit = time_limit if tl_limit is None else min(time_limit, tl_limit)
     reset = env.reset
-    qa, qp, two, params, record, rng, phi, fast, slow, explore, schedule = parts
+    qa, qp, two, params, record, rng, potential, fast, slow, explore, schedule = parts
     e0, de, e1, n_eps = (params.epsilon_start, params.epsilon_slope, params.epsilon_end,
                          params.epsilon_steps)
     rows_append = log.rows.append
     step0 = learner.steps
     obs, _ = reset(seed=seed)
-    if new_phi is not None:
-        phi = new_phi()
+    if new_potential is not None:
+        potential = new_potential()
     # plain Q-learning: the same step with two arguments fewer to convert (the second table,
     # the flag), where the kernel is this learner's own and the action an int
     one_table = learner.one_table_step() if qa is learner.q_active else None
@@ -1106,10 +1106,10 @@ def _fused_q_raw_loop(env: _IndexedEnv,
                                               else False)
         r = float(r)
         if one is not None:
-            bonus, a = one(qa, obs, a, r, s2, phi[obs], phi[s2], terminated, truncated, step,
-                           record, rng)
+            bonus, a = one(qa, obs, a, r, s2, potential[obs], potential[s2], terminated, truncated,
+                           step, record, rng)
         else:
-            bonus, a = kernel(qa, qp, two, obs, a, r, s2, phi[obs], phi[s2], terminated,
+            bonus, a = kernel(qa, qp, two, obs, a, r, s2, potential[obs], potential[s2], terminated,
                               truncated, step, record, rng)
         g_raw += disc * r
         g_shaped += disc * (r + bonus)
@@ -1121,8 +1121,8 @@ def _fused_q_raw_loop(env: _IndexedEnv,
             t_ep = 0
             obs, _ = reset()
             start = obs
-            if new_phi is not None:
-                phi = new_phi()
+            if new_potential is not None:
+                potential = new_potential()
         else:
             obs = s2
         if step + 1 == next_eval:

@@ -96,7 +96,7 @@ class LearnerSpec:
         config_fields: the :class:`~abshape.agents.config.TabularConfig` fields it reads
             besides the run's own (``total_steps``, ``time_limit``, the evaluation fields).
         runner: ``"module:function"``, its compiled run: ``runner(model, mdp, config, seed,
-            phi) -> (q_passive, q_behaviour, evaluation log, episode log, n_episodes)``.
+            potential) -> (q_passive, q_behaviour, evaluation log, episode log, n_episodes)``.
         kernel: ``"module:function"``, the numba kernel the runner calls.
         generic: ``"module:Class"``, its generic-path learner.
         two_tables: it keeps an active table besides the evaluated (passive) one; the result's
