@@ -696,8 +696,9 @@ def _print_summary(args: argparse.Namespace, config: Any, curve: str, cfg: Any,
     n = len(seeds)
     reached = [e for e in summary["episodes_to_optimum"] if e is not None]
     used = summary["steps_used"]
-    budget = (f"{min(used)}-{max(used)} steps (--steps auto: until converged, cap "
-              f"{summary['steps_cap']})" if summary["steps_auto"] else f"{cfg.total_steps} steps")
+    span = f"{min(used)}" if min(used) == max(used) else f"{min(used)}-{max(used)}"
+    budget = (f"{span} steps (--steps auto: until converged, cap {summary['steps_cap']})"
+              if summary["steps_auto"] else f"{cfg.total_steps} steps")
     print(f"{config.name}/{curve} ({cfg.algorithm}) on {config.map}: {n} seed{'s' * (n != 1)} "
           f"x {budget} in {wall:.2f} s ({summary['steps_per_s'] / 1e6:.1f}M ground steps/s)")
     if summary["map_defaults"] is not None:
