@@ -465,6 +465,10 @@ def _resolve_args(args: argparse.Namespace) -> tuple[Any, str, Any]:
         config, curve = _resolve(args.config, args.curve)
     if args.levels is not None:
         _check_levels(args, config, curve)
+        if args.map is not None:  # a bad levels file is refused before the ground's solve
+            from abshape.abstraction import read_levels
+
+            read_levels(args.map)
     defaults = None
     if args.map is not None:
         if args.config is None:
