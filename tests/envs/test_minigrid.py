@@ -374,12 +374,11 @@ def test_index_pickles_without_its_live_objects(models: dict[str, Any]) -> None:
 
 @needs_minigrid
 def test_refusals(models: dict[str, Any]) -> None:
-    with pytest.raises(AbshapeError, match="up to 11160 states, above max_states=1000"):
+    with pytest.raises(AbshapeError, match=r"more than 1,000 reachable states .* bound before "
+                       r"it was 11,160\); .* raise --max-states"):
         minigrid_model("MiniGrid-DoorKey-8x8-v0", 0, 0.9, max_states=1000)
-    with pytest.raises(AbshapeError, match="'box' at \\(1, 1\\) is not supported"):
-        minigrid_model(_tiny_env_class()(extra="box"), 0, 0.9)
-    with pytest.raises(AbshapeError, match=r"overrides MiniGridEnv\.step"):
-        minigrid_model("MiniGrid-Unlock-v0", 0, 0.9)
+    with pytest.raises(AbshapeError, match="obstacles move at random"):
+        minigrid_model("MiniGrid-Dynamic-Obstacles-5x5-v0", 0, 0.9)
     with pytest.raises(AbshapeError, match="not a MiniGrid env"):
         minigrid_model(gym.make("CartPole-v1"), 0, 0.9)
     with pytest.raises(AbshapeError, match="goal_reward is 0"):

@@ -65,7 +65,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--run", metavar="FILE", nargs="+", default=[],
                    help="saved training runs (NPZ) on this map: also report the value loss of "
                         "their greedy active and passive tables (at the runs' γ)")
+    env = p.add_argument_group("an env id instead of a map (δ and value loss of its abstraction; "
+                               "its other checks are abshape env ID --analyze-only)")
+    env.add_argument("--abstraction", metavar="rooms|quadrants|objects|FILE", default=None,
+                     help="the env's abstraction, as abshape env's (default: its default)")
+    env.add_argument("--layout-seed", type=int_at_least(0, "--layout-seed"), default=None,
+                     help="MiniGrid: the seed of the layout (default 0)")
+    env.add_argument("--max-states", type=int_at_least(1, "--max-states"), default=None,
+                     metavar="N", help="MiniGrid: stop the search past N states")
     p.set_defaults(func=cmd_analyze)
+
+
+def _analyze_env(args: argparse.Namespace) -> int:
+    """``abshape analyze ENV_ID``: δ and the exact value loss of its abstraction."""
+    from abshape.experiments.envs_quality import env_abstraction_quality
+
+    for flag, given in (("--png", args.png), ("--run", args.run),
+                        ("--extra-edges", args.extra_edges), ("--fail-prob", args.fail_prob)):
+        if given:
+            raise AbshapeError(f"{flag} is for maps; {args.map} is an env id")
+    plan, q = env_abstraction_quality(
+        args.map, abstraction=args.abstraction, layout_seed=args.layout_seed,
+        gamma=0.99 if args.gamma is None else args.gamma, end_mode=args.end_mode,
+        time_limit=args.time_limit, max_states=args.max_states)
+    out = {"env": args.map, "n_states": plan.model.mdp.n_states, **q.to_dict(),
+           "time_limit": plan.model.time_limit}
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+    else:
+        print(f"{args.map} ({out['n_states']} states), abstraction {q.name} ({q.blocks} blocks): "
+              f"goal-consistent {'yes' if q.goal_consistent else 'no'}, delta {q.delta:.4g}, "
+              f"exact value loss {q.value_loss:.4g} (V*(start) {q.start_value:.4f}, biased "
+              f"policy {q.start_value_biased_policy:.4f}; T {plan.model.time_limit}, end mode "
+              f"{args.end_mode})")
+    return 0
 
 
 def _run_setting(run_info: list[dict[str, Any]], key: str, flag: str,
@@ -94,10 +127,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     except AbshapeError:
         from abshape.experiments.envs import is_env_id
 
-        if is_env_id(args.map):  # an env's checks are abshape env's
-            raise AbshapeError(f"{args.map} is a Gymnasium env id, not a map: its checks "
-                               f"(failure ends, reward scale, success) are 'abshape env "
-                               f"{args.map} --analyze-only'") from None
+        if is_env_id(args.map):  # δ and the value loss of its abstraction on its model
+            return _analyze_env(args)
         raise
     run_info = [_run_info(path, grid) for path in args.run]
     gamma = _run_setting(run_info, "gamma", "--gamma", args.gamma)

@@ -70,12 +70,14 @@ def register(sub: Any) -> None:
                         "'{\"map_name\": \"8x8\"}'")
     p.add_argument("--layout-seed", type=int_at_least(0, "--layout-seed"), default=None,
                    help="MiniGrid: the seed of the layout (default 0)")
-    p.add_argument("--abstraction", metavar="auto|rooms|quadrants|FILE", default="auto",
+    p.add_argument("--abstraction", metavar="auto|rooms|quadrants|objects|FILE",
+                   default="auto",
                    help="rooms (from the walls), quadrants (of the grid; Taxi: taxi quadrant x "
-                        "passenger), or a file with one block per state (JSON list or "
-                        "integers); auto (default): rooms where their potential carries "
-                        "direction (takes two values or more off the goal), else quadrants; "
-                        "the choice and its reason are printed")
+                        "passenger), objects (MiniGrid: rooms x what is carried x each door "
+                        "locked at the start x boxes opened x balls moved), or a file with one "
+                        "block per state (JSON list or integers); auto (default): rooms where "
+                        "their potential carries direction (takes two values or more off the "
+                        "goal), else quadrants; the choice and its reason are printed")
     p.add_argument("--abstract-model", choices=ABSTRACT_MODELS, default="neighbours",
                    help="the abstraction's abstract MDP: neighbours (default; 'go to a "
                         "neighbouring block', failure 0.1) or induced (induced from the ground "
@@ -144,6 +146,9 @@ def register(sub: Any) -> None:
     p.add_argument("--analyze-only", action="store_true",
                    help="print the checks (failure ends, reward scale against the potential, "
                         "success definition, optimal success) and stop: no training")
+    p.add_argument("--max-states", type=int_at_least(1, "--max-states"), default=None,
+                   metavar="N", help="MiniGrid: stop the search of reachable states past N "
+                   "(default 300000; about 1 kB a state)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -162,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
         abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
         sb3_obs=args.sb3_obs, sb3_envs=args.sb3_envs, bonus=args.bonus,
-        bonus_scale=args.bonus_scale)
+        bonus_scale=args.bonus_scale, max_states=args.max_states)
     choice = _say_choice(plan, args)
     if args.analyze_only:
         report = env_checks(plan)

@@ -79,7 +79,7 @@ from abshape.mdp import TabularMDP, finite_horizon_evaluation, greedy_policy, va
 from abshape.shaping.failures import zero_at_failures
 from abshape.validation import check_time_limit
 
-ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants", "blocks", "auto")
+ABSTRACTIONS: tuple[str, ...] = ("rooms", "quadrants", "blocks", "auto", "objects")
 """The built-in abstractions (besides a partition FILE)."""
 
 DEFAULT_TIME_LIMIT = 200
@@ -129,6 +129,8 @@ class EnvModel:
         door_cells: MiniGrid only: per cell of ``grid``, whether it holds a door.
         carrying: MiniGrid only: per state, 1 if the agent carries an object (a key), else 0.
         event: MiniGrid only: per state, the class of its door states and carried object.
+        objects: MiniGrid only: per state, its class of what the objects are doing
+            (:func:`abshape.experiments.envs_minigrid.object_events`; ``objects``).
         features: a function giving each state's feature row (``(S, d)`` float32, distinct
             rows), for the SB3 learners' ``sb3_obs="features"``; None where the model has none.
             MiniGrid: :meth:`abshape.envs.minigrid.MiniGridIndex.features`; a grid whose cells
@@ -158,6 +160,7 @@ class EnvModel:
     event: IntArray | None = None
     goal_reward_range: tuple[float, float] | None = None
     features: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    objects: IntArray | None = None
 
 
 MINIGRID_REWARD = "minigrid"
@@ -296,7 +299,8 @@ def _make(env_id: str, env_kwargs: dict[str, Any], **extra: Any) -> Any:
 def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
                    layout_seed: int | None = None, gamma: float = 0.99,
                    time_limit: int | None = None,
-                   goal_reward: float | str | None = None) -> EnvModel:
+                   goal_reward: float | str | None = None,
+                   max_states: int | None = None) -> EnvModel:
     """The exact model of a supported env id (module docstring, step 1).
 
     Args:
@@ -309,6 +313,8 @@ def load_env_model(env_id: str, env_kwargs: dict[str, Any] | None = None,
         goal_reward: MiniGrid only: the reward on reaching the goal (default 1; MiniGrid
             itself pays 1 - 0.9 t / max_steps, between 0.1 and 1, which no stationary model has;
             ``"minigrid"`` keeps that reward for training: :attr:`EnvModel.goal_reward_range`).
+        max_states: MiniGrid only: the search stops (a refusal) past this many states
+            (default :data:`abshape.envs.minigrid.DEFAULT_MAX_STATES`).
 
     Raises:
         AbshapeError: for an unknown id (with the closest one), a registered env without an
@@ -347,8 +353,11 @@ MiniGrid-DoorKey-8x8-v0; abshape[minigrid])
         raise AbshapeError(f"--goal-reward is for MiniGrid ids; {env_id}'s rewards are its own")
     goal_reward = parse_goal_reward(goal_reward)
     if _is_minigrid_id(env_id):
-        return _minigrid_model(env_id, env_kwargs, 0 if layout_seed is None else layout_seed,
-                               gamma, time_limit, 1.0 if goal_reward is None else goal_reward)
+        from abshape.experiments.envs_minigrid import minigrid_env_model
+
+        return minigrid_env_model(env_id, env_kwargs, 0 if layout_seed is None else layout_seed,
+                                  gamma, time_limit, 1.0 if goal_reward is None else goal_reward,
+                                  max_states)
     if env_id.startswith("abshape/"):
         if env_id not in ABSHAPE_IDS:
             raise AbshapeError(f"{env_id} is an abstract level, not a ground env; supported "
@@ -439,74 +448,6 @@ def _cell_features(positions: IntArray | None) -> Callable[[], np.ndarray] | Non
         return cell_one_hot(pos[:, 0], pos[:, 1], int(pos[:, 0].max()) + 1,
                             int(pos[:, 1].max()) + 1)
     return features
-
-
-def _minigrid_model(env_id: str, env_kwargs: dict[str, Any], layout_seed: int, gamma: float,
-                    time_limit: int | None, goal_reward: float | str = 1.0) -> EnvModel:
-    from abshape.envs.maps import GridMap
-    from abshape.envs.minigrid import DEFAULT_MAX_STATES, MiniGridIndexEnv, minigrid_model
-    from abshape.envs.wall import check_minigrid_args, env_wall
-
-    if isinstance(layout_seed, bool) or int(layout_seed) < 0:
-        raise AbshapeError(f"--layout-seed is {layout_seed}; give an integer >= 0")
-    check_minigrid_args(env_id, env_kwargs, DEFAULT_MAX_STATES)
-    env = _make(env_id, env_kwargs)
-    own = goal_reward == MINIGRID_REWARD
-    constant = 1.0 if isinstance(goal_reward, str) else float(goal_reward)
-    # the layout's generator first, under the wall's time bound (the model resets it again)
-    seed = f" (layout seed {layout_seed})"
-    env_wall("reset", env_id, env_kwargs, lambda: env.reset(seed=layout_seed), where=seed)
-    model = env_wall("enumerate the states of", env_id, env_kwargs,
-                     lambda: minigrid_model(env, layout_seed, gamma, goal_reward=constant),
-                     timeout_s=None, where=seed)
-    mdp = model.mdp
-    index = model.index
-    goal = goal_transitions(mdp, env_id)
-    if not goal.any():
-        raise AbshapeError(f"{env_id} (layout seed {layout_seed}) has no reachable goal tile, "
-                           "so success cannot be measured")
-    T = int(time_limit) if time_limit is not None else int(index.max_steps)
-    W, H = index.width, index.height
-    cells = np.array([k[0] for k in index.keys], dtype=np.int64)
-    positions = np.stack([cells % W, cells // W], axis=1)
-    # the grid as a map: the cells the agent can stand on are free ('G' the goal cells), the
-    # rest (walls, lava, space outside the rooms, objects never moved) are walls '#'
-    base = env.unwrapped
-    base.reset(seed=layout_seed)
-    kinds = [[None if base.grid.get(x, y) is None else base.grid.get(x, y).type
-              for x in range(W)] for y in range(H)]
-    lava = np.array([[k == "lava" for k in row] for row in kinds], dtype=bool)
-    doors = np.array([[k == "door" for k in row] for row in kinds], dtype=bool)
-    stand = np.zeros((H, W), dtype=bool)
-    stand[positions[:, 1], positions[:, 0]] = True
-    stand &= ~lava
-    rows = ["".join("#" if not stand[y, x] else "G" if kinds[y][x] == "goal" else "a"
-                    for x in range(W)) for y in range(H)]
-    start = (int(base.agent_pos[0]), int(base.agent_pos[1]))
-    n_doors = len(index.door_cells)
-    carrying = np.array([int(-1 in k[2 + n_doors:]) for k in index.keys], dtype=np.int64)
-    # the events of a state: the state (open, closed, locked) of each door locked at the start
-    # (it needs a key), and whether a key is carried
-    locked = [2 + i for i in range(n_doors) if index.keys[0][2 + i] == 2]
-    events = np.array([[*(k[i] for i in locked), c] for k, c in zip(index.keys, carrying,
-                                                                    strict=True)], np.int64)
-    event = np.unique(events, axis=0, return_inverse=True)[1].ravel().astype(np.int64)
-    grid = GridMap(f"{env_id}#{layout_seed}", tuple(rows), start, ("G",))
-    cell_of_state = grid.cell_index[positions[:, 1], positions[:, 0]].astype(np.int64)
-
-    def make() -> Any:
-        from gymnasium.wrappers import TimeLimit
-
-        env = TimeLimit(MiniGridIndexEnv(_make(env_id, env_kwargs), index), T)
-        # the live env pays what the model pays: MiniGrid's own reward only when asked for
-        return env if own else constant_goal_reward(env, constant)
-
-    return EnvModel(env_id, "minigrid", env_kwargs, layout_seed, mdp, goal,
-                    _entered(mdp, goal), T, positions, grid, cell_of_state, make,
-                    door_cells=doors[grid.free_mask], carrying=carrying, event=event,
-                    goal_reward_range=(minigrid_goal_reward_range(index.max_steps, T)
-                                       if own else None),
-                    features=index.features)
 
 
 def _constant_goal_reward_class() -> Any:
@@ -698,6 +639,10 @@ def build_abstraction(model: EnvModel, spec: str, scale: float = 1.0,
         from abshape.experiments.abstraction_choice import grid_block_labels
 
         labels = grid_block_labels(model)
+    elif spec == "objects":
+        from abshape.experiments.envs_minigrid import object_labels
+
+        labels = _compact(object_labels(model, _room_labels))
     elif os.path.exists(spec):
         labels = _file_labels(model, spec)
     else:
@@ -1142,7 +1087,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  abstract_model: str = "neighbours",
                  epsilon_decay_steps: int | None = None, sb3_obs: str = "index",
                  sb3_envs: int = 1, bonus: str = "none",
-                 bonus_scale: float | None = None) -> EnvPlan:
+                 bonus_scale: float | None = None, max_states: int | None = None) -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -1159,7 +1104,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     SB3 learners observe (:data:`SB3_OBS`); ``sb3_envs``: how many envs they step at once
     (a ``DummyVecEnv``; :func:`sb3_train_schedule` keeps the updates per step). ``bonus``:
     ``count``, the SB3 learners on MiniGrid with MiniGrid's count bonus of ``bonus_scale``
-    (:mod:`abshape.envs.exploration`: reward r + F + b).
+    (:mod:`abshape.envs.exploration`: reward r + F + b). ``max_states``: MiniGrid's search
+    stops past this many states (:func:`load_env_model`).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
@@ -1215,7 +1161,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
         except ImportError:
             raise AbshapeError(f"--learner {learner} needs Stable-Baselines3; install "
                                "abshape[sb3]") from None
-    model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit, goal_reward)
+    model = load_env_model(env_id, env_kwargs, layout_seed, gamma, time_limit, goal_reward,
+                           max_states)
     if sb3_obs == "features" and model.features is None:
         raise AbshapeError(f"--sb3-obs features: {env_id} has no state features (MiniGrid "
                            "layouts and grids whose cells are the states have); use --sb3-obs "

@@ -1,0 +1,169 @@
+"""The MiniGrid table of docs/envs.md: every MiniGrid id, its model or the reason it has none.
+
+For each id minigrid registers (``MiniGrid-*``), in a child process of its own (a time limit and
+an address-space limit, so one huge search cannot take the machine): the exact model of layout
+seed 0 (``load_env_model``: its states and the seconds to build it, or the one-line refusal),
+the abstraction ``auto`` would choose (``objects`` where
+:func:`abshape.experiments.envs_minigrid.objects_matter`, else ``rooms``) and its blocks, and,
+with ``--steps``, ours (with that abstraction) against Q-learning: the final exact greedy success
+rate, mean over ``--seeds`` seeds. The table replaces what lies between the markers
+``<!-- minigrid-table:start -->`` and ``<!-- minigrid-table:end -->`` of ``--doc`` (and the rows
+go to ``--json``). Rerun it when minigrid changes::
+
+    PYTHONPATH=src python tools/minigrid_table.py --steps 100000 --seeds 3 --json /tmp/mg.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+START, END = "<!-- minigrid-table:start -->", "<!-- minigrid-table:end -->"
+
+
+def _report_progress(env_id: str) -> Any:
+    """The search's progress as JSON lines on stderr (read back if the child is stopped)."""
+
+    def show(p: Any) -> None:
+        print(json.dumps({"progress": list(p)}), file=sys.stderr, flush=True)
+    return show
+
+
+def one(env_id: str, steps: int, seeds: int, max_states: int) -> dict[str, Any]:
+    """The row of one id (in this process)."""
+    from abshape.core import AbshapeError
+    from abshape.experiments import envs_minigrid
+    from abshape.experiments.envs import load_env_model, plan_env_run, train_on_env
+    from abshape.experiments.envs_minigrid import objects_matter
+
+    envs_minigrid._progress_printer = _report_progress  # (this tool's progress: to its parent)
+
+    row: dict[str, Any] = {"env": env_id}
+    t0 = time.perf_counter()
+    try:
+        model = load_env_model(env_id, max_states=max_states)
+    except AbshapeError as err:
+        row.update(model=False, reason=str(err).split(": ", 1)[-1] if env_id in str(err)
+                   else str(err), seconds=round(time.perf_counter() - t0, 2))
+        return row
+    except Exception as err:  # (the table records what any id does)
+        row.update(model=False, reason=f"{type(err).__name__}: {err}",
+                   seconds=round(time.perf_counter() - t0, 2))
+        return row
+    row.update(model=True, states=model.mdp.n_states, seconds=round(time.perf_counter() - t0, 2))
+    abstraction = "objects" if objects_matter(model) else "rooms"
+    row["abstraction"] = abstraction
+    try:
+        plan = plan_env_run(env_id, abstraction=abstraction, steps=max(steps, 1),
+                            seeds=range(seeds), max_states=max_states)
+        row["blocks"] = plan.abstraction.n_blocks
+        if steps:
+            for learner in ("ours", "q_learning"):
+                p = plan if learner == "ours" else plan_env_run(
+                    env_id, abstraction=abstraction, learner=learner, steps=steps,
+                    seeds=range(seeds), max_states=max_states)
+                row[learner] = round(float(train_on_env(p).success_rate), 3)
+    except AbshapeError as err:
+        row["abstraction_error"] = str(err)
+    return row
+
+
+def _child(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--one", env_id, "--steps", str(args.steps), "--seeds",
+           str(args.seeds), "--max-states", str(args.max_states), "--memory-gib",
+           str(args.memory_gib)]
+    t0 = time.perf_counter()
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
+                              check=False)
+    except subprocess.TimeoutExpired as err:
+        row = {"env": env_id, "model": False, "seconds": round(time.perf_counter() - t0, 1),
+               "reason": f"not built within {args.timeout} s (the table's time limit)"}
+        err_text = err.stderr.decode() if isinstance(err.stderr, bytes) else (err.stderr or "")
+        last = [x for x in err_text.splitlines() if x.startswith('{"progress"')]
+        if last:
+            found, expanded, seconds, bound, _ = json.loads(last[-1])["progress"]
+            row.update(found=found, expanded=expanded, bound=bound)
+            row["reason"] = (f"more than {found:,} reachable states (found in {seconds:.0f} s, "
+                             f"{expanded:,} expanded; bound {bound:,}): not built within the "
+                             f"table's {args.timeout} s")
+        return row
+    lines = [x for x in done.stdout.splitlines() if x.startswith("{")]
+    if done.returncode != 0 or not lines:
+        tail = (done.stderr.strip().splitlines() or ["?"])[-1]
+        return {"env": env_id, "model": False, "seconds": round(time.perf_counter() - t0, 1),
+                "reason": f"the child process failed ({tail[:160]}; memory limit "
+                          f"{args.memory_gib} GiB)"}
+    return dict(json.loads(lines[-1]))
+
+
+def table(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
+    """The Markdown table of the rows."""
+    built = sum(r["model"] for r in rows)
+    head = [f"{built} of {len(rows)} MiniGrid ids build an exact model (layout seed 0, at most "
+            f"{args.max_states:,} states, {args.timeout} s and {args.memory_gib} GiB each; "
+            f"seconds on a shared 2-core machine)."]
+    if args.steps:
+        head.append(f" Ours (with the abstraction shown) and Q-learning: final exact greedy "
+                    f"success, mean of {args.seeds} seeds at {args.steps:,} steps.")
+    out = ["".join(head), "", "| id | model | states | s | abstraction (blocks) | ours | Q |",
+           "|---|---|---:|---:|---|---:|---:|"]
+    for r in rows:
+        if r["model"]:
+            a = f"{r.get('abstraction', '')} ({r.get('blocks', '-')})"
+            out.append(f"| {r['env']} | yes | {r['states']:,} | {r['seconds']} | {a} | "
+                       f"{r.get('ours', '-')} | {r.get('q_learning', '-')} |")
+        else:
+            reason = r["reason"].replace("|", "/")
+            out.append(f"| {r['env']} | no: {reason} | | {r['seconds']} | | | |")
+    return "\n".join(out) + "\n"
+
+
+def main() -> None:
+    """Build the rows (one child process per id) and write the table."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--one", metavar="ID", help=argparse.SUPPRESS)
+    p.add_argument("--steps", type=int, default=0, help="training budget (0: no training)")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--max-states", type=int, default=300_000)
+    p.add_argument("--timeout", type=int, default=240, help="seconds per id")
+    p.add_argument("--memory-gib", type=float, default=4.0, help="address space per id")
+    p.add_argument("--ids", nargs="*", default=None, help="only these ids")
+    p.add_argument("--doc", default="docs/envs.md", help="the Markdown file to update")
+    p.add_argument("--json", default=None, help="also write the rows here")
+    args = p.parse_args()
+    warnings.simplefilter("ignore")
+    if args.one:
+        limit = int(args.memory_gib * 2**30)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        print(json.dumps(one(args.one, args.steps, args.seeds, args.max_states)))
+        return
+    import gymnasium as gym
+    import minigrid  # noqa: F401  (registers the ids)
+
+    ids = args.ids or sorted(k for k in gym.registry if k.startswith("MiniGrid-"))
+    rows = []
+    for env_id in ids:
+        rows.append(_child(env_id, args))
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+    doc = Path(args.doc)
+    text = doc.read_text(encoding="utf-8")
+    if START in text and END in text and not args.ids:
+        before, rest = text.split(START, 1)
+        after = rest.split(END, 1)[1]
+        doc.write_text(before + START + "\n" + table(rows, args) + END + after, encoding="utf-8")
+    else:
+        print(table(rows, args))
+
+
+if __name__ == "__main__":
+    main()
