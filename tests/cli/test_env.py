@@ -460,10 +460,14 @@ def test_analyze_only_reports_every_check_without_training(capsys, monkeypatch):
     assert "failure ends   ok" in text and "reward scale   ok" in text  # zeroed by default
 
 
-def test_analyze_points_an_env_id_to_abshape_env(capsys):
-    assert main(["analyze", "FrozenLake-v1"]) == 2
+def test_analyze_an_env_id_gives_its_abstractions_delta_and_value_loss(capsys):
+    assert main(["analyze", "FrozenLake-v1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["env"] == "FrozenLake-v1" and out["n_states"] == 16
+    assert out["delta"] >= 0.0 and out["value_loss"] >= 0.0 and out["goal_consistent"]
+    assert main(["analyze", "FrozenLake-v1", "--png", "/tmp"]) == 2
     err = capsys.readouterr().err
-    assert "abshape env FrozenLake-v1 --analyze-only" in err and err.count("\n") == 1
+    assert "--png is for maps" in err and err.count("\n") == 1
 
 
 def test_no_shaping_is_for_sb3_only(capsys):

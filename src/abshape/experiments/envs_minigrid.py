@@ -4,7 +4,8 @@
 layout (the model through the env's own ``step``, :func:`abshape.envs.minigrid.minigrid_model`).
 :func:`object_events` classes each state by what the task's objects are doing: what the agent
 carries, each door locked at the start, each box opened, each ball moved from where it
-started, and how an episode ended there; ``--abstraction objects`` is the rooms of the map times these classes.
+started, and how an episode ended there; ``--abstraction objects`` is the rooms of the map times
+these classes.
 :func:`objects_matter` says whether a model has objects to carry at all (for ``--abstraction
 auto``).
 """
