@@ -36,7 +36,18 @@ def _report_progress(env_id: str) -> Any:
     return show
 
 
-def one(env_id: str, steps: int, seeds: int, max_states: int) -> dict[str, Any]:
+def _reason(message: str, env_id: str) -> str:
+    """The refusal without the env's name (the table's row names it)."""
+    for head in (f"cannot enumerate the states of {env_id} (layout seed 0): ",
+                 f"cannot reset {env_id} (layout seed 0): ", f"{env_id} (layout seed 0) ",
+                 f"{env_id}: ", f"{env_id} "):
+        if message.startswith(head):
+            return message[len(head):]
+    return message
+
+
+def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int
+        ) -> dict[str, Any]:
     """The row of one id (in this process)."""
     from abshape.core import AbshapeError
     from abshape.experiments import envs_minigrid
@@ -50,8 +61,8 @@ def one(env_id: str, steps: int, seeds: int, max_states: int) -> dict[str, Any]:
     try:
         model = load_env_model(env_id, max_states=max_states)
     except AbshapeError as err:
-        row.update(model=False, reason=str(err).split(": ", 1)[-1] if env_id in str(err)
-                   else str(err), seconds=round(time.perf_counter() - t0, 2))
+        row.update(model=False, reason=_reason(str(err), env_id),
+                   seconds=round(time.perf_counter() - t0, 2))
         return row
     except Exception as err:  # (the table records what any id does)
         row.update(model=False, reason=f"{type(err).__name__}: {err}",
@@ -64,7 +75,7 @@ def one(env_id: str, steps: int, seeds: int, max_states: int) -> dict[str, Any]:
         plan = plan_env_run(env_id, abstraction=abstraction, steps=max(steps, 1),
                             seeds=range(seeds), max_states=max_states)
         row["blocks"] = plan.abstraction.n_blocks
-        if steps:
+        if steps and model.mdp.n_states <= train_max:
             for learner in ("ours", "q_learning"):
                 p = plan if learner == "ours" else plan_env_run(
                     env_id, abstraction=abstraction, learner=learner, steps=steps,
@@ -78,7 +89,7 @@ def one(env_id: str, steps: int, seeds: int, max_states: int) -> dict[str, Any]:
 def _child(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--one", env_id, "--steps", str(args.steps), "--seeds",
            str(args.seeds), "--max-states", str(args.max_states), "--memory-gib",
-           str(args.memory_gib)]
+           str(args.memory_gib), "--train-max-states", str(args.train_max_states)]
     t0 = time.perf_counter()
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
@@ -112,7 +123,8 @@ def table(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
             f"seconds on a shared 2-core machine)."]
     if args.steps:
         head.append(f" Ours (with the abstraction shown) and Q-learning: final exact greedy "
-                    f"success, mean of {args.seeds} seeds at {args.steps:,} steps.")
+                    f"success, mean of {args.seeds} seeds at {args.steps:,} steps (models of "
+                    f"at most {args.train_max_states:,} states).")
     out = ["".join(head), "", "| id | model | states | s | abstraction (blocks) | ours | Q |",
            "|---|---|---:|---:|---|---:|---:|"]
     for r in rows:
@@ -133,6 +145,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=0, help="training budget (0: no training)")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--max-states", type=int, default=300_000)
+    p.add_argument("--train-max-states", type=int, default=50_000,
+                   help="train only on models of at most this many states")
     p.add_argument("--timeout", type=int, default=240, help="seconds per id")
     p.add_argument("--memory-gib", type=float, default=4.0, help="address space per id")
     p.add_argument("--ids", nargs="*", default=None, help="only these ids")
@@ -143,7 +157,8 @@ def main() -> None:
     if args.one:
         limit = int(args.memory_gib * 2**30)
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-        print(json.dumps(one(args.one, args.steps, args.seeds, args.max_states)))
+        print(json.dumps(one(args.one, args.steps, args.seeds, args.max_states,
+                             args.train_max_states)))
         return
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the ids)
