@@ -90,3 +90,28 @@ def test_length_figure_bands_stay_in_zero_to_T_and_zoom_row(x):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_saved_figures_are_the_same_bytes_on_every_save(tmp_path):
+    """Two saves of one figure write identical PNG, SVG and PDF files (no date, fixed SVG ids).
+
+    Without the fixed salt and the dropped date, matplotlib's SVG ids and its SVG/PDF dates
+    differ between two saves of the same figure, so this fails on a plain ``fig.savefig``.
+    """
+    import matplotlib.pyplot as plt
+
+    from abshape.experiments.plots import save_figure
+
+    def draw() -> Any:
+        fig, ax = plt.subplots()
+        ax.fill_between([0, 1, 2], [0, 1, 0], [1, 2, 1], alpha=0.3)  # clip paths get SVG ids
+        ax.plot([0, 1, 2], [1, 0, 2], label="a curve")
+        ax.legend()
+        return fig
+
+    first = save_figure(draw(), tmp_path / "a" / "fig", formats=("png", "svg", "pdf"))
+    second = save_figure(draw(), tmp_path / "b" / "fig", formats=("png", "svg", "pdf"))
+    assert [p.suffix for p in first] == [".png", ".svg", ".pdf"]
+    for p, q in zip(first, second, strict=True):
+        assert p.read_bytes() == q.read_bytes(), p.name
+    assert b"<dc:date>" not in first[1].read_bytes()

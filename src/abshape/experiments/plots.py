@@ -228,15 +228,30 @@ def returns_before_goal_figure(config: ExperimentConfig, summary: dict[str, Any]
     return fig
 
 
-def save_figure(fig: Figure, stem: Path) -> list[Path]:
-    """Save ``stem.png`` (150 dpi) and ``stem.svg``; closes the figure."""
+STABLE_METADATA: dict[str, dict[str, None]] = {"svg": {"Date": None},
+                                               "pdf": {"CreationDate": None}}
+"""What :func:`save_figure` leaves out of each format's metadata: the time it was written."""
+
+SVG_HASHSALT = "abshape"
+"""The fixed salt of an SVG's element ids (matplotlib draws them at random by default)."""
+
+
+def save_figure(fig: Figure, stem: Path, formats: tuple[str, ...] | None = None) -> list[Path]:
+    """Save ``stem.png`` (150 dpi) and ``stem.svg`` (or each of ``formats``); closes the figure.
+
+    The bytes are a function of the figure alone: no date in an SVG or PDF, and SVG ids from
+    :data:`SVG_HASHSALT`, so rerunning a figure writes the same files.
+    """
+    import matplotlib
+
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
-    for ext in FORMATS:
-        p = stem.with_suffix(f".{ext}")
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, dpi=150, format=ext)
-        paths.append(p)
+    with matplotlib.rc_context({"svg.hashsalt": SVG_HASHSALT}):
+        for ext in formats or FORMATS:
+            p = stem.with_suffix(f".{ext}")
+            with atomic_path(p) as tmp:
+                fig.savefig(tmp, dpi=150, format=ext, metadata=STABLE_METADATA.get(ext))
+            paths.append(p)
     _pyplot().close(fig)
     return paths
 

@@ -915,19 +915,12 @@ def write_plots(summary: ScalingSummary, fig_dir: Path) -> dict[str, str]:
     Returns:
         ``episodes``/``steps`` -> the PNG's path.
     """
-    import matplotlib.pyplot as plt
-
-    from abshape.core import atomic_path
+    from abshape.experiments.plots import save_figure
 
     out = {}
-    fig_dir.mkdir(parents=True, exist_ok=True)
     for what in ("episodes", "steps"):
         stem = fig_dir / f"{FIGURE}_{what}"
-        fig = scaling_figure(summary, what)
-        for ext in ("png", "pdf"):
-            with atomic_path(stem.with_suffix(f".{ext}")) as tmp:
-                fig.savefig(tmp, dpi=150, format=ext)
-        plt.close(fig)
+        save_figure(scaling_figure(summary, what), stem, formats=("png", "pdf"))
         out[what] = str(stem.with_suffix(".png"))
     return out
 
