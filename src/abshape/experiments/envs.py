@@ -734,13 +734,13 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
     live = _reachable(mdp)[src] & (mdp.prob > 0)
     fail = live & mdp.terminated & ~model.goal & (mdp.reward <= 0)
     goal = live & model.goal
-    phi = np.asarray(potential, dtype=np.float64)
+    pot = np.asarray(potential, dtype=np.float64)
     n_fail = int(fail.sum())
-    fail_phi = float(phi[mdp.next_state[fail]].max()) if n_fail else None
+    fail_phi = float(pot[mdp.next_state[fail]].max()) if n_fail else None
     r_goal = mdp.reward[goal]
     if model.goal_reward_range is not None:  # paid at the latest arrival: the worst case
         r_goal = np.full(r_goal.shape, model.goal_reward_range[0])
-    shaped_last = r_goal + gamma * phi[mdp.next_state[goal]] - phi[src[goal]]
+    shaped_last = r_goal + gamma * pot[mdp.next_state[goal]] - pot[src[goal]]
     checks_min = float(shaped_last.min()) if goal.any() else math.nan
     out: list[str] = []
     if shaped and n_fail and end_mode == "kept" and fail_phi is not None and fail_phi > 0:
@@ -754,12 +754,12 @@ def model_checks(model: EnvModel, potential: FloatArray, gamma: float, end_mode:
                 if model.goal_reward_range is not None else "")
         out.append(
             f"{model.env_id}'s goal reward{when} (min {float(r_goal.min()):.3g}) is below the "
-            f"potential before the goal (max Φ {float(phi[src[goal]].max()):.3g}): the last "
+            f"potential before the goal (max Φ {float(pot[src[goal]].max()):.3g}): the last "
             f"step into the goal is shaped to {checks_min:.3g} < 0, so reaching the goal is "
             + ("punished; use --potential-scale auto (the default)" if r_goal.min() > 0 else
                "punished; a goal reward <= 0 is a cost no --potential-scale changes"))
     return ModelChecks(n_fail, fail_phi, float(r_goal.min()) if goal.any() else math.nan,
-                       float(phi[src[goal]].max()) if goal.any() else math.nan, checks_min,
+                       float(pot[src[goal]].max()) if goal.any() else math.nan, checks_min,
                        tuple(out))
 
 
@@ -1075,6 +1075,30 @@ def goal_reward_min(model: EnvModel) -> float:
     return float(r_goal.min()) if r_goal.size else 1.0
 
 
+def end_edited_potential(potential: Any, failing: Any, goal_states: Any,
+                         goal_potential: float | None) -> FloatArray:
+    """Φ with ``abshape env``'s two end edits, the one place they are written.
+
+    Φ is 0 at the failure states (:func:`~abshape.shaping.zero_at_failures`: a zeroed end at
+    failures, see docs/design.md "Episode ends"). At the goal states it is ``goal_potential``,
+    where ``--potential-scale goal`` asks for one (None: unchanged). A new array.
+
+    Example:
+        >>> end_edited_potential([0.5, 0.9, 0.7], [1], [2], 1.0).tolist()
+        [0.5, 0.0, 1.0]
+    """
+    out = zero_at_failures(potential, failing)
+    if goal_potential is not None:
+        out[goal_states] = goal_potential
+    return out
+
+
+def _seed_potential(plan: EnvPlan, values: FloatArray) -> FloatArray:
+    """One seed's Φ = V ∘ φ (Eq. 3) over the env's states from its learnt abstract ``values``."""
+    return end_edited_potential(values[plan.abstraction.labels], plan.failure_states,
+                                plan.model.goal_states, plan.goal_potential)
+
+
 def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  layout_seed: int | None = None, abstraction: str | None = None,
                  learner: str = "ours", steps: int = 200_000, seeds: Sequence[int] = range(5),
@@ -1191,9 +1215,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
             raise AbshapeError("--potential-scale goal is for the live-env learners: SB3, or "
                                "ours with --goal-reward minigrid; use auto or none")
         goal_potential = 1.0
-    potential = zero_at_failures(abst.potential, failing)
-    if goal_potential is not None:
-        potential[model.goal_states] = goal_potential
+    potential = end_edited_potential(abst.potential, failing, model.goal_states, goal_potential)
     checks = model_checks(model, potential, gamma, end_mode, shaped)
     every = max(1, math.ceil(steps / DEFAULT_EVALUATIONS)) if eval_every is None else eval_every
     if isinstance(every, bool) or int(every) < 1:
@@ -1287,13 +1309,9 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
     train_s = 0.0
     t0 = time.perf_counter()
     for seed, v in zip(plan.seeds, values, strict=True):
-        phi = None
-        if v is not None:
-            phi = zero_at_failures(v[plan.abstraction.labels], plan.failure_states)
-            if plan.goal_potential is not None:
-                phi[plan.model.goal_states] = plan.goal_potential
+        potential = None if v is None else _seed_potential(plan, v)
         run = train_generic(plan.model.make_env(), cfg, derive_seed(seed, 1) if ours else seed,
-                            potential=phi, mdp=success, gamma=plan.gamma)
+                            potential=potential, mdp=success, gamma=plan.gamma)
         curves.append([float(x) for x in run.exact_return])
         train_s += float(run.wall_s)
     # the evaluations are inside the runs' wall time; report them together as training
@@ -1358,16 +1376,12 @@ def _sb3_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], 
         return policy_success(success, np.asarray(actions, dtype=np.int64).reshape(S), T)
 
     for seed, v in zip(plan.seeds, values, strict=True):
-        phi = None
-        if v is not None:
-            phi = zero_at_failures(v[plan.abstraction.labels], plan.failure_states)
-            if plan.goal_potential is not None:
-                phi[plan.model.goal_states] = plan.goal_potential
+        potential = None if v is None else _seed_potential(plan, v)
 
-        def make(phi: np.ndarray | None = phi) -> Any:
+        def make(potential: np.ndarray | None = potential) -> Any:
             env = plan.model.make_env()
-            if phi is not None:
-                env = PotentialShaping(env, potential=phi, gamma=plan.gamma,
+            if potential is not None:
+                env = PotentialShaping(env, potential=potential, gamma=plan.gamma,
                                        end_mode=plan.end_mode,
                                        truncation_end_mode=plan.truncation_end_mode)
             env = with_bonus(env, plan.bonus)  # outside the shaping: r + F + b
