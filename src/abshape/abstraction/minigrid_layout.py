@@ -524,7 +524,7 @@ def layout_abstraction(env: Any, scale: float = 1.0) -> LayoutAbstraction:
 class LayoutPotential:
     """Φ of a live MiniGrid env, its abstraction rebuilt whenever the env's grid is a new one.
 
-    A call ``phi(obs)`` ignores the observation and reads the env's state (privileged: module
+    A call ``potential(obs)`` ignores the observation and reads the env's state (privileged: module
     docstring); a reset (a new grid object) first rebuilds :attr:`abstraction` from the new
     layout. So one object serves every episode of an env whose layout changes at reset, as the
     ``potential`` of a learner that calls Φ with the observation only, and through
@@ -541,11 +541,11 @@ class LayoutPotential:
         >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
         >>> import gymnasium as gym
         >>> env = gym.make("MiniGrid-DoorKey-5x5-v0")
-        >>> phi = LayoutPotential(env)
+        >>> potential = LayoutPotential(env)
         >>> obs, _ = env.reset(seed=0)
-        >>> round(phi(obs), 4), phi.builds
+        >>> round(potential(obs), 4), potential.builds
         (0.6975, 1)
-        >>> _ = env.reset(seed=1); _ = phi(None); phi.builds
+        >>> _ = env.reset(seed=1); _ = potential(None); potential.builds
         2
     """
 

@@ -434,15 +434,15 @@ def biased_mdp(mdp: TabularMDP, potential: FloatArray, time_limit: int | None,
         >>> b.nnz, round(float(value_iteration(b).values[0]), 6)   # 0.25/0.75 - 1
         (2, -0.666667)
     """
-    phi = _values("potential", potential, mdp.n_states)
+    pot = _values("potential", potential, mdp.n_states)
     h = truncation_hazard(time_limit)
     mode = end_mode_code(end_mode)
     t_mode = mode if truncation_end_mode is None else end_mode_code(truncation_end_mode)
     gamma = mdp.gamma
     src = _sources(mdp)
-    shaped = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, False, mode)
-    ended = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, True, mode)
-    cut = mdp.reward + shaping_bonus_array(phi[src], phi[mdp.next_state], gamma, True, mode,
+    shaped = mdp.reward + shaping_bonus_array(pot[src], pot[mdp.next_state], gamma, False, mode)
+    ended = mdp.reward + shaping_bonus_array(pot[src], pot[mdp.next_state], gamma, True, mode)
+    cut = mdp.reward + shaping_bonus_array(pot[src], pot[mdp.next_state], gamma, True, mode,
                                            True, t_mode)
     term = mdp.terminated
     split = ~term & (h > 0)

@@ -189,9 +189,9 @@ def robot_potential(v_grid: np.ndarray, time_scale: float | None = None,
         >>> import math
         >>> from abshape.envs.office import office_product
         >>> n = office_product("grid").n_states
-        >>> phi = robot_potential(np.full(n, 0.5), time_scale=2.0)
+        >>> potential = robot_potential(np.full(n, 0.5), time_scale=2.0)
         >>> obs, _ = make_robot_env()[0].reset(seed=0)
-        >>> abs(phi(obs) - 0.5 ** (2 * math.log(0.99) / math.log(0.98))) < 1e-12
+        >>> abs(potential(obs) - 0.5 ** (2 * math.log(0.99) / math.log(0.98))) < 1e-12
         True
     """
     if time_scale is not None:

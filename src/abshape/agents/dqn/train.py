@@ -175,7 +175,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         do_eval(0)
     obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
     feats, head = encoder(obs)
-    phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
+    potential_s = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
     # undiscounted sums (γ = 1): the generic loops' episode log
     log = EpisodeLog(1.0)
     t0 = time.perf_counter()
@@ -190,12 +190,12 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
         ended = bool(terminated or truncated)
         next_feats, next_head = encoder(obs)
         if shaped:
-            phi_next = potential_value(potential, obs)  # type: ignore[arg-type]
+            potential_next = potential_value(potential, obs)  # type: ignore[arg-type]
             failure = (bool(terminated) and is_failure is not None
                        and bool(is_failure(obs, r, info)))
-            shaped_r = r + end_modes.bonus(phi, phi_next, gamma, bool(terminated),
+            shaped_r = r + end_modes.bonus(potential_s, potential_next, gamma, bool(terminated),
                                            bool(truncated), failure)
-            phi = phi_next
+            potential_s = potential_next
         else:
             shaped_r = r
         agent.buffer.add(feats, head, action, shaped_r, r, next_feats, next_head,
@@ -228,7 +228,7 @@ def train_dqn(env: gym.Env[Any, Any], config: DQNConfig, seed: int,
             episode += 1
             obs, _ = env.reset(seed=derive_seed(seed, 1, episode))
             feats, head = encoder(obs)
-            phi = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
+            potential_s = potential_value(potential, obs) if shaped else 0.0  # type: ignore[arg-type]
             stopping = stop_at is not None and step >= stop_at
             if on_checkpoint is not None and (stopping or (next_ckpt > 0 and step >= next_ckpt)):
                 train_time += time.perf_counter() - t0
