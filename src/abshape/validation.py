@@ -189,14 +189,20 @@ def check_time_limit(where: str, value: Any) -> int:
     return int(value)
 
 
-def memory_limit() -> int | None:
-    """Bytes one allocation may take: half the physical memory (None where it is unknown)."""
+def physical_memory() -> int | None:
+    """Physical memory in bytes (None where the platform does not say); the one reading of it."""
     import os
 
     try:
-        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES")) // 2
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
     except (AttributeError, ValueError, OSError):  # pragma: no cover - non-POSIX
         return None
+
+
+def memory_limit() -> int | None:
+    """Bytes one allocation may take: half the physical memory (None where it is unknown)."""
+    phys = physical_memory()
+    return None if phys is None else phys // 2
 
 
 def check_memory(what: str, need: float, fix: str, limit: int | None = None) -> None:

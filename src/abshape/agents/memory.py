@@ -29,11 +29,11 @@ built, before it solves or trains anything.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from typing import Any, NamedTuple, Protocol
 
 from abshape.core import AbshapeError
+from abshape.validation import physical_memory
 
 EVAL_ROW_BYTES = 7 * 8
 """One evaluation: the 7 float64 columns of ``EVAL_COLUMNS``."""
@@ -275,12 +275,6 @@ class _Estimate(Protocol):
     def describe(self) -> str: ...
 
 
-def physical_memory() -> int | None:
-    """Physical memory in bytes (None where the platform does not say)."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, ValueError, OSError):  # pragma: no cover - non-POSIX
-        return None
 
 
 def check_training_memory(estimate: _Estimate, limit: int | None = None,

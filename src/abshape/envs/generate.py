@@ -24,7 +24,6 @@ rooms all cells are region ``.`` and the goal room is ``G``; ``abshape abstract`
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Literal
 
@@ -32,6 +31,7 @@ import numpy as np
 
 from abshape.core import AbshapeError, IntArray
 from abshape.envs.maps import WALL, GridMap, is_region_char
+from abshape.validation import physical_memory as available_memory
 
 _ALNUM = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"
 ROOM_CHARS = _ALNUM + "".join(c for c in map(chr, range(ord("!"), ord("~") + 1))
@@ -103,12 +103,6 @@ def parse_rooms(text: str) -> tuple[int, int]:
     return w, h
 
 
-def available_memory() -> int | None:
-    """Physical memory in bytes (None where the platform does not say)."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, ValueError, OSError):  # pragma: no cover - non-POSIX
-        return None
 
 
 def estimate_map_bytes(n_cells: int) -> int:
