@@ -49,6 +49,74 @@ def _immutable_pair(p: Any) -> bool:
 
 
 
+def _objects_coder(base: Any, objects: Callable[[Any], tuple[list[Any], list[list[Any]]]],
+                   cell_of: Callable[[Any, Any], int], w: int, n: int
+                   ) -> Callable[[int, Any], int]:
+    """The objects' part of :meth:`MiniGridIndex.coder`: ``(code so far, grid) -> code``.
+
+    Appends each key's, ball's and box's cell (or carried, inside, gone: ``cell_of``), the
+    cells of identical objects sorted, to the code of the agent and the doors. An object's
+    ``cur_pos`` is converted only when it is a new object (its cell then checked on the grid);
+    the objects of a grid are found once per grid (``objects``), one object unrolled.
+    """
+    radix = n + _OFFSET
+    grid: Any = _UNSEEN
+    groups: list[list[Any]] = []
+    single: Any = None
+    # per object: the last cur_pos object seen, and its cell
+    seen: list[Any] = []
+    cell: list[int] = []
+    seen0: Any = _UNSEEN
+    cell0 = 0
+
+    def code_objects(code: int, g: Any) -> int:
+        nonlocal grid, groups, single, seen, cell, seen0, cell0
+        if g is not grid:
+            groups, grid = [list(x) for x in objects(base)[1]], g
+            seen = [_UNSEEN] * sum(map(len, groups))
+            cell = [0] * len(seen)
+            single = groups[0][0] if len(seen) == 1 else None
+            seen0 = _UNSEEN
+        if single is not None:  # the loop below, unrolled
+            if base.carrying is single:
+                return code * radix + CARRIED + _OFFSET
+            q = single.cur_pos
+            if q is seen0:
+                c = cell0
+            else:
+                c = int(q[0]) + w * int(q[1]) if q is not None else -n - 1
+                seen0, cell0 = q, c
+            cells = g.grid
+            if not (0 <= c < len(cells) and cells[c] is single):
+                c = cell_of(base, single)
+            return code * radix + c + _OFFSET
+        carrying, cells = base.carrying, g.grid
+        k = 0
+        for group in groups:
+            found = []
+            for o in group:
+                if carrying is o:
+                    c = -1
+                else:
+                    q = o.cur_pos
+                    if q is seen[k]:
+                        c = cell[k]
+                    else:
+                        c = int(q[0]) + w * int(q[1]) if q is not None else -n - 1
+                        seen[k], cell[k] = q, c
+                    if not (0 <= c < len(cells) and cells[c] is o):
+                        c = cell_of(base, o)
+                k += 1
+                found.append(c)
+            if len(found) > 1:
+                found.sort()
+            for c in found:
+                code = code * radix + c + _OFFSET
+        return code
+
+    return code_objects
+
+
 @dataclass(frozen=True)
 class MiniGridState:
     """One state of a pinned MiniGrid layout, as :meth:`MiniGridIndex.state` describes it.
@@ -246,38 +314,27 @@ class MiniGridIndex:
         """
         w = self.width
         n = w * self.height
-        radix = n + _OFFSET
-        cell_of = self._cell_of
         objects = self._objects
-        # the last grid seen and its doors and objects (one door, one object: unrolled)
+        code_objects = _objects_coder(base, objects, self._cell_of, w, n)
+        # the last grid seen, its doors (one door: unrolled) and whether it has objects
         grid: Any = _UNSEEN
         doors: list[Any] = []
         door: Any = None
-        groups: list[list[Any]] = []
-        single: Any = None
+        has_objects = False
         # the last agent position and direction objects seen, and their codes
         pos_seen: Any = _UNSEEN
         pos_code = 0
         dir_seen: Any = _UNSEEN
         dir_code = 0
-        # per object: the last cur_pos object seen, and its cell
-        seen: list[Any] = []
-        cell: list[int] = []
-        seen0: Any = _UNSEEN
-        cell0 = 0
 
         def code_of() -> int:
-            nonlocal grid, doors, door, groups, single, pos_seen, pos_code, dir_seen, dir_code
-            nonlocal seen, cell, seen0, cell0
+            nonlocal grid, doors, door, has_objects, pos_seen, pos_code, dir_seen, dir_code
             g = base.grid
             if g is not grid:
                 found_doors, found_groups = objects(base)
-                doors, groups, grid = list(found_doors), [list(x) for x in found_groups], g
+                doors, grid = list(found_doors), g
                 door = doors[0] if len(doors) == 1 else None
-                seen = [_UNSEEN] * sum(map(len, groups))
-                cell = [0] * len(seen)
-                single = groups[0][0] if len(seen) == 1 else None
-                seen0 = _UNSEEN
+                has_objects = bool(found_groups)
             p = base.agent_pos
             if p is not pos_seen:
                 c = int(p[0]) + w * int(p[1])
@@ -298,44 +355,7 @@ class MiniGridIndex:
             else:
                 for o in doors:
                     code = code * 3 + (0 if o.is_open else (2 if o.is_locked else 1))
-            if single is not None:  # the loop below, unrolled
-                if base.carrying is single:
-                    code = code * radix + CARRIED + _OFFSET
-                else:
-                    q = single.cur_pos
-                    if q is seen0:
-                        c = cell0
-                    else:
-                        c = int(q[0]) + w * int(q[1]) if q is not None else -n - 1
-                        seen0, cell0 = q, c
-                    cells = g.grid
-                    if not (0 <= c < len(cells) and cells[c] is single):
-                        c = cell_of(base, single)
-                    code = code * radix + c + _OFFSET
-            elif groups:
-                carrying, cells = base.carrying, g.grid
-                k = 0
-                for group in groups:
-                    found = []
-                    for o in group:
-                        if carrying is o:
-                            c = -1
-                        else:
-                            q = o.cur_pos
-                            if q is seen[k]:
-                                c = cell[k]
-                            else:
-                                c = int(q[0]) + w * int(q[1]) if q is not None else -n - 1
-                                seen[k], cell[k] = q, c
-                            if not (0 <= c < len(cells) and cells[c] is o):
-                                c = cell_of(base, o)
-                        k += 1
-                        found.append(c)
-                    if len(found) > 1:
-                        found.sort()
-                    for c in found:
-                        code = code * radix + c + _OFFSET
-            return code
+            return code_objects(code, g) if has_objects else code
 
         return code_of
 

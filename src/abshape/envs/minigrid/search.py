@@ -141,6 +141,13 @@ class _Watch:
         rng = getattr(self.base, "_np_random", None)
         return None if rng is None else rng.bit_generator.state
 
+    def step(self, action: int) -> Any:
+        """The env's ``step(action)``, checked (:meth:`check`)."""
+        before = self.rng()
+        result = self.base.step(action)
+        self.check(before)
+        return result
+
     def check(self, before: Any) -> None:
         names = vars(self.base)
         for k, v in self.fixed:
@@ -236,30 +243,12 @@ def minigrid_model(
         >>> round(float(value_iteration(m.mdp).values[0]), 9) == round(0.9 ** 4, 9)
         True
     """
-    layout_seed = _check_count("layout_seed", layout_seed, 0)
-    max_states = _check_count("max_states", default_max_states() if max_states is None
-                              else max_states, 1)
-    goal_reward = _check_number("goal_reward", goal_reward)
-    if not 0.0 <= _check_number("gamma", gamma, positive=False) <= 1.0:
-        raise AbshapeError(f"gamma is {gamma!r}; it must be in [0, 1]")
-    if isinstance(env, str):
-        minigrid_env_class()
-        try:
-            env = gym.make(env, **(env_kwargs or {}))
-        except gym.error.Error as err:
-            raise AbshapeError(f"cannot make {env!r}: {err}") from err
-    elif env_kwargs:
-        raise AbshapeError("env_kwargs is only for an env id; make the env with them yourself")
-    base = check_minigrid(env)
+    layout_seed, max_states, goal_reward = _checked(layout_seed, max_states, goal_reward, gamma)
+    base = check_minigrid(_made(env, env_kwargs))
     reset_layout(base, layout_seed)
     layout = scan(base)
     bound = state_bound(base, layout)
-    codec = KeyCodec(base.grid.width * base.grid.height, len(layout.door_cells),
-                     sum(layout.group_sizes))
-    index = MiniGridIndex(env_name(base), layout_seed, base.grid.width, base.grid.height,
-                          int(base.max_steps), StateKeys([], codec), layout.door_cells,
-                          layout.groups,
-                          layout.group_sizes, np.zeros(0, np.int8), layout.static, {})
+    index = _layout_index(base, layout_seed, layout)
     t0 = time.perf_counter()
     base.gen_obs = no_obs  # the view is not needed while searching
     try:
@@ -269,25 +258,79 @@ def minigrid_model(
         del base.gen_obs
         base.reset(seed=layout_seed)
     enumerate_s = time.perf_counter() - t0
-    n = len(codes)
+    # each array of the search released once converted (the peak memory: BYTES_PER_STATE)
     kinds = np.frombuffer(kind, dtype=np.int8).copy()
     del kind
     kinds.setflags(write=False)
-    from_end = np.repeat(np.frombuffer(end_of, dtype=np.uint8) != 0, N_ACTIONS)
-    # entries out of end states are terminating self-loops with reward 0 (never taken)
-    reward = np.where((kinds == 1) & ~from_end, goal_reward, 0.0)
-    initial = np.zeros(n)
-    initial[0] = 1.0
     successors = np.frombuffer(nxt, dtype=np.int32).astype(np.int64)
     del nxt
-    mdp = TabularMDP(n, N_ACTIONS, np.arange(n * N_ACTIONS + 1), successors,
-                     np.ones(n * N_ACTIONS), reward, kinds != 0, initial, gamma,
-                     action_names=ACTION_NAMES)
-    final = MiniGridIndex(index.env_id, layout_seed, index.width, index.height, index.max_steps,
-                          StateKeys(codes, index.codec), layout.door_cells, layout.groups,
-                          layout.group_sizes,
-                          kinds, layout.static, ids)
-    return MiniGridModel(mdp, final, enumerate_s, bound)
+    mdp = _deterministic_mdp(successors, kinds, np.frombuffer(end_of, dtype=np.uint8) != 0,
+                             goal_reward, gamma)
+    return MiniGridModel(mdp, _with_states(index, codes, kinds, ids), enumerate_s, bound)
+
+
+def _checked(layout_seed: Any, max_states: Any, goal_reward: Any, gamma: Any
+             ) -> tuple[int, int, float]:
+    """:func:`minigrid_model`'s numbers checked: the layout seed, ``max_states``, the reward."""
+    layout_seed = _check_count("layout_seed", layout_seed, 0)
+    max_states = _check_count("max_states", default_max_states() if max_states is None
+                              else max_states, 1)
+    goal_reward = _check_number("goal_reward", goal_reward)
+    if not 0.0 <= _check_number("gamma", gamma, positive=False) <= 1.0:
+        raise AbshapeError(f"gamma is {gamma!r}; it must be in [0, 1]")
+    return layout_seed, max_states, goal_reward
+
+
+def _made(env: Any, env_kwargs: dict[str, Any] | None) -> Any:
+    """The env ``gym.make`` builds of an id (with ``env_kwargs``), or ``env`` itself."""
+    if isinstance(env, str):
+        minigrid_env_class()
+        try:
+            return gym.make(env, **(env_kwargs or {}))
+        except gym.error.Error as err:
+            raise AbshapeError(f"cannot make {env!r}: {err}") from err
+    if env_kwargs:
+        raise AbshapeError("env_kwargs is only for an env id; make the env with them yourself")
+    return env
+
+
+def _layout_index(base: Any, layout_seed: int, layout: Layout) -> MiniGridIndex:
+    """The index of the layout ``base`` holds, with no state yet (what the search codes by)."""
+    codec = KeyCodec(base.grid.width * base.grid.height, len(layout.door_cells),
+                     sum(layout.group_sizes))
+    return MiniGridIndex(env_name(base), layout_seed, base.grid.width, base.grid.height,
+                         int(base.max_steps), StateKeys([], codec), layout.door_cells,
+                         layout.groups, layout.group_sizes, np.zeros(0, np.int8), layout.static,
+                         {})
+
+
+def _with_states(index: MiniGridIndex, codes: list[int], kinds: np.ndarray,
+                 ids: dict[int, int]) -> MiniGridIndex:
+    """``index`` (of no state) with the states found: their codes, entries' end kinds, ids."""
+    return MiniGridIndex(index.env_id, index.layout_seed, index.width, index.height,
+                         index.max_steps, StateKeys(codes, index.codec), index.door_cells,
+                         index.groups, index.group_sizes, kinds, index.static, ids)
+
+
+def _deterministic_mdp(successors: np.ndarray, kinds: np.ndarray, from_end: np.ndarray,
+                       goal_reward: float, gamma: float) -> TabularMDP:
+    """The model of the entries found: one successor each, start state 0.
+
+    Args:
+        successors: each entry's successor (entries ``state * 7 + action``).
+        kinds: each entry's end kind (0 none, 1 goal, 2 failure).
+        from_end: per state, whether an episode ends there; its entries are terminating
+            self-loops with reward 0 (never taken).
+        goal_reward: the reward of a goal entry.
+        gamma: the discount.
+    """
+    n = len(from_end)
+    reward = np.where((kinds == 1) & ~np.repeat(from_end, N_ACTIONS), goal_reward, 0.0)
+    initial = np.zeros(n)
+    initial[0] = 1.0
+    return TabularMDP(n, N_ACTIONS, np.arange(n * N_ACTIONS + 1), successors,
+                      np.ones(n * N_ACTIONS), reward, kinds != 0, initial, gamma,
+                      action_names=ACTION_NAMES)
 
 
 def _search(base: Any, index: MiniGridIndex, layout: Layout, max_states: int, bound: int,
@@ -336,26 +379,18 @@ def _search(base: Any, index: MiniGridIndex, layout: Layout, max_states: int, bo
                 key = key or codec.decode(code)
                 index._restore(base, key)
             base.step_count = 0
-            if watch.due():
-                before = watch.rng()
-                _, reward, terminated, _, _ = base.step(a)
-                watch.check(before)
-            else:
-                _, reward, terminated, _, _ = base.step(a)
+            _, reward, terminated, _, _ = watch.step(a) if watch.due() else base.step(a)
             c2 = code_of()
             agent2, cur_rest = divmod(c2, rest_of)
             k = 0
             if terminated:
                 k = 1 if float(reward) > 0 else 2
+                if k == 2 and float(reward) < 0:
+                    _negative_end(name, index, codec.decode(code), a, float(reward))
                 if not end_tile[agent2 // 4]:
                     c2 = ~(2 * c2 + (k == 2))
             elif reward != 0 or end_tile[agent2 // 4]:
                 _unmodelled(name, index, codec.decode(code), a, float(reward))
-            if k == 2 and float(reward) < 0:
-                raise AbshapeError(f"{name}: action {ACTION_NAMES[a]} from "
-                                   f"{index._describe_key(codec.decode(code))} pays "
-                                   f"{float(reward):g}; this model covers ends with a positive "
-                                   "reward or none")
             j = ids.get(c2)
             if j is None:
                 j = len(codes)
@@ -381,3 +416,9 @@ def _unmodelled(name: str, index: MiniGridIndex, key: tuple[int, ...], a: int,
         "without ending the episode or enters a goal or lava tile without ending it, which "
         "this model does not cover"
     )
+
+
+def _negative_end(name: str, index: MiniGridIndex, key: tuple[int, ...], a: int,
+                  reward: float) -> None:
+    raise AbshapeError(f"{name}: action {ACTION_NAMES[a]} from {index._describe_key(key)} pays "
+                       f"{reward:g}; this model covers ends with a positive reward or none")
