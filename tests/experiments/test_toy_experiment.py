@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,9 +19,9 @@ import pytest
 
 from abshape.cli import main
 from abshape.experiments.config import config_hash
+from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.protocol import (
     EXPERIMENTS,
-    ReportPart,
     RunContext,
     RunTask,
     Stage,
@@ -31,7 +30,6 @@ from abshape.experiments.protocol import (
     register_experiment,
     register_task_kind,
 )
-from abshape.experiments.report_parts import section_file
 from abshape.experiments.results import atomic_write_json, atomic_write_text, load_arrays
 
 
@@ -94,30 +92,16 @@ class ToyRun:
         return summary
 
 
-@dataclass(frozen=True)
-class ToyExperiment:
-    name: str = "toy"
-    title: str = "a toy experiment"
-    requires: str = "abshape"
-    in_all: bool = False
-    options_type: type = ToyOptions
-
-    def default_options(self) -> ToyOptions:
-        return ToyOptions()
-
-    def start(self, options: ToyOptions, ctx: RunContext) -> ToyRun:
-        return ToyRun(options, ctx)
-
-    def report_part(self, out: Path) -> ReportPart | None:
-        lines = section_file(out, self.name)
-        return None if lines is None else ReportPart(self.name, lines)
+def toy_experiment(title: str = "a toy experiment") -> ExperimentEntry:
+    """The entry: its options ``ToyOptions()``, its section ``OUT/toy/section.md``."""
+    return ExperimentEntry("toy", title, ToyOptions, ToyRun)
 
 
 # ------------------------------------------------------------------ the test
 @pytest.fixture
 def toy(monkeypatch):
     """The toy registered for this test only (the registry is left as it was)."""
-    monkeypatch.setitem(EXPERIMENTS, "toy", ToyExperiment())
+    monkeypatch.setitem(EXPERIMENTS, "toy", toy_experiment())
     yield EXPERIMENTS["toy"]
 
 
@@ -126,7 +110,7 @@ def test_register_experiment_refuses_a_second_experiment_under_a_taken_name(toy)
 
     assert register_experiment(toy) is toy  # the same object again: fine
     with pytest.raises(AbshapeError, match="'toy' is already registered"):
-        register_experiment(ToyExperiment(title="another"))
+        register_experiment(toy_experiment(title="another"))
 
 
 def test_a_toy_experiment_runs_end_to_end_through_abshape_reproduce(toy, tmp_path, capsys):

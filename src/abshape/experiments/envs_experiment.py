@@ -63,6 +63,7 @@ import numpy as np
 
 from abshape.core import AbshapeError, available_cores
 from abshape.experiments.config import config_hash
+from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.envs_curves import (
     EVALUATIONS,
     MINIGRID_ENVS,
@@ -109,7 +110,6 @@ from abshape.experiments.protocol import (
     register_experiment,
     register_task_kind,
 )
-from abshape.experiments.report_parts import OwnSection
 from abshape.experiments.results import atomic_write_json, atomic_write_text, remove_temporaries
 from abshape.experiments.runner import ON_CHANGE, SweepStats, drive
 from abshape.experiments.tasks import RunTask
@@ -279,22 +279,10 @@ class EnvsResult:
         return self.summary
 
 
-@dataclass(frozen=True)
-class EnvsExperiment(OwnSection):
-    """``abshape reproduce envs``: the protocol's entry (options: :class:`EnvsOptions`)."""
-
-    name: str = FIGURE
-    title: str = "The method on envs users bring (MiniGrid, toy-text) against their learners"
-    requires: str = "abshape[minigrid,sb3]"
-    in_all: bool = False
-    options_type: type = EnvsOptions
-
-    def start(self, options: EnvsOptions, ctx: RunContext) -> EnvsRun:
-        """An :class:`EnvsRun` of ``options``."""
-        return EnvsRun(options, ctx)
-
-
-ENVS = register_experiment(EnvsExperiment())
+ENVS = register_experiment(ExperimentEntry(
+    FIGURE, "The method on envs users bring (MiniGrid, toy-text) against their learners",
+    EnvsOptions, EnvsRun, requires="abshape[minigrid,sb3]"))
+"""``abshape reproduce envs``: the table's entry (options: :class:`EnvsOptions`)."""
 
 
 def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
@@ -348,7 +336,7 @@ __all__ = ["ENVS", "EVALUATIONS", "EXTRA_COMPARISONS", "FIGURE", "MINIGRID_ENVS"
            "SB3_LONG_DEFAULT_ENVS", "SB3_LONG_ENVS", "SB3_LONG_OBS", "SB3_LONG_OPTIONS",
            "SB3_LONG_SEEDS", "SB3_MEASURED_STEPS_PER_S", "SB3_STEPS", "SEEDS",
            "SHORT_EPSILON_FRACTION", "TABULAR_STEPS", "TOY_TEXT_ENVS", "VERSION", "Curve",
-           "EnvComparison", "EnvCurveSummary", "EnvSummary", "EnvsExperiment", "EnvsOptions",
+           "EnvComparison", "EnvCurveSummary", "EnvSummary", "EnvsOptions",
            "EnvsResult", "EnvsRun", "RunRecord", "RunsSummary", "Stat",
            "execute_envs", "experiment_curves", "run_envs", "run_one", "sb3_long_curves",
            "section_markdown", "slug", "summarize", "summarize_runs"]

@@ -11,19 +11,17 @@ from __future__ import annotations
 import importlib
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from abshape.core import AbshapeError
+from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.protocol import (
-    ReportPart,
     RunContext,
     Stage,
     Summary,
     SweepStats,
     register_experiment,
 )
-from abshape.experiments.report_parts import section_file
 
 
 @dataclass(frozen=True)
@@ -80,28 +78,7 @@ class MinigridLazyRun:
         return summary
 
 
-@dataclass(frozen=True)
-class MinigridExperiment:
-    """``abshape reproduce minigrid``: the table's entry."""
-
-    name: str = "minigrid"
-    title: str = "MiniGrid as the papers run it (PPO on the image view)"
-    requires: str = "abshape[minigrid,deep]"
-    in_all: bool = False
-    options_type: type = MinigridOptions
-
-    def default_options(self) -> MinigridOptions:
-        """The driver's defaults."""
-        return MinigridOptions()
-
-    def start(self, options: MinigridOptions, ctx: RunContext) -> MinigridLazyRun:
-        """A :class:`MinigridLazyRun` of ``options``."""
-        return MinigridLazyRun(options, ctx)
-
-    def report_part(self, out: Path) -> ReportPart | None:
-        """``OUT/minigrid/section.md`` (an experiment beyond the paper)."""
-        lines = section_file(out, self.name)
-        return None if lines is None else ReportPart(self.name, lines)
-
-
-MINIGRID = register_experiment(MinigridExperiment())
+MINIGRID = register_experiment(ExperimentEntry(
+    "minigrid", "MiniGrid as the papers run it (PPO on the image view)", MinigridOptions,
+    MinigridLazyRun, requires="abshape[minigrid,deep]"))
+"""``abshape reproduce minigrid``: the table's entry (options: :class:`MinigridOptions`)."""

@@ -20,7 +20,6 @@ from typing import Any, NamedTuple
 
 from abshape.core import AbshapeError
 from abshape.experiments.config import ClaimSpec
-from abshape.experiments.protocol import ReportPart
 from abshape.experiments.summary import CurveSummary, as_curve_summaries
 
 VERDICT_MARK = {"reproduced": "✅ reproduced", "partly reproduced": "🟡 partly reproduced",
@@ -278,23 +277,3 @@ def section_file(out: Path, name: str) -> list[str] | None:
 extra_section = section_file
 """The former name of :func:`section_file`."""
 
-
-class OwnSection:
-    """The default options and report part of an experiment that writes ``OUT/NAME/section.md``.
-
-    A base without fields for the protocol's entries of ``scaling`` and ``envs``: their options
-    are ``options_type()`` and their report part is :func:`section_file` (an experiment beyond
-    the paper).
-    """
-
-    name: str
-    options_type: type
-
-    def default_options(self) -> Any:
-        """The experiment as documented: its options type's defaults."""
-        return self.options_type()
-
-    def report_part(self, out: Path) -> ReportPart | None:
-        """``OUT/NAME/section.md`` (an experiment beyond the paper)."""
-        lines = section_file(out, self.name)
-        return None if lines is None else ReportPart(self.name, lines)

@@ -76,6 +76,7 @@ import numpy as np
 
 from abshape.core import AbshapeError, available_cores
 from abshape.experiments.domains import get_domain
+from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.protocol import (
     RunContext,
     Stage,
@@ -83,7 +84,6 @@ from abshape.experiments.protocol import (
     register_experiment,
     register_task_kind,
 )
-from abshape.experiments.report_parts import OwnSection
 from abshape.experiments.results import atomic_write_json, atomic_write_text, remove_temporaries
 from abshape.experiments.runner import ON_CHANGE, SweepStats, drive
 from abshape.experiments.scaling_report import scaling_figure, section_markdown, write_plots
@@ -234,22 +234,9 @@ class ScalingResult:
         return result
 
 
-@dataclasses.dataclass(frozen=True)
-class ScalingExperiment(OwnSection):
-    """``abshape reproduce scaling``: the protocol's entry (options: :class:`ScalingSettings`)."""
-
-    name: str = FIGURE
-    title: str = "Depth at scale: 4 to 400 rooms"
-    requires: str = "abshape"
-    in_all: bool = False
-    options_type: type = ScalingSettings
-
-    def start(self, options: ScalingSettings, ctx: RunContext) -> ScalingRun:
-        """A :class:`ScalingRun` of ``options``."""
-        return ScalingRun(options, ctx)
-
-
-SCALING = register_experiment(ScalingExperiment())
+SCALING = register_experiment(ExperimentEntry(FIGURE, "Depth at scale: 4 to 400 rooms",
+                                              ScalingSettings, ScalingRun))
+"""``abshape reproduce scaling``: the table's entry (options: :class:`ScalingSettings`)."""
 
 
 def run_scaling(out: str | os.PathLike[str] = "results", runs: int | None = None,
@@ -302,7 +289,7 @@ def _size_point(fig_dir: Path, s: ScalingSettings, doors: str, side: int,
 
 __all__ = ["AUTO_ROOMS", "AUTO_ROOMS_NB", "CLAIM", "CURVES", "CURVE_NAMES", "DOMAIN", "DOMAIN_NB",
            "DOOR_MODES", "FIGURE", "SCALING", "ClaimVerdict", "CurveInfo", "CurvePoint",
-           "CurveStop", "Estimate", "MapFacts", "ScalingExperiment", "ScalingResult",
+           "CurveStop", "Estimate", "MapFacts", "ScalingResult",
            "ScalingRun", "ScalingSettings", "ScalingSummary", "ScalingTask", "SizePoint",
            "curve_point", "curve_stops", "execute", "execute_scaling", "get_domain",
            "judge_claim", "make_spec", "map_facts", "median_ci", "run_scaling",

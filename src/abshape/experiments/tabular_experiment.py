@@ -1,8 +1,9 @@
 """The tabular figures as experiments of the protocol (``abshape reproduce fig3a``...).
 
-Each built-in tabular config (:data:`abshape.experiments.config.FIGURES`) is one
-:class:`TabularFigure`; its options are its :class:`~abshape.experiments.config.ExperimentConfig`
-(``--set seed=3`` changes a field of it). ``abshape reproduce all`` runs them together through
+Each built-in tabular config (:data:`abshape.experiments.config.FIGURES`) is one entry of the
+table (:func:`tabular_figure`); its options are its
+:class:`~abshape.experiments.config.ExperimentConfig` (``--set seed=3`` changes a field of it).
+``abshape reproduce all`` runs them together through
 :func:`abshape.experiments.reproduce.reproduce`, every figure's tasks in one pool; their report
 sections are the tabular report's (:func:`abshape.experiments.report.render_markdown`).
 """
@@ -11,10 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from abshape.experiments.config import FIGURES, ExperimentConfig, load_config
+from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.protocol import ReportPart, RunContext, Stage, register_experiment
 from abshape.experiments.reproduce import summarize_and_plot
 from abshape.experiments.runner import SweepStats, prepare_figure
@@ -59,32 +62,16 @@ class TabularRun:
         return FigureSummary(self.config.name, summary, analysis, plots)
 
 
-@dataclass(frozen=True)
-class TabularFigure:
-    """A built-in tabular figure: an entry of the table of experiments (the protocol's)."""
-
-    name: str
-    requires: str = "abshape"
-    in_all: bool = True
-    options_type: type = ExperimentConfig
-
-    @property
-    def title(self) -> str:
-        """The config's title."""
-        return load_config(self.name).title
-
-    def default_options(self) -> ExperimentConfig:
-        """The packaged config."""
-        return load_config(self.name)
-
-    def start(self, options: ExperimentConfig, ctx: RunContext) -> TabularRun:
-        """A run of ``options``."""
-        return TabularRun(options, ctx)
-
-    def report_part(self, out: Path) -> ReportPart | None:
-        """None: the tabular report renders the figures itself (with the verdict table)."""
-        return None
+def tabular_part(out: Path, name: str) -> ReportPart | None:
+    """None: the tabular report renders the figures itself (with the verdict table)."""
+    return None
 
 
-TABULAR_FIGURES = {name: register_experiment(TabularFigure(name)) for name in FIGURES}
+def tabular_figure(name: str) -> ExperimentEntry:
+    """The built-in tabular figure ``name``'s entry: its packaged config is its options."""
+    return ExperimentEntry(name, load_config(name).title, ExperimentConfig, TabularRun,
+                           in_all=True, defaults=partial(load_config, name), part=tabular_part)
+
+
+TABULAR_FIGURES = {name: register_experiment(tabular_figure(name)) for name in FIGURES}
 """The registered tabular figures, by name."""
