@@ -19,7 +19,7 @@ import json
 import os
 from typing import Any
 
-from abshape.cli.common import add_biased_model_flags
+from abshape.cli.common import add_biased_model_flags, add_command
 from abshape.core import AbshapeError
 
 DESCRIPTION = ("Find a map's rooms from its walls, group neighbouring rooms into coarser levels, "
@@ -30,8 +30,8 @@ DESCRIPTION = ("Find a map's rooms from its walls, group neighbouring rooms into
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``abstract`` command."""
-    p = subparsers.add_parser("abstract", description=DESCRIPTION, help="automatic hierarchy of "
-                              "a map: rooms, groups of rooms, ...; δ and loss")
+    p = add_command(subparsers, "abstract", cmd_abstract, "automatic hierarchy of a map: rooms, "
+                    "groups of rooms, ...; δ and loss", DESCRIPTION)
     p.add_argument("map", metavar="MAP", help="built-in map name or path to a map file")
     p.add_argument("--levels", default="auto",
                    help="'auto' (coarsen until a level has at most 8 blocks) or K, the number "
@@ -63,7 +63,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="skip δ and the value loss (value iterations on the ground: seconds "
                         "from ~10k cells on)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_abstract)
 
 
 def _check(args: argparse.Namespace) -> None:

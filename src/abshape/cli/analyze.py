@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
-from abshape.cli.common import add_biased_model_flags, check_output_dir, int_at_least
+from abshape.cli.common import add_biased_model_flags, add_command, check_output_dir, int_at_least
 from abshape.core import AbshapeError
 from abshape.envs.maps import DEFAULT_TIME_LIMIT, TIME_LIMITS, GridMap, load_map, parse_map
 from abshape.validation import MAX_TIME_LIMIT
@@ -35,8 +35,8 @@ GROUND_DEFAULTS = {"gamma": 0.95, "fail_prob": 0.05}
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``analyze`` command."""
-    p = subparsers.add_parser(
-        "analyze", help="abstraction quality of a map's rooms: δ, ε, Theorem 1 bound, value loss")
+    p = add_command(subparsers, "analyze", cmd_analyze,
+                    "abstraction quality of a map's rooms: δ, ε, Theorem 1 bound, value loss")
     p.add_argument("map", metavar="MAP", help="built-in map name or path to a map file")
     p.add_argument("--extra-edges", default="",
                    help="abstract edges the grid lacks, e.g. p-G (M2(b)) or p-G,b-p (M2(c))")
@@ -66,7 +66,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="MiniGrid: the seed of the layout (default 0)")
     env.add_argument("--max-states", type=int_at_least(1, "--max-states"), default=None,
                      metavar="N", help="MiniGrid: stop the search past N states")
-    p.set_defaults(func=cmd_analyze)
 
 
 def _analyze_env(args: argparse.Namespace) -> int:

@@ -12,7 +12,7 @@ import os
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from abshape.core import AbshapeError
 
@@ -33,6 +33,27 @@ class Parser(argparse.ArgumentParser):
         # The types below name their flag; drop argparse's "argument --x: " in front of it.
         message = re.sub(r"^argument (\S+): \1 ", r"\1 ", message)
         raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
+
+
+def add_command(subparsers: Any, name: str, run: Callable[[argparse.Namespace], int] | None,
+                help: str, description: str | None = None) -> argparse.ArgumentParser:
+    """Add the command (or subcommand) ``name`` to ``subparsers``; its arguments come next.
+
+    Args:
+        subparsers: what ``add_subparsers`` returned (of ``abshape``, or of a command).
+        name: the command's name.
+        run: what runs it, ``run(args) -> exit status`` (None: a command of subcommands,
+            each with its own).
+        help: its line in the parent's list of commands.
+        description: the text atop its ``--help`` (None: none).
+
+    Returns:
+        Its parser.
+    """
+    p: argparse.ArgumentParser = subparsers.add_parser(name, help=help, description=description)
+    if run is not None:
+        p.set_defaults(func=run)
+    return p
 
 
 def _power_text(n: int) -> str:

@@ -13,24 +13,24 @@ import argparse
 import json
 from typing import Any
 
+from abshape.cli.common import add_command
 from abshape.core import AbshapeError, did_you_mean
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``config`` command with its ``list`` and ``show`` subcommands."""
-    p = subparsers.add_parser(
-        "config", help="list the built-in experiment configs and presets, or print one to copy",
-        description="Print the built-in experiment configs: 'abshape config list', 'abshape "
-                    "config show fig3b > mine.json' (a figure) or 'abshape config show "
-                    "rooms8-shaped' (a preset: its figure narrowed to its curve).")
+    p = add_command(subparsers, "config", None, "list the built-in experiment configs and "
+                    "presets, or print one to copy", "Print the built-in experiment configs: "
+                    "'abshape config list', 'abshape config show fig3b > mine.json' (a figure) "
+                    "or 'abshape config show rooms8-shaped' (a preset: its figure narrowed to its "
+                    "curve).")
     sub = p.add_subparsers(dest="config_command", required=True, metavar="ACTION")
-    q = sub.add_parser("list", help="the built-in figures and presets")
+    q = add_command(sub, "list", cmd_list, "the built-in figures and presets")
     q.add_argument("--json", action="store_true", help="print one JSON object")
-    q.set_defaults(func=cmd_list)
-    q = sub.add_parser("show", help="print a built-in config as JSON (redirect it into a file)")
+    q = add_command(sub, "show", cmd_show, "print a built-in config as JSON (redirect it into a "
+                    "file)")
     q.add_argument("name", metavar="PRESET|FIGURE",
                    help="a preset (rooms8-shaped) or a built-in experiment (fig3b)")
-    q.set_defaults(func=cmd_show)
 
 
 def preset_config(name: str) -> dict[str, Any]:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from abshape.cli.common import check_output_file
+from abshape.cli.common import add_command, check_output_file
 from abshape.core import AbshapeError
 from abshape.envs.maps import (
     ABSTRACT_TIME_LIMIT,
@@ -33,19 +33,19 @@ DEFAULTS = {"ground": {"gamma": 0.95, "fail_prob": 0.05},
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``maps``, ``show`` and ``solve`` commands."""
-    p = subparsers.add_parser("maps", help="list the built-in maps")
+    p = add_command(subparsers, "maps", cmd_maps, "list the built-in maps")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_maps)
     from abshape.cli.generate import register_generate
 
     register_generate(p)  # ``abshape maps generate ...``
 
-    p = subparsers.add_parser("show", help="print a map with its regions; optionally draw a PNG")
+    p = add_command(subparsers, "show", cmd_show,
+                    "print a map with its regions; optionally draw a PNG")
     p.add_argument("map", metavar="MAP", help="built-in map name or path to a map file")
     p.add_argument("--png", metavar="FILE", help="also draw the map into this PNG file")
-    p.set_defaults(func=cmd_show)
 
-    p = subparsers.add_parser("solve", help="solve one level of a map exactly (value iteration)")
+    p = add_command(subparsers, "solve", cmd_solve,
+                    "solve one level of a map exactly (value iteration)")
     p.add_argument("map", metavar="MAP", help="built-in map name or path to a map file")
     p.add_argument("--level", choices=("ground", "abstract"), default="ground",
                    help="the grid MDP (ground) or the room MDP (abstract); default ground")
@@ -57,7 +57,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="abstract level only: extra room edges, e.g. p-G,b-p (M2(b), M2(c))")
     p.add_argument("--tol", type=float, default=1e-10, help="value iteration tolerance")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_solve)
 
 
 def _map_summary(grid: GridMap) -> dict[str, Any]:

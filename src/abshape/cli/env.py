@@ -14,7 +14,7 @@ import json
 import sys
 from typing import Any
 
-from abshape.cli.common import int_at_least
+from abshape.cli.common import add_command, int_at_least
 from abshape.validation import MAX_TIME_LIMIT
 
 
@@ -48,6 +48,16 @@ def _goal_reward(text: str) -> float | str:
     return value
 
 
+DESCRIPTION = ("Train a learner on a Gymnasium env with an exact model: {supported}. 'ours' "
+               "learns the abstract MDP of the abstraction first, then shapes active-passive "
+               "Q-learning on the env with its values. Success is reaching a goal within the "
+               "time limit, computed exactly on the model for the greedy policy; "
+               "optimal_success_rate is the best any policy reaches. Checks of the paper's "
+               "assumptions (failure terminations, goal reward below the potential) are printed "
+               "as warnings before training.")
+"""The command's ``--help`` description (``{supported}``: the env families' ids)."""
+
+
 def register(sub: Any) -> None:
     """Add the ``env`` command."""
     from abshape.cli.env_layouts import add_arguments as add_layout_arguments
@@ -61,17 +71,8 @@ def register(sub: Any) -> None:
 
     learners = env_learners()
 
-    p = sub.add_parser(
-        "env",
-        help="train on a Gymnasium env (toy-text, abshape, MiniGrid) and measure success",
-        description="Train a learner on a Gymnasium env with an exact model: " + supported_text()
-                    + ". 'ours' learns the abstract MDP of the abstraction first, then shapes "
-                    "active-passive Q-learning on the env with its values. Success is reaching "
-                    "a goal within the time limit, computed exactly on the model for the greedy "
-                    "policy; optimal_success_rate is the best any policy reaches. Checks of the "
-                    "paper's assumptions (failure terminations, goal reward below the "
-                    "potential) are printed as warnings before training.",
-    )
+    p = add_command(sub, "env", run, "train on a Gymnasium env (toy-text, abshape, MiniGrid) "
+                    "and measure success", DESCRIPTION.format(supported=supported_text()))
     p.add_argument("env_id", metavar="ENV_ID", help="a Gymnasium id, e.g. FrozenLake-v1, "
                    "Taxi-v4, abshape/Rooms8-v0, MiniGrid-DoorKey-8x8-v0")
     p.add_argument("--env-kwargs", metavar="JSON", default=None,
@@ -108,7 +109,6 @@ def register(sub: Any) -> None:
                    "(default 300000; about 1 kB a state)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_layout_arguments(p)
-    p.set_defaults(func=run)
 
 
 def _add_training_options(p: Any) -> None:

@@ -13,18 +13,21 @@ import json
 import os
 from typing import Any
 
+from abshape.cli.common import add_command
 from abshape.core import AbshapeError
+
+DESCRIPTION = ("A map of W x H rooms of K x K cells. --doors middle: a door in the middle of every "
+               "wall; random: a random spanning tree of the rooms plus a fraction of the other "
+               "walls, each door at a random place. Start: the top-left cell; goal: the "
+               "bottom-right room. Up to 93 rooms, each room is a region.")
+"""The command's ``--help`` description."""
 
 
 def register_generate(maps_parser: argparse.ArgumentParser) -> None:
     """Add the optional ``generate`` subcommand to the ``maps`` command."""
     sub = maps_parser.add_subparsers(dest="maps_command", metavar="generate", required=False)
-    p = sub.add_parser(
-        "generate", help="generate a map of WxH square rooms (regular or a random maze)",
-        description="A map of W x H rooms of K x K cells. --doors middle: a door in the middle "
-                    "of every wall; random: a random spanning tree of the rooms plus a fraction "
-                    "of the other walls, each door at a random place. Start: the top-left "
-                    "cell; goal: the bottom-right room. Up to 93 rooms, each room is a region.")
+    p = add_command(sub, "generate", cmd_generate,
+                    "generate a map of WxH square rooms (regular or a random maze)", DESCRIPTION)
     p.add_argument("--rooms", required=True, metavar="WxH", help="rooms per row x per column")
     p.add_argument("--room-size", type=int, required=True, metavar="K",
                    help="side of a room in cells (>= 3)")
@@ -42,7 +45,6 @@ def register_generate(maps_parser: argparse.ArgumentParser) -> None:
                    help="write the map file here (default: print it)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (with the map text unless --out)")
-    p.set_defaults(func=cmd_generate)
 
 
 def auto_time_limit(grid: Any) -> int:

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_file
+from abshape.cli.common import add_command, check_output_dir, int_at_least, looks_like_map_file
 from abshape.core import AbshapeError, did_you_mean
 
 SB3_LONG_FLAGS = {"--sb3-long-steps": "sb3_long_steps", "--sb3-long-seeds": "sb3_long_seeds",
@@ -44,16 +44,17 @@ def _choices() -> tuple[str, ...]:
     return (*names(), "all")
 
 
+DESCRIPTION = ("Train every curve of a figure for N seeds (resuming finished runs), then write "
+               "OUT/FIG/summary.json, plots and OUT/report.md/.html. Any experiment of the table "
+               "(fig6, fig6-grid, scaling, envs, ...) runs alone; --set KEY=VALUE changes one of "
+               "its options.")
+"""The command's ``--help`` description."""
+
+
 def register(subparsers: Any) -> None:
     """Add the ``reproduce`` command."""
-    p = subparsers.add_parser(
-        "reproduce",
-        help="reproduce the paper's figures: sweep, statistics, plots, report",
-        description="Train every curve of a figure for N seeds (resuming finished runs), then "
-        "write OUT/FIG/summary.json, plots and OUT/report.md/.html. Any experiment of the table "
-        "(fig6, fig6-grid, scaling, envs, ...) runs alone; --set KEY=VALUE changes one of its "
-        "options.",
-    )
+    p = add_command(subparsers, "reproduce", handle,
+                    "reproduce the paper's figures: sweep, statistics, plots, report", DESCRIPTION)
     # No argparse choices: with nargs="*" Python 3.11 rejects an empty list against them.
     p.add_argument("figures", nargs="*", metavar="NAME",
                    help=f"one or more of {', '.join(_choices())} ('all' = the tabular "
@@ -100,7 +101,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-report", action="store_true", help="skip report.md/report.html")
     p.add_argument("--json", action="store_true",
                    help="print the result as JSON on stdout; no progress bar")
-    p.set_defaults(func=handle)
 
 
 def _flag_settings(args: argparse.Namespace) -> dict[str, Any]:

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from abshape.cli.common import check_output_dir, int_at_least, looks_like_map_file
+from abshape.cli.common import add_command, check_output_dir, int_at_least, looks_like_map_file
 from abshape.cli.train_checks import (
     checks_json,
     print_checks,
@@ -69,6 +69,15 @@ PRESETS: dict[str, tuple[str, str]] = {
 
 MAP_PRESET = "rooms8-shaped"
 """The preset whose settings ``abshape train --map FILE`` uses when no preset or config is named."""
+
+DESCRIPTION = ("Train one curve of an experiment (a preset, or a config file and --curve) through "
+               "its whole hierarchy: the abstract level first, then any middle levels, then the "
+               "ground, each shaped by the passive values of the level above. Presets: "
+               f"{', '.join(PRESETS)}. Your own map: --map FILE (the settings of {MAP_PRESET}: "
+               "Fig. 3b, 8-rooms, 500k steps; the ground time limit from the map's time_limit: "
+               "header, else a built-in map's, else 100). See 'abshape config list' and "
+               "'abshape config show NAME' for the configs.")
+"""The command's ``--help`` description."""
 
 HOPS_FACTOR = 3
 """An abstract level's time limit is at least this many times its hops (start block to goal)."""
@@ -100,18 +109,8 @@ def _steps_arg(text: str) -> int | str:
 
 def register(sub: Any) -> None:
     """Add the ``train`` command."""
-    p = sub.add_parser(
-        "train",
-        help="train one configuration through its hierarchy",
-        description="Train one curve of an experiment (a preset, or a config file and --curve) "
-                    "through its whole hierarchy: the abstract level first, then any middle "
-                    "levels, then the ground, each shaped by the passive values of the level "
-                    "above. Presets: " + ", ".join(PRESETS) + ". Your own map: --map FILE "
-                    f"(the settings of {MAP_PRESET}: Fig. 3b, 8-rooms, 500k steps; the ground "
-                    "time limit from the map's time_limit: header, else a built-in map's, else "
-                    "100). See "
-                    "'abshape config list' and 'abshape config show NAME' for the configs.",
-    )
+    p = add_command(sub, "train", run, "train one configuration through its hierarchy",
+                    DESCRIPTION)
     p.add_argument("config", metavar="PRESET|CONFIG", nargs="?", default=None,
                    help="a preset name, a built-in experiment (fig3b) or an experiment JSON file "
                         f"(optional with --map: then {MAP_PRESET})")
@@ -152,7 +151,6 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="also save each run as OUT/seed-NNNN.npz and OUT/train.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run)
 
 
 def _resolve(config_arg: str, curve: str | None) -> tuple[Any, str]:
