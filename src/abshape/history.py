@@ -192,7 +192,11 @@ MOVED: dict[str, dict[str, str]] = {
     "abshape.experiments.validate": {
         name: "abshape.validation" for name in
         ("check_bool", "check_choice", "check_int", "check_keys", "check_name", "check_number")},
-    "abshape.experiments.config": {"short_hash": "abshape.history"},
+    "abshape.experiments.config": {
+        "short_hash": "abshape.history",
+        **{name: "abshape.validation" for name in
+           ("check_bool", "check_choice", "check_int", "check_keys", "check_name",
+            "check_number")}},
     "abshape.experiments.fig6": {"exploring_starts": "abshape.envs.office"},
     "abshape.experiments.envs_experiment": {
         "CurveSummary": "abshape.experiments.envs_experiment:EnvCurveSummary",

@@ -209,13 +209,18 @@ def test_the_helper_is_the_one_the_layers_import():
     import abshape.agents.config as tabular
     import abshape.agents.dqn.config as dqn
     import abshape.experiments.config as experiment
+    import abshape.experiments.figure_config as figure
+    import abshape.experiments.success_config as success
     import abshape.experiments.validate as old_path
     from abshape import validation
-    for module in (tabular, dqn, experiment):
+    for module in (tabular, dqn, figure, success):
         assert module.check_number is validation.check_number
     with pytest.warns(DeprecationWarning, match=r"validate.check_keys is deprecated: it is "
                       r"abshape.validation now"):
         assert old_path.check_keys is validation.check_keys  # the import path before the move
+    with pytest.warns(DeprecationWarning, match=r"config.check_int is deprecated: it is "
+                      r"abshape.validation now"):
+        assert experiment.check_int is validation.check_int  # re-exported before; not imported
 
 
 @pytest.mark.parametrize("edge, ok", [("p-G", True), ("--p", True), ("p-p", False),

@@ -56,14 +56,6 @@ from abshape.experiments.success_config import (
     success_from_dict,
 )
 from abshape.history import moved_names
-from abshape.validation import (
-    check_bool,
-    check_choice,
-    check_int,
-    check_keys,
-    check_name,
-    check_number,
-)
 
 
 def builtin_names() -> tuple[str, ...]:
@@ -199,12 +191,6 @@ __all__ = [  # the schema modules' names, re-exported: the documented import pat
     "SuccessCurveSpec",
     "builtin_names",
     "builtin_path",
-    "check_bool",
-    "check_choice",
-    "check_int",
-    "check_keys",
-    "check_name",
-    "check_number",
     "config_hash",
     "from_dict",
     "grid_curve_config",
@@ -214,4 +200,4 @@ __all__ = [  # the schema modules' names, re-exported: the documented import pat
     "success_from_dict",
 ]
 
-__getattr__ = moved_names(__name__)  # short_hash, moved to abshape.history
+__getattr__ = moved_names(__name__)  # short_hash (abshape.history), the checks (validation)

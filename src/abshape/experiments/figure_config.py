@@ -17,13 +17,7 @@ from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 from abshape.core import AbshapeError, did_you_mean
 from abshape.envs.edges import parse_edges
 from abshape.history import without_later_defaults
-from abshape.validation import (
-    check_choice,
-    check_int,
-    check_keys,
-    check_name,
-    check_number,
-)
+from abshape.validation import check_choice, check_int, check_keys, check_name, check_number
 
 if TYPE_CHECKING:
     from abshape.agents.config import TabularConfig
@@ -54,12 +48,6 @@ EXTRA_CONFIGS = ("office-grid",)
 ``office-grid``, the office domain's grid level (``abshape reproduce --config office-grid``)."""
 
 
-# The shared checks (the one helper of every config layer: abshape.validation).
-_check_keys = check_keys
-_number = check_number
-_int = check_int
-_name = check_name
-
 
 def _potential_source(where: str, d: Mapping[str, Any]) -> str:
     return check_choice(f"{where}.potential_source", d.get("potential_source", "passive"),
@@ -84,11 +72,11 @@ class LevelSpec:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str) -> LevelSpec:
         """Validate and build from a JSON object."""
-        _check_keys(where, d, ("fail_prob", "gamma", "time_limit"), ())
+        check_keys(where, d, ("fail_prob", "gamma", "time_limit"), ())
         return cls(
-            fail_prob=_number(f"{where}.fail_prob", d["fail_prob"], 0.0, 1.0, hi_open=True),
-            gamma=_number(f"{where}.gamma", d["gamma"], 0.0, 1.0, lo_open=True, hi_open=True),
-            time_limit=_int(f"{where}.time_limit", d["time_limit"], 1),
+            fail_prob=check_number(f"{where}.fail_prob", d["fail_prob"], 0.0, 1.0, hi_open=True),
+            gamma=check_number(f"{where}.gamma", d["gamma"], 0.0, 1.0, lo_open=True, hi_open=True),
+            time_limit=check_int(f"{where}.time_limit", d["time_limit"], 1),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -121,8 +109,8 @@ class MiddleLevelSpec:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str) -> MiddleLevelSpec:
         """Validate and build from a JSON object (learner fields are checked later)."""
-        _check_keys(where, d, ("block", "fail_prob", "gamma", "time_limit", "agent"),
-                    ("potential_source",))
+        check_keys(where, d, ("block", "fail_prob", "gamma", "time_limit", "agent"),
+                   ("potential_source",))
         agent = d["agent"]
         if not isinstance(agent, Mapping):
             raise AbshapeError(f"{where}.agent must be a JSON object of learner fields")
@@ -131,7 +119,7 @@ class MiddleLevelSpec:
                                "set the level's own time_limit instead")
         source = _potential_source(where, d)
         level = {k: d[k] for k in ("fail_prob", "gamma", "time_limit")}
-        return cls(block=_int(f"{where}.block", d["block"], 2),
+        return cls(block=check_int(f"{where}.block", d["block"], 2),
                    level=LevelSpec.from_dict(level, where), agent=dict(agent),
                    potential_source=source)
 
@@ -173,8 +161,8 @@ class CurveSpec:
     @classmethod
     def from_dict(cls, name: str, d: Mapping[str, Any], where: str) -> CurveSpec:
         """Validate and build from a JSON object (learner fields are checked later)."""
-        _check_keys(where, d, ("label", "agent"),
-                    ("abstraction", "potential_source", "color", "linestyle", "middle"))
+        check_keys(where, d, ("label", "agent"),
+                   ("abstraction", "potential_source", "color", "linestyle", "middle"))
         if not isinstance(d["label"], str):
             raise AbshapeError(f"{where}.label must be a string")
         agent = d["agent"]
@@ -198,7 +186,7 @@ class CurveSpec:
         if middle and abstraction is None:
             raise AbshapeError(f"{where}: middle levels sit below an abstraction; give the "
                                "curve an abstraction too")
-        return cls(name=_name(f"{where} (curve name)", name), label=d["label"],
+        return cls(name=check_name(f"{where} (curve name)", name), label=d["label"],
                    agent=dict(agent), abstraction=abstraction, potential_source=source,
                    color=d.get("color"), linestyle=d.get("linestyle"), middle=tuple(middle))
 
@@ -241,7 +229,7 @@ class ClaimSpec:
     def from_dict(cls, d: Mapping[str, Any], where: str,
                   checks: Sequence[str] = CLAIM_CHECKS) -> ClaimSpec:
         """Validate and build from a JSON object (``checks``: the kinds allowed here)."""
-        _check_keys(where, d, ("text", "check", "curves"), ("episodes",))
+        check_keys(where, d, ("text", "check", "curves"), ("episodes",))
         if d["check"] not in checks:
             raise AbshapeError(f"{where}.check is {d['check']!r}; use one of {tuple(checks)}")
         curves = d["curves"]
@@ -255,7 +243,7 @@ class ClaimSpec:
         if d["check"] == "converges_within":
             if "episodes" not in d:
                 raise AbshapeError(f"{where}: check 'converges_within' needs 'episodes'")
-            episodes = _int(f"{where}.episodes", d["episodes"], 1)
+            episodes = check_int(f"{where}.episodes", d["episodes"], 1)
         elif "episodes" in d:
             raise AbshapeError(f"{where}.episodes is only used by check 'converges_within'")
         return cls(text=str(d["text"]), check=d["check"], curves=tuple(curves),
@@ -423,7 +411,7 @@ class ExperimentConfig(NamedCurves[CurveSpec]):
 
     def with_runs(self, runs: int) -> ExperimentConfig:
         """A copy with another number of runs."""
-        return from_dict({**self.to_dict(), "runs": _int("runs", runs, 1)}, self.source)
+        return from_dict({**self.to_dict(), "runs": check_int("runs", runs, 1)}, self.source)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (round-trips through :func:`from_dict`)."""
@@ -493,7 +481,7 @@ def _abstractions(name: str, abstractions_raw: Any) -> dict[str, tuple[str, ...]
         raise AbshapeError(f"{name}: abstractions must map names to lists of extra edges")
     abstractions: dict[str, tuple[str, ...]] = {}
     for key, edges in abstractions_raw.items():
-        _name(f"{name}: abstractions key", key)
+        check_name(f"{name}: abstractions key", key)
         if not isinstance(edges, list) or not all(isinstance(e, str) for e in edges):
             raise AbshapeError(
                 f"{name}: abstractions.{key} must be a list of edges like \"p-G\" (may be empty)"
@@ -522,8 +510,8 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
         abshape.core.AbshapeError: fig3a: ground.gamma is 1.5; it must lie in (0.0, 1.0)
     """
     where = source or "config"
-    _check_keys(where, d, _TOP_REQUIRED, _TOP_OPTIONAL)
-    name = _name(f"{where}: name", d["name"])
+    check_keys(where, d, _TOP_REQUIRED, _TOP_OPTIONAL)
+    name = check_name(f"{where}: name", d["name"])
     if not isinstance(d["map"], str) or not d["map"]:
         raise AbshapeError(f"{name}: map must be a built-in map name or a map file path")
     abstractions = _abstractions(name, d["abstractions"])
@@ -549,14 +537,14 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
     middle_raw = d.get("middle", {})
     if not isinstance(middle_raw, Mapping):
         raise AbshapeError(f"{name}: middle must map level names to middle levels")
-    middle = {_name(f"{name}: middle key", k): MiddleLevelSpec.from_dict(v, f"{name}: middle.{k}")
-              for k, v in middle_raw.items()}
+    middle = {check_name(f"{name}: middle key", k):
+              MiddleLevelSpec.from_dict(v, f"{name}: middle.{k}") for k, v in middle_raw.items()}
     return ExperimentConfig(
         name=name,
         title=str(d["title"]),
         map=d["map"],
-        runs=_int(f"{name}: runs", d["runs"], 1),
-        seed=_int(f"{name}: seed", d["seed"], 0),
+        runs=check_int(f"{name}: runs", d["runs"], 1),
+        seed=check_int(f"{name}: seed", d["seed"], 0),
         ground=LevelSpec.from_dict(d["ground"], f"{name}: ground"),
         abstract=LevelSpec.from_dict(d["abstract"], f"{name}: abstract"),
         abstract_agent=dict(d["abstract_agent"]),
@@ -566,12 +554,12 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
         claims=claims,
         plot=d.get("plot", "length"),
         plot_max_episodes=(None if d.get("plot_max_episodes") is None
-                           else _int(f"{name}: plot_max_episodes", d["plot_max_episodes"], 1)),
-        eval_tolerance=_number(f"{name}: eval_tolerance", d.get("eval_tolerance", 0.05), 0.0,
-                               1.0, lo_open=True, hi_open=True),
+                           else check_int(f"{name}: plot_max_episodes", d["plot_max_episodes"], 1)),
+        eval_tolerance=check_number(f"{name}: eval_tolerance", d.get("eval_tolerance", 0.05),
+                                    0.0, 1.0, lo_open=True, hi_open=True),
         description=description,
         middle=middle,
-        domain=_name(f"{name}: domain", d.get("domain", "gridworld")),
+        domain=check_name(f"{name}: domain", d.get("domain", "gridworld")),
         source=source,
     )
 
