@@ -173,3 +173,25 @@ def test_the_sb3_stage_at_its_own_budget_is_summarised_apart(tmp_path):
             ).exists()
     with pytest.raises(AbshapeError, match="sb3_long_envs"):
         ex.run_envs(tmp_path / "c", **tiny, sb3_long_steps=32, sb3_long_envs=["Taxi-v4"])
+
+
+def test_the_summary_is_a_typed_record_of_summary_json(tmp_path):
+    from abshape.experiments.envs_summary import EnvsSettings, EnvsTiming, RunsSummary
+    from abshape.experiments.protocol import RunContext
+    from abshape.experiments.runner import SweepStats
+
+    written = ex.run_envs(tmp_path, **TINY)
+    options = ex.EnvsOptions(runs=2, tabular_steps=1000, envs=("FrozenLake-v1",))
+    run = ex.ENVS.start(options, RunContext(tmp_path, workers=1, progress=False))
+    typed = run.summarize(SweepStats())  # the runs are on disk: summarised again
+    assert isinstance(typed, ex.EnvsResult) and typed.sb3_long is None
+    assert isinstance(typed.runs, RunsSummary) and isinstance(typed.settings, EnvsSettings)
+    assert isinstance(typed.timing, EnvsTiming) and typed.timing.runs_trained == 0
+    assert [e.env for e in typed.runs.envs] == ["FrozenLake-v1"] == list(typed.settings.envs)
+    assert (typed.settings.runs, typed.settings.tabular_steps) == (2, 1000)
+    again = json.loads((tmp_path / "envs" / "summary.json").read_text())
+    assert again == json.loads(json.dumps(typed.to_dict()))  # (its tuples are JSON lists)
+    # the same summary as the first invocation's but for the timing
+    assert {k: v for k, v in again.items() if k != "timing"} == {
+        k: v for k, v in json.loads(json.dumps(written)).items() if k != "timing"}
+    assert (tmp_path / "envs" / "section.md").read_text() == typed.section()

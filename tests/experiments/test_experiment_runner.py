@@ -198,3 +198,16 @@ def test_a_tabular_figure_through_the_protocol_is_the_sweeps_figure(tmp_path):
         twin = tmp_path / "s" / f.relative_to(tmp_path / "p")
         assert arrays_equal(load_arrays(f), load_arrays(twin))
         assert load_run_meta(f) == load_run_meta(twin)
+    # its summary is typed: a CurveSummary per curve and the FigureAnalysis of analysis.json
+    from abshape.experiments.report_parts import FigureAnalysis
+    from abshape.experiments.runner import SweepStats
+    from abshape.experiments.summary import CurveSummary
+
+    run = get_experiment("fig3a").start(c, RunContext(tmp_path / "p", workers=1, progress=False))
+    typed = run.summarize(SweepStats())  # the runs are on disk: summarised again, not trained
+    assert set(typed.curves) == set(ref) and all(isinstance(v, CurveSummary)
+                                                 for v in typed.curves.values())
+    assert isinstance(typed.analysis, FigureAnalysis)
+    assert typed.analysis.to_dict() == json.loads(
+        (tmp_path / "p" / "fig3a" / "analysis.json").read_text())
+    assert typed.to_dict() == ref

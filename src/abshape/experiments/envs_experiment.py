@@ -94,9 +94,13 @@ from abshape.experiments.envs_summary import (
     EXTRA_COMPARISONS,
     EnvComparison,
     EnvCurveSummary,
+    EnvsResult,
+    EnvsSettings,
+    EnvsTiming,
     EnvSummary,
     RunRecord,
     RunsSummary,
+    Sb3LongSummary,
     Stat,
     section_markdown,
     summarize,
@@ -238,45 +242,29 @@ class EnvsRun:
     def summarize(self, stats: SweepStats) -> EnvsResult:
         """``OUT/envs/summary.json``, the plots and ``section.md``."""
         o, curves = self.options, self.curves
-        summary = summarize(self.fig_dir, curves, self.seeds)
-        train_s = sum(c["train_s"] + c["eval_s"] for e in summary["envs"].values()
-                      for c in e["curves"].values())
-        summary["settings"] = {"runs": o.runs, "tabular_steps": o.tabular_steps,
-                               "sb3_steps": o.sb3_steps, "workers": self.workers,
-                               "sb3_measured_steps_per_s": SB3_MEASURED_STEPS_PER_S,
-                               "per_kind_truncation": PER_KIND_TRUNCATION,
-                               "sb3_runs": sum(o.runs for c in curves
-                                               if c.learner.startswith("sb3-")),
-                               "sb3_estimate_s": sum(o.runs * run_cost(c) for c in curves
-                                                     if c.learner.startswith("sb3-")),
-                               "envs": list(summary["envs"])}
-        summary["timing"] = {"runs_trained": stats.trained, "runs_skipped": stats.skipped,
-                             "train_wall_s": stats.wall_s, "train_s": train_s,
-                             "total_wall_s": time.perf_counter() - self.t_start,
-                             "history": _history(self.fig_dir / "summary.json")}
-        summary["plots"] = {env: plot_env(e, self.fig_dir) for env, e in summary["envs"].items()}
+        runs = summarize_runs(self.fig_dir, curves, self.seeds)
+        envs = runs.to_dict()["envs"]
+        settings = EnvsSettings(
+            o.runs, o.tabular_steps, o.sb3_steps, self.workers, SB3_MEASURED_STEPS_PER_S,
+            PER_KIND_TRUNCATION, sum(o.runs for c in curves if c.learner.startswith("sb3-")),
+            sum(o.runs * run_cost(c) for c in curves if c.learner.startswith("sb3-")),
+            tuple(envs))
+        history = tuple(_history(self.fig_dir / "summary.json"))
+        plots = {env: plot_env(e, self.fig_dir) for env, e in envs.items()}
+        long = None
         if self.long_curves:
-            long = summarize_runs(self.fig_dir, self.long_curves,
-                                  list(range(o.sb3_long_seeds))).to_dict()
-            summary["sb3_long"] = {"steps": o.sb3_long_steps, "runs": o.sb3_long_seeds,
-                                   "obs": o.sb3_long_obs,
-                                   "options": {k: dict(v) for k, v in SB3_LONG_OPTIONS.items()},
-                                   **long}
-        summary["timing"]["total_wall_s"] = time.perf_counter() - self.t_start
-        atomic_write_json(self.fig_dir / "summary.json", summary)
-        atomic_write_text(self.fig_dir / "section.md", section_markdown(summary))
-        return EnvsResult(summary)
-
-
-@dataclass(frozen=True)
-class EnvsResult:
-    """The summary of a run (``summary.json``'s object, as :func:`summarize` builds it)."""
-
-    summary: dict[str, Any]
-
-    def to_dict(self) -> dict[str, Any]:
-        """``summary.json``'s object."""
-        return self.summary
+            long = Sb3LongSummary(o.sb3_long_steps, o.sb3_long_seeds, o.sb3_long_obs,
+                                  {k: dict(v) for k, v in SB3_LONG_OPTIONS.items()},
+                                  summarize_runs(self.fig_dir, self.long_curves,
+                                                 list(range(o.sb3_long_seeds))))
+        train_s = sum(c["train_s"] + c["eval_s"] for e in envs.values()
+                      for c in e["curves"].values())
+        timing = EnvsTiming(stats.trained, stats.skipped, stats.wall_s, train_s,
+                            time.perf_counter() - self.t_start, history)
+        result = EnvsResult(runs, settings, timing, plots, long)
+        atomic_write_json(self.fig_dir / "summary.json", result.to_dict())
+        atomic_write_text(self.fig_dir / "section.md", result.section())
+        return result
 
 
 ENVS = register_experiment(ExperimentEntry(
@@ -331,12 +319,47 @@ def run_envs(out: str | os.PathLike[str] = "results", runs: int = SEEDS,
 
 __getattr__ = moved_names(__name__)  # CurveSummary, Comparison: the records' former names
 
-__all__ = ["ENVS", "EVALUATIONS", "EXTRA_COMPARISONS", "FIGURE", "MINIGRID_ENVS",
-           "PER_KIND_TRUNCATION", "SB3_EVALUATIONS", "SB3_FEATURES_STEPS_PER_S",
-           "SB3_LONG_DEFAULT_ENVS", "SB3_LONG_ENVS", "SB3_LONG_OBS", "SB3_LONG_OPTIONS",
-           "SB3_LONG_SEEDS", "SB3_MEASURED_STEPS_PER_S", "SB3_STEPS", "SEEDS",
-           "SHORT_EPSILON_FRACTION", "TABULAR_STEPS", "TOY_TEXT_ENVS", "VERSION", "Curve",
-           "EnvComparison", "EnvCurveSummary", "EnvSummary", "EnvsOptions",
-           "EnvsResult", "EnvsRun", "RunRecord", "RunsSummary", "Stat",
-           "execute_envs", "experiment_curves", "run_envs", "run_one", "sb3_long_curves",
-           "section_markdown", "slug", "summarize", "summarize_runs"]
+__all__ = [
+    "ENVS",
+    "EVALUATIONS",
+    "EXTRA_COMPARISONS",
+    "FIGURE",
+    "MINIGRID_ENVS",
+    "PER_KIND_TRUNCATION",
+    "SB3_EVALUATIONS",
+    "SB3_FEATURES_STEPS_PER_S",
+    "SB3_LONG_DEFAULT_ENVS",
+    "SB3_LONG_ENVS",
+    "SB3_LONG_OBS",
+    "SB3_LONG_OPTIONS",
+    "SB3_LONG_SEEDS",
+    "SB3_MEASURED_STEPS_PER_S",
+    "SB3_STEPS",
+    "SEEDS",
+    "SHORT_EPSILON_FRACTION",
+    "TABULAR_STEPS",
+    "TOY_TEXT_ENVS",
+    "VERSION",
+    "Curve",
+    "EnvComparison",
+    "EnvCurveSummary",
+    "EnvSummary",
+    "EnvsOptions",
+    "EnvsResult",
+    "EnvsRun",
+    "EnvsSettings",
+    "EnvsTiming",
+    "RunRecord",
+    "RunsSummary",
+    "Sb3LongSummary",
+    "Stat",
+    "execute_envs",
+    "experiment_curves",
+    "run_envs",
+    "run_one",
+    "sb3_long_curves",
+    "section_markdown",
+    "slug",
+    "summarize",
+    "summarize_runs",
+]

@@ -213,6 +213,119 @@ class RunsSummary:
         return {"envs": {e.env: e.to_dict() for e in self.envs}, "missing": list(self.missing)}
 
 
+
+@dataclass(frozen=True)
+class EnvsSettings:
+    """``summary.json``'s ``settings``: the options and budgets of the experiment's run.
+
+    Attributes:
+        runs: seeds per curve.
+        tabular_steps: env steps of a tabular run.
+        sb3_steps: env steps of an SB3 run.
+        workers: parallel runs.
+        sb3_measured_steps_per_s: the SB3 rates the runs were ordered by.
+        per_kind_truncation: :data:`~.envs_curves.PER_KIND_TRUNCATION`.
+        sb3_runs: the SB3 runs.
+        sb3_estimate_s: their estimated seconds.
+        envs: the env ids summarised.
+    """
+
+    runs: int
+    tabular_steps: int
+    sb3_steps: int
+    workers: int
+    sb3_measured_steps_per_s: Any
+    per_kind_truncation: Any
+    sb3_runs: int
+    sb3_estimate_s: float
+    envs: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (its fields in order)."""
+        return {**{f: getattr(self, f) for f in self.__dataclass_fields__},
+                "envs": list(self.envs)}
+
+
+@dataclass(frozen=True)
+class EnvsTiming:
+    """``summary.json``'s ``timing`` (timing only: no result depends on it).
+
+    Attributes:
+        runs_trained: runs trained by this invocation.
+        runs_skipped: runs already on disk.
+        train_wall_s: wall seconds of the training.
+        train_s: the runs' own seconds (training and evaluation).
+        total_wall_s: wall seconds of the whole invocation.
+        history: the earlier invocations' counts and ``total_wall_s``.
+    """
+
+    runs_trained: int
+    runs_skipped: int
+    train_wall_s: float
+    train_s: float
+    total_wall_s: float
+    history: tuple[dict[str, Any], ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (its fields in order)."""
+        return {**{f: getattr(self, f) for f in self.__dataclass_fields__},
+                "history": list(self.history)}
+
+
+@dataclass(frozen=True)
+class Sb3LongSummary:
+    """``summary.json``'s ``sb3_long``: the optional long SB3 stage, summarised apart.
+
+    Attributes:
+        steps: env steps per run (``sb3_long_steps``).
+        runs: seeds per curve.
+        obs: what its SB3 learners observe.
+        options: per learner, its SB3 options.
+        runs_summary: its curves' summary (``envs``, ``missing``).
+    """
+
+    steps: int | None
+    runs: int
+    obs: str
+    options: dict[str, dict[str, Any]]
+    runs_summary: RunsSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {"steps": self.steps, "runs": self.runs, "obs": self.obs,
+                "options": self.options, **self.runs_summary.to_dict()}
+
+
+@dataclass(frozen=True)
+class EnvsResult:
+    """The summary of a run of ``abshape reproduce envs`` (``OUT/envs/summary.json``).
+
+    Attributes:
+        runs: the curves' summary, per env (``envs``, ``missing``).
+        settings: the options and budgets.
+        timing: the invocation's timing.
+        plots: per env, its plot files.
+        sb3_long: the optional long SB3 stage, or None (no ``sb3_long`` key).
+    """
+
+    runs: RunsSummary
+    settings: EnvsSettings
+    timing: EnvsTiming
+    plots: dict[str, list[str]]
+    sb3_long: Sb3LongSummary | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """``summary.json``'s object."""
+        d = {**self.runs.to_dict(), "settings": self.settings.to_dict(),
+             "timing": self.timing.to_dict(), "plots": self.plots}
+        if self.sb3_long is not None:
+            d["sb3_long"] = self.sb3_long.to_dict()
+        return d
+
+    def section(self) -> str:
+        """Its section of the report (``section.md``: :func:`section_markdown`)."""
+        return section_markdown(self.to_dict())
+
 def _curve_summary(curve: Curve, results: Sequence[RunRecord], metric: str) -> EnvCurveSummary:
     steps = results[0].eval_steps
     matrix = np.array([r.success_curve for r in results], dtype=np.float64)

@@ -19,29 +19,32 @@ from typing import Any
 from abshape.experiments.config import FIGURES, ExperimentConfig, load_config
 from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.protocol import ReportPart, RunContext, Stage, register_experiment
+from abshape.experiments.report_parts import FigureAnalysis
 from abshape.experiments.reproduce import summarize_and_plot
 from abshape.experiments.runner import SweepStats, prepare_figure
+from abshape.experiments.summary import CurveSummary, as_curve_summaries
 
 
 @dataclass(frozen=True)
 class FigureSummary:
-    """What a tabular figure's run wrote: its summary, analysis and plot paths.
+    """What a tabular figure's run wrote: its curves' summaries, its analysis and plot paths.
 
     Attributes:
         name: the figure.
-        summary: ``summary.json``'s object (per curve).
-        analysis: ``analysis.json``'s object (claims, comparisons).
+        curves: per curve, its :class:`~abshape.experiments.summary.CurveSummary`
+            (``summary.json``).
+        analysis: the claims and comparisons (``analysis.json``).
         plots: plot name -> path.
     """
 
     name: str
-    summary: dict[str, Any]
-    analysis: dict[str, Any]
+    curves: dict[str, CurveSummary]
+    analysis: FigureAnalysis
     plots: dict[str, Path]
 
     def to_dict(self) -> dict[str, Any]:
         """``summary.json``'s object."""
-        return self.summary
+        return {name: c.to_dict() for name, c in self.curves.items()}
 
 
 class TabularRun:
@@ -59,7 +62,8 @@ class TabularRun:
         """Summary, analysis and plots, each rebuilt only where its inputs changed."""
         ((summary, analysis, plots),) = summarize_and_plot(
             [self.config], self.ctx.out, self.ctx.runs, {"summaries": 0, "plots": 0}, 1)
-        return FigureSummary(self.config.name, summary, analysis, plots)
+        return FigureSummary(self.config.name, as_curve_summaries(summary),
+                             FigureAnalysis.from_dict(analysis), plots)
 
 
 def tabular_part(out: Path, name: str) -> ReportPart | None:
