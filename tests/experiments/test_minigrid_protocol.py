@@ -96,6 +96,27 @@ def test_set_reaches_the_options_and_each_task_is_one_readable_run_file(
     assert c["frames_to_threshold"] == [128, 256] and c["final_success"] == [0.75, 0.75]
 
 
+
+def test_the_summary_is_a_typed_record_of_summary_json(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], fake: _Fake) -> None:
+    from abshape.experiments.protocol import RunContext
+    from abshape.experiments.runner import SweepStats
+
+    _run(tmp_path, capsys)
+    config = minigrid_papers.minigrid_config(frames=1024, seeds=2, envs=(ENV,))
+    run = minigrid_papers.MinigridRun(config, RunContext(tmp_path, workers=1, progress=False))
+    typed = run.summarize(SweepStats())  # the runs are on disk: summarised again
+    assert isinstance(typed, minigrid_papers.MinigridResult) and typed.config == config
+    (env,) = typed.runs.envs
+    assert env.env == ENV and list(env.curves) == list(VARIANTS)
+    ppo = env.curves["PPO"]
+    assert isinstance(ppo, minigrid_papers.MinigridCurveSummary)
+    assert ppo.frames_to_threshold == [128, 256] and ppo.final_success == [0.75, 0.75]
+    assert typed.timing.runs_trained == 0 and typed.n_runs == 8
+    written = json.loads((tmp_path / "minigrid" / "summary.json").read_text())
+    assert written == json.loads(json.dumps(typed.to_dict()))
+    assert (tmp_path / "minigrid" / "section.md").read_text() == typed.section()
+
 def test_an_interrupted_sweep_redoes_nothing_finished(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], fake: _Fake) -> None:
     fake.fail_after = 3

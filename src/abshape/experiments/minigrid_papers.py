@@ -270,8 +270,88 @@ def _mean_ci(curves: np.ndarray, reps: int) -> tuple[list[float], list[list[floa
             [[float(a), float(b)] for a, b in zip(ci[0], ci[1], strict=True)])
 
 
-def summarise(config: MinigridConfig, results: dict[tuple[str, str, int], dict[str, Any]],
-              reps: int = 2000) -> dict[str, Any]:
+@dataclass(frozen=True)
+class MinigridCurveSummary:
+    """One curve of one env (``summary.json``: ``envs.ENV.curves.CURVE``; its keys in order).
+
+    Attributes:
+        eval_steps: the frames of the evaluations.
+        success_mean: the held-out success at each, mean over seeds.
+        success_ci95: its 95% bootstrap CI at each, ``[low, high]``.
+        final_success: each seed's final held-out success.
+        final: their mean and std.
+        frames_to_threshold: per seed, the frames to :data:`THRESHOLD` (None: never).
+        heldout_kind: ``exact`` or ``rollouts``.
+        train_s: seconds of the training, all seeds.
+        eval_s: seconds of the evaluations, all seeds.
+        potential_builds: Φ built (one per layout).
+        potential_s: seconds of those builds.
+    """
+
+    eval_steps: list[int]
+    success_mean: list[float]
+    success_ci95: list[list[float]]
+    final_success: list[float]
+    final: dict[str, float | None]
+    frames_to_threshold: list[int | None]
+    heldout_kind: str
+    train_s: float
+    eval_s: float
+    potential_builds: int
+    potential_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class MinigridEnvSummary:
+    """One env's curves and comparisons (``summary.json``: ``envs.ENV``).
+
+    Attributes:
+        env: the MiniGrid id.
+        curves: per variant, its summary.
+        p_faster: per comparison (``"SHAPED vs BASE"``), P(faster) with its 95% CI.
+        shaping_wins: whether a shaped variant is faster than both unshaped ones.
+    """
+
+    env: str
+    curves: dict[str, MinigridCurveSummary]
+    p_faster: dict[str, dict[str, float]]
+    shaping_wins: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object."""
+        return {"env": self.env, "curves": {k: c.to_dict() for k, c in self.curves.items()},
+                "p_faster": self.p_faster, "shaping_wins": self.shaping_wins}
+
+
+@dataclass(frozen=True)
+class MinigridRuns:
+    """The summary of the run files: per env, across envs (:func:`summarise_runs`).
+
+    Attributes:
+        envs: per env, its summary.
+        aggregate: the IQM curves across envs with their CIs.
+        shaping_wins: the envs where shaping wins.
+        threshold: :data:`THRESHOLD`.
+    """
+
+    envs: tuple[MinigridEnvSummary, ...]
+    aggregate: dict[str, Any]
+    shaping_wins: int
+    threshold: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (``envs`` by env id, ``aggregate``, ``shaping_wins``, ``threshold``)."""
+        return {"envs": {e.env: e.to_dict() for e in self.envs}, "aggregate": self.aggregate,
+                "shaping_wins": self.shaping_wins, "threshold": self.threshold}
+
+
+def summarise_runs(config: MinigridConfig,
+                   results: dict[tuple[str, str, int], dict[str, Any]],
+                   reps: int = 2000) -> MinigridRuns:
     """Per env and curve: success vs frames with CIs, frames to success, P(faster); across envs.
 
     Args:
@@ -281,35 +361,37 @@ def summarise(config: MinigridConfig, results: dict[tuple[str, str, int], dict[s
     """
     from abshape.experiments.stats import mean_std, probability_of_improvement_ci
 
-    envs: dict[str, Any] = {}
+    envs: list[MinigridEnvSummary] = []
     for env in config.envs:
-        curves: dict[str, Any] = {}
+        curves: dict[str, MinigridCurveSummary] = {}
         for variant in VARIANTS:
             rs = [results[(env, variant, s)] for s in range(config.seeds)]
             steps = list(rs[0]["eval_steps"])
             matrix = np.array([r["curve"] for r in rs], dtype=float)
             mean, ci = _mean_ci(matrix, reps)
             final = [float(r["curve"][-1]) for r in rs]
-            curves[variant] = {
-                "eval_steps": steps, "success_mean": mean, "success_ci95": ci,
-                "final_success": final, "final": mean_std(final),
-                "frames_to_threshold": [frames_to(steps, r["curve"]) for r in rs],
-                "heldout_kind": rs[0]["kind"],
-                "train_s": sum(r["train_s"] for r in rs), "eval_s": sum(r["eval_s"] for r in rs),
-                "potential_builds": sum(r["potential_builds"] for r in rs),
-                "potential_s": sum(r["potential_s"] for r in rs)}
+            curves[variant] = MinigridCurveSummary(
+                steps, mean, ci, final, mean_std(final),
+                [frames_to(steps, r["curve"]) for r in rs], rs[0]["kind"],
+                sum(r["train_s"] for r in rs), sum(r["eval_s"] for r in rs),
+                sum(r["potential_builds"] for r in rs), sum(r["potential_s"] for r in rs))
         faster: dict[str, Any] = {}
         for shaped in ("PPO + shaping", "PPO + shaping + count"):
             for base in ("PPO", "PPO + count"):
                 faster[f"{shaped} vs {base}"] = probability_of_improvement_ci(
-                    curves[shaped]["frames_to_threshold"], curves[base]["frames_to_threshold"],
+                    curves[shaped].frames_to_threshold, curves[base].frames_to_threshold,
                     n_resamples=reps)
         wins = any(all(faster[f"{s} vs {b}"]["ci_low"] > 0.5 for b in ("PPO", "PPO + count"))
                    for s in ("PPO + shaping", "PPO + shaping + count"))
-        envs[env] = {"env": env, "curves": curves, "p_faster": faster, "shaping_wins": wins}
-    return {"envs": envs, "aggregate": _aggregate(config, results, reps),
-            "shaping_wins": sum(e["shaping_wins"] for e in envs.values()),
-            "threshold": THRESHOLD}
+        envs.append(MinigridEnvSummary(env, curves, faster, wins))
+    return MinigridRuns(tuple(envs), _aggregate(config, results, reps),
+                        sum(e.shaping_wins for e in envs), THRESHOLD)
+
+
+def summarise(config: MinigridConfig, results: dict[tuple[str, str, int], dict[str, Any]],
+              reps: int = 2000) -> dict[str, Any]:
+    """:func:`summarise_runs` as ``summary.json``'s object (its ``envs`` ... ``threshold``)."""
+    return summarise_runs(config, results, reps).to_dict()
 
 
 def _aggregate(config: MinigridConfig, results: dict[tuple[str, str, int], dict[str, Any]],
@@ -432,14 +514,59 @@ def minigrid_config(*, frames: int | None = None, seeds: int | None = None,
 
 
 @dataclass(frozen=True)
-class MinigridResult:
-    """The summary of a run (``summary.json``'s object, as :func:`summarise` builds it)."""
+class MinigridTiming:
+    """``summary.json``'s ``timing`` (timing only: no result depends on it).
 
-    summary: dict[str, Any]
+    Attributes:
+        runs_trained: runs trained by this invocation.
+        runs_skipped: runs already on disk.
+        train_wall_s: wall seconds of the training.
+        train_s: the runs' own seconds (training and evaluation).
+        total_wall_s: wall seconds of the whole invocation.
+    """
+
+    runs_trained: int
+    runs_skipped: int
+    train_wall_s: float
+    train_s: float
+    total_wall_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (its fields in order)."""
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class MinigridResult:
+    """The summary of a run of ``abshape reproduce minigrid`` (``OUT/minigrid/summary.json``).
+
+    Attributes:
+        runs: per env and across envs (``envs``, ``aggregate``, ``shaping_wins``,
+            ``threshold``).
+        config: the experiment's config.
+        n_runs: its runs (``settings.runs``).
+        workers: runs at once.
+        timing: the invocation's timing.
+        plots: per env, its plot files.
+    """
+
+    runs: MinigridRuns
+    config: MinigridConfig
+    n_runs: int
+    workers: int
+    timing: MinigridTiming
+    plots: dict[str, list[str]]
 
     def to_dict(self) -> dict[str, Any]:
         """``summary.json``'s object."""
-        return self.summary
+        settings = {**dataclasses.asdict(self.config), "runs": self.n_runs,
+                    "workers": self.workers, "variants": list(VARIANTS)}
+        return {**self.runs.to_dict(), "settings": settings, "timing": self.timing.to_dict(),
+                "plots": self.plots}
+
+    def section(self) -> str:
+        """Its section of the report (``section.md``: :func:`section_markdown`)."""
+        return section_markdown(self.to_dict())
 
 
 class MinigridRun:
@@ -476,19 +603,17 @@ class MinigridRun:
         """Write ``OUT/minigrid/summary.json``, a plot per env and ``section.md``."""
         config, fig_dir = self.config, self.fig_dir
         results = {(t.env, t.variant, t.seed): _load(t.path(fig_dir)) for t in self.tasks}
-        summary = summarise(config, results)
-        summary["settings"] = {**dataclasses.asdict(config), "runs": len(self.tasks),
-                               "workers": self.workers, "variants": list(VARIANTS)}
-        summary["timing"] = {"runs_trained": stats.trained, "runs_skipped": stats.skipped,
-                             "train_wall_s": stats.wall_s,
-                             "train_s": sum(c["train_s"] + c["eval_s"]
-                                            for e in summary["envs"].values()
-                                            for c in e["curves"].values())}
-        summary["plots"] = {env: plot_env(e, fig_dir) for env, e in summary["envs"].items()}
-        summary["timing"]["total_wall_s"] = time.perf_counter() - self.t_start
-        atomic_write_json(fig_dir / "summary.json", summary)
-        atomic_write_text(fig_dir / "section.md", section_markdown(summary))
-        return MinigridResult(summary)
+        runs = summarise_runs(config, results)
+        envs = runs.to_dict()["envs"]
+        train_s = sum(c["train_s"] + c["eval_s"] for e in envs.values()
+                      for c in e["curves"].values())
+        plots = {env: plot_env(e, fig_dir) for env, e in envs.items()}
+        timing = MinigridTiming(stats.trained, stats.skipped, stats.wall_s, train_s,
+                                time.perf_counter() - self.t_start)
+        result = MinigridResult(runs, config, len(self.tasks), self.workers, timing, plots)
+        atomic_write_json(fig_dir / "summary.json", result.to_dict())
+        atomic_write_text(fig_dir / "section.md", result.section())
+        return result
 
 
 def run_minigrid(out: str | os.PathLike[str] = "results", runs: int | None = None,
