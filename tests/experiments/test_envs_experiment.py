@@ -176,8 +176,8 @@ def test_the_sb3_stage_at_its_own_budget_is_summarised_apart(tmp_path):
 
 
 def test_the_summary_is_a_typed_record_of_summary_json(tmp_path):
-    from abshape.experiments.envs_summary import EnvsSettings, EnvsTiming, RunsSummary
-    from abshape.experiments.protocol import RunContext
+    from abshape.experiments.envs_summary import EnvsSettings, RunsSummary
+    from abshape.experiments.protocol import RunContext, RunTiming
     from abshape.experiments.runner import SweepStats
 
     written = ex.run_envs(tmp_path, **TINY)
@@ -186,7 +186,7 @@ def test_the_summary_is_a_typed_record_of_summary_json(tmp_path):
     typed = run.summarize(SweepStats())  # the runs are on disk: summarised again
     assert isinstance(typed, ex.EnvsResult) and typed.sb3_long is None
     assert isinstance(typed.runs, RunsSummary) and isinstance(typed.settings, EnvsSettings)
-    assert isinstance(typed.timing, EnvsTiming) and typed.timing.runs_trained == 0
+    assert isinstance(typed.timing, RunTiming) and typed.timing.runs_trained == 0
     assert [e.env for e in typed.runs.envs] == ["FrozenLake-v1"] == list(typed.settings.envs)
     assert (typed.settings.runs, typed.settings.tabular_steps) == (2, 1000)
     again = json.loads((tmp_path / "envs" / "summary.json").read_text())

@@ -96,7 +96,6 @@ from abshape.experiments.envs_summary import (
     EnvCurveSummary,
     EnvsResult,
     EnvsSettings,
-    EnvsTiming,
     EnvSummary,
     RunRecord,
     RunsSummary,
@@ -109,6 +108,7 @@ from abshape.experiments.envs_summary import (
 from abshape.experiments.envs_summary import _plot_env as plot_env
 from abshape.experiments.protocol import (
     RunContext,
+    RunTiming,
     Stage,
     TaskOutput,
     register_experiment,
@@ -259,8 +259,7 @@ class EnvsRun:
                                                  list(range(o.sb3_long_seeds))))
         train_s = sum(c["train_s"] + c["eval_s"] for e in envs.values()
                       for c in e["curves"].values())
-        timing = EnvsTiming(stats.trained, stats.skipped, stats.wall_s, train_s,
-                            time.perf_counter() - self.t_start, history)
+        timing = RunTiming.of(stats, train_s, time.perf_counter() - self.t_start, history)
         result = EnvsResult(runs, settings, timing, plots, long)
         atomic_write_json(self.fig_dir / "summary.json", result.to_dict())
         atomic_write_text(self.fig_dir / "section.md", result.section())
@@ -348,7 +347,7 @@ __all__ = [
     "EnvsResult",
     "EnvsRun",
     "EnvsSettings",
-    "EnvsTiming",
+
     "RunRecord",
     "RunsSummary",
     "Sb3LongSummary",

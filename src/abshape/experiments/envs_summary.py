@@ -22,6 +22,7 @@ from abshape.experiments.envs_curves import (
     curve_run_path,
     slug,
 )
+from abshape.experiments.protocol import RunTiming
 from abshape.experiments.results import load_arrays, save_run
 from abshape.experiments.stats import (
     curve_mean_std,
@@ -247,32 +248,6 @@ class EnvsSettings:
 
 
 @dataclass(frozen=True)
-class EnvsTiming:
-    """``summary.json``'s ``timing`` (timing only: no result depends on it).
-
-    Attributes:
-        runs_trained: runs trained by this invocation.
-        runs_skipped: runs already on disk.
-        train_wall_s: wall seconds of the training.
-        train_s: the runs' own seconds (training and evaluation).
-        total_wall_s: wall seconds of the whole invocation.
-        history: the earlier invocations' counts and ``total_wall_s``.
-    """
-
-    runs_trained: int
-    runs_skipped: int
-    train_wall_s: float
-    train_s: float
-    total_wall_s: float
-    history: tuple[dict[str, Any], ...]
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON object (its fields in order)."""
-        return {**{f: getattr(self, f) for f in self.__dataclass_fields__},
-                "history": list(self.history)}
-
-
-@dataclass(frozen=True)
 class Sb3LongSummary:
     """``summary.json``'s ``sb3_long``: the optional long SB3 stage, summarised apart.
 
@@ -310,7 +285,7 @@ class EnvsResult:
 
     runs: RunsSummary
     settings: EnvsSettings
-    timing: EnvsTiming
+    timing: RunTiming
     plots: dict[str, list[str]]
     sb3_long: Sb3LongSummary | None = None
 

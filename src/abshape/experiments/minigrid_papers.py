@@ -56,6 +56,7 @@ from abshape.experiments.config import config_hash
 from abshape.experiments.protocol import (
     RunContext,
     RunTask,
+    RunTiming,
     Stage,
     SweepStats,
     TaskOutput,
@@ -514,29 +515,6 @@ def minigrid_config(*, frames: int | None = None, seeds: int | None = None,
 
 
 @dataclass(frozen=True)
-class MinigridTiming:
-    """``summary.json``'s ``timing`` (timing only: no result depends on it).
-
-    Attributes:
-        runs_trained: runs trained by this invocation.
-        runs_skipped: runs already on disk.
-        train_wall_s: wall seconds of the training.
-        train_s: the runs' own seconds (training and evaluation).
-        total_wall_s: wall seconds of the whole invocation.
-    """
-
-    runs_trained: int
-    runs_skipped: int
-    train_wall_s: float
-    train_s: float
-    total_wall_s: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON object (its fields in order)."""
-        return {f: getattr(self, f) for f in self.__dataclass_fields__}
-
-
-@dataclass(frozen=True)
 class MinigridResult:
     """The summary of a run of ``abshape reproduce minigrid`` (``OUT/minigrid/summary.json``).
 
@@ -554,7 +532,7 @@ class MinigridResult:
     config: MinigridConfig
     n_runs: int
     workers: int
-    timing: MinigridTiming
+    timing: RunTiming
     plots: dict[str, list[str]]
 
     def to_dict(self) -> dict[str, Any]:
@@ -608,8 +586,7 @@ class MinigridRun:
         train_s = sum(c["train_s"] + c["eval_s"] for e in envs.values()
                       for c in e["curves"].values())
         plots = {env: plot_env(e, fig_dir) for env, e in envs.items()}
-        timing = MinigridTiming(stats.trained, stats.skipped, stats.wall_s, train_s,
-                                time.perf_counter() - self.t_start)
+        timing = RunTiming.of(stats, train_s, time.perf_counter() - self.t_start)
         result = MinigridResult(runs, config, len(self.tasks), self.workers, timing, plots)
         atomic_write_json(fig_dir / "summary.json", result.to_dict())
         atomic_write_text(fig_dir / "section.md", result.section())

@@ -130,6 +130,43 @@ class SweepStats:
             self.per_figure[name] = self.per_figure.get(name, 0) + n
 
 
+
+@dataclass(frozen=True)
+class RunTiming:
+    """A summary's ``timing``: what an invocation trained, in how long (no result depends on it).
+
+    Attributes:
+        runs_trained: runs trained by this invocation.
+        runs_skipped: runs already on disk.
+        train_wall_s: wall seconds of the training.
+        train_s: the runs' own seconds (training and evaluation).
+        total_wall_s: wall seconds of the whole invocation.
+        history: the earlier invocations' counts and ``total_wall_s``; None: not kept (no
+            ``history`` key).
+    """
+
+    runs_trained: int
+    runs_skipped: int
+    train_wall_s: float
+    train_s: float
+    total_wall_s: float
+    history: tuple[dict[str, Any], ...] | None = None
+
+    @classmethod
+    def of(cls, stats: SweepStats, train_s: float, total_wall_s: float,
+           history: tuple[dict[str, Any], ...] | None = None) -> RunTiming:
+        """The timing of a sweep's ``stats``."""
+        return cls(stats.trained, stats.skipped, stats.wall_s, train_s, total_wall_s, history)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (its fields in order; ``history`` only where kept)."""
+        d: dict[str, Any] = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        if self.history is None:
+            del d["history"]
+        else:
+            d["history"] = list(self.history)
+        return d
+
 class TaskOutput(NamedTuple):
     """What a worker returns for one task: the run file's arrays and metadata to add.
 
@@ -362,6 +399,7 @@ __all__ = [
     "ReportPart",
     "RunContext",
     "RunTask",
+    "RunTiming",
     "Stage",
     "Summary",
     "SweepStats",
