@@ -69,13 +69,15 @@ def _solved_record(plan: Any, solver: str) -> dict[str, Any]:
 
 
 def run_env(env_id: str, steps: int, seeds: int, max_states: int | None,
-            solver: str = "learn", variants: tuple[str, ...] | None = None) -> dict[str, Any]:
-    """Every variant (or those named in ``variants``) on one env."""
+            solver: str = "learn", variants: tuple[str, ...] | None = None,
+            evaluations: int | None = None) -> dict[str, Any]:
+    """Every variant (or those named in ``variants``) on one env, ``evaluations`` per run."""
     from abshape.core import AbshapeError
     from abshape.experiments.envs import plan_env_run, train_on_env
     from abshape.experiments.stats import iqm_ci, mean_std
 
-    out: dict[str, Any] = {"steps": steps, "seeds": seeds}
+    every = None if evaluations is None else max(1, -(-steps // evaluations))
+    out: dict[str, Any] = {"steps": steps, "seeds": seeds, "eval_every": every}
     for learner, abstraction in VARIANTS:
         name = _name(learner, abstraction)
         if variants is not None and name not in variants:
@@ -83,7 +85,7 @@ def run_env(env_id: str, steps: int, seeds: int, max_states: int | None,
         t0 = time.perf_counter()
         try:
             plan = plan_env_run(env_id, learner=learner, abstraction=abstraction, steps=steps,
-                                seeds=range(seeds), max_states=max_states)
+                                seeds=range(seeds), max_states=max_states, eval_every=every)
         except AbshapeError as err:
             out[name] = {"error": str(err)}
             continue
@@ -140,6 +142,9 @@ def main() -> None:
                    help="MiniGrid's search limit (default: what fits in half the memory)")
     p.add_argument("--abstract-solver", choices=SOLVERS, default="learn",
                    help="the ours variants' abstract level: learn (abshape env's), auto, exact")
+    p.add_argument("--evaluations", type=int, default=None,
+                   help="exact evaluations per run (default: abshape env's, 50); each costs "
+                        "states x actions x the time limit")
     p.add_argument("--variants", nargs="*", default=None,
                    choices=[_name(a, b) for a, b in VARIANTS], help="default: all")
     args = p.parse_args()
@@ -157,7 +162,8 @@ def main() -> None:
         for env_id in args.ids:
             out[env_id] = run_env(env_id, budget.get(env_id, default), args.seeds,
                                   args.max_states, args.abstract_solver,
-                                  None if args.variants is None else tuple(args.variants))
+                                  None if args.variants is None else tuple(args.variants),
+                                  args.evaluations)
             print(json.dumps({env_id: out[env_id]}), file=sys.stderr, flush=True)  # (so far)
     print(json.dumps(out, indent=1))
 
