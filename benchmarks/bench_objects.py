@@ -101,6 +101,7 @@ def run_env(env_id: str, steps: int, seeds: int, max_states: int | None,
         out[name] = {"blocks": plan.abstraction.n_blocks, **rec,
                      "steps_to_90pct_iqm_ci": iqm_ci(rec["steps_to_90pct"]),
                      "seconds": round(time.perf_counter() - t0, 1)}
+        print(json.dumps({env_id: {name: out[name]}}), file=sys.stderr, flush=True)  # (so far)
     return out
 
 
