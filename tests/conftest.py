@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from typing import Any
 
 import pytest
+
+# The plot cache (abshape.experiments.plot_cache) of this session: a fresh folder, never the
+# user's. The many small reproduce runs of the suite draw the same few tiny figures: each is
+# drawn once, then copied (half the CPU of those tests). The tests of drawing itself
+# (test_plot_pool.py, test_plots.py) draw without it; test_plot_cache.py checks that a copy is
+# the drawn bytes.
+PLOT_CACHE = tempfile.mkdtemp(prefix="abshape-test-plot-cache-")
+os.environ["ABSHAPE_PLOT_CACHE"] = PLOT_CACHE
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    shutil.rmtree(PLOT_CACHE, ignore_errors=True)
 
 
 class CountRenders:

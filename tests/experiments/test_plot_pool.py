@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,12 @@ from tests.experiments.test_plots import fake_summary
 from abshape.experiments.config import load_config
 from abshape.experiments.plot_pool import PlotJob, draw_plots, figure_jobs, plot_workers
 from abshape.experiments.plots import FORMATS, plot_figure
+
+
+@pytest.fixture(autouse=True)
+def _no_plot_cache(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every figure here is drawn (by a worker where the test says so), none copied."""
+    monkeypatch.setenv("ABSHAPE_PLOT_CACHE", "off")
 
 
 def _files(root: Path) -> dict[str, bytes]:
@@ -101,3 +108,23 @@ def test_workers_write_with_the_callers_umask(tmp_path, monkeypatch, start):
     finally:
         os.umask(old)
     assert {oct(p.stat().st_mode & 0o777) for p in made} == {oct(0o600)}
+
+
+def test_an_idle_progress_bar_monitor_still_forks():
+    """tqdm's monitor thread lives on after a bar closes: it is no reason for forkserver."""
+    import multiprocessing as mp
+    import threading
+
+    from tqdm import tqdm
+
+    from abshape.experiments.plot_pool import _context, _other_threads
+
+    others = [t for t in threading.enumerate()[1:] if t.name != "tqdm_monitor"]
+    if "fork" not in mp.get_all_start_methods() or others:
+        pytest.skip("needs fork and no other thread")
+    with open(os.devnull, "w") as sink, tqdm(total=1, file=sink) as bar:
+        assert tqdm.monitor is not None and tqdm.monitor.is_alive()
+        assert _other_threads() == [tqdm.monitor]  # a bar is open: the monitor may write
+        bar.update(1)
+    assert tqdm.monitor.is_alive() and _other_threads() == []
+    assert _context().get_start_method() == "fork"

@@ -11,10 +11,15 @@ import the caller's main module; ``forkserver`` where other threads run, see :fu
 and each imports matplotlib (Agg) once, before its first job. A figure's bytes do not depend on
 the process that draws it (:func:`abshape.experiments.plots.save_figure`): the pool writes the
 same files as a serial loop, which is what ``workers=1`` runs.
+
+A figure drawn before from the same inputs is copied from the plot cache instead
+(:mod:`abshape.experiments.plot_cache`; ``ABSHAPE_PLOT_CACHE=off`` turns it off): when every
+figure is cached, no worker starts and matplotlib is not imported.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import sys
 import threading
@@ -61,11 +66,40 @@ def figure_jobs(config: ExperimentConfig, summary: Mapping[str, Any], fig_dir: P
             for kind, stem in plot_stems(config, fig_dir).items()]
 
 
-def draw_job(job: PlotJob) -> list[Path]:
-    """Draw and save one job's figure; returns the files written (PNG first)."""
+def draw_job(job: PlotJob, store_as: tuple[Path, str] | None = None) -> list[Path]:
+    """Draw and save one job's figure; returns the files written (PNG first).
+
+    ``store_as``: ``(cache folder, key)`` to keep a copy of the files in the plot cache
+    (:func:`abshape.experiments.plot_cache.store`).
+    """
     from abshape.experiments import plots
 
-    return plots.save_figure(plots.draw_figure(job.config, dict(job.summary), job.kind), job.stem)
+    files = plots.save_figure(plots.draw_figure(job.config, dict(job.summary), job.kind),
+                              job.stem)
+    if store_as is not None:
+        from abshape.experiments.plot_cache import store
+
+        store(*store_as, files)
+    return files
+
+
+def job_key(job: PlotJob) -> str:
+    """The plot cache's key of a job (:func:`abshape.experiments.plot_cache.plot_key`)."""
+    from abshape.experiments.plot_cache import plot_key
+    from abshape.experiments.plots import FORMATS
+
+    return plot_key(job.kind, job.config.to_dict(), job.summary, FORMATS)
+
+
+def _cached(job: PlotJob, root: Path | None) -> tuple[tuple[Path, str] | None, list[Path] | None]:
+    """``(where to store the job's files, the files copied from the cache or None)``."""
+    if root is None:
+        return None, None
+    from abshape.experiments.plot_cache import fetch
+    from abshape.experiments.plots import FORMATS
+
+    key = job_key(job)
+    return (root, key), fetch(root, key, job.stem, FORMATS)
 
 
 def _warm_worker(umask: int) -> None:
@@ -103,6 +137,18 @@ def current_umask() -> int:
     return mask  # pragma: no cover - not Linux
 
 
+def _other_threads() -> list[threading.Thread]:
+    """The threads besides this one that a fork could copy in the middle of their work.
+
+    tqdm's monitor thread (it lives on once a progress bar has been made, in ``reproduce`` and in
+    a test session) is not one of them while no bar is open: it then only waits on an event
+    and takes tqdm's own lock, which the workers never use.
+    """
+    monitor = getattr(sys.modules.get("tqdm._monitor"), "TMonitor", ())
+    return [t for t in threading.enumerate() if t is not threading.current_thread() and not (
+        isinstance(t, monitor) and not getattr(t.tqdm_cls, "_instances", True))]
+
+
 def _context() -> Any:
     """``fork`` where this process runs no other thread, else ``forkserver`` (or ``spawn``).
 
@@ -110,9 +156,10 @@ def _context() -> Any:
     caller's main module (``forkserver`` and ``spawn`` workers do, so an unguarded script
     calling ``reproduce`` would run again in each). With other threads alive (a Ray client),
     forking could copy a lock some thread holds: then ``forkserver`` starts clean workers.
+    An idle tqdm monitor does not count (:func:`_other_threads`).
     """
     methods = mp.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1 and "ray" not in sys.modules:
+    if "fork" in methods and not _other_threads() and "ray" not in sys.modules:
         return mp.get_context("fork")
     if "forkserver" not in methods:  # pragma: no cover - Windows
         return mp.get_context("spawn")
@@ -121,28 +168,43 @@ def _context() -> Any:
     return ctx
 
 
-def draw_plots(jobs: Iterable[PlotJob], workers: int = 1) -> Iterator[tuple[PlotJob, list[Path]]]:
+def draw_plots(jobs: Iterable[PlotJob], workers: int = 1, cache: Path | bool = True,
+               ) -> Iterator[tuple[PlotJob, list[Path]]]:
     """Draw every job, ``workers`` at a time; yields ``(job, files)`` in the jobs' order.
 
     ``jobs`` is read lazily: with a pool, each job is submitted as soon as the iterable yields
     it (the caller's work between two jobs overlaps the drawing). ``workers=1`` draws in this
-    process, one job after the other.
+    process, one job after the other. ``cache``: the plot cache's folder; True (the default)
+    for :func:`abshape.experiments.plot_cache.cache_dir`, False for none. A cached job is
+    copied in this process; the pool starts at the first job that must be drawn.
 
     Example:
         >>> list(draw_plots([], workers=2))
         []
     """
+    from abshape.experiments.plot_cache import cache_dir
+
+    root = cache_dir() if cache is True else cache or None
     if workers <= 1:
         for job in jobs:
-            yield job, draw_job(job)
+            store_as, hit = _cached(job, root)
+            yield job, hit if hit is not None else draw_job(job, store_as)
         return
-    pending: list[tuple[PlotJob, Future[list[Path]]]] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
-                             initializer=_warm_worker, initargs=(current_umask(),)) as pool:
+    pending: list[tuple[PlotJob, Future[list[Path]] | list[Path]]] = []
+    with contextlib.ExitStack() as stack:
+        pool: ProcessPoolExecutor | None = None
         for job in jobs:
-            pending.append((job, pool.submit(draw_job, job)))
-        for job, future in pending:
-            yield job, future.result()
+            store_as, hit = _cached(job, root)
+            if hit is not None:
+                pending.append((job, hit))
+                continue
+            if pool is None:
+                pool = stack.enter_context(ProcessPoolExecutor(
+                    max_workers=workers, mp_context=_context(), initializer=_warm_worker,
+                    initargs=(current_umask(),)))
+            pending.append((job, pool.submit(draw_job, job, store_as)))
+        for job, made in pending:
+            yield job, made if isinstance(made, list) else made.result()
 
 
 def plot_workers(workers: int | None = None) -> int:
