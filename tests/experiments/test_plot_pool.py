@@ -25,9 +25,9 @@ def _files(root: Path) -> dict[str, bytes]:
 
 
 def test_pool_writes_the_bytes_of_the_serial_loop(tmp_path):
-    """Two workers draw fig4b's three figures and fig3a's two: the files of plot_figure."""
+    """Two workers draw fig4b's three figures (each kind once): the files of plot_figure."""
     jobs: list[PlotJob] = []
-    for name in ("fig4b", "fig3a"):
+    for name in ("fig4b",):  # the three kinds: returns, episodes, steps
         c = load_config(name)
         s = fake_summary(c, {c.curve_names[0]: 50.0}, 3000, float(c.ground.time_limit))
         if name == "fig4b":
@@ -37,9 +37,9 @@ def test_pool_writes_the_bytes_of_the_serial_loop(tmp_path):
         jobs += figure_jobs(c, s, tmp_path / "pool" / name)
     made = list(draw_plots(iter(jobs), workers=2))
     assert [job for job, _ in made] == jobs  # the jobs' order
-    assert [[p.suffix for p in files] for _, files in made] == [[f".{e}" for e in FORMATS]] * 5
+    assert [[p.suffix for p in files] for _, files in made] == [[f".{e}" for e in FORMATS]] * 3
     serial, pool = _files(tmp_path / "serial"), _files(tmp_path / "pool")
-    assert len(serial) == 2 * 5 and serial == pool
+    assert len(serial) == 2 * 3 and serial == pool
 
 
 def test_jobs_are_submitted_as_they_are_made(tmp_path):
