@@ -136,7 +136,8 @@ def test_a_registered_learner_is_an_abshape_env_learner(registered, capsys):
     args = ("ToyChain-v0", "--steps", "3000", "--seeds", "2", "--seed", "4", "--eval-every",
             "500")
     toy = _env_json(capsys, *args, "--learner", "toy_q")
-    assert CALLS == [(4, N), (5, N)]  # its runner, once per seed, on the family's model
+    # its runner, once per seed, on the family's model (the seeds run on threads: any order)
+    assert sorted(CALLS) == [(4, N), (5, N)]
     # its rule is Q-learning's, so its curve is exactly Q-learning's, seed for seed
     plain = _env_json(capsys, *args, "--learner", "q_learning")
     assert toy["success_curves"] == plain["success_curves"]
