@@ -571,7 +571,7 @@ def test_abstract_model_neighbours_is_the_default_and_induced_trains(capsys):
     assert {k for k in default if default[k] != induced[k]} <= {
         "abstract_model", "success_rate", "success_rate_per_seed", "steps_to_90pct_success",
         "steps_to_90pct_of_optimal", "success_curves", "goal_reward_vs_potential",
-        "failure_terminations", "warnings"}
+        "failure_terminations", "warnings", "abstract_level"}
 
 
 def test_a_bad_abstract_model_is_refused(capsys):

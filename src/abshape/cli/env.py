@@ -151,6 +151,11 @@ def _add_training_options(p: Any) -> None:
                    default=None, metavar="N",
                    help="tabular learners: ε decays linearly over the first N steps, then stays "
                         "at 0 (default: over the whole run)")
+    p.add_argument("--abstract-solver", choices=("auto", "learn", "exact"), default="auto",
+                   help="what to do with an abstract level that did not learn (judged against "
+                        "its exact model): auto (default, as abshape train) retrains it with a "
+                        "larger budget, then uses its exact values; learn keeps it (the paper's "
+                        "method; said in a warning); exact solves it by value iteration")
     p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
                    help="threads (default: all cores)")
 
@@ -202,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
         shaping=not args.no_shaping, truncation_end_mode=args.truncation_end_mode,
         abstract_model=args.abstract_model, epsilon_decay_steps=args.epsilon_decay_steps,
         sb3_obs=args.sb3_obs or SB3_OBS[0], sb3_envs=args.sb3_envs or 1, bonus=args.bonus,
-        bonus_scale=args.bonus_scale, max_states=args.max_states)
+        bonus_scale=args.bonus_scale, max_states=args.max_states,
+        abstract_solver=args.abstract_solver)
     choice = _say_choice(plan, args)
     if args.analyze_only:
         report = env_checks(plan)
@@ -211,9 +217,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     said = _before_the_run(plan, args.json)
     result = train_on_env(plan)
+    not_learnt = result.not_learnt()
+    for line in not_learnt:
+        print(f"abshape env: warning: {line}", file=sys.stderr)
     if args.json:
         d = result.to_dict()
-        d["warnings"] = [*d["warnings"], *said]
+        d["warnings"] = [*d["warnings"], *said, *not_learnt]
         d["abstraction_choice"] = choice
         print(json.dumps(d))
         return 0

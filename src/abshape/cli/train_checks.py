@@ -15,28 +15,10 @@ from typing import Any
 
 
 def checks_json(hres: Any) -> list[dict[str, Any]]:
-    """Per abstract level with a check: its name, exact values and, per seed, what was found.
+    """Per abstract level with a check: :func:`abshape.hierarchy.checks.level_checks_json`."""
+    from abshape.hierarchy.checks import level_checks_json
 
-    Keys: ``name``, ``exact_v_start``, ``exact_success``, ``learnt_v_start``,
-    ``greedy_success``, ``coverage``, ``learnt``, ``action``, ``steps`` (the last six one per
-    seed).
-    """
-    out = []
-    for level, checks in zip(hres.levels, hres.checks, strict=True):
-        if not checks:
-            continue
-        out.append({
-            "name": level.name,
-            "exact_v_start": checks[0].exact_v_start,
-            "exact_success": checks[0].exact_success,
-            "learnt_v_start": [c.learnt_v_start for c in checks],
-            "greedy_success": [c.greedy_success for c in checks],
-            "coverage": [c.coverage for c in checks],
-            "learnt": [c.learnt for c in checks],
-            "action": [c.action for c in checks],
-            "steps": [c.steps for c in checks],
-        })
-    return out
+    return [level_checks_json(checks) for checks in hres.checks if checks]
 
 
 def warn_failed_levels(hres: Any, solver: str) -> list[str]:

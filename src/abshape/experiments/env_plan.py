@@ -36,6 +36,7 @@ from abshape.envs.families.model import EnvModel
 from abshape.experiments.env_checks import ModelChecks, model_checks
 from abshape.experiments.env_choices import env_learners, is_sb3
 from abshape.experiments.envs_sb3 import SB3_OBS, SB3_OBSERVATIONS, sb3_installed
+from abshape.hierarchy.checks import ABSTRACT_SOLVERS
 from abshape.shaping.failures import end_edited_potential
 
 ABSTRACT_TIME_LIMIT = 30
@@ -76,6 +77,7 @@ class EnvPlan:
     sb3_obs: str = "index"
     sb3_envs: int = 1
     bonus: Any = None  # abshape.envs.exploration.ExplorationBonus | None
+    abstract_solver: str = "learn"
 
 
 POTENTIAL_SCALES: tuple[str, ...] = ("auto", "scale", "goal", "none")
@@ -308,7 +310,8 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                  abstract_model: str = "neighbours",
                  epsilon_decay_steps: int | None = None, sb3_obs: str = "index",
                  sb3_envs: int = 1, bonus: str = "none",
-                 bonus_scale: float | None = None, max_states: int | None = None) -> EnvPlan:
+                 bonus_scale: float | None = None, max_states: int | None = None,
+                 abstract_solver: str = "learn") -> EnvPlan:
     """Validate everything and build the model, abstraction and checks; no training.
 
     ``abstraction`` None: ``rooms`` where the env has walls (abshape, MiniGrid), else
@@ -328,11 +331,18 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
     ``bonus``: ``count``, the SB3 learners on MiniGrid with MiniGrid's count bonus of
     ``bonus_scale`` (:mod:`abshape.envs.exploration`: reward r + F + b). ``max_states``:
     MiniGrid's search stops past this many states (:func:`load_env_model`).
+    ``abstract_solver``: what is done with an abstract level that did not learn
+    (:func:`abshape.hierarchy.train_hierarchy`'s: ``learn``, the paper's method and this
+    function's default, keeps it and reports it; ``auto``, ``abshape env``'s default,
+    retrains it, then uses its exact values; ``exact`` solves it by value iteration).
 
     Raises:
         AbshapeError: for any bad input (see :func:`load_env_model`, :func:`build_abstraction`).
     """
     check_abstract_model(abstract_model)
+    if abstract_solver not in ABSTRACT_SOLVERS:
+        raise AbshapeError(f"--abstract-solver {abstract_solver!r}: use one of "
+                           f"{', '.join(ABSTRACT_SOLVERS)}")
     bonus_record = _check_sb3_options(learner, env_id, sb3_obs, sb3_envs, bonus, bonus_scale)
     _check_learner(learner, shaping, truncation_end_mode, end_mode, failure_end_mode)
     seed_list = _check_budget(learner, gamma, steps, epsilon_decay_steps, seeds)
@@ -360,7 +370,7 @@ def plan_env_run(env_id: str, *, env_kwargs: dict[str, Any] | None = None,
                    failing, scale, shaped, goal_potential,
                    truncation_end_mode if learner == "ours" or is_sb3(learner) else None,
                    None if epsilon_decay_steps is None else int(epsilon_decay_steps),
-                   sb3_obs, int(sb3_envs), bonus_record)
+                   sb3_obs, int(sb3_envs), bonus_record, abstract_solver)
 
 
 def eval_points(steps: int, every: int) -> list[int]:

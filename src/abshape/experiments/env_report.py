@@ -13,10 +13,12 @@ from typing import Any
 from abshape.experiments.env_checks import ModelChecks
 from abshape.experiments.env_plan import EnvPlan, plan_env_run
 from abshape.experiments.env_success import (
+    SUCCESS_THRESHOLD,
     optimal_success_probability,
     success_definition,
     success_mdp,
 )
+from abshape.hierarchy.checks import level_checks_json
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,10 @@ class EnvResult:
         warnings: the broken assumptions (:class:`~abshape.experiments.env_checks.ModelChecks`).
         checks: the measured checks.
         success_definition: what counts as success.
+        abstract_solver: what was done with an abstract level that did not learn
+            (:func:`abshape.hierarchy.train_hierarchy`'s ``abstract_solver``).
+        level_checks: per seed, the abstract level's check against its exact model
+            (:class:`abshape.hierarchy.checks.LevelCheck`; empty for unshaped learners).
     """
 
     env: str
@@ -97,6 +103,8 @@ class EnvResult:
     abstract_model: str = "neighbours"
     epsilon_decay_steps: int | None = None
     bonus: Any = None
+    abstract_solver: str = "learn"
+    level_checks: tuple[Any, ...] = ()
 
     TIMING_KEYS = ("steps_per_s", "wall_s", "eval_s")
 
@@ -133,7 +141,44 @@ class EnvResult:
             "success_definition": self.success_definition,
             "eval_steps": list(self.eval_steps),
             "success_curves": [list(c) for c in self.success_curves],
+            "abstract_solver": self.abstract_solver,
+            "abstract_level": (level_checks_json(self.level_checks) if self.level_checks
+                               else None),
         }
+
+    def not_learnt(self) -> list[str]:
+        """What says this run did not learn, in words, with the fix (empty: it did).
+
+        One line for an abstract level that did not learn in some seed (and what was done),
+        and one where the final success is below 0.9 of the optimum's.
+        """
+        lines = []
+        bad = [c for c in self.level_checks if not c.learnt or c.action.startswith("retrained")]
+        if bad:
+            c0 = self.level_checks[0]
+            if self.abstract_solver == "learn":
+                what = ("its learnt values shape the ground anyway (--abstract-solver learn); "
+                        "--abstract-solver auto retrains it, then uses its exact values")
+            else:
+                replaced = sum(c.replaced for c in self.level_checks)
+                what = (f"{len(bad) - replaced} learnt after retraining with a larger budget, "
+                        f"{replaced} replaced by its exact values (value iteration)")
+            lines.append(
+                f"the abstract level did not learn in {len(bad)}/{len(self.level_checks)} seeds "
+                f"(seeds {', '.join(str(c.seed) for c in bad)}: learnt V(start) down to "
+                f"{min(c.learnt_v_start for c in bad):.3g} against the exact "
+                f"{c0.exact_v_start:.3g}, coverage down to {min(c.coverage for c in bad):.3g}): "
+                f"{what}")
+        opt = self.optimal_success_rate
+        if opt is not None and opt > 0 and self.success_rate < SUCCESS_THRESHOLD * opt:
+            fix = ("--abstract-solver auto, or more --steps" if bad and
+                   self.abstract_solver == "learn" else "more --steps")
+            lines.append(f"{self.learner} ends at {self.success_rate:.3f} success against the "
+                         f"optimum's {opt:.3f} within {self.time_limit} steps (per seed "
+                         f"{', '.join(f'{s:.3f}' for s in self.success_rate_per_seed)}): it "
+                         f"did not learn the task in this budget; try {fix}")
+        return lines
+
 
 
 @dataclass(frozen=True)

@@ -61,49 +61,59 @@ def levels(plan: EnvPlan, ground_config: Any, success: TabularMDP | None = None)
 
 
 def seed_potentials(plan: EnvPlan) -> list[FloatArray | None]:
-    """Per seed, the live-env learners' Φ, or None for unshaped runs.
+    """Per seed, the live-env learners' Φ, or None for unshaped runs (:func:`abstract_values`)."""
+    return abstract_values(plan)[0]
 
-    The abstract level is trained as the hierarchy's top level (its seeds, its config), and
+
+def abstract_values(plan: EnvPlan) -> tuple[list[FloatArray | None], tuple[Any, ...]]:
+    """Per seed, the live-env learners' Φ (None for unshaped runs), and the abstract level's checks.
+
+    The abstract level is trained as the hierarchy's top level (its seeds, its config, its
+    checks and ``plan.abstract_solver``: :func:`abshape.hierarchy.train_abstract_level`), and
     each seed's Φ is the hierarchy's own composition for the ground level
-    (:func:`abshape.hierarchy.level_potentials`: V = max Q passive of the abstract level through
-    φ, 0 at the failure states), then the goal's Φ where the plan asks for one
-    (:func:`abshape.shaping.end_edited_potential`).
+    (:func:`abshape.hierarchy.level_potentials`: V = max Q passive of the abstract level, or
+    its exact values where the solver replaced it, through φ, 0 at the failure states), then
+    the goal's Φ where the plan asks for one (:func:`abshape.shaping.end_edited_potential`).
     """
-    from abshape.agents.engine import train_tabular
-    from abshape.hierarchy import derive_seed, level_potentials
+    from abshape.hierarchy import level_potentials, train_abstract_level
 
     if not plan.shaped:
-        return [None] * len(plan.seeds)
+        return [None] * len(plan.seeds), ()
     _, ground_cfg = tabular_configs(plan)
     abstract, ground = levels(plan, ground_cfg)
-    runs = train_tabular(abstract.mdp, abstract.config, [derive_seed(s, 0) for s in plan.seeds],
-                         workers=min(plan.workers, len(plan.seeds)))
-    pots = level_potentials(ground, abstract, [r.q_passive for r in runs])
+    _, checks, tables = train_abstract_level(abstract, plan.seeds, plan.abstract_solver,  # type: ignore[arg-type]
+                                             min(plan.workers, len(plan.seeds)))
+    pots = level_potentials(ground, abstract, tables)
     if plan.goal_potential is not None:
         pots = end_edited_potential(pots, (), plan.model.goal_states, plan.goal_potential)
-    return list(pots)
+    return list(pots), checks
 
 
-def _compiled_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float]:
-    """(success curves, training seconds): the compiled runs, evaluated on ``success`` inside."""
+def _compiled_curves(plan: EnvPlan, success: TabularMDP
+                     ) -> tuple[list[list[float]], float, tuple[Any, ...]]:
+    """(success curves, training seconds, the abstract level's checks): the compiled runs."""
     from abshape.agents.engine import train_tabular
     from abshape.hierarchy import train_hierarchy
 
     _, ground_cfg = tabular_configs(plan)
     t0 = time.perf_counter()
+    checks: tuple[Any, ...] = ()
     if plan.learner == "ours":
         result = train_hierarchy(levels(plan, ground_cfg, success), plan.seeds,
-                                 workers=plan.workers)
+                                 workers=plan.workers,
+                                 abstract_solver=plan.abstract_solver)  # type: ignore[arg-type]
         runs = list(result.ground)
+        checks = result.checks[0] or ()
     else:
         runs = train_tabular(plan.model.mdp, ground_cfg, plan.seeds, workers=plan.workers,
                              eval_mdp=success)
     wall = time.perf_counter() - t0
     # the exact return on the success model (γ 1) is the probability of success
-    return [[float(x) for x in r.exact_return] for r in runs], wall
+    return [[float(x) for x in r.exact_return] for r in runs], wall, checks
 
 
-def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
+def _generic_curves(plan: EnvPlan, success: TabularMDP
+                    ) -> tuple[list[list[float]], float, float, tuple[Any, ...]]:
     """The tabular learners on the live env (the generic path), for a reward the model lacks.
 
     :func:`abshape.agents.loops.train_generic` on :attr:`EnvModel.make_env` (MiniGrid's own
@@ -117,7 +127,7 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
 
     _, cfg = tabular_configs(plan)
     ours = plan.learner == "ours"
-    potentials = seed_potentials(plan)
+    potentials, checks = abstract_values(plan)
     curves: list[list[float]] = []
     train_s = 0.0
     t0 = time.perf_counter()
@@ -127,22 +137,27 @@ def _generic_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float
         curves.append([float(x) for x in run.exact_return])
         train_s += float(run.wall_s)
     # the evaluations are inside the runs' wall time; report them together as training
-    return curves, train_s, time.perf_counter() - t0 - train_s
+    return curves, train_s, time.perf_counter() - t0 - train_s, checks
 
 
-def tabular_curves(plan: EnvPlan, success: TabularMDP) -> tuple[list[list[float]], float, float]:
-    """(success curves, training seconds, seconds after training): each exact inside its run."""
+def tabular_curves(plan: EnvPlan, success: TabularMDP
+                   ) -> tuple[list[list[float]], float, float, tuple[Any, ...]]:
+    """(success curves, training seconds, seconds after training, the abstract level's checks).
+
+    Each curve is exact, inside its run.
+    """
     if plan.model.goal_reward_range is not None:
         return _generic_curves(plan, success)
-    curves, wall = _compiled_curves(plan, success)
-    return curves, wall, 0.0
+    curves, wall, checks = _compiled_curves(plan, success)
+    return curves, wall, 0.0, checks
 
 
-def sb3_run(plan: EnvPlan) -> Sb3Run:
-    """The SB3 learners' view of ``plan``: its settings and each seed's Φ."""
+def sb3_run(plan: EnvPlan, potentials: list[FloatArray | None] | None = None) -> Sb3Run:
+    """The SB3 learners' view of ``plan``: its settings and each seed's Φ (None: built here)."""
     return Sb3Run(plan.model, plan.learner, plan.steps, plan.seeds, plan.gamma, plan.end_mode,
                   plan.truncation_end_mode, plan.sb3_obs, plan.sb3_envs, plan.bonus,
-                  seed_potentials(plan), eval_points(plan.steps, plan.eval_every))
+                  seed_potentials(plan) if potentials is None else potentials,
+                  eval_points(plan.steps, plan.eval_every))
 
 
 def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
@@ -170,9 +185,10 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
     model = plan.model
     success = success_mdp(model)
     if plan.learner.startswith("sb3-"):
-        curves, wall, eval_s = sb3_curves(sb3_run(plan), success)
+        potentials, checks = abstract_values(plan)
+        curves, wall, eval_s = sb3_curves(sb3_run(plan, potentials), success)
     else:
-        curves, wall, eval_s = tabular_curves(plan, success)
+        curves, wall, eval_s, checks = tabular_curves(plan, success)
     points = eval_points(plan.steps, plan.eval_every)
     finals = tuple(float(c[-1]) for c in curves)
     shaped = plan.shaped
@@ -196,4 +212,4 @@ def train_on_env(plan_or_id: EnvPlan | str, **kwargs: Any) -> EnvResult:
         failure_end_mode=plan.failure_end_mode, potential_scale=plan.potential_scale,
         failure_states=len(plan.failure_states), goal_reward_range=model.goal_reward_range,
         abstract_model=plan.abstraction.model, epsilon_decay_steps=plan.epsilon_decay_steps,
-        bonus=plan.bonus)
+        bonus=plan.bonus, abstract_solver=plan.abstract_solver, level_checks=tuple(checks))

@@ -11,7 +11,9 @@ from abshape.hierarchy.core import (
     Level,
     derive_seed,
     level_potentials,
+    train_abstract_level,
     train_hierarchy,
 )
 
-__all__ = ["HierarchyResult", "Level", "derive_seed", "level_potentials", "train_hierarchy"]
+__all__ = ["HierarchyResult", "Level", "derive_seed", "level_potentials",
+           "train_abstract_level", "train_hierarchy"]

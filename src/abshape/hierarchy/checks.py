@@ -37,8 +37,9 @@ What is done with a level that did not learn is the *abstract solver*
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -265,3 +266,19 @@ def check_summary(checks: tuple[LevelCheck, ...]) -> str:
     return (f"level {name!r}: learnt V(start) {v:.3g} vs exact {checks[0].exact_v_start:.3g}, "
             f"greedy success {s:.3g} vs {checks[0].exact_success:.3g}, coverage {cov:.3g}; "
             f"{learnt}/{len(checks)} seeds learnt; {what}")
+
+
+def level_checks_json(checks: Sequence[LevelCheck]) -> dict[str, Any]:
+    """An abstract level's checks, one per seed (at least one), as JSON.
+
+    Keys: ``name``, ``exact_v_start``, ``exact_success``, ``learnt_v_start``,
+    ``greedy_success``, ``coverage``, ``learnt``, ``action``, ``steps`` (the last six one per
+    seed): ``abshape train``'s ``abstract_levels`` entries and ``abshape env``'s
+    ``abstract_level``.
+    """
+    return {"name": checks[0].level, "exact_v_start": checks[0].exact_v_start,
+            "exact_success": checks[0].exact_success,
+            "learnt_v_start": [c.learnt_v_start for c in checks],
+            "greedy_success": [c.greedy_success for c in checks],
+            "coverage": [c.coverage for c in checks], "learnt": [c.learnt for c in checks],
+            "action": [c.action for c in checks], "steps": [c.steps for c in checks]}

@@ -346,6 +346,40 @@ def _check_level(level: Level, seeds: Sequence[int], level_seeds: Sequence[int],
     return tuple(out), tuple(checks_l), tables
 
 
+def train_abstract_level(
+    level: Level, seeds: Sequence[int], abstract_solver: AbstractSolver = "learn",
+    workers: int | None = None, potentials: FloatArray | None = None, k: int = 0,
+) -> tuple[tuple[RunResult, ...], tuple[LevelCheck, ...], list[FloatArray]]:
+    """Train (or solve) an abstract level with a model, and judge it against that model.
+
+    Level ``k`` of :func:`train_hierarchy` (its seeds are ``derive_seed(seed, k)``), alone:
+    what ``abshape env`` uses to build Φ for learners outside the hierarchy (the live env,
+    SB3).
+
+    Args:
+        level: an abstract level with a model (``level.mdp``).
+        seeds: the hierarchy's seeds, one run each.
+        abstract_solver: :func:`train_hierarchy`'s.
+        workers: threads for the seeds.
+        potentials: per seed, the level's own Φ (None: unshaped, the top level).
+        k: the level's index in its hierarchy (0: the most abstract).
+
+    Returns:
+        (the runs, their checks, per seed the table the level passes down: Q passive, or Q*
+        where the level was replaced by its exact values).
+    """
+    if level.mdp is None:
+        raise AbshapeError(f"level {level.name!r} has no model to check it against")
+    level_seeds = [derive_seed(s, k) for s in seeds]
+    if abstract_solver == "exact":
+        exact_q = value_iteration(level.mdp).q_values
+        level_runs = tuple(exact_run(s, level.config, exact_q) for s in level_seeds)
+    else:
+        level_runs = _train_level(level, level.config, level_seeds, potentials, workers)
+    return _check_level(level, seeds, level_seeds, level_runs, potentials, abstract_solver,
+                        workers)
+
+
 def train_hierarchy(
     levels: Sequence[Level],
     seeds: Sequence[int],
@@ -410,17 +444,12 @@ def train_hierarchy(
             checks.append(None)
             tables = [r.q_passive for r in runs[-1]]
             continue
-        checked = k < last and level.mdp is not None
-        if checked and abstract_solver == "exact":
-            exact_q = value_iteration(level.mdp).q_values  # type: ignore[arg-type]
-            level_runs = tuple(exact_run(s, level.config, exact_q) for s in level_seeds)
-        else:
-            level_runs = _train_level(level, level.config, level_seeds, pots, workers)
-        if checked:
-            level_runs, level_checks, tables = _check_level(
-                level, seeds, level_seeds, level_runs, pots, abstract_solver, workers)
+        if k < last and level.mdp is not None:
+            level_runs, level_checks, tables = train_abstract_level(
+                level, seeds, abstract_solver, workers, pots, k)
             checks.append(level_checks)
         else:
+            level_runs = _train_level(level, level.config, level_seeds, pots, workers)
             checks.append(None)
             tables = [r.q_passive for r in level_runs]
         runs.append(level_runs)
