@@ -67,3 +67,13 @@ def random_mdp(seed: int, n_states: int = 6, n_actions: int = 3, gamma: float = 
     terminal[-1] = True
     initial = np.full(n_states, 1.0 / n_states)
     return TabularMDP.from_dense(P, R, terminal, initial, gamma)
+
+
+HOLE_EDGES = [  # (s, a, s', p, r, terminated)
+    (0, 0, 1, 1.0, 0.0, False), (0, 1, 1, 1.0, 0.0, False),
+    (1, 0, 2, 1.0, 0.0, True), (1, 1, 3, 1.0, 1.0, True),
+    (2, 0, 2, 1.0, 0.0, True), (2, 1, 2, 1.0, 0.0, True),
+    (3, 0, 3, 1.0, 0.0, True), (3, 1, 3, 1.0, 0.0, True),
+]
+"""A tiny MDP with a hole: 0 -> 1 (either action), then from 1 the hole (state 2, reward 0,
+terminated: a failure) or the goal (state 3, reward 1, terminated)."""

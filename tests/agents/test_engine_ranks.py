@@ -151,7 +151,7 @@ def test_the_estimate_counts_at_most_the_engine_arrays(exact):
     model's ``ptr`` and start distribution), and equal to them with one-byte ranks."""
     m = grid_mdp("rooms8", 0.05, 0.98)
     e = engine_arrays(m, exact)
-    got = (e.rank.nbytes + e.init_cum.nbytes + e.ptr.nbytes + e.initial.nbytes
+    got = (e.rank.nbytes + e.init_cum.nbytes + e.ptr.nbytes + e.exact.initial.nbytes
            + (sum(a.nbytes for a in e.exact[1:7]) if exact else 0))
     est = estimate_training_bytes(m.n_states, m.n_actions, m.nnz, 1000, 100, 1000,
                                   exact_eval=exact)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tabular_models import HOLE_EDGES
 
 from abshape.agents import TabularConfig, train_tabular
 from abshape.agents.ends import check_failure_entries, failure_entries, truncated_at, truncated_py
@@ -21,12 +22,7 @@ from abshape.shaping import TabularMapping, zero_at_failures
 
 GAMMA = 0.9
 PHI = np.array([0.2, 0.5, 3.0, 0.4])
-EDGES = [  # (s, a, s', p, r, terminated)
-    (0, 0, 1, 1.0, 0.0, False), (0, 1, 1, 1.0, 0.0, False),
-    (1, 0, 2, 1.0, 0.0, True), (1, 1, 3, 1.0, 1.0, True),
-    (2, 0, 2, 1.0, 0.0, True), (2, 1, 2, 1.0, 0.0, True),
-    (3, 0, 3, 1.0, 0.0, True), (3, 1, 3, 1.0, 0.0, True),
-]
+EDGES = HOLE_EDGES
 
 
 def _mdp() -> TabularMDP:
@@ -149,9 +145,8 @@ def test_the_flags_kernel_is_taken_only_where_a_failure_has_its_own_mode() -> No
     """``failures_told_apart`` picks the kernel; the flags kernel on all-false flags runs the
     plain kernel's run bit for bit (the flags compiled out change no number)."""
     from abshape.agents.engine import (
+        _Q_KERNELS,
         RunSettings,
-        _run_q_two_tables,
-        _run_q_two_tables_failures,
         engine_arrays,
         failures_told_apart,
         q_params,
@@ -167,9 +162,10 @@ def test_the_flags_kernel_is_taken_only_where_a_failure_has_its_own_mode() -> No
     assert failures_told_apart(flagged, zeroed)
     none_fail = plain._replace(fail=np.zeros_like(flagged.fail))
     run = RunSettings.of(_config("zeroed"))
-    a = _run_q_two_tables(plain, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed, run)
-    b = _run_q_two_tables_failures(none_fail, PHI, 0.0, seed_state(3, 0), seed_state(3, 1),
-                                   zeroed, run)
+    a = _Q_KERNELS[True, False](plain, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed,
+                                run)
+    b = _Q_KERNELS[True, True](none_fail, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed,
+                               run)
     assert a[4] == b[4] > 0  # the episode logs are valid up to n_episodes
     for x, y in zip((*a[:3], a[3][:a[4]]), (*b[:3], b[3][:b[4]]), strict=True):
         assert np.array_equal(x, y, equal_nan=True)

@@ -10,6 +10,10 @@ termination not known to be a failure), a *failure* (a termination in a hole or 
   :func:`check_failure_entries` (a mask given per entry): the per-entry flag the compiled model
   carries beside its terminal flag (:attr:`abshape.agents.engine.EngineArrays.fail`), so the
   kernel gives a failure's end the config's ``failure_end_mode``;
+- the mode of a failure's end, :func:`failure_mode` (a numba function the compiled kernel
+  inlines; :data:`failure_mode_py` for Python), and the generic path's step constants per
+  state, :func:`failure_records`: the failure's where a termination enters a failure state,
+  so a live env's failures end as the kernel ends the flagged entries;
 - the :class:`abshape.shaping.EndModes` of a config, :func:`config_end_modes`.
 """
 
@@ -35,6 +39,9 @@ __all__ = [
     "check_failure_states",
     "config_end_modes",
     "failure_entries",
+    "failure_mode",
+    "failure_mode_py",
+    "failure_records",
     "truncated_at",
     "truncated_py",
 ]
@@ -65,6 +72,58 @@ def truncated_at(terminated, truncated, t_ep, time_limit):  # type: ignore[no-un
 
 truncated_py = truncated_at.py_func
 """:func:`truncated_at`'s own Python source, for the Python loops (no dispatch into numba)."""
+
+
+@njit(cache=True, nogil=True, inline="always")
+def failure_mode(end_mode, failure_end_mode):  # type: ignore[no-untyped-def]
+    """The end mode of a failure: ``failure_end_mode``, or ``end_mode`` where it is -1.
+
+    The one reading of :attr:`~abshape.agents.kernels.QStepParams.failure_end_mode`: the
+    compiled kernel's at the entries it flags, :func:`failure_records`' on the generic path.
+
+    Example:
+        >>> failure_mode(0, 1), failure_mode(0, -1)
+        (1, 0)
+    """
+    return failure_end_mode if failure_end_mode >= 0 else end_mode
+
+
+failure_mode_py = failure_mode.py_func
+""":func:`failure_mode`'s own Python source (no dispatch into numba)."""
+
+
+def failure_records(record: np.ndarray, n_states: int, failure_states: Any) -> list[np.ndarray]:
+    """Per state, the step constants of a step into it: ``record``, or a failure's.
+
+    ``record``: a one-element :data:`~abshape.agents.kernels.Q_STEP_DTYPE` array
+    (:func:`~abshape.agents.kernels.q_step_record`). Where ``failure_states`` (a mask or
+    indices: :func:`abshape.shaping.failure_indices`) is given and a failure's mode
+    (:func:`failure_mode`) differs from the goal's, each failure state gets a copy whose
+    ``end_mode`` is the failure's: a step that terminates there ends as a failure, as the
+    compiled kernel ends a flagged entry (:func:`failure_entries`), and every other step,
+    truncations included (their own ``truncation_end_mode``), is unchanged. Elsewhere (and
+    for every state without failures told apart) the very ``record``.
+
+    Example:
+        >>> from abshape.agents.kernels import q_step_params, q_step_record
+        >>> r = q_step_record(q_step_params(0.9, 1, False, True, (1., 1., 1), (1., 1., 1),
+        ...                                 failure_end_mode=0))
+        >>> rs = failure_records(r, 3, [2])
+        >>> rs[0] is r, int(rs[2][0]["end_mode"]), int(rs[2][0]["truncation_end_mode"])
+        (True, 0, 1)
+    """
+    goal = int(record[0]["end_mode"])
+    mode = int(failure_mode_py(goal, int(record[0]["failure_end_mode"])))
+    out = [record] * int(n_states)
+    if failure_states is None or mode == goal:
+        return out
+    failed = record.copy()
+    failed[0]["end_mode"] = mode
+    trunc = int(record[0]["truncation_end_mode"])
+    failed[0]["truncation_end_mode"] = goal if trunc < 0 else trunc
+    for s in failure_indices(failure_states, int(n_states)):
+        out[s] = failed
+    return out
 
 
 def failure_entries(mdp: TabularMDP, failure_states: Any) -> BoolArray:

@@ -39,40 +39,32 @@ import dataclasses
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
+from abshape.agents import engine_model, evaluation
 from abshape.agents.config import TabularConfig
-from abshape.agents.ends import NO_FAILURES, check_failure_entries, config_end_modes, truncated_at
+from abshape.agents.ends import (
+    NO_FAILURES,
+    check_failure_entries,
+    config_end_modes,
+    failure_mode,
+    failure_mode_py,
+    truncated_at,
+)
+from abshape.agents.engine_model import *  # noqa: F403  (re-exported: the engine is their home)
 from abshape.agents.engine_model import (
     EngineArrays,
     Model,
     as_engine_arrays,
     cached_engine_arrays,
-    cached_model_arrays,
-    engine_arrays,
-    index_dtype,
-    model_arrays,
     own_model_arrays,
-    rank_dtype,
     sampling_arrays,
 )
-from abshape.agents.evaluation import (
-    EPISODE_COLUMNS,
-    EVAL_COLUMNS,
-    EXACT_EVAL_BUDGET,
-    EvalScratch,
-    eval_scratch,
-    evaluate_greedy,
-    exact_eval_cost,
-    exact_greedy_value,
-    log_episode,
-    log_evaluation,
-    n_evaluations,
-    new_logs,
-)
+from abshape.agents.evaluation import *  # noqa: F403  (re-exported, as engine_model's)
+from abshape.agents.evaluation import log_episode, log_evaluation, n_evaluations, new_logs
 from abshape.agents.kernels import (
     QStepParams,
     delayed_q_update,
@@ -93,12 +85,11 @@ from abshape.core import AbshapeError, available_cores, check_finite, check_seed
 from abshape.history import moved_names
 from abshape.mdp.tabular import TabularMDP
 
-__all__ = ["EPISODE_COLUMNS", "EVAL_COLUMNS", "EXACT_EVAL_BUDGET", "DelayedParams",
-           "EngineArrays", "EvalScratch", "Model", "RunSettings",
-           "cached_engine_arrays", "cached_model_arrays", "check_potential", "engine_arrays",
-           "eval_scratch", "evaluate_greedy", "exact_eval_cost", "exact_greedy_value",
-           "index_dtype", "model_arrays", "own_model_arrays", "q_params", "rank_dtype",
-           "run_delayed_q", "run_delayed_q_kernel", "run_q", "run_q_kernel", "train_tabular"]
+__all__ = ["DelayedParams", "RunSettings", "check_potential", "q_params", "run_delayed_q",
+           "run_delayed_q_kernel", "run_q", "run_q_kernel", "train_tabular",
+           *engine_model.__all__, *evaluation.__all__]
+"""The engine's own names, then every name of :mod:`~abshape.agents.engine_model` and
+:mod:`~abshape.agents.evaluation` (each module's ``__all__``, the one list of its names)."""
 
 __getattr__ = moved_names(__name__)  # ModelArrays, the former name of Model
 
@@ -181,9 +172,9 @@ def run_q_kernel(model: EngineArrays | Model, potential: np.ndarray, two_tables:
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
     Runs the compiled kernel for the value of ``two_tables`` and of
-    :func:`failures_told_apart` (:data:`_Q_KERNELS`: :func:`_run_q_two_tables`,
-    :func:`_run_q_one_table` and their ``_failures`` twins): one body (:func:`_q_kernel`) with
-    both compile-time constants, each compiled (or loaded from the cache) on first use, so the
+    :func:`failures_told_apart` (:data:`_Q_KERNELS`, made by :func:`_q_kernel_for`): one body
+    (:func:`_q_kernel`) with both compile-time constants, each compiled (or loaded from the
+    cache) on first use, so the
     step has no branch on the learner (see :func:`~abshape.agents.kernels.q_step` for why that
     matters), and a run whose failures take the goal's mode steps without the flags.
 
@@ -219,38 +210,32 @@ def failures_told_apart(model: EngineArrays, params: QStepParams) -> bool:
     True where the model flags failures and ``params.failure_end_mode`` differs from
     ``params.end_mode`` (-1: the goal's); otherwise the run steps without the flags.
     """
-    fail_mode = params.failure_end_mode if params.failure_end_mode >= 0 else params.end_mode
+    fail_mode = failure_mode_py(params.end_mode, params.failure_end_mode)
     return bool(model.fail.shape[0] > 0 and fail_mode != params.end_mode)
 
 
-@njit(cache=True, nogil=True)
-def _run_q_two_tables(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-    """:func:`run_q_kernel` of active-passive Q-learning (``two_tables`` True, a constant)."""
-    return _q_kernel(model, potential, True, False, q_init, rng, eval_rng, params, run)
+def _q_kernel_for(two_tables: bool, told_apart: bool) -> Any:
+    """The compiled :func:`run_q_kernel` for one ``(two_tables, told_apart)``: both constants.
+
+    One definition, :func:`_q_kernel`, compiled once per pair of values: numba freezes a
+    closure's variables as constants, so each kernel folds the branches on them away, exactly
+    as a call with literal ``True``/``False`` arguments did (``bench_instructions.py``: the
+    same instructions per step), and each is cached on disk on its own (numba keys a closure's
+    cache entry on its variables' values).
+    """
+    @njit(cache=True, nogil=True)
+    def kernel(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+        return _q_kernel(model, potential, two_tables, told_apart, q_init, rng, eval_rng,
+                         params, run)
+
+    return kernel
 
 
-@njit(cache=True, nogil=True)
-def _run_q_one_table(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-    """:func:`run_q_kernel` of Q-learning (``two_tables`` False, a constant)."""
-    return _q_kernel(model, potential, False, False, q_init, rng, eval_rng, params, run)
-
-
-@njit(cache=True, nogil=True)
-def _run_q_two_tables_failures(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-    """:func:`_run_q_two_tables` whose failures end in their own mode (a constant)."""
-    return _q_kernel(model, potential, True, True, q_init, rng, eval_rng, params, run)
-
-
-@njit(cache=True, nogil=True)
-def _run_q_one_table_failures(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-    """:func:`_run_q_one_table` whose failures end in their own mode (a constant)."""
-    return _q_kernel(model, potential, False, True, q_init, rng, eval_rng, params, run)
-
-
-_Q_KERNELS = {(True, False): _run_q_two_tables, (False, False): _run_q_one_table,
-              (True, True): _run_q_two_tables_failures, (False, True): _run_q_one_table_failures}
-"""The compiled kernel of each ``(two_tables, failures told apart)``: both compile-time
-constants, so the common step (no failure mode of its own) compiles without the flags."""
+_Q_KERNELS = {(two, told): _q_kernel_for(two, told) for two in (True, False)
+              for told in (False, True)}
+"""The compiled kernel of each ``(two_tables, failures told apart)`` (:func:`_q_kernel_for`):
+both compile-time constants, so the common step (no failure mode of its own) compiles without
+the flags. Each compiles (or loads from the cache) on first use."""
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -281,7 +266,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
     end_mode = p.end_mode
     trunc_mode = p.truncation_end_mode if p.truncation_end_mode >= 0 else p.end_mode
     fail = model.fail
-    fail_mode = p.failure_end_mode if p.failure_end_mode >= 0 else p.end_mode
+    fail_mode = failure_mode(p.end_mode, p.failure_end_mode)
     boot_b = p.boot_behaviour
     boot_p = p.boot_passive
     alpha_start = p.alpha_start

@@ -71,8 +71,8 @@ class EngineArrays(NamedTuple):
         prob: the model's ``prob``.
         rew: the model's ``reward``.
         term: the model's ``terminated``.
-        init_cum: the running sums of the start distribution (last exactly 1).
-        initial: the start distribution.
+        init_cum: the running sums of the start distribution (last exactly 1), which the
+            kernels sample starts from (the exact evaluation reads ``exact.initial``).
         exact: the sorted copies the exact evaluation reads (:func:`model_arrays`), or a
             :class:`Model` of empty entry arrays for a run without exact evaluation; for a
             separate evaluation model (:func:`train_tabular`'s ``eval_mdp``, e.g. the
@@ -95,7 +95,6 @@ class EngineArrays(NamedTuple):
     rew: np.ndarray
     term: np.ndarray
     init_cum: np.ndarray
-    initial: np.ndarray
     exact: Model
     exact_gamma: float = math.nan
     exact_starts: np.ndarray = np.empty((0, 0))
@@ -234,15 +233,13 @@ def engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
         (True, 'uint8', True, 0)
     """
     ptr, nxt, prob, rew, term = mdp.kernel_arrays()
-    initial = np.ascontiguousarray(mdp.initial)
     if exact:
         full = model_arrays(mdp)
         init_cum = full.init_cum
     else:
         init_cum = start_sums(mdp.initial)
-        full = _no_exact(ptr, mdp.n_states, init_cum, initial)
-    return EngineArrays(ptr, _entry_ranks(ptr, prob), nxt, prob, rew, term, init_cum, initial,
-                        full)
+        full = _no_exact(ptr, mdp.n_states, init_cum, np.ascontiguousarray(mdp.initial))
+    return EngineArrays(ptr, _entry_ranks(ptr, prob), nxt, prob, rew, term, init_cum, full)
 
 
 def own_model_arrays(mdp: TabularMDP) -> Model:
@@ -290,7 +287,7 @@ def as_engine_arrays(model: EngineArrays | Model) -> EngineArrays:
     nxt = np.asarray(model.nxt, np.int64)
     return EngineArrays(frozen(model.ptr), _entry_ranks(model.ptr, model.prob), frozen(nxt),
                         frozen(model.prob), frozen(model.rew), frozen(model.term),
-                        model.init_cum, frozen(model.initial), model)
+                        model.init_cum, model)
 
 
 def _entry_buffers(nxt: np.ndarray, prob: np.ndarray, rew: np.ndarray, term: np.ndarray,
@@ -481,9 +478,8 @@ def cached_engine_arrays(mdp: TabularMDP, exact: bool = True) -> EngineArrays:
             cached.init_cum = start_sums(mdp.initial)
         rank, init_cum = cached.rank, cached.init_cum
     ptr, nxt, prob, rew, term = mdp.kernel_arrays()
-    initial = np.ascontiguousarray(mdp.initial)
     full = (cached_model_arrays(mdp) if exact
-            else _no_exact(ptr, mdp.n_states, init_cum, initial))
-    return EngineArrays(ptr, rank, nxt, prob, rew, term, init_cum, initial, full)
+            else _no_exact(ptr, mdp.n_states, init_cum, np.ascontiguousarray(mdp.initial)))
+    return EngineArrays(ptr, rank, nxt, prob, rew, term, init_cum, full)
 
 

@@ -45,7 +45,7 @@ def fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, total
         return
     env_step = env.step
     reset = env.reset
-    qa, qp, two, params, record, rng, potential, fast, slow, explore, schedule = parts
+    qa, qp, two, params, _, records, rng, potential, fast, slow, explore, schedule = parts
     e0, de, e1, n_eps = (params.epsilon_start, params.epsilon_slope, params.epsilon_end,
                          params.epsilon_steps)
     rows_append = log.rows.append
@@ -75,7 +75,7 @@ def fused_q_loop(env: gym.Env[Any, Any], learner: QLearner, parts: FusedQ, total
         kernel = (fast if obs.__class__ is int and next_obs.__class__ is int
                   and a.__class__ is int else slow)
         bonus, a = kernel(qa, qp, two, obs, a, r, next_obs, potential[obs], potential[next_obs],
-                          terminated, truncated, step, record, rng)
+                          terminated, truncated, step, records[next_obs], rng)
         # EpisodeLog.step and .end written out (the calls cost 2.5% of a step): the same
         # sums, the same rows
         g_raw += disc * r
@@ -117,7 +117,7 @@ def fused_q_raw_loop(env: IndexedEnv,
     # checks of the wrapped loop cut it (both count the steps since the last reset)
     limit = time_limit if tl_limit is None else min(time_limit, tl_limit)
     reset = env.reset
-    qa, qp, two, params, record, rng, potential, fast, slow, explore, schedule = parts
+    qa, qp, two, params, _, records, rng, potential, fast, slow, explore, schedule = parts
     e0, de, e1, n_eps = (params.epsilon_start, params.epsilon_slope, params.epsilon_end,
                          params.epsilon_steps)
     rows_append = log.rows.append
@@ -152,10 +152,10 @@ def fused_q_raw_loop(env: IndexedEnv,
         r = float(r)
         if one is not None:
             bonus, a = one(qa, obs, a, r, s2, potential[obs], potential[s2], terminated, truncated,
-                           step, record, rng)
+                           step, records[s2], rng)
         else:
             bonus, a = kernel(qa, qp, two, obs, a, r, s2, potential[obs], potential[s2], terminated,
-                              truncated, step, record, rng)
+                              truncated, step, records[s2], rng)
         g_raw += disc * r
         g_shaped += disc * (r + bonus)
         disc *= gamma

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from abshape.agents.config import TabularConfig
+from abshape.agents.ends import failure_records
 from abshape.agents.engine import DelayedParams, check_potential, q_params
 from abshape.agents.kernels import (
     DELAYED_FAIL,
@@ -147,8 +148,10 @@ class FusedQ(NamedTuple):
         q_passive: the evaluated table (``q_active`` itself for plain Q-learning).
         two_tables: active-passive.
         params: the step's constants.
-        record: ``params`` as :func:`~abshape.agents.kernels.q_step_record` (what ``step``
-            takes).
+        record: ``params`` as :func:`~abshape.agents.kernels.q_step_record`.
+        records: per state index, what ``step`` takes for a step into it:
+            :func:`~abshape.agents.ends.failure_records` (``record``, or a failure's where
+            failures are told apart).
         rng: the exploration stream.
         potential: Φ per state index, a list.
         step: the compiled entry of :func:`~abshape.agents.kernels.q_learner_step` for these
@@ -163,6 +166,7 @@ class FusedQ(NamedTuple):
     two_tables: bool
     params: QStepParams
     record: np.ndarray
+    records: list[np.ndarray]
     rng: np.ndarray
     potential: list[float]
     step: Callable[..., tuple[float, int]]
@@ -186,6 +190,10 @@ class QLearner:
         seed: seeds the exploration stream (0) and the evaluation stream (1).
         potential: Φ: an array over state indices, a callable of the raw observation, or None.
         obs_index: observation to state index (default ``int``).
+        failure_states: the state indices only failures enter (a mask or indices; None: no
+            failures told apart): a termination into one ends in ``config.failure_end_mode``
+            (:func:`~abshape.agents.ends.failure_records`), as the compiled engine ends the
+            entries its ``failures`` flags.
 
     Example:
         >>> cfg = TabularConfig("active_passive", total_steps=10, time_limit=5)
@@ -197,7 +205,7 @@ class QLearner:
 
     def __init__(self, config: TabularConfig, n_states: int, n_actions: int, gamma: float,
                  seed: int, potential: np.ndarray | PotentialFn | None = None,
-                 obs_index: ObsIndex | None = None) -> None:
+                 obs_index: ObsIndex | None = None, failure_states: Any = None) -> None:
         spec = learner_spec(config.algorithm)
         if spec.generic != f"{__name__}:QLearner":
             raise AbshapeError(f"QLearner runs q_learning or active_passive, not "
@@ -216,6 +224,7 @@ class QLearner:
         self._index = obs_index if obs_index is None else obs_index_fn(obs_index, n_states)
         self._params = p = q_params(config, self.gamma)
         self._record = q_step_record(p)
+        self._records = failure_records(self._record, n_states, failure_states)
         self._eps = (p.epsilon_start, p.epsilon_slope, p.epsilon_end, p.epsilon_steps)
         # entry points for these very arrays and Python scalars (see _entry_point)
         self._fast_tables = (self.q_active, self.q_passive, self.rng, self.eval_rng)
@@ -258,7 +267,7 @@ class QLearner:
         s, a, s2 = _as_index(s), _as_index(a), _as_index(s2)
         if (s.__class__ is int and a.__class__ is int and s2.__class__ is int and self._ours()
                 and qa is self.q_active and qp is self.q_passive and rng is self.rng
-                and record is self._record):
+                and record is self._records[s2]):
             step_fn = self._fast_step
         else:
             step_fn = q_learner_step
@@ -285,7 +294,7 @@ class QLearner:
         if self._index is not None or self._potential_list is None:
             return None
         return FusedQ(self.q_active, self.q_passive, self.two_tables, self._params,
-                      self._record, self.rng,
+                      self._record, self._records, self.rng,
                       self._potential_list, self._fast_step if self._ours() else self._slow_step,
                       self._slow_step, epsilon_greedy, _schedule)
 
@@ -294,7 +303,7 @@ class QLearner:
 
         A fused loop may call it instead of :class:`FusedQ`'s ``step`` as
         ``step(q_active, s, a, r, s2, potential_s, potential_s2, terminated, truncated, steps,
-        record, rng)``, with ``int`` indices: the same update. None for active-passive (two
+        records[s2], rng)``, with ``int`` indices: the same update. None for active-passive (two
         tables) or where the tables are no longer this learner's own.
         """
         if self.two_tables or not self._ours() or self.q_active is not self.q_passive:
@@ -376,8 +385,8 @@ class QLearner:
                   and s2.__class__ is int and a.__class__ is int
                   else q_learner_step)
         self.last_bonus, next_a = kernel(qa, qp, self.two_tables, s, a, r, s2, potential_s,
-                                         potential_s2, terminated, truncated, step, self._record,
-                                         rng)
+                                         potential_s2, terminated, truncated, step,
+                                         self._records[s2], rng)
         self.steps = step + 1
         if next_a >= 0:
             self._pending_s = s2
@@ -484,8 +493,12 @@ class DelayedQLearner:
 
 def make_learner(config: TabularConfig, n_states: int, n_actions: int, gamma: float, seed: int,
                  potential: np.ndarray | PotentialFn | None = None,
-                 obs_index: ObsIndex | None = None) -> QLearner | DelayedQLearner:
+                 obs_index: ObsIndex | None = None,
+                 failure_states: Any = None) -> QLearner | DelayedQLearner:
     """The learner of ``config.algorithm`` (its registered generic class).
+
+    ``failure_states`` reaches the learners that take a potential (their failures' end mode:
+    :class:`QLearner`); one without a potential has no end modes, so it ignores them.
 
     Example:
         >>> type(make_learner(TabularConfig("delayed_q", 10, 5), 3, 2, 0.9, 0)).__name__
@@ -498,6 +511,8 @@ def make_learner(config: TabularConfig, n_states: int, n_actions: int, gamma: fl
             raise AbshapeError(f"{spec.name} does not use a potential; pass potential=None")
         learner = cls(config, n_states, n_actions, gamma, seed, obs_index)
     else:
-        learner = cls(config, n_states, n_actions, gamma, seed, potential, obs_index)
+        # only where given: a registered class of an older signature keeps working
+        extra = {} if failure_states is None else {"failure_states": failure_states}
+        learner = cls(config, n_states, n_actions, gamma, seed, potential, obs_index, **extra)
     assert isinstance(learner, QLearner | DelayedQLearner)
     return learner

@@ -47,7 +47,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, overload
+from typing import Any, TypedDict, Unpack, overload
 
 import gymnasium as gym
 import numpy as np
@@ -70,8 +70,10 @@ from abshape.agents.results import RunResult
 from abshape.core import AbshapeError, Transition, available_cores, check_seed, derive_seed
 from abshape.mdp.tabular import TabularMDP
 from abshape.shaping.bonus import potential_value
+from abshape.shaping.failures import failure_indices
 
-__all__ = ["EnvFactory", "GenericEnv", "run_loop", "train_generic", "train_generic_seeds"]
+__all__ = ["EnvFactory", "GenericEnv", "RunOptions", "SeedsOptions", "run_loop", "train_generic",
+           "train_generic_seeds"]
 
 EnvIndex = Callable[[Any, Any], int]
 """``obs_index(obs, env) -> state index``: an index that reads the env (its unwrapped state)."""
@@ -279,6 +281,35 @@ class GenericEnv:
             raise AbshapeError(f"n_states is {self.n_states!r}; it must be an integer >= 1")
 
 
+class RunOptions(TypedDict, total=False):
+    """The keyword-only options of :func:`train_generic` (and of :func:`train_generic_seeds`).
+
+    The one list of them (see :func:`train_generic` for each): ``potential_factory``,
+    ``obs_index_sees_env``, ``eval_env``, ``eval_time_limit``, ``skip_render``,
+    ``failure_states``.
+    """
+
+    potential_factory: PotentialFactory | None
+    obs_index_sees_env: bool | None
+    eval_env: EnvArg | None
+    eval_time_limit: int | None
+    skip_render: bool | None
+    failure_states: Any
+
+
+class SeedsOptions(RunOptions, total=False):
+    """The keyword arguments of :func:`train_generic_seeds`.
+
+    :class:`RunOptions`, and the index, model, γ and state count that :func:`train_generic`
+    also takes by position.
+    """
+
+    obs_index: ObsIndex | EnvIndex | None
+    mdp: TabularMDP | None
+    gamma: float | None
+    n_states: int | None
+
+
 @dataclass(frozen=True)
 class _Options:
     """The arguments of one run beyond env, config, seed and potential (picklable)."""
@@ -292,6 +323,22 @@ class _Options:
     eval_env: EnvArg | None
     eval_time_limit: int | None
     skip_render: bool | None
+    failure_states: Any = None
+
+    @classmethod
+    def of(cls, obs_index: ObsIndex | EnvIndex | None, mdp: TabularMDP | None,
+           gamma: float | None, n_states: int | None, options: Mapping[str, Any]) -> _Options:
+        """The options of a call: its index, model, γ and state count, then ``options``.
+
+        Raises:
+            AbshapeError: for a name that is not one of :class:`RunOptions`.
+        """
+        unknown = set(options) - set(RunOptions.__annotations__)
+        if unknown:
+            raise AbshapeError(f"unknown argument(s) of train_generic: "
+                               f"{', '.join(sorted(unknown))}")
+        return cls(obs_index, mdp, gamma, n_states, *(options.get(name) for name in
+                                                      RunOptions.__annotations__))
 
 
 def _sees_env(obs_index: Any, flag: bool | None) -> bool:
@@ -346,36 +393,30 @@ def _make(env: EnvArg) -> gym.Env[Any, Any]:
                        f"{type(env).__name__}")
 
 
+PotentialArg = np.ndarray | Sequence[float] | PotentialFn | None
+"""Φ as :func:`train_generic` takes it: over the state indices, a callable, or None."""
+
+
 @overload
-def train_generic(env: EnvArg, config: TabularConfig, seed: int,
-                  potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
+def train_generic(env: EnvArg, config: TabularConfig, seed: int, potential: PotentialArg = None,
                   obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
                   gamma: float | None = None, n_states: int | None = None, *,
-                  potential_factory: PotentialFactory | None = None,
-                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
-                  eval_time_limit: int | None = None, skip_render: bool | None = None,
-                  workers: int | None = None) -> RunResult: ...
+                  workers: int | None = None, **options: Unpack[RunOptions]) -> RunResult: ...
 
 
 @overload
 def train_generic(env: EnvArg, config: TabularConfig, seed: Sequence[int],
-                  potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
-                  obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
-                  gamma: float | None = None, n_states: int | None = None, *,
-                  potential_factory: PotentialFactory | None = None,
-                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
-                  eval_time_limit: int | None = None, skip_render: bool | None = None,
-                  workers: int | None = None) -> tuple[RunResult, ...]: ...
+                  potential: PotentialArg = None, obs_index: ObsIndex | EnvIndex | None = None,
+                  mdp: TabularMDP | None = None, gamma: float | None = None,
+                  n_states: int | None = None, *, workers: int | None = None,
+                  **options: Unpack[RunOptions]) -> tuple[RunResult, ...]: ...
 
 
 def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
-                  potential: np.ndarray | Sequence[float] | PotentialFn | None = None,
-                  obs_index: ObsIndex | EnvIndex | None = None, mdp: TabularMDP | None = None,
-                  gamma: float | None = None, n_states: int | None = None, *,
-                  potential_factory: PotentialFactory | None = None,
-                  obs_index_sees_env: bool | None = None, eval_env: EnvArg | None = None,
-                  eval_time_limit: int | None = None, skip_render: bool | None = None,
-                  workers: int | None = None) -> RunResult | tuple[RunResult, ...]:
+                  potential: PotentialArg = None, obs_index: ObsIndex | EnvIndex | None = None,
+                  mdp: TabularMDP | None = None, gamma: float | None = None,
+                  n_states: int | None = None, *, workers: int | None = None,
+                  **options: Unpack[RunOptions]) -> RunResult | tuple[RunResult, ...]:
     """Train a learner on a Gymnasium env; the same result type as the compiled engine.
 
     Evaluation every ``config.eval_every`` steps (and at steps 0 and the end) runs
@@ -419,6 +460,12 @@ def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
         eval_time_limit: the rollouts' time limit (default: ``config.time_limit``).
         skip_render: the env's rendering skipped where the index reads the env (the module
             docstring says where and how): None where safe, True required, False never.
+        failure_states: the state indices only failures enter (a boolean mask over them, as
+            :func:`abshape.mdp.failure_states` returns, or indices; None: none): a termination
+            into one ends in ``config.failure_end_mode``, every other one in
+            ``config.end_mode`` (:func:`abshape.agents.ends.failure_records`), as
+            :func:`~abshape.agents.engine.train_tabular` ends the entries its ``failures``
+            flags.
         workers: processes for a sequence of seeds (default: all cores, at most one per seed).
 
     Returns:
@@ -441,8 +488,7 @@ def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
         >>> np.array_equal(runs[0].q_passive, run.q_passive)
         True
     """
-    opts = _Options(obs_index, mdp, gamma, n_states, potential_factory, obs_index_sees_env,
-                    eval_env, eval_time_limit, skip_render)
+    opts = _Options.of(obs_index, mdp, gamma, n_states, options)
     if isinstance(seed, Sequence) and not isinstance(seed, str):
         return train_generic_seeds(env, config, seed, [potential] * len(seed), workers, opts)
     if workers is not None:
@@ -457,9 +503,9 @@ def _check_workers(workers: Any) -> int:
 
 
 def train_generic_seeds(env: EnvArg, config: TabularConfig, seeds: Sequence[int],
-                        potentials: Sequence[np.ndarray | Sequence[float] | PotentialFn | None],
-                        workers: int | None = None, options: _Options | None = None,
-                        **kwargs: Any) -> tuple[RunResult, ...]:
+                        potentials: Sequence[PotentialArg], workers: int | None = None,
+                        options: _Options | None = None, **kwargs: Unpack[SeedsOptions]
+                        ) -> tuple[RunResult, ...]:
     """One :func:`train_generic` run per seed, with its own potential, in worker processes.
 
     What ``train_generic(env, config, seeds, ...)`` does (there, one potential for all seeds);
@@ -473,9 +519,8 @@ def train_generic_seeds(env: EnvArg, config: TabularConfig, seeds: Sequence[int]
         potentials: Φ of each seed's run (same length as ``seeds``).
         workers: processes (default: all cores, at most one per seed); 1 runs in this process.
         options: internal.
-        **kwargs: the keyword arguments of :func:`train_generic` (``obs_index``, ``mdp``,
-            ``gamma``, ``n_states``, ``potential_factory``, ``obs_index_sees_env``,
-            ``eval_env``, ``eval_time_limit``, ``skip_render``).
+        **kwargs: the keyword arguments of :func:`train_generic` (:class:`SeedsOptions`:
+            ``obs_index``, ``mdp``, ``gamma``, ``n_states`` and the :class:`RunOptions`).
 
     Returns:
         One :class:`RunResult` per seed, in order.
@@ -484,13 +529,11 @@ def train_generic_seeds(env: EnvArg, config: TabularConfig, seeds: Sequence[int]
         AbshapeError: for bad seeds or workers, any bad argument of a run (checked on a probe
             env before training), or arguments that do not pickle.
     """
-    opts = options if options is not None else _Options(
-        kwargs.pop("obs_index", None), kwargs.pop("mdp", None), kwargs.pop("gamma", None),
-        kwargs.pop("n_states", None), kwargs.pop("potential_factory", None),
-        kwargs.pop("obs_index_sees_env", None), kwargs.pop("eval_env", None),
-        kwargs.pop("eval_time_limit", None), kwargs.pop("skip_render", None))
-    if kwargs:
-        raise AbshapeError(f"unknown argument(s) of train_generic: {', '.join(sorted(kwargs))}")
+    if options is None:
+        rest: dict[str, Any] = dict(kwargs)
+        options = _Options.of(rest.pop("obs_index", None), rest.pop("mdp", None),
+                              rest.pop("gamma", None), rest.pop("n_states", None), rest)
+    opts = options
     if isinstance(seeds, int | np.integer):
         raise AbshapeError(f"seeds is {seeds!r}; give a list of seeds, e.g. [{int(seeds)}]")
     seeds = tuple(check_seed(s) for s in seeds)
@@ -613,6 +656,8 @@ def _prepare(env: gym.Env[Any, Any], config: TabularConfig, potential: Any,
     if opts.eval_env is not None and not isinstance(opts.eval_env, gym.Env | str | EnvFactory):
         raise AbshapeError(f"eval_env must be a Gymnasium env, an env id or an EnvFactory, got "
                            f"{type(opts.eval_env).__name__}")
+    if opts.failure_states is not None:
+        failure_indices(opts.failure_states, S)  # a refusal (bad mask or index), before work
     index_mode = sees_env or (pf is not None and obs_index is not None)
     pot: np.ndarray | PotentialFn | None = (
         potential if potential is None or callable(potential) else check_potential(potential, S))
@@ -649,7 +694,8 @@ def _train_one(env: gym.Env[Any, Any], config: TabularConfig, seed: int, potenti
         train_env = IndexedEnv(env, index, S,
                                 skip_target(env, opts.skip_render, p.sees_env, "training env"))
         opened.append(train_env)
-    learner = make_learner(config, S, A, gamma, seed, p.potential, learner_index)
+    learner = make_learner(config, S, A, gamma, seed, p.potential, learner_index,
+                           opts.failure_states)
     index_fn = obs_index_fn(learner_index, S)
     eval_env: Any = lean_eval_env(eval_src, T_eval)
     if p.index_mode:

@@ -243,7 +243,8 @@ def _train_env_level(level: Level, seeds: Sequence[int], potentials: Sequence[Fl
         e.env, level.config, seeds, potentials, workers, obs_index=e.obs_index, mdp=level.mdp,
         gamma=e.gamma, n_states=e.n_states if level.mdp is None else None,
         obs_index_sees_env=e.obs_index_sees_env, eval_env=e.eval_env,
-        eval_time_limit=e.eval_time_limit, skip_render=e.skip_render)
+        eval_time_limit=e.eval_time_limit, skip_render=e.skip_render,
+        failure_states=level.failure_states or None)
 
 
 def _values_above(level: Level, above: Level, tables_above: Sequence[FloatArray]) -> FloatArray:
@@ -284,8 +285,10 @@ def level_potentials(level: Level, above: Level, tables_above: Sequence[FloatArr
 def _edits_failures(level: Level) -> bool:
     """Whether ``level``'s Φ carries its zeroed failure ends (Φ = 0 there, the same F).
 
-    Only an env level with ``failure_end_mode == "zeroed"``: the generic path sees no model
-    entries to flag, while a model level's failure entries are flagged for the kernel.
+    Only an env level with ``failure_end_mode == "zeroed"`` (its Φ as it always was, so its
+    recorded potentials stay; its learner tells the failures apart too, the same F there:
+    :func:`abshape.agents.ends.failure_records`), while a model level's failure entries are
+    flagged for the kernel.
     """
     return level.env is not None and level.config.failure_end_mode == "zeroed"
 
