@@ -287,16 +287,20 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
 
     ei = log_evaluation(ev, 0, 0, 0, model, gamma, q_p, run, eval_rng, scratch)
 
-    s = sample_state(init_cum, rng)
-    s0 = s
-    potential_s = potential[s]
-    t_ep = 0
-    g_raw = 0.0
-    g_shaped = 0.0
+    t_ep = 0  # 0: the next step starts an episode
+    s = s0 = 0
+    potential_s = g_raw = g_shaped = 0.0
     disc = 1.0
     for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
         stop = min(block + eval_every, total_steps)
         for t in range(block, stop):
+            if t_ep == 0:  # an episode's start: its state, Φ and sums, in one place
+                s = sample_state(init_cum, rng)
+                s0 = s
+                potential_s = potential[s]
+                g_raw = 0.0
+                g_shaped = 0.0
+                disc = 1.0
             eps = linear_value(eps_start, eps_slope, eps_end, t, eps_steps)
             a = epsilon_greedy(q_b, s, eps, rng)
             k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
@@ -319,13 +323,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
             if done or trunc:
                 ep = log_episode(ep, n_ep, t_ep, g_raw, g_shaped, done, s0, s2)
                 n_ep += 1
-                s = sample_state(init_cum, rng)
-                s0 = s
-                potential_s = potential[s]
                 t_ep = 0
-                g_raw = 0.0
-                g_shaped = 0.0
-                disc = 1.0
             else:
                 s = s2
                 potential_s = potential_s2
@@ -386,15 +384,20 @@ def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore
     ei = log_evaluation(ev, 0, 0, 0, model, gamma, q, run, eval_rng, scratch)
     next_eval = eval_every
 
-    # The episode start is written out here and at each episode end, in both kernels: the same
-    # lines through an inlined helper returning the tuple made this kernel 25% slower (measured).
-    s = sample_state(init_cum, rng)
-    s0 = s
+    # The episode start is written once, at the top of the step that starts an episode (an
+    # inlined helper returning the start's tuple, called here and at each episode end, made
+    # this kernel 25% slower: measured)
     t_ep = 0
+    s = s0 = 0
     g_raw = 0.0
     disc = 1.0
     for t in range(total_steps):  # one flat loop: the per-evaluation blocks of run_q_kernel
         # made this kernel 2-3% slower (measured)
+        if t_ep == 0:
+            s = sample_state(init_cum, rng)
+            s0 = s
+            g_raw = 0.0
+            disc = 1.0
         a = greedy_action(q, s, rng)
         k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
         s2 = nxt[k]
@@ -415,11 +418,7 @@ def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore
         if done or trunc:
             ep = log_episode(ep, n_ep, t_ep, g_raw, g_raw, done, s0, s2)
             n_ep += 1
-            s = sample_state(init_cum, rng)
-            s0 = s
             t_ep = 0
-            g_raw = 0.0
-            disc = 1.0
         else:
             s = s2
         if t + 1 == next_eval:
