@@ -68,10 +68,8 @@ def _loop(env: gym.Env[Any, Any] | IndexedEnv, raw: RawParts | None, learner: QL
           new_potential: Callable[[], Any] | None) -> None:
     """The one fused loop: through ``env.step``, or (``raw``) the unwrapped env's and a reader.
 
-    Each step's kernel: plain Q-learning's one-table step (two arguments fewer to convert:
-    the second table, the flag) where the kernel is this learner's own and the indices and the
-    action are ``int``; the learner's compiled step for ``int`` indices; else its step for any
-    index type.
+    Each step's kernel, for ``int`` indices and action: plain Q-learning's one-table step (two
+    arguments fewer to convert), else the learner's compiled step; else its step for any index.
     """
     env_step: Callable[[int], tuple[Any, ...]] = env.step
     read: Callable[[], int] | None = None

@@ -460,12 +460,9 @@ def train_generic(env: EnvArg, config: TabularConfig, seed: int | Sequence[int],
         eval_time_limit: the rollouts' time limit (default: ``config.time_limit``).
         skip_render: the env's rendering skipped where the index reads the env (the module
             docstring says where and how): None where safe, True required, False never.
-        failure_states: the state indices only failures enter (a boolean mask over them, as
-            :func:`abshape.mdp.failure_states` returns, or indices; None: none): a termination
-            into one ends in ``config.failure_end_mode``, every other one in
-            ``config.end_mode`` (:func:`abshape.agents.ends.failure_records`), as
-            :func:`~abshape.agents.engine.train_tabular` ends the entries its ``failures``
-            flags.
+        failure_states: the states only failures enter (a mask or indices; None: none): a
+            termination there ends in ``config.failure_end_mode``, as ``train_tabular``'s
+            ``failures`` (:func:`abshape.agents.ends.failure_records`).
         workers: processes for a sequence of seeds (default: all cores, at most one per seed).
 
     Returns:
