@@ -145,8 +145,9 @@ def test_the_flags_kernel_is_taken_only_where_a_failure_has_its_own_mode() -> No
     """``failures_told_apart`` picks the kernel; the flags kernel on all-false flags runs the
     plain kernel's run bit for bit (the flags compiled out change no number)."""
     from abshape.agents.engine import (
-        _Q_KERNELS,
         RunSettings,
+        _run_q_two_tables,
+        _run_q_two_tables_failures,
         engine_arrays,
         failures_told_apart,
         q_params,
@@ -162,10 +163,9 @@ def test_the_flags_kernel_is_taken_only_where_a_failure_has_its_own_mode() -> No
     assert failures_told_apart(flagged, zeroed)
     none_fail = plain._replace(fail=np.zeros_like(flagged.fail))
     run = RunSettings.of(_config("zeroed"))
-    a = _Q_KERNELS[True, False](plain, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed,
-                                run)
-    b = _Q_KERNELS[True, True](none_fail, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed,
-                               run)
+    a = _run_q_two_tables(plain, PHI, 0.0, seed_state(3, 0), seed_state(3, 1), zeroed, run)
+    b = _run_q_two_tables_failures(none_fail, PHI, 0.0, seed_state(3, 0), seed_state(3, 1),
+                                   zeroed, run)
     assert a[4] == b[4] > 0  # the episode logs are valid up to n_episodes
     for x, y in zip((*a[:3], a[3][:a[4]]), (*b[:3], b[3][:b[4]]), strict=True):
         assert np.array_equal(x, y, equal_nan=True)

@@ -39,7 +39,7 @@ import dataclasses
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -172,9 +172,9 @@ def run_q_kernel(model: EngineArrays | Model, potential: np.ndarray, two_tables:
     """A whole run of Q-learning (``two_tables`` False) or active-passive Q-learning (True).
 
     Runs the compiled kernel for the value of ``two_tables`` and of
-    :func:`failures_told_apart` (:data:`_Q_KERNELS`, made by :func:`_q_kernel_for`): one body
-    (:func:`_q_kernel`) with both compile-time constants, each compiled (or loaded from the
-    cache) on first use, so the
+    :func:`failures_told_apart` (:data:`_Q_KERNELS`: :func:`_run_q_two_tables`,
+    :func:`_run_q_one_table` and their ``_failures`` twins): one body (:func:`_q_kernel`) with
+    both compile-time constants, each compiled (or loaded from the cache) on first use, so the
     step has no branch on the learner (see :func:`~abshape.agents.kernels.q_step` for why that
     matters), and a run whose failures take the goal's mode steps without the flags.
 
@@ -214,28 +214,34 @@ def failures_told_apart(model: EngineArrays, params: QStepParams) -> bool:
     return bool(model.fail.shape[0] > 0 and fail_mode != params.end_mode)
 
 
-def _q_kernel_for(two_tables: bool, told_apart: bool) -> Any:
-    """The compiled :func:`run_q_kernel` for one ``(two_tables, told_apart)``: both constants.
-
-    One definition, :func:`_q_kernel`, compiled once per pair of values: numba freezes a
-    closure's variables as constants, so each kernel folds the branches on them away, exactly
-    as a call with literal ``True``/``False`` arguments did (``bench_instructions.py``: the
-    same instructions per step), and each is cached on disk on its own (numba keys a closure's
-    cache entry on its variables' values).
-    """
-    @njit(cache=True, nogil=True)
-    def kernel(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-        return _q_kernel(model, potential, two_tables, told_apart, q_init, rng, eval_rng,
-                         params, run)
-
-    return kernel
+@njit(cache=True, nogil=True)
+def _run_q_two_tables(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`run_q_kernel` of active-passive Q-learning (``two_tables`` True, a constant)."""
+    return _q_kernel(model, potential, True, False, q_init, rng, eval_rng, params, run)
 
 
-_Q_KERNELS = {(two, told): _q_kernel_for(two, told) for two in (True, False)
-              for told in (False, True)}
-"""The compiled kernel of each ``(two_tables, failures told apart)`` (:func:`_q_kernel_for`):
-both compile-time constants, so the common step (no failure mode of its own) compiles without
-the flags. Each compiles (or loads from the cache) on first use."""
+@njit(cache=True, nogil=True)
+def _run_q_one_table(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`run_q_kernel` of Q-learning (``two_tables`` False, a constant)."""
+    return _q_kernel(model, potential, False, False, q_init, rng, eval_rng, params, run)
+
+
+@njit(cache=True, nogil=True)
+def _run_q_two_tables_failures(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`_run_q_two_tables` whose failures end in their own mode (a constant)."""
+    return _q_kernel(model, potential, True, True, q_init, rng, eval_rng, params, run)
+
+
+@njit(cache=True, nogil=True)
+def _run_q_one_table_failures(model, potential, q_init, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """:func:`_run_q_one_table` whose failures end in their own mode (a constant)."""
+    return _q_kernel(model, potential, False, True, q_init, rng, eval_rng, params, run)
+
+
+_Q_KERNELS = {(True, False): _run_q_two_tables, (False, False): _run_q_one_table,
+              (True, True): _run_q_two_tables_failures, (False, True): _run_q_one_table_failures}
+"""The compiled kernel of each ``(two_tables, failures told apart)``: both compile-time
+constants, so the common step (no failure mode of its own) compiles without the flags."""
 
 
 @njit(cache=True, nogil=True, inline="always")
