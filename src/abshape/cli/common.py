@@ -100,6 +100,24 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def add_abstract_solver_flag(p: argparse.ArgumentParser) -> None:
+    """``--abstract-solver auto|learn|exact`` (``abshape train`` and ``abshape env``)."""
+    p.add_argument("--abstract-solver", choices=("auto", "learn", "exact"), default="auto",
+                   help="how the abstract levels' values are obtained. Every abstract level "
+                        "is checked against its exact model after it trains (learnt vs exact "
+                        "V(start), its greedy policy's exact success). auto (default): a level "
+                        "that did not learn is retrained with 4x, then 16x the steps, then "
+                        "replaced by its exact values, with a warning; learn: the paper's "
+                        "method, the check only reported (and a warning with the fix); exact: "
+                        "value iteration, no training")
+
+
+def add_workers_flag(p: argparse.ArgumentParser) -> None:
+    """``--workers K``: the threads of a training command (default: all cores)."""
+    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
+                   help="threads (default: all cores)")
+
+
 def add_biased_model_flags(p: argparse.ArgumentParser, abstract_what: str,
                            limit_type: Callable[[str], int], limit_help: str,
                            no_limit_help: str) -> None:

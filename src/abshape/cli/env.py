@@ -14,7 +14,7 @@ import json
 import sys
 from typing import Any
 
-from abshape.cli.common import add_command, int_at_least
+from abshape.cli.common import add_abstract_solver_flag, add_command, add_workers_flag, int_at_least
 from abshape.validation import MAX_TIME_LIMIT
 
 
@@ -151,13 +151,8 @@ def _add_training_options(p: Any) -> None:
                    default=None, metavar="N",
                    help="tabular learners: ε decays linearly over the first N steps, then stays "
                         "at 0 (default: over the whole run)")
-    p.add_argument("--abstract-solver", choices=("auto", "learn", "exact"), default="auto",
-                   help="what to do with an abstract level that did not learn (judged against "
-                        "its exact model): auto (default, as abshape train) retrains it with a "
-                        "larger budget, then uses its exact values; learn keeps it (the paper's "
-                        "method; said in a warning); exact solves it by value iteration")
-    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
-                   help="threads (default: all cores)")
+    add_abstract_solver_flag(p)
+    add_workers_flag(p)
 
 
 def _add_sb3_options(p: Any) -> None:

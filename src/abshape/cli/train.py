@@ -42,7 +42,14 @@ from typing import Any
 
 import numpy as np
 
-from abshape.cli.common import add_command, check_output_dir, int_at_least, looks_like_map_file
+from abshape.cli.common import (
+    add_abstract_solver_flag,
+    add_command,
+    add_workers_flag,
+    check_output_dir,
+    int_at_least,
+    looks_like_map_file,
+)
 from abshape.cli.train_checks import (
     checks_json,
     print_checks,
@@ -128,13 +135,7 @@ def register(sub: Any) -> None:
                         "neighbour (neighbours: the same values, far fewer actions); default: "
                         "with --map alone, neighbours when the rooms are more than 16, else "
                         "blocks")
-    p.add_argument("--abstract-solver", choices=("auto", "learn", "exact"), default="auto",
-                   help="how the abstract levels' values are obtained. Every abstract level "
-                        "is checked against its exact model after it trains (learnt vs exact "
-                        "V(start), its greedy policy's exact success). auto (default): a level "
-                        "that did not learn is retrained with 4x, then 16x the steps, then "
-                        "replaced by its exact values, with a warning; learn: the paper's "
-                        "method, the check only reported; exact: value iteration, no training")
+    add_abstract_solver_flag(p)
     p.add_argument("--curve", help="the curve of the experiment config (not needed for presets; "
                                    "with --map alone, a curve of fig3b: default shaped)")
     p.add_argument("--seeds", type=int_at_least(1, "--seeds"), default=10,
@@ -146,8 +147,7 @@ def register(sub: Any) -> None:
                         "evaluation says converged (the last 3 evaluations within the "
                         "tolerance of the optimum), budgets cap/4, cap/2, cap with the cap "
                         "the configured budget (default with --map alone; else the config's)")
-    p.add_argument("--workers", type=int_at_least(1, "--workers"), default=None,
-                   help="threads (default: all cores)")
+    add_workers_flag(p)
     p.add_argument("--out", type=Path, default=None,
                    help="also save each run as OUT/seed-NNNN.npz and OUT/train.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
