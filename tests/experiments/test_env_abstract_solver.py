@@ -68,3 +68,8 @@ def test_the_cli_defaults_to_auto_and_warns_on_stderr(starved, capsys):
 def test_an_unknown_solver_is_one_line_before_any_work():
     with pytest.raises(Exception, match="--abstract-solver 'fast'"):
         env_plan.plan_env_run("FrozenLake-v1", abstract_solver="fast")
+
+
+def test_failure_kept_with_every_end_zeroed_is_refused_in_one_line():
+    with pytest.raises(Exception, match="--failure-end-mode kept is for --end-mode kept"):
+        env_plan.plan_env_run("FrozenLake-v1", end_mode="zeroed", failure_end_mode="kept")

@@ -218,6 +218,11 @@ def _check_learner(learner: str, shaping: bool, truncation_end_mode: str | None,
     if failure_end_mode not in ("kept", "zeroed"):
         raise AbshapeError(f"--failure-end-mode {failure_end_mode!r}: use zeroed (the "
                            "default) or kept")
+    if end_mode == "zeroed" and failure_end_mode == "kept":
+        raise AbshapeError("--failure-end-mode kept is for --end-mode kept: with --end-mode "
+                           "zeroed every end, failures included, is zeroed; use --end-mode kept "
+                           "--failure-end-mode kept (the paper's rule at every end) or drop "
+                           "--failure-end-mode")
 
 
 def _check_budget(learner: str, gamma: float, steps: int, epsilon_decay_steps: int | None,
