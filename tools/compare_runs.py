@@ -8,7 +8,8 @@ Every ``*.npz`` run file and ``summary.json`` under ``BASE`` must have its twin 
 
 - a run file: every array of the baseline's, with the same dtype, shape and values (NaN equal
   to NaN), and every key of its ``experiment_meta`` with the same value; arrays and metadata
-  keys only the new file has are additions, listed at the end;
+  keys only the new file has (at any depth of the metadata's dicts) are additions, listed at
+  the end;
 - a ``summary.json``: equal as JSON, in the same top-level key order.
 
 Timing is left out: ``wall_s`` and ``steps_per_s`` (a RunResult's ``meta`` array, a DQN run's
@@ -48,6 +49,15 @@ def _strip(obj: Any) -> Any:
     return obj
 
 
+def _covers(base: Any, new: Any, where: str, added: set[str]) -> bool:
+    """Whether ``new`` holds ``base``: equal, but for dict keys only ``new`` has (additions)."""
+    if isinstance(base, dict) and isinstance(new, dict):
+        added.update(f"{where}.{k}" for k in set(new) - set(base))
+        return all(k in new and _covers(v, new[k], f"{where}.{k}", added)
+                   for k, v in base.items())
+    return bool(base == new)
+
+
 def compare_run(a: dict[str, np.ndarray], b: dict[str, np.ndarray], added: set[str]
                 ) -> list[str]:
     """What differs between run files ``a`` (baseline) and ``b``; additions go to ``added``."""
@@ -55,7 +65,7 @@ def compare_run(a: dict[str, np.ndarray], b: dict[str, np.ndarray], added: set[s
     meta_a = json.loads(str(a.pop(META, "{}")))
     meta_b = json.loads(str(b.pop(META, "{}")))
     problems += [f"metadata {k}: {v!r} vs {meta_b.get(k)!r}" for k, v in meta_a.items()
-                 if _strip(meta_b.get(k)) != _strip(v)]
+                 if not _covers(_strip(v), _strip(meta_b.get(k)), f"metadata {k}", added)]
     if set(a) - set(b):
         problems.append(f"arrays missing {sorted(set(a) - set(b))}")
     added.update(f"array {k}" for k in set(b) - set(a))
