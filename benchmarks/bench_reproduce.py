@@ -34,7 +34,7 @@ FIGURES = ("fig3a", "fig3b", "fig4a", "fig4b", "fig7", "hierarchy", "truncation"
 def stage(source: Path, workers: int) -> dict[str, float]:
     """Summaries and plots of every figure in a new folder holding ``source``'s runs."""
     from abshape.experiments import reproduce
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
 
     configs = [load_config(name) for name in FIGURES]
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as tmp:

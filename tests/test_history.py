@@ -15,7 +15,7 @@ import pytest
 
 import abshape
 from abshape import history
-from abshape.history import LATER_KEYS, MOVED, RELEASES, without_later_defaults
+from abshape.history import LATER_KEYS, MOVED, MOVED_MODULES, RELEASES, without_later_defaults
 
 SRC = Path(abshape.__file__).parent
 ROOT = SRC.parents[1]
@@ -41,9 +41,9 @@ def test_a_later_key_is_left_out_at_its_default_only() -> None:
 
 def test_the_records_leave_their_later_keys_out_at_the_defaults() -> None:
     from abshape.agents.config import TabularConfig
-    from abshape.agents.dqn.config import DQNConfig
+    from abshape.agents.dqn.dqn_config import DQNConfig
     from abshape.envs.maps import load_map, parse_map
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
     from abshape.experiments.tasks import make_tasks
 
     tab = TabularConfig("q_learning", total_steps=10, time_limit=5)
@@ -107,6 +107,8 @@ def _imports_of_moved_names(path: Path, text: str) -> list[str]:
         if isinstance(node, ast.ImportFrom) and node.module in MOVED:
             found += [f"{path}:{node.lineno} {node.module}.{a.name}" for a in node.names
                       if a.name in MOVED[node.module]]
+        if isinstance(node, ast.ImportFrom) and node.module in MOVED_MODULES:
+            found.append(f"{path}:{node.lineno} {node.module} (renamed)")
     return found
 
 
@@ -120,3 +122,18 @@ def test_no_code_or_doc_imports_a_moved_name() -> None:
                          if line.strip().startswith((">>> from", ">>> import")))
         found += _imports_of_moved_names(path, code)
     assert not found, found
+
+
+@pytest.mark.parametrize(("old", "new"), sorted(MOVED_MODULES.items()))
+def test_a_renamed_module_serves_every_public_name_with_a_warning(old: str, new: str) -> None:
+    module = importlib.import_module(new)
+    shim = importlib.import_module(old)
+    public = [n for n in dir(module) if not n.startswith("_") and n not in vars(shim)]
+    assert public
+    for name in public:
+        with pytest.warns(DeprecationWarning, match=rf"^{re.escape(old)}\.{name} is deprecated"):
+            assert getattr(shim, name) is getattr(module, name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+            _ = shim.nothing

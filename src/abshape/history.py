@@ -204,6 +204,15 @@ MOVED: dict[str, dict[str, str]] = {
 }
 """Per module, its deprecated names and where each lives now (``module`` or ``module:name``)."""
 
+MOVED_MODULES: dict[str, str] = {
+    "abshape.experiments.config": "abshape.experiments.experiment_config",
+    "abshape.agents.dqn.config": "abshape.agents.dqn.dqn_config",
+    "abshape.agents.ppo.config": "abshape.agents.ppo.ppo_config",
+}
+"""Modules renamed for their role (issue 20: no four ``config.py``): each public name of the old
+module resolves, with a :class:`DeprecationWarning`, to the same name of the new one (after the
+module's own :data:`MOVED` entries)."""
+
 
 def moved_target(module: str, name: str) -> tuple[str, str] | None:
     """Where ``module.name`` lives now, ``(module, name)``, or None if it did not move.
@@ -240,6 +249,10 @@ def moved_names(module: str) -> Callable[[str], Any]:
 
     def moved_getattr(name: str) -> Any:
         target = moved_target(module, name)
+        renamed = MOVED_MODULES.get(module)
+        if target is None and renamed is not None and not name.startswith("_") and hasattr(
+                importlib.import_module(renamed), name):
+            target = (renamed, name)
         if target is None:
             raise AttributeError(f"module {module!r} has no attribute {name!r}")
         new_module, new_name = target

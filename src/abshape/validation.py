@@ -1,8 +1,9 @@
 """The one validation helper of every config layer: keys, types, ranges, choices, flags.
 
 The learner configs (:class:`abshape.agents.config.TabularConfig`,
-:class:`abshape.agents.dqn.config.DQNConfig`), the experiment configs
-(:mod:`abshape.experiments.config`), the runner's options and fig6's arguments all check their
+:class:`abshape.agents.dqn.dqn_config.DQNConfig`), the experiment configs
+(:mod:`abshape.experiments.experiment_config`), the runner's options and fig6's arguments all check
+their
 fields through these functions. Each check names the value's key path (``fig3b: ground.gamma``,
 ``DQNConfig.lr``, ``alpha_start``), the bad value and what would be right, in one line, raising
 :class:`~abshape.core.AbshapeError` before any work starts.

@@ -18,7 +18,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from abshape.agents.dqn import CorridorEnv, DQNConfig, train_dqn  # noqa: E402
-from abshape.agents.dqn.config import LATER_FIELDS  # noqa: E402
+from abshape.agents.dqn.dqn_config import LATER_FIELDS  # noqa: E402
 from abshape.core import AbshapeError  # noqa: E402
 from abshape.shaping import failure_by_reward  # noqa: E402
 

@@ -6,7 +6,7 @@ import json
 
 from abshape.cli import main
 from abshape.cli.train import PRESETS
-from abshape.experiments.config import FIGURES, builtin_path, load_config
+from abshape.experiments.experiment_config import FIGURES, builtin_path, load_config
 
 
 def test_show_figure_prints_the_packaged_file(capsys):

@@ -35,7 +35,7 @@ def test_the_probe_sees_a_heavy_import():
 @pytest.mark.parametrize("code", [
     "import abshape",
     "import abshape.cli",
-    "import abshape.core, abshape.envs, abshape.envs.maps, abshape.experiments.config",
+    "import abshape.core, abshape.envs, abshape.envs.maps, abshape.experiments.experiment_config",
     "import runpy, sys\nsys.argv = ['abshape', '--version']\n"
     "try:\n    runpy.run_module('abshape.cli', run_name='__main__')\nexcept SystemExit:\n    pass",
     "from abshape.cli import build_parser\nbuild_parser().parse_args(['maps', '--json'])",

@@ -6,7 +6,7 @@ import pytest
 
 from abshape.cli import main
 from abshape.cli.train import PRESETS
-from abshape.experiments.config import load_config
+from abshape.experiments.experiment_config import load_config
 
 
 def test_presets_name_existing_curves_with_the_paper_settings():

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from abshape.experiments.config import ExperimentConfig, builtin_path, from_dict
+from abshape.experiments.experiment_config import ExperimentConfig, builtin_path, from_dict
 
 
 def tiny_dict(name: str, steps: int = 4000, abstract_steps: int = 1000, eval_every: int = 500,

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
 import pytest
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import (
+from abshape.experiments.experiment_config import (
     FIGURES,
     builtin_path,
     config_hash,
@@ -195,7 +196,7 @@ def _tabular(**changes):  # type: ignore[no-untyped-def]
 
 
 def _dqn(**changes):  # type: ignore[no-untyped-def]
-    from abshape.agents.dqn.config import DQNConfig
+    from abshape.agents.dqn.dqn_config import DQNConfig
     return DQNConfig(**changes)
 
 
@@ -207,12 +208,12 @@ def _experiment(ground):  # type: ignore[no-untyped-def]
 
 def test_the_helper_is_the_one_the_layers_import():
     import abshape.agents.config as tabular
-    import abshape.agents.dqn.config as dqn
-    import abshape.experiments.config as experiment
+    import abshape.agents.dqn.dqn_config as dqn
     import abshape.experiments.figure_config as figure
     import abshape.experiments.success_config as success
     import abshape.experiments.validate as old_path
     from abshape import validation
+    experiment = importlib.import_module("abshape.experiments.config")  # the renamed module
     for module in (tabular, dqn, figure, success):
         assert module.check_number is validation.check_number
     with pytest.warns(DeprecationWarning, match=r"validate.check_keys is deprecated: it is "

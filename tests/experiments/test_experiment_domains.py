@@ -11,8 +11,8 @@ from tests.experiments.exp_helpers import tiny_dict
 from abshape.agents.config import TabularConfig
 from abshape.core import AbshapeError
 from abshape.envs.office import grid_to_rooms_mapping, office_product
-from abshape.experiments.config import EXTRA_CONFIGS, FIGURES, from_dict, load_config
 from abshape.experiments.domains import DOMAINS, get_domain
+from abshape.experiments.experiment_config import EXTRA_CONFIGS, FIGURES, from_dict, load_config
 from abshape.experiments.runner import run_sweep
 from abshape.experiments.summary import summarize_figure
 from abshape.experiments.tasks import TaskSpec, execute_spec, ground_model, make_tasks

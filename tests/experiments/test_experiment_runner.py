@@ -57,7 +57,7 @@ def test_changed_config_is_an_error_or_rerun(tmp_path):
     run_sweep([tiny("fig3a", runs=1)], tmp_path, progress=False)
     changed = tiny_dict("fig3a", runs=1)
     changed["defaults"]["alpha_start"] = 0.2
-    from abshape.experiments.config import from_dict
+    from abshape.experiments.experiment_config import from_dict
 
     c2 = from_dict(changed)
     with pytest.raises(AbshapeError, match="different config"):
@@ -111,7 +111,7 @@ def test_sigkill_midway_then_resume_equals_uninterrupted(tmp_path):
         load_run(f)
     assert not (out / "killme" / "summary.json").exists()
     subprocess.run(_sweep_cmd(cfg, out), env=env, check=True, capture_output=True)
-    from abshape.experiments.config import from_dict
+    from abshape.experiments.experiment_config import from_dict
 
     full = tmp_path / "full"
     run_sweep([from_dict(d)], full, workers=2, progress=False)

@@ -221,14 +221,14 @@ def test_an_interrupted_dqn_run_resumes_from_its_checkpoint(tmp_path, monkeypatc
 def _small_grid_config(steps: int = 3000, runs: int = 2, **changes):  # type: ignore[no-untyped-def]
     import dataclasses
 
-    from abshape.experiments.config import SuccessConfig, load_config
+    from abshape.experiments.experiment_config import SuccessConfig, load_config
     return dataclasses.replace(load_config("fig6-grid", SuccessConfig), steps=steps, runs=runs,
                                **changes)
 
 
 def test_packaged_configs_round_trip_and_match_the_module_constants(capsys) -> None:  # type: ignore[no-untyped-def]
     from abshape.cli import main
-    from abshape.experiments.config import (
+    from abshape.experiments.experiment_config import (
         SuccessConfig,
         load_any_config,
         load_config,
@@ -254,7 +254,7 @@ def test_packaged_configs_round_trip_and_match_the_module_constants(capsys) -> N
 
 
 def test_success_configs_refuse_bad_fields_naming_their_path() -> None:
-    from abshape.experiments.config import SuccessConfig, load_config, success_from_dict
+    from abshape.experiments.experiment_config import SuccessConfig, load_config, success_from_dict
     d = load_config("fig6-grid", SuccessConfig).to_dict()
     cases = [
         ({"task": "office-robt"}, "task is 'office-robt'; use 'office-grid' or 'office-robot'"),
@@ -356,7 +356,7 @@ def test_reproduce_runs_an_edited_copy_of_fig6_grid(tmp_path, capsys) -> None:  
 
 
 def test_a_robot_task_is_keyed_without_its_checkpoint_path(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from abshape.experiments.config import SuccessConfig, load_config
+    from abshape.experiments.experiment_config import SuccessConfig, load_config
     from abshape.experiments.tasks import RobotTaskSpec
     config = load_config("fig6", SuccessConfig).with_runs(1)
     v = [np.linspace(0.0, 1.0, fig6.office_product("grid").n_states)]

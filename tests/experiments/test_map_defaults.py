@@ -60,7 +60,7 @@ def test_train_map_alone_takes_the_maps_settings_and_stops_when_converged(tmp_pa
 def test_a_room_level_that_learns_nothing_is_said_and_replaced(tmp_path, capsys):
     """The issue's trap: a room level with V ≡ 0 passes no direction down. Here its budget is
     cut to 5 steps with a config: the output names it, and auto uses its exact values."""
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
 
     d = load_config("fig3a").to_dict()
     d["abstract_agent"]["total_steps"] = 5

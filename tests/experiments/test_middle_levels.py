@@ -14,7 +14,7 @@ from abshape.core import AbshapeError
 from abshape.envs.grid import grid_mdp
 from abshape.envs.maps import load_map
 from abshape.envs.rooms import block_partition, partition_mdp, region_mapping, room_mdp
-from abshape.experiments.config import FIGURES, from_dict, load_config
+from abshape.experiments.experiment_config import FIGURES, from_dict, load_config
 from abshape.experiments.report import hierarchy_note
 from abshape.experiments.tasks import execute_spec, make_spec, make_tasks
 from abshape.hierarchy import Level, train_hierarchy

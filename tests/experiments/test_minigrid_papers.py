@@ -21,7 +21,7 @@ ENV = "MiniGrid-FourRooms-v0"
 
 
 def test_tasks_cover_env_variant_seed_with_distinct_keys() -> None:
-    from abshape.experiments.config import config_hash
+    from abshape.experiments.experiment_config import config_hash
 
     c = MinigridConfig(envs=(ENV, "MiniGrid-DoorKey-8x8-v0"), frames=4096, seeds=3)
     tasks = c.tasks()

@@ -8,7 +8,7 @@ from typing import Literal
 import pytest
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import ExperimentConfig, SuccessConfig, load_config
+from abshape.experiments.experiment_config import ExperimentConfig, SuccessConfig, load_config
 from abshape.experiments.options import apply_settings, option_types, parse_settings
 
 

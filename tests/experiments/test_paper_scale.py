@@ -7,7 +7,7 @@ import json
 import pytest
 from exp_helpers import tiny
 
-from abshape.experiments.config import FIGURES, load_config
+from abshape.experiments.experiment_config import FIGURES, load_config
 from abshape.experiments.reproduce import reproduce
 
 

@@ -10,7 +10,7 @@ import pytest
 from tests.experiments.test_plots import fake_summary
 
 from abshape.experiments import plot_cache, plot_pool, plots
-from abshape.experiments.config import load_config
+from abshape.experiments.experiment_config import load_config
 from abshape.experiments.plot_pool import draw_plots, figure_jobs, job_key
 from abshape.experiments.plots import FORMATS, plot_figure
 

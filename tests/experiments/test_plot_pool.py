@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from tests.experiments.test_plots import fake_summary
 
-from abshape.experiments.config import load_config
+from abshape.experiments.experiment_config import load_config
 from abshape.experiments.plot_pool import PlotJob, draw_plots, figure_jobs, plot_workers
 from abshape.experiments.plots import FORMATS, plot_figure
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from matplotlib.collections import PolyCollection
 
-from abshape.experiments.config import from_dict, load_config
+from abshape.experiments.experiment_config import from_dict, load_config
 from abshape.experiments.plots import band, length_figure, nice_ceil, zoom_episodes
 
 

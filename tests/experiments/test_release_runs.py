@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from abshape.cli import main
-from abshape.experiments.config import SuccessConfig, load_config
+from abshape.experiments.experiment_config import SuccessConfig, load_config
 from abshape.experiments.fig6 import grid_tasks
 from abshape.experiments.results import load_run_meta
 from abshape.experiments.runner import run_path, task_finished

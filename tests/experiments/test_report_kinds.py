@@ -11,7 +11,7 @@ from exp_helpers import tiny_dict
 
 import abshape
 from abshape.core import PAPER_TITLE
-from abshape.experiments.config import from_dict, load_config
+from abshape.experiments.experiment_config import from_dict, load_config
 from abshape.experiments.report import is_builtin, write_report
 from abshape.experiments.reproduce import reproduce
 

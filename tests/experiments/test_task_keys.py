@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from abshape.experiments.config import FIGURES, load_config
+from abshape.experiments.experiment_config import FIGURES, load_config
 from abshape.experiments.tasks import make_tasks
 
 RECORDED = json.loads((Path(__file__).parent / "task_keys.json").read_text())

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from abshape.cli import main
-from abshape.experiments.config import config_hash
 from abshape.experiments.entries import ExperimentEntry
+from abshape.experiments.experiment_config import config_hash
 from abshape.experiments.protocol import (
     EXPERIMENTS,
     RunContext,

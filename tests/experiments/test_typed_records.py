@@ -9,7 +9,7 @@ from tests.experiments.exp_helpers import tiny
 
 from abshape.core import AbshapeError
 from abshape.experiments import verdicts
-from abshape.experiments.config import CLAIM_CHECKS, FIGURES, ClaimSpec, load_config
+from abshape.experiments.experiment_config import CLAIM_CHECKS, FIGURES, ClaimSpec, load_config
 from abshape.experiments.metrics import RunMetrics, run_metrics
 from abshape.experiments.results import load_run
 from abshape.experiments.runner import run_sweep
@@ -85,7 +85,7 @@ def test_curve_summary_names_bad_keys() -> None:
 
 
 def test_every_claim_kind_has_a_check() -> None:
-    from abshape.experiments.config import SUCCESS_CLAIM_CHECKS
+    from abshape.experiments.experiment_config import SUCCESS_CLAIM_CHECKS
     assert set(verdicts.CHECKS) == set(CLAIM_CHECKS) | set(SUCCESS_CLAIM_CHECKS)
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import load_config
 from abshape.experiments.domains import get_domain
+from abshape.experiments.experiment_config import load_config
 from abshape.experiments.tasks import make_task_spec
 from abshape.hierarchy import train_hierarchy
 from abshape.hierarchy.checks import did_learn, exact_level, retrain_budgets

@@ -42,7 +42,7 @@ def preset_config(name: str) -> dict[str, Any]:
         ('fig3b', ['q_learning'], 'never_converges')
     """
     from abshape.cli.train import PRESETS
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
 
     fig, curve = PRESETS[name]
     d = load_config(fig).to_dict()
@@ -54,7 +54,7 @@ def preset_config(name: str) -> dict[str, Any]:
 def cmd_list(args: argparse.Namespace) -> int:
     """Print the figures (with their titles) and the presets (with their figure and curve)."""
     from abshape.cli.train import PRESETS
-    from abshape.experiments.config import (
+    from abshape.experiments.experiment_config import (
         EXTRA_CONFIGS,
         FIGURES,
         SUCCESS_CONFIGS,
@@ -88,7 +88,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     """Print one built-in config as JSON."""
     from abshape.cli.train import PRESETS
-    from abshape.experiments.config import (
+    from abshape.experiments.experiment_config import (
         EXTRA_CONFIGS,
         FIGURES,
         SUCCESS_CONFIGS,

@@ -137,7 +137,7 @@ def _run_own(name: str, config: Any, args: argparse.Namespace) -> int:
     the success-rate experiment of its name; None: the experiment ``name``'s defaults.
     """
     from abshape.experiments.catalog import get_experiment, in_all
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
     from abshape.experiments.options import option_types
     from abshape.experiments.protocol import RunContext
     from abshape.experiments.runner import run_experiment
@@ -205,7 +205,7 @@ def handle(args: argparse.Namespace) -> int:
     """Run the command: ``all`` and the tabular figures in one sweep, any other alone."""
     from abshape.experiments.backends import DEFAULT_POOL
     from abshape.experiments.catalog import get_experiment, in_all
-    from abshape.experiments.config import (
+    from abshape.experiments.experiment_config import (
         ExperimentConfig,
         SuccessConfig,
         load_any_config,

@@ -154,7 +154,7 @@ def register(sub: Any) -> None:
 
 
 def _resolve(config_arg: str, curve: str | None) -> tuple[Any, str]:
-    from abshape.experiments.config import FIGURES, load_config
+    from abshape.experiments.experiment_config import FIGURES, load_config
 
     if config_arg in PRESETS:
         fig, preset_curve = PRESETS[config_arg]
@@ -186,7 +186,7 @@ def _with_steps(config: Any, curve: str, steps: int, evals: int | None = None) -
     ``evals``: and ``steps // evals`` steps between evaluations (None: the config's
     ``eval_every``).
     """
-    from abshape.experiments.config import from_dict
+    from abshape.experiments.experiment_config import from_dict
 
     if steps < 1:
         raise AbshapeError(f"--steps is {steps}; it must be >= 1")
@@ -230,7 +230,7 @@ def _with_map(config: Any, curve: str, map_arg: str, room_level: bool = True,
     from abshape.envs.edges import parse_edges
     from abshape.envs.maps import BUILTIN_MAPS, goal_distance, load_map, map_time_limit
     from abshape.envs.rooms import room_mdp
-    from abshape.experiments.config import from_dict
+    from abshape.experiments.experiment_config import from_dict
 
     grid = load_map(map_arg)
     _check_goals(grid)

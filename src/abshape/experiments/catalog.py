@@ -25,7 +25,7 @@ import importlib
 from dataclasses import dataclass
 
 from abshape.core import AbshapeError, EntryPoints, did_you_mean
-from abshape.experiments.config import FIGURES
+from abshape.experiments.experiment_config import FIGURES
 from abshape.experiments.protocol import EXPERIMENTS, Experiment
 
 

@@ -2,7 +2,8 @@
 
 A :class:`Domain` turns a :class:`~abshape.experiments.tasks.TaskSpec` into its ground MDP and
 its hierarchy of :class:`~abshape.hierarchy.Level` (from the top, ground last), and checks
-before any training that an :class:`~abshape.experiments.config.ExperimentConfig` asks only for
+before any training that an :class:`~abshape.experiments.experiment_config.ExperimentConfig` asks
+only for
 what it can build. :func:`~abshape.experiments.tasks.execute_spec` (every backend's worker)
 asks the registry, so a new domain in ``abshape reproduce`` is one module that calls
 :func:`register_domain` (imported here, at the bottom) plus a config with ``"domain": NAME``.

@@ -62,7 +62,6 @@ from typing import Any
 import numpy as np
 
 from abshape.core import AbshapeError, available_cores
-from abshape.experiments.config import config_hash
 from abshape.experiments.entries import ExperimentEntry
 from abshape.experiments.envs_curves import (
     EVALUATIONS,
@@ -106,6 +105,7 @@ from abshape.experiments.envs_summary import (
     summarize_runs,
 )
 from abshape.experiments.envs_summary import _plot_env as plot_env
+from abshape.experiments.experiment_config import config_hash
 from abshape.experiments.protocol import (
     RunContext,
     RunTiming,

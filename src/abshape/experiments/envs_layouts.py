@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from abshape.agents.ppo.config import PPOConfig
+from abshape.agents.ppo.ppo_config import PPOConfig
 from abshape.core import AbshapeError
 from abshape.envs.layouts import HELDOUT_BASE
 from abshape.experiments.env_choices import LAYOUT_LEARNERS, LAYOUT_OBS

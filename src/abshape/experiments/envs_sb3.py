@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from abshape.agents.ppo.config import PPOConfig
+    from abshape.agents.ppo.ppo_config import PPOConfig
     from abshape.envs.families.model import EnvModel
     from abshape.mdp import TabularMDP
 

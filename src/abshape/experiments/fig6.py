@@ -16,7 +16,8 @@ active-passive Q-learning shaped by the room level ("shaped").
 
 Both are success-rate experiments of the common pipeline: a JSON config
 (``abshape/experiments/configs/fig6.json`` and ``fig6-grid.json``, a
-:class:`~abshape.experiments.config.SuccessConfig`: ``abshape config show fig6-grid``), run by
+:class:`~abshape.experiments.experiment_config.SuccessConfig`: ``abshape config show fig6-grid``),
+run by
 :func:`run_success`. Every run is a task keyed by the SHA-256 of its spec (a
 :class:`~abshape.experiments.tasks.TaskSpec` of the ``office`` domain for the tabular curves, a
 :class:`~abshape.experiments.tasks.RobotTaskSpec` for the Dueling DQN ones), trained and resumed
@@ -46,7 +47,7 @@ import gymnasium as gym
 import numpy as np
 
 from abshape.agents.config import TabularConfig
-from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.dqn_config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult
 from abshape.agents.results import RunResult
 from abshape.core import AbshapeError
@@ -60,7 +61,7 @@ from abshape.envs.office import (
     office_product,
     office_task,
 )
-from abshape.experiments.config import (
+from abshape.experiments.experiment_config import (
     GRID_STARTS,
     LevelSpec,
     SuccessConfig,
@@ -136,7 +137,7 @@ def fig6_dqn_config(steps: int = 200_000, passive: bool = True,
                     **changes: Any) -> DQNConfig:
     """The Dueling DQN of Fig. 6 (SPEC §2.5; reference: 3 x 64 ReLU, batch 64, γ .99).
 
-    :func:`abshape.experiments.config.robot_dqn_config`, the learner of fig6's curves.
+    :func:`abshape.experiments.experiment_config.robot_dqn_config`, the learner of fig6's curves.
 
     Example:
         >>> cfg = fig6_dqn_config(10_000)

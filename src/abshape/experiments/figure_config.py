@@ -3,7 +3,7 @@
 The records of a figure config (:class:`LevelSpec`, :class:`MiddleLevelSpec`,
 :class:`CurveSpec`, :class:`ClaimSpec`, :class:`ExperimentConfig`), the hashes of a config
 (:func:`config_hash`) and :func:`from_dict`. Loading by name or path is
-:mod:`abshape.experiments.config` (which re-exports all of this).
+:mod:`abshape.experiments.experiment_config` (which re-exports all of this).
 """
 
 from __future__ import annotations
@@ -501,7 +501,7 @@ def from_dict(d: Mapping[str, Any], source: str | None = None) -> ExperimentConf
         AbshapeError: naming the first unknown key or bad value (with its path).
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> d = load_config("fig3a").to_dict()
         >>> d["ground"]["gamma"] = 1.5
         >>> from_dict(d)

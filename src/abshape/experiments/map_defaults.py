@@ -37,7 +37,7 @@ from abshape.experiments.scaling import DOMAIN, DOMAIN_NB, ScalingSettings
 if TYPE_CHECKING:
     from abshape.abstraction import MapAbstraction
     from abshape.envs.maps import GridMap
-    from abshape.experiments.config import ExperimentConfig
+    from abshape.experiments.experiment_config import ExperimentConfig
 
 SETTINGS = ScalingSettings()
 """The scaling experiment's settings: the one definition the map's defaults come from."""
@@ -178,7 +178,7 @@ def with_map_defaults(config: ExperimentConfig, curve: str, defaults: MapDefault
     ``levels``: the automatic hierarchy replaces the room level (its domain stays the
     config's; the levels' own settings come from :func:`level_defaults`).
     """
-    from abshape.experiments.config import from_dict
+    from abshape.experiments.experiment_config import from_dict
 
     s = SETTINGS
     d = config.to_dict()

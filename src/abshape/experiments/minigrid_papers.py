@@ -52,7 +52,7 @@ import numpy as np
 
 from abshape.core import AbshapeError, available_cores
 from abshape.envs.exploration import COUNT_SCALE
-from abshape.experiments.config import config_hash
+from abshape.experiments.experiment_config import config_hash
 from abshape.experiments.protocol import (
     RunContext,
     RunTask,

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.experiment_config import ExperimentConfig
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ def figure_jobs(config: ExperimentConfig, summary: Mapping[str, Any], fig_dir: P
     """The jobs of every figure of one experiment (:func:`~abshape.experiments.plots.plot_stems`).
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> [(j.kind, j.stem.name) for j in figure_jobs(load_config("fig3a"), {}, Path("o"))]
         [('episodes', 'fig3a_episodes'), ('steps', 'fig3a_steps')]
     """

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from abshape.core import atomic_path
-from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.experiment_config import ExperimentConfig
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -79,7 +79,7 @@ def zoom_episodes(config: ExperimentConfig, summary: dict[str, Any]) -> int | No
     when the range is not narrower than the axis by :data:`ZOOM_MIN_RATIO`.
 
     Example (Fig. 3b: ours at 121 episodes, the claim 500, the axis 11.6k episodes):
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> s = {"shaped": {"episodes_to_optimum_iqm": {"iqm": 121.0},
         ...                 "curve_episodes": {"rollout_length": {"episode": [0, 11636]}}},
         ...      "q_learning": {"episodes_to_optimum_iqm": {"iqm": None},
@@ -264,7 +264,7 @@ def plot_stems(config: ExperimentConfig, fig_dir: Path) -> dict[str, Path]:
     """The figures of one experiment: name -> file path without its suffix.
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> {k: v.name for k, v in plot_stems(load_config("fig4b"), Path("out")).items()}
         {'returns': 'fig4b_returns', 'episodes': 'fig4b_episodes', 'steps': 'fig4b_steps'}
     """

@@ -36,7 +36,7 @@ from abshape.agents.registry import learner_spec
 from abshape.core import PAPER_AUTHORS, PAPER_TITLE
 from abshape.experiments import provenance as prov
 from abshape.experiments import stats
-from abshape.experiments.config import FIGURES, ExperimentConfig, load_config
+from abshape.experiments.experiment_config import FIGURES, ExperimentConfig, load_config
 from abshape.experiments.protocol import ReportPart
 from abshape.experiments.report_html import markdown_to_html
 from abshape.experiments.report_parts import (
@@ -114,7 +114,7 @@ def is_builtin(config: ExperimentConfig) -> bool:
     the built-in name: its results are not the paper's reproduction.
 
     Example:
-        >>> from abshape.experiments.config import from_dict
+        >>> from abshape.experiments.experiment_config import from_dict
         >>> c = load_config("fig3a")
         >>> is_builtin(c), is_builtin(c.with_runs(3))
         (True, True)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import ClaimSpec
+from abshape.experiments.experiment_config import ClaimSpec
 from abshape.experiments.summary import CurveSummary, as_curve_summaries
 
 VERDICT_MARK = {"reproduced": "✅ reproduced", "partly reproduced": "🟡 partly reproduced",

@@ -2,7 +2,7 @@
 
 Example::
 
-    from abshape.experiments.config import load_config
+    from abshape.experiments.experiment_config import load_config
     reproduce([load_config("fig3a")], "results", runs=10)
 """
 
@@ -18,7 +18,7 @@ from abshape.core import AbshapeError, available_cores
 from abshape.experiments import freshness
 from abshape.experiments import provenance as prov
 from abshape.experiments.backends import DEFAULT_POOL
-from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.experiment_config import ExperimentConfig
 from abshape.experiments.plot_pool import PlotJob, draw_plots, figure_jobs, plot_workers
 from abshape.experiments.plots import FORMATS, plot_stems
 from abshape.experiments.report import write_report

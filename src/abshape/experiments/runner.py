@@ -26,7 +26,7 @@ from typing import Any
 
 from abshape.core import AbshapeError, progress_bar
 from abshape.experiments.backends import DEFAULT_POOL, run_tasks
-from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.experiment_config import ExperimentConfig
 from abshape.experiments.protocol import Experiment, ExperimentRun, RunContext, Stage
 from abshape.experiments.protocol import SweepStats as SweepStats  # its documented home
 from abshape.experiments.results import (

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import LevelSpec
 from abshape.experiments.domains import Domain, get_domain, grid_of, register_domain
+from abshape.experiments.experiment_config import LevelSpec
 from abshape.experiments.tasks import MiddleTaskLevel, ShapingTaskSpec, TaskSpec
 
 if TYPE_CHECKING:
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from abshape.agents.config import TabularConfig
     from abshape.envs.maps import GridMap
     from abshape.envs.rooms import BlockActions
-    from abshape.experiments.config import ExperimentConfig
+    from abshape.experiments.experiment_config import ExperimentConfig
     from abshape.hierarchy import Level
     from abshape.mdp import TabularMDP
 

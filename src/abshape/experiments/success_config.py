@@ -1,7 +1,7 @@
 """The success-rate experiments' config schema (fig6, fig6-grid): :class:`SuccessConfig`.
 
 ``"kind": "success"`` configs, curves measured by greedy success rate; read by
-:func:`success_from_dict` (and by :func:`abshape.experiments.config.load_config`, which
+:func:`success_from_dict` (and by :func:`abshape.experiments.experiment_config.load_config`, which
 re-exports all of this).
 """
 
@@ -217,7 +217,7 @@ def robot_dqn_config(steps: int = 200_000, passive: bool = True, **changes: Any)
         >>> cfg.total_steps, cfg.hidden, cfg.train_freq, cfg.passive, cfg.learning_starts
         (10000, (64, 64, 64), 4, True, 500)
     """
-    from abshape.agents.dqn.config import DQNConfig
+    from abshape.agents.dqn.dqn_config import DQNConfig
 
     base: dict[str, Any] = {
         "total_steps": int(steps), "gamma": 0.99, "hidden": (64, 64, 64), "lr": 5e-4,
@@ -245,7 +245,7 @@ def success_from_dict(d: Mapping[str, Any], source: str | None = None) -> Succes
         AbshapeError: naming the first unknown key or bad value (with its path).
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> d = load_config("fig6-grid", SuccessConfig).to_dict()
         >>> d["steps"] = 0
         >>> success_from_dict(d)

@@ -1,6 +1,7 @@
 """The success-rate experiments of Fig. 6 (``fig6``, ``fig6-grid``) as entries of the protocol.
 
-Their options are a :class:`~abshape.experiments.config.SuccessConfig` (``--set steps=4000``);
+Their options are a :class:`~abshape.experiments.experiment_config.SuccessConfig` (``--set
+steps=4000``);
 :func:`start_success` hands a run to :class:`abshape.experiments.fig6.SuccessRun`
 (imported then: fig6's robot needs ``abshape[deep]``), and the report part is read from
 ``OUT/NAME/summary.json`` (:mod:`abshape.experiments.report_success`, no torch needed).
@@ -13,8 +14,8 @@ from functools import partial
 from typing import Any
 
 from abshape.core import AbshapeError
-from abshape.experiments.config import SUCCESS_CONFIGS, SuccessConfig, load_config
 from abshape.experiments.entries import ExperimentEntry
+from abshape.experiments.experiment_config import SUCCESS_CONFIGS, SuccessConfig, load_config
 from abshape.experiments.protocol import (
     EXPERIMENTS,
     ExperimentRun,

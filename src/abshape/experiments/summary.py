@@ -22,7 +22,7 @@ import numpy as np
 
 from abshape.core import AbshapeError
 from abshape.experiments import metrics, stats
-from abshape.experiments.config import ExperimentConfig
+from abshape.experiments.experiment_config import ExperimentConfig
 from abshape.experiments.results import atomic_write_json, load_arrays, meta_from_arrays
 from abshape.experiments.stats import curve_mean_std
 from abshape.experiments.summary_records import (

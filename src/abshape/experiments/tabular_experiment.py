@@ -1,8 +1,9 @@
 """The tabular figures as experiments of the protocol (``abshape reproduce fig3a``...).
 
-Each built-in tabular config (:data:`abshape.experiments.config.FIGURES`) is one entry of the
-table (:func:`tabular_figure`); its options are its
-:class:`~abshape.experiments.config.ExperimentConfig` (``--set seed=3`` changes a field of it).
+Each built-in tabular config (:data:`abshape.experiments.experiment_config.FIGURES`) is one entry
+of the table (:func:`tabular_figure`); its options are its
+:class:`~abshape.experiments.experiment_config.ExperimentConfig` (``--set seed=3`` changes a
+field of it).
 ``abshape reproduce all`` runs them together through
 :func:`abshape.experiments.reproduce.reproduce`, every figure's tasks in one pool; their report
 sections are the tabular report's (:func:`abshape.experiments.report.render_markdown`).
@@ -16,8 +17,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from abshape.experiments.config import FIGURES, ExperimentConfig, load_config
 from abshape.experiments.entries import ExperimentEntry
+from abshape.experiments.experiment_config import FIGURES, ExperimentConfig, load_config
 from abshape.experiments.protocol import ReportPart, RunContext, Stage, register_experiment
 from abshape.experiments.report_parts import FigureAnalysis
 from abshape.experiments.reproduce import summarize_and_plot

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal, cast
 import numpy as np
 
 from abshape.core import AbshapeError, FloatArray
-from abshape.experiments.config import ExperimentConfig, LevelSpec, config_hash
 from abshape.experiments.domains import DEFAULT_DOMAIN, get_domain
+from abshape.experiments.experiment_config import ExperimentConfig, LevelSpec, config_hash
 from abshape.experiments.protocol import RunTask, TaskOutput, register_task_kind
 from abshape.experiments.protocol import run_relpath as run_relpath  # its documented home
 from abshape.history import SPEC_VERSION, without_later_defaults
@@ -34,7 +34,8 @@ if TYPE_CHECKING:
     from abshape.mdp import TabularMDP
 
 PotentialSource = Literal["passive", "exact"]
-"""Where a level's potential comes from (:data:`abshape.experiments.config.POTENTIAL_SOURCES`)."""
+"""Where a level's potential comes from
+(:data:`abshape.experiments.experiment_config.POTENTIAL_SOURCES`)."""
 
 @dataclass(frozen=True)
 class MiddleTaskLevel:
@@ -283,7 +284,7 @@ def make_task_spec(config: ExperimentConfig, curve: str, seed: int) -> TaskSpec:
     """The typed, self-contained description of one run of ``curve`` with ``seed``.
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> s = make_task_spec(load_config("fig7"), "shaped_m2b", 3)
         >>> s.seed, s.shaping.extra_edges, s.total_steps, TaskSpec.from_json(s.to_json()) == s
         (3, ('p-G',), 550000, True)
@@ -317,7 +318,7 @@ def make_tasks(config: ExperimentConfig, runs: int | None = None) -> list[RunTas
     """Every run of every curve of ``config`` (``runs`` overrides ``config.runs``).
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> tasks = make_tasks(load_config("fig4a"), runs=2)
         >>> [(t.curve[:8], t.index, t.seed) for t in tasks]
         [('shaped', 0, 0), ('shaped', 1, 1), ('shaped_r', 0, 0), ('shaped_r', 1, 1)]
@@ -347,7 +348,7 @@ def level_names(spec: TaskSpec | dict[str, Any]) -> list[str]:
     """The levels a spec trains, from the top: ``rooms``, ``blocksB`` per middle level, ``grid``.
 
     Example:
-        >>> from abshape.experiments.config import load_config
+        >>> from abshape.experiments.experiment_config import load_config
         >>> level_names(make_spec(load_config("hierarchy"), "shaped_blocks4_2", 0))
         ['rooms', 'blocks4', 'blocks2', 'grid']
         >>> level_names(make_spec(load_config("fig3b"), "q_learning", 0))

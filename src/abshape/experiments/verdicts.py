@@ -36,7 +36,7 @@ import numpy as np
 
 from abshape.core import AbshapeError
 from abshape.experiments import stats
-from abshape.experiments.config import ClaimSpec, ExperimentConfig
+from abshape.experiments.experiment_config import ClaimSpec, ExperimentConfig
 from abshape.experiments.summary_records import (
     CurveSummary,
     SuccessCurveSummary,
@@ -309,8 +309,10 @@ CHECKS: dict[str, Check] = {
     **{name: _success_check(rule) for name, rule in SUCCESS_CHECKS.items()},
 }
 """Every claim kind a config can state (``ClaimSpec.check``), with the function deciding it.
-Adding a kind: a function here, its name in :data:`abshape.experiments.config.CLAIM_CHECKS`
-(tabular figures) or :data:`~abshape.experiments.config.SUCCESS_CLAIM_CHECKS` (success-rate
+Adding a kind: a function here, its name in
+:data:`abshape.experiments.experiment_config.CLAIM_CHECKS`
+(tabular figures) or :data:`~abshape.experiments.experiment_config.SUCCESS_CLAIM_CHECKS`
+(success-rate
 experiments)."""
 
 

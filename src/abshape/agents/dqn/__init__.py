@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.dqn_config import DQNConfig
 
 _LAZY = {
     "DuelingNetwork": "abshape.agents.dqn.network",

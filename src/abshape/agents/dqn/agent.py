@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.dqn_config import DQNConfig
 from abshape.agents.dqn.network import DuelingNetwork
 from abshape.core import AbshapeError
 

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from abshape.agents.dqn.agent import DQNAgent, ObsEncoder
-from abshape.agents.dqn.config import DQNConfig
+from abshape.agents.dqn.dqn_config import DQNConfig
 from abshape.agents.dqn.results import DQNRunResult, derive_seed
 from abshape.agents.episodes import EpisodeLog
 from abshape.core import AbshapeError, check_seed

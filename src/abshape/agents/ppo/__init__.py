@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from abshape.agents.ppo.config import PPOConfig, gae
+from abshape.agents.ppo.ppo_config import PPOConfig, gae
 
 _LAZY = {
     "ActorCritic": "abshape.agents.ppo.network",

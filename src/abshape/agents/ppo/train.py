@@ -1,4 +1,4 @@
-"""The lean PPO: SB3's algorithm (:mod:`abshape.agents.ppo.config`) with less work per step.
+"""The lean PPO: SB3's algorithm (:mod:`abshape.agents.ppo.ppo_config`) with less work per step.
 
 What SB3 does and this does too, step for step: rollouts of ``n_steps`` x ``n_envs`` with
 actions sampled from the policy, the reward of a truncated (not terminated) step plus
@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from torch.nn import functional as fn
 
-from abshape.agents.ppo.config import PPOConfig, gae
 from abshape.agents.ppo.network import ActorCritic
+from abshape.agents.ppo.ppo_config import PPOConfig, gae
 from abshape.agents.ppo.vec import VecEnvs
 
 
