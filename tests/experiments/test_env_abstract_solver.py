@@ -40,7 +40,7 @@ def test_auto_replaces_a_failed_level_by_its_exact_values_as_exact_does(starved)
     assert [c.action for c in auto.level_checks] == ["exact values"] * 2
     assert auto.success_curves == exact.success_curves
     assert auto.success_rate == 1.0  # shaped by V*, the 6-step path is found
-    assert "replaced by its exact values" in auto.not_learnt()[0]
+    assert "replaced by the level's exact values" in auto.not_learnt()[0]
 
 
 def test_a_learnt_level_says_nothing():
@@ -57,7 +57,7 @@ def test_the_cli_defaults_to_auto_and_warns_on_stderr(starved, capsys):
     out = json.loads(captured.out)
     assert out["abstract_solver"] == "auto"
     assert out["abstract_level"]["action"] == ["exact values"] * 2
-    assert "abshape env: warning: the abstract level did not learn" in captured.err
+    assert "abshape env: warning: level 'abstract' did not learn" in captured.err
     assert any("did not learn" in w for w in out["warnings"])
     assert main([*args, "--abstract-solver", "learn"]) == 0
     learn = capsys.readouterr()

@@ -24,36 +24,13 @@ def checks_json(hres: Any) -> list[dict[str, Any]]:
 def warn_failed_levels(hres: Any, solver: str) -> list[str]:
     """One warning line per abstract level that did not learn in some seed (on stderr).
 
-    Returns the lines (also in the JSON's ``warnings``).
+    The line is :func:`abshape.hierarchy.checks.not_learnt_line`'s. Returns the lines (also
+    in the JSON's ``warnings``).
     """
-    from abshape.hierarchy.checks import COVERAGE_FRACTION, SUCCESS_FRACTION, VALUE_FRACTION
+    from abshape.hierarchy.checks import not_learnt_line
 
-    lines = []
-    for checks in hres.checks:
-        if not checks:
-            continue
-        failed = [c for c in checks if not c.learnt or c.action.startswith("retrained")]
-        if not failed:
-            continue
-        c0 = checks[0]
-        replaced = sum(c.replaced for c in checks)
-        retrained = sum(c.action.startswith("retrained") and c.learnt for c in checks)
-        if solver == "learn":
-            what = ("kept as learnt (--abstract-solver learn); --abstract-solver auto "
-                    "retrains it, then uses its exact values")
-        elif solver == "exact":
-            continue
-        else:
-            what = (f"{retrained} learnt after retraining with a larger budget, {replaced} "
-                    "replaced by the level's exact values (value iteration)")
-        bad = [c for c in checks if not c.learnt or c.action.startswith("retrained")]
-        v = min(c.learnt_v_start for c in bad)
-        lines.append(
-            f"warning: level {c0.level!r} did not learn in {len(bad)}/{len(checks)} seeds "
-            f"(learnt V(start) down to {v:.3g}, exact {c0.exact_v_start:.3g}; coverage down to "
-            f"{min(c.coverage for c in bad):.3g}; rule: greedy success >= {SUCCESS_FRACTION:g} "
-            f"x exact, V(start) >= {VALUE_FRACTION:g} x exact, coverage >= "
-            f"{COVERAGE_FRACTION:g}): {what}")
+    lines = [f"warning: {line}" for checks in hres.checks if checks
+             for line in [not_learnt_line(checks, solver)] if line is not None]
     for line in lines:
         print(f"abshape train: {line}", file=sys.stderr)
     return lines

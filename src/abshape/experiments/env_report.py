@@ -18,7 +18,7 @@ from abshape.experiments.env_success import (
     success_definition,
     success_mdp,
 )
-from abshape.hierarchy.checks import level_checks_json
+from abshape.hierarchy.checks import level_checks_json, not_learnt_line
 
 
 @dataclass(frozen=True)
@@ -152,26 +152,11 @@ class EnvResult:
         One line for an abstract level that did not learn in some seed (and what was done),
         and one where the final success is below 0.9 of the optimum's.
         """
-        lines = []
-        bad = [c for c in self.level_checks if not c.learnt or c.action.startswith("retrained")]
-        if bad:
-            c0 = self.level_checks[0]
-            if self.abstract_solver == "learn":
-                what = ("its learnt values shape the ground anyway (--abstract-solver learn); "
-                        "--abstract-solver auto retrains it, then uses its exact values")
-            else:
-                replaced = sum(c.replaced for c in self.level_checks)
-                what = (f"{len(bad) - replaced} learnt after retraining with a larger budget, "
-                        f"{replaced} replaced by its exact values (value iteration)")
-            lines.append(
-                f"the abstract level did not learn in {len(bad)}/{len(self.level_checks)} seeds "
-                f"(seeds {', '.join(str(c.seed) for c in bad)}: learnt V(start) down to "
-                f"{min(c.learnt_v_start for c in bad):.3g} against the exact "
-                f"{c0.exact_v_start:.3g}, coverage down to {min(c.coverage for c in bad):.3g}): "
-                f"{what}")
+        level = not_learnt_line(self.level_checks, self.abstract_solver)
+        lines = [] if level is None else [level]
         opt = self.optimal_success_rate
         if opt is not None and opt > 0 and self.success_rate < SUCCESS_THRESHOLD * opt:
-            fix = ("--abstract-solver auto, or more --steps" if bad and
+            fix = ("--abstract-solver auto, or more --steps" if level is not None and
                    self.abstract_solver == "learn" else "more --steps")
             lines.append(f"{self.learner} ends at {self.success_rate:.3f} success against the "
                          f"optimum's {opt:.3f} within {self.time_limit} steps (per seed "

@@ -282,3 +282,29 @@ def level_checks_json(checks: Sequence[LevelCheck]) -> dict[str, Any]:
             "greedy_success": [c.greedy_success for c in checks],
             "coverage": [c.coverage for c in checks], "learnt": [c.learnt for c in checks],
             "action": [c.action for c in checks], "steps": [c.steps for c in checks]}
+
+
+def not_learnt_line(checks: Sequence[LevelCheck], solver: str) -> str | None:
+    """The warning an abstract level's checks call for (None: it learnt in every seed).
+
+    One line, ``abshape train``'s and ``abshape env``'s: in how many seeds it did not learn
+    (or learnt only when retrained), how far off it was, the rule, and what was done, with the
+    fix under ``learn``. ``exact`` levels are solved, not learnt: None.
+    """
+    bad = [c for c in checks if not c.learnt or c.action.startswith("retrained")]
+    if not bad or solver == "exact":
+        return None
+    if solver == "learn":
+        what = ("kept as learnt (--abstract-solver learn); --abstract-solver auto "
+                "retrains it, then uses its exact values")
+    else:
+        replaced = sum(c.replaced for c in checks)
+        retrained = sum(c.action.startswith("retrained") and c.learnt for c in checks)
+        what = (f"{retrained} learnt after retraining with a larger budget, {replaced} "
+                "replaced by the level's exact values (value iteration)")
+    c0 = checks[0]
+    return (f"level {c0.level!r} did not learn in {len(bad)}/{len(checks)} seeds "
+            f"(learnt V(start) down to {min(c.learnt_v_start for c in bad):.3g}, exact "
+            f"{c0.exact_v_start:.3g}; coverage down to {min(c.coverage for c in bad):.3g}; "
+            f"rule: greedy success >= {SUCCESS_FRACTION:g} x exact, V(start) >= "
+            f"{VALUE_FRACTION:g} x exact, coverage >= {COVERAGE_FRACTION:g}): {what}")
