@@ -33,3 +33,37 @@ def test_progress_bar_redraws_live_on_a_terminal_and_rarely_in_a_log(
     frames = stream.getvalue().count("demo:")
     # in a log: the first frame and the final one, nothing in between (the loop takes < 30 s)
     assert frames >= 2 if tty else frames == 2
+
+
+def test_background_flush_lands_every_write_in_order_and_raises_errors(tmp_path, monkeypatch):
+    import pytest
+
+    import abshape.core as core
+    from abshape.core import atomic_file, flushed_in_background
+
+    with flushed_in_background():
+        for i in range(40):  # the same file many times: the last write wins
+            with atomic_file(tmp_path / "same.txt") as handle:
+                handle.write(str(i))
+        for i in range(20):
+            with flushed_in_background(), atomic_file(tmp_path / f"{i}.txt") as handle:
+                handle.write("x" * i)  # a nested block waits with the outer one
+    assert (tmp_path / "same.txt").read_text() == "39"
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+    assert [(tmp_path / f"{i}.txt").read_text() for i in range(20)] == ["x" * i for i in range(20)]
+
+    real = core._fsync_path
+
+    def failing(path, directory=False):
+        if not directory and "bad" in path.name:
+            raise OSError(28, "No space left on device")
+        real(path, directory)
+
+    monkeypatch.setattr(core, "_fsync_path", failing)
+    with pytest.raises(OSError, match="No space"), flushed_in_background():
+        for name in ("good.txt", "bad.txt"):
+            with atomic_file(tmp_path / name) as handle:
+                handle.write(name)
+    # the failed write left nothing behind; the other one landed
+    assert not (tmp_path / "bad.txt").exists() and (tmp_path / "good.txt").read_text() == "good.txt"
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []

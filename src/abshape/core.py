@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any, NamedTuple, TypeVar
@@ -238,6 +239,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     :func:`os.replace` (atomic on POSIX) and the folder entry is flushed; on an exception the
     temporary is deleted and ``path`` is untouched. A process killed in between leaves either
     the old file or the new one under ``path``, and at worst a stray ``.NAME.XXXX.tmp``.
+    Inside :func:`flushed_in_background` the flush and the move happen on a background thread
+    (the same guarantee, without waiting for the disk).
 
     The file gets the mode a plain ``open`` would give it: ``0o666`` less the umask (so
     collaborators can read results under the usual umask 022); see :func:`_create_temporary`.
@@ -256,6 +259,23 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = _create_temporary(final)
     try:
         yield tmp
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    flusher = _FLUSHER
+    if flusher is None:
+        _finish(tmp, final)
+    else:
+        flusher.submit(tmp, final)
+
+
+def _finish(tmp: Path, final: Path) -> None:
+    """The end of an atomic write: flush ``tmp`` to disk, move it over ``final``, flush the folder.
+
+    On an error ``tmp`` is deleted and ``final`` is untouched.
+    """
+    try:
         _fsync_path(tmp)
         os.replace(tmp, final)
     except BaseException:
@@ -265,6 +285,84 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     # The rename itself is durable only once the directory entry is on disk.
     with contextlib.suppress(OSError):
         _fsync_path(final.parent, directory=True)
+
+
+class _Flusher:
+    """Finishes atomic writes (:func:`_finish`) on background threads, in order per file."""
+
+    THREADS = 8
+    """fsync waits on the disk, not the CPU; the file system's journal commits concurrent
+    flushes together."""
+
+    def __init__(self) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.pool = ThreadPoolExecutor(self.THREADS, thread_name_prefix="abshape-flush")
+        self.lock = threading.Lock()
+        self.last: dict[Path, Any] = {}  # final path -> the future of its latest write
+        self.futures: list[Any] = []
+
+    def submit(self, tmp: Path, final: Path) -> None:
+        with self.lock:
+            before = self.last.get(final)  # a second write of one file waits for the first
+            fut = self.pool.submit(self._after, before, tmp, final)
+            self.last[final] = fut
+            self.futures.append(fut)
+
+    @staticmethod
+    def _after(before: Any, tmp: Path, final: Path) -> None:
+        if before is not None:
+            with contextlib.suppress(BaseException):
+                before.result()
+        _finish(tmp, final)
+
+    def close(self) -> None:
+        """Wait for every write; raise the first error."""
+        self.pool.shutdown(wait=True)
+        for fut in self.futures:
+            fut.result()
+
+
+_FLUSHER: _Flusher | None = None
+_FLUSHER_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def flushed_in_background() -> Iterator[None]:
+    """Within the block, :func:`atomic_path` finishes its writes on background threads.
+
+    The guarantee is unchanged: a file gets its final name only once its bytes are on disk.
+    What changes is who waits: a sweep that writes hundreds of files no longer stalls for each
+    ``fsync`` (milliseconds each, tens under I/O load) but runs on while they are flushed
+    together. Leaving the block waits for every write, so the files are all in place after it
+    (also after an exception or Ctrl-C: a write whose bytes were complete still lands), and
+    raises the first write's error. A file written inside the block may not have its final
+    name until the block ends: read it after. Blocks nest (the outermost one waits).
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> with flushed_in_background():
+        ...     for i in range(3):
+        ...         with atomic_file(d / f"{i}.txt") as handle:
+        ...             _ = handle.write(str(i))
+        >>> sorted(p.read_text() for p in d.iterdir())
+        ['0', '1', '2']
+    """
+    global _FLUSHER
+    with _FLUSHER_LOCK:
+        outer = _FLUSHER is None
+        if outer:
+            _FLUSHER = _Flusher()
+        flusher = _FLUSHER
+    try:
+        yield
+    finally:
+        if outer:
+            with _FLUSHER_LOCK:
+                _FLUSHER = None
+            assert flusher is not None
+            flusher.close()
 
 
 @contextlib.contextmanager

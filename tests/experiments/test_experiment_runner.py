@@ -211,3 +211,38 @@ def test_a_tabular_figure_through_the_protocol_is_the_sweeps_figure(tmp_path):
     assert typed.analysis.to_dict() == json.loads(
         (tmp_path / "p" / "fig3a" / "analysis.json").read_text())
     assert typed.to_dict() == ref
+
+
+def _shared_pairs(out: Path) -> dict[str, list[Path]]:
+    by_spec: dict[str, list[Path]] = {}
+    for f in run_files(out):
+        by_spec.setdefault(load_run_meta(f)["spec"], []).append(f)
+    return {s: fs for s, fs in by_spec.items() if len(fs) > 1}
+
+
+def test_the_same_run_in_two_figures_is_trained_once_and_equals_its_own_sweep(tmp_path):
+    a, b = tiny("fig4a"), tiny("fig4b")
+    alone = tmp_path / "alone"
+    run_sweep([a], alone / a.name, progress=False)
+    run_sweep([b], alone / b.name, progress=False)
+    both = run_sweep([a, b], tmp_path / "both", progress=False)
+    pairs = _shared_pairs(tmp_path / "both")
+    assert pairs, "fig4b repeats fig4a's runs"
+    shared = sum(len(fs) - 1 for fs in pairs.values())
+    assert (both.trained, both.shared) == (both.tasks, shared)
+    # every file, shared or not, equals the one its figure's own sweep trained
+    for f in run_files(tmp_path / "both"):
+        rel = f.relative_to(tmp_path / "both")
+        solo = alone / rel.parts[0] / rel
+        assert arrays_equal(load_arrays(f), load_arrays(solo))
+        assert load_run_meta(f)["figure"] == rel.parts[0]
+    # on resume, a figure whose runs another figure has on disk copies them
+    run_sweep([a], tmp_path / "resume", progress=False)
+    later = run_sweep([a, b], tmp_path / "resume", progress=False)
+    assert later.shared == shared and later.skipped == len(make_tasks(a))
+    for f in run_files(tmp_path / "resume"):
+        rel = f.relative_to(tmp_path / "resume")
+        assert arrays_equal(load_arrays(f), load_arrays(tmp_path / "both" / rel))
+        meta, want = load_run_meta(f), load_run_meta(tmp_path / "both" / rel)
+        assert {k: meta[k] for k in ("key", "figure", "curve", "index")} == {
+            k: want[k] for k in ("key", "figure", "curve", "index")}

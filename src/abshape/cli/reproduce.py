@@ -248,7 +248,9 @@ def handle(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=2))
         return 0
     t = result["timing"]
-    print(f"trained {t['runs_trained']} runs ({t['runs_skipped']} already done) in "
+    shared = (f"; {t['runs_shared']} the same run as another figure's, trained once"
+              if t.get("runs_shared") else "")
+    print(f"trained {t['runs_trained']} runs ({t['runs_skipped']} already done{shared}) in "
           f"{t['train_wall_s']:.1f} s; total {t['total_wall_s']:.1f} s")
     for name, fig in result["figures"].items():
         for v in fig["verdicts"]:

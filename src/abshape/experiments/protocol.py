@@ -106,8 +106,10 @@ class SweepStats:
     Attributes:
         tasks: runs in the sweep.
         skipped: runs already on disk with the same key.
-        trained: runs trained now.
-        steps: env steps trained now (all levels).
+        trained: run files written now (trained, or shared with an identical run).
+        shared: of those, the runs written from an identical run of the same sweep
+            (:func:`abshape.experiments.runner.shared_runs`), not trained again.
+        steps: env steps trained now (all levels; a shared run's once).
         wall_s: wall-clock seconds of the training part.
         per_figure: figure -> number of runs.
     """
@@ -115,6 +117,7 @@ class SweepStats:
     tasks: int = 0
     skipped: int = 0
     trained: int = 0
+    shared: int = 0
     steps: int = 0
     wall_s: float = 0.0
     per_figure: dict[str, int] = field(default_factory=dict)
@@ -124,6 +127,7 @@ class SweepStats:
         self.tasks += other.tasks
         self.skipped += other.skipped
         self.trained += other.trained
+        self.shared += other.shared
         self.steps += other.steps
         self.wall_s += other.wall_s
         for name, n in other.per_figure.items():

@@ -431,6 +431,7 @@ class Timing:
     command: str = "abshape reproduce"
     runs_trained: int = 0
     runs_skipped: int = 0
+    runs_shared: int = 0
     env_steps_trained: int = 0
     train_wall_s: float = 0.0
     workers: int | None = None
@@ -447,7 +448,9 @@ class Timing:
 def _timing_line(timing: Timing) -> list[str]:
     return [f"Produced by `{timing.command}`: "
             f"{timing.runs_trained} runs trained, "
-            f"{timing.runs_skipped} resumed from disk, "
+            + (f"{timing.runs_shared} of them the same run as another figure's (trained once), "
+               if timing.runs_shared else "")
+            + f"{timing.runs_skipped} resumed from disk, "
             f"{int(timing.env_steps_trained):,} env steps trained, training wall "
             f"time {timing.train_wall_s:.1f} s on {timing.workers} workers "
             f"({timing.backend} backend); total wall time "

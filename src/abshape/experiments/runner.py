@@ -19,18 +19,21 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from abshape.core import AbshapeError, progress_bar
+from abshape.core import AbshapeError, flushed_in_background, progress_bar
 from abshape.experiments.backends import DEFAULT_POOL, run_tasks
 from abshape.experiments.experiment_config import ExperimentConfig
 from abshape.experiments.protocol import Experiment, ExperimentRun, RunContext, Stage
 from abshape.experiments.protocol import SweepStats as SweepStats  # its documented home
 from abshape.experiments.results import (
+    META_KEY,
     atomic_write_json,
+    load_arrays,
     load_run_meta,
     remove_temporaries,
     save_run,
@@ -163,7 +166,8 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
     the tabular figures (:func:`run_sweep`), fig6 and fig6-grid, ``scaling`` and ``envs``, each
     task executed by its kind's worker. Each result is written atomically as soon as it
     arrives, with the task's metadata (:meth:`RunTask.file_meta`) and the worker's; the task's
-    ``scratch`` files are removed after.
+    ``scratch`` files are removed after. Tasks that are the same run (:func:`shared_runs`)
+    are trained once and written for each.
 
     Args:
         figures: (figure name, its tasks) pairs.
@@ -186,34 +190,95 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
     out = Path(out)
     stats = SweepStats()
     pending: list[RunTask] = []
+    done: dict[tuple[str, str], RunTask] = {}
     for name, tasks in figures:
         stats.per_figure[name] = stats.per_figure.get(name, 0) + len(tasks)
         for t in tasks:
             stats.tasks += 1
             if task_finished(out, t, on_change):
                 stats.skipped += 1
+                if not t.scratch:
+                    done.setdefault((t.kind, t.spec), t)
             else:
                 pending.append(t)
+    pending = _copy_finished(out, pending, done, stats)
     pending.sort(key=order or (lambda t: -t.total_steps))
+    unique, copies = shared_runs(pending)
     start = time.perf_counter()
-    bar = _bar(pending, stats, desc, unit) if progress and pending else None
+    bar = _bar(unique, stats, desc, unit) if progress and unique else None
+    saved_scratch: list[str] = []
     try:
-        for task, output in run_tasks(pending, backend, workers, pool, address):
-            save_run(run_path(out, task), output.arrays,
-                     meta={**task.file_meta(), **output.meta})
-            for scratch in task.scratch:
-                Path(scratch).unlink(missing_ok=True)
-            stats.trained += 1
-            stats.steps += task.total_steps
-            if bar is not None:
-                bar.update(task.total_steps if unit == "step" else 1)
-                bar.set_postfix_str(f"runs {stats.skipped + stats.trained}/{stats.tasks}",
-                                    refresh=False)
+        with flushed_in_background():  # each file still lands only once on disk
+            for task, output in run_tasks(unique, backend, workers, pool, address):
+                for each in (task, *copies.get(task, ())):
+                    save_run(run_path(out, each), output.arrays,
+                             meta={**each.file_meta(), **output.meta})
+                    stats.trained += 1
+                stats.shared += len(copies.get(task, ()))
+                saved_scratch.extend(task.scratch)
+                stats.steps += task.total_steps
+                if bar is not None:
+                    bar.update(task.total_steps if unit == "step" else 1)
+                    bar.set_postfix_str(f"runs {stats.skipped + stats.trained}/{stats.tasks}",
+                                        refresh=False)
     finally:
+        for scratch in saved_scratch:  # only once the run files are in place
+            Path(scratch).unlink(missing_ok=True)
         stats.wall_s = time.perf_counter() - start
         if bar is not None:
             bar.close()
     return stats
+
+
+def _copy_finished(out: Path, pending: Sequence[RunTask], done: dict[tuple[str, str], RunTask],
+                   stats: SweepStats) -> list[RunTask]:
+    """Write each pending task that is the same run as a finished one from its file; the rest.
+
+    The resume of :func:`shared_runs`: ``reproduce fig3b`` then ``reproduce all`` into one
+    folder reads fig3b's shaped runs for the hierarchy figure instead of training them again.
+    """
+    left: list[RunTask] = []
+    for t in pending:
+        source = None if t.scratch else done.get((t.kind, t.spec))
+        if source is None:
+            left.append(t)
+            continue
+        arrays = load_arrays(run_path(out, source))
+        old = json.loads(str(arrays.pop(META_KEY)))
+        own = source.file_meta()
+        worker = {k: v for k, v in old.items() if k not in own}
+        save_run(run_path(out, t), arrays, meta={**t.file_meta(), **worker})
+        stats.trained += 1
+        stats.shared += 1
+    return left
+
+
+def shared_runs(tasks: Sequence[RunTask]) -> tuple[list[RunTask], dict[RunTask, list[RunTask]]]:
+    """The tasks to train, and for each the other tasks that are the same run.
+
+    Two tasks of one kind with the same spec are the same computation (a worker reads nothing
+    but its kind and spec, and every run's randomness comes from its spec's seed), so the result
+    of the first is written for both: ``reproduce all`` trains 170 distinct runs for its 220
+    files (fig3b's shaped curve is the hierarchy figure's, fig4b's curves are fig4a's and
+    fig7's). A task that leaves scratch files trains on its own.
+
+    Example:
+        >>> from abshape.experiments.protocol import RunTask
+        >>> a, b = (RunTask(f, "c", 0, 0, '{"x":1}', "k", 10) for f in ("f1", "f2"))
+        >>> unique, copies = shared_runs([a, b])
+        >>> [t.figure for t in unique], [t.figure for t in copies[a]]
+        (['f1'], ['f2'])
+    """
+    first: dict[tuple[str, str], RunTask] = {}
+    unique: list[RunTask] = []
+    copies: dict[RunTask, list[RunTask]] = {}
+    for t in tasks:
+        same = None if t.scratch else first.setdefault((t.kind, t.spec), t)
+        if same is None or same is t:
+            unique.append(t)
+        else:
+            copies.setdefault(same, []).append(t)
+    return unique, copies
 
 
 def _bar(pending: Sequence[RunTask], stats: SweepStats, desc: str, unit: str) -> Any:

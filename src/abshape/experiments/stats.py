@@ -16,14 +16,63 @@ import numpy as np
 from abshape.core import AbshapeError
 
 
-def _sps() -> Any:
-    """``scipy.stats``, imported on first use (0.3-0.5 s).
+def trim_mean(a: np.ndarray, proportion: float, axis: int | None = 0) -> np.ndarray:
+    """``scipy.stats.trim_mean(a, proportion, axis)``, bit for bit, without importing scipy.stats.
 
-    A report whose summaries are all up to date needs none of it.
+    ``int(proportion * n)`` values are cut from each end (found by the same ``np.partition``
+    as scipy's), and the rest averaged by ``np.mean`` in the order the partition leaves them:
+    importing ``scipy.stats`` costs 0.4-0.6 s, more than all the statistics of a report
+    (tests/experiments/test_stats_scipy.py checks the equality on random and censored data).
+
+    Example:
+        >>> float(trim_mean(np.array([1.0, 2.0, 3.0, 4.0, 100.0, 200.0, 300.0, 400.0]), 0.25))
+        76.75
     """
-    from scipy import stats
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.size == 0:
+        return np.asarray(np.nan)
+    if axis is None:
+        arr, axis = arr.ravel(), 0
+    n = arr.shape[axis]
+    low = int(proportion * n)
+    high = n - low
+    if low > high:
+        raise AbshapeError(f"trim_mean: proportion {proportion} cuts more than the sample")
+    part = np.partition(arr, (low, high - 1), axis)
+    keep = [slice(None)] * part.ndim
+    keep[axis] = slice(low, high)
+    return np.asarray(np.mean(part[tuple(keep)], axis=axis))
 
-    return stats
+
+def percentile_bootstrap(samples: Sequence[np.ndarray], statistic: Any, confidence: float,
+                         n_resamples: int, rng: np.random.Generator) -> tuple[float, float]:
+    """``scipy.stats.bootstrap(samples, statistic, method="percentile", vectorized=True)``'s CI.
+
+    Bit for bit what scipy 1.17 computes for 1-D samples, unpaired, in one batch: each sample
+    resampled with ``rng.integers(0, n, (n_resamples, n))`` in turn, the statistic over the
+    last axis, and the ``(1 - confidence) / 2`` and ``1 - (1 - confidence) / 2`` quantiles of
+    its distribution by scipy's ``quantile(method="linear")`` (Hyndman and Fan's type 7).
+    Checked against scipy by tests/experiments/test_stats_scipy.py.
+
+    Returns:
+        The CI's low and high ends.
+    """
+    resampled = [s[..., rng.integers(0, s.shape[-1], (n_resamples, s.shape[-1]),
+                                     dtype="int64")] for s in samples]
+    dist = np.sort(np.asarray(statistic(*resampled, axis=-1), dtype=np.float64), axis=-1)
+    alpha = np.float64((1 - confidence) / 2)
+    p = np.stack([alpha, 1 - alpha])
+    n = np.float64(dist.shape[-1])
+    jg = p * n + (1 - p)
+    jp1 = jg // 1
+    j = jp1 - 1
+    g = jg % 1
+    g[j < 0] = 0
+    j = np.clip(j, 0.0, n - 1)
+    jp1 = np.clip(jp1, 0.0, n - 1)
+    ci = (1 - g) * dist[j.astype(np.int64)] + g * dist[jp1.astype(np.int64)]
+    return float(ci[0]), float(ci[1])
+
 
 NEVER = 1e15
 NEVER_THRESHOLD = 1e14
@@ -55,16 +104,16 @@ def iqm(values: np.ndarray) -> float:
     arr = np.asarray(values, dtype=np.float64)
     if arr.size == 0:
         raise AbshapeError("iqm of an empty sample")
-    return float(_sps().trim_mean(arr, 0.25, axis=None))
+    return float(trim_mean(arr, 0.25, axis=None))
 
 
 def _iqm_axis(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    return np.asarray(_sps().trim_mean(x, 0.25, axis=axis))
+    return trim_mean(x, 0.25, axis=axis)
 
 
 def iqm_ci(values: Sequence[float | int | None], confidence: float = 0.95, n_resamples: int = 2000,
            seed: int = 0) -> dict[str, float | None]:
-    """IQM and a percentile bootstrap CI (``scipy.stats.bootstrap``, seeded), censoring aware.
+    """IQM and a percentile bootstrap CI (``scipy.stats.bootstrap``'s, seeded), censoring aware.
 
     The percentile method is used (not BCa) because censored values and identical samples make
     BCa's acceleration undefined.
@@ -85,11 +134,9 @@ def iqm_ci(values: Sequence[float | int | None], confidence: float = 0.95, n_res
     point = iqm(x)
     if x.size < 2 or np.all(x == x[0]):
         return {"iqm": _uncensor(point), "ci_low": _uncensor(point), "ci_high": _uncensor(point)}
-    res = _sps().bootstrap((x,), _iqm_axis, confidence_level=confidence, n_resamples=n_resamples,
-                        method="percentile", vectorized=True,
-                        rng=np.random.default_rng(seed))
-    return {"iqm": _uncensor(point), "ci_low": _uncensor(float(res.confidence_interval.low)),
-            "ci_high": _uncensor(float(res.confidence_interval.high))}
+    low, high = percentile_bootstrap((x,), _iqm_axis, confidence, n_resamples,
+                                     np.random.default_rng(seed))
+    return {"iqm": _uncensor(point), "ci_low": _uncensor(low), "ci_high": _uncensor(high)}
 
 
 def mean_std(values: Sequence[float | int | None]) -> dict[str, float | None]:
@@ -146,10 +193,8 @@ def probability_of_improvement_ci(x: Sequence[float | int | None],
         vv = np.moveaxis(v, axis, -1)[..., None, :]
         return np.asarray(((uu < vv) + 0.5 * (uu == vv)).mean(axis=(-2, -1)))
 
-    res = _sps().bootstrap((a, b), stat, confidence_level=confidence, n_resamples=n_resamples,
-                        method="percentile", vectorized=True, paired=False,
-                        rng=np.random.default_rng(seed))
-    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    lo, hi = percentile_bootstrap((a, b), stat, confidence, n_resamples,
+                                  np.random.default_rng(seed))
     if not np.isfinite(lo):
         lo = point
     if not np.isfinite(hi):
