@@ -83,3 +83,40 @@ def test_unreadable_file(tmp_path):
         rio.load_arrays(p)
     with pytest.raises(AbshapeError, match="no run file"):
         rio.load_arrays(tmp_path / "missing.npz")
+
+
+def test_a_file_this_process_wrote_is_not_parsed_again_until_it_changes(tmp_path, monkeypatch):
+    import numpy as np
+
+    from abshape.experiments import results
+
+    path = tmp_path / "run.npz"
+    results.save_arrays(path, {"a": np.arange(5), "s": np.array("meta")})
+    opened = []
+    real = np.load
+    monkeypatch.setattr(np, "load", lambda *a, **k: opened.append(a) or real(*a, **k))
+    got = results.load_arrays(path)
+    assert opened == [] and got["a"].tolist() == [0, 1, 2, 3, 4] and str(got["s"]) == "meta"
+    assert not got["a"].flags.writeable  # the kept copy cannot be changed by a reader
+    got.pop("a")  # nor by changing the dict it came in
+    assert set(results.load_arrays(path)) == {"a", "s"}
+    # replaced behind our back (another process, another writer): read from disk
+    with open(tmp_path / "other.npz", "wb") as handle:
+        np.savez(handle, a=np.arange(3))
+    (tmp_path / "other.npz").replace(path)
+    assert results.load_arrays(path)["a"].tolist() == [0, 1, 2] and len(opened) == 1
+
+
+def test_the_kept_arrays_stay_under_their_byte_budget(monkeypatch, tmp_path):
+    import numpy as np
+
+    from abshape.experiments import results
+
+    recent = results._Recent()
+    monkeypatch.setattr(recent, "MAX_BYTES", 3 * 800)
+    monkeypatch.setattr(results, "_RECENT", recent)
+    for i in range(5):
+        results.save_arrays(tmp_path / f"{i}.npz", {"a": np.zeros(100)})  # 800 bytes each
+    assert recent.bytes <= 3 * 800
+    assert sorted(p.name for p in recent.entries) == ["2.npz", "3.npz", "4.npz"]
+    assert results.load_arrays(tmp_path / "0.npz")["a"].tolist() == [0.0] * 100  # from disk

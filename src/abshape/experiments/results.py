@@ -17,14 +17,16 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import threading
 import zipfile
+from collections import OrderedDict
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from abshape.core import TMP_SUFFIX, AbshapeError, atomic_file
+from abshape.core import TMP_SUFFIX, AbshapeError, atomic_file, atomic_path
 
 if TYPE_CHECKING:
     from abshape.agents.results import RunResult
@@ -107,8 +109,69 @@ def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) 
                 "booleans or strings (JSON text for structured metadata)"
             )
         clean[key] = arr
-    with atomic_file(path, "wb") as handle:
-        np.savez(handle, **clean)  # type: ignore[arg-type]
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez(handle, **clean)  # type: ignore[arg-type]
+        _RECENT.remember(Path(path), os.stat(tmp), clean)
+
+
+class _Recent:
+    """The arrays of the NPZ files this process wrote last, for :func:`load_arrays` to reuse.
+
+    A sweep writes its run files and then summarises them: reading 220 files back costs about
+    0.3 CPU-seconds, all of it parsing what is already in memory. An entry is used only while
+    the file on disk is the one written (the same inode, size and modification time, which a
+    rename keeps), so a file changed or replaced since is read from disk. The arrays are
+    read-only copies; at most :data:`MAX_BYTES` are kept, the oldest dropped first.
+    """
+
+    MAX_BYTES = 256 * 2**20
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.entries: OrderedDict[Path, tuple[tuple[int, ...], dict[str, np.ndarray], int]] = (
+            OrderedDict())
+        self.bytes = 0
+
+    @staticmethod
+    def _identity(st: os.stat_result) -> tuple[int, ...]:
+        return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+    def remember(self, path: Path, st: os.stat_result, arrays: Mapping[str, np.ndarray]) -> None:
+        kept = {}
+        for k, a in arrays.items():
+            kept[k] = np.array(a, copy=True)
+            kept[k].setflags(write=False)
+        size = sum(a.nbytes for a in kept.values())
+        key = path.absolute()
+        with self.lock:
+            self._drop(key)
+            if size > self.MAX_BYTES:
+                return
+            self.entries[key] = (self._identity(st), kept, size)
+            self.bytes += size
+            while self.bytes > self.MAX_BYTES:
+                self._drop(next(iter(self.entries)))
+
+    def _drop(self, key: Path) -> None:
+        old = self.entries.pop(key, None)
+        if old is not None:
+            self.bytes -= old[2]
+
+    def get(self, path: Path) -> dict[str, np.ndarray] | None:
+        key = path.absolute()
+        with self.lock:
+            hit = self.entries.get(key)
+        if hit is None:
+            return None
+        try:
+            same = self._identity(os.stat(key)) == hit[0]
+        except OSError:
+            same = False
+        return dict(hit[1]) if same else None
+
+
+_RECENT = _Recent()
 
 
 @contextlib.contextmanager
@@ -128,9 +191,15 @@ def _open_npz(path: str | os.PathLike[str]) -> Iterator[Any]:
 def load_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """Read every array of an NPZ file (``allow_pickle=False``).
 
+    A file this process wrote with :func:`save_arrays` and that is unchanged on disk is not
+    parsed again: its arrays come back from memory, read-only (:class:`_Recent`).
+
     Raises:
         AbshapeError: if the file is missing or is not a readable NPZ file.
     """
+    recent = _RECENT.get(Path(path))
+    if recent is not None:
+        return recent
     with _open_npz(path) as data:
         return {key: data[key] for key in data.files}
 
