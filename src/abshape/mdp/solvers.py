@@ -9,15 +9,29 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from abshape.core import AbshapeError, FloatArray, IntArray
 from abshape.mdp import kernels
 from abshape.mdp.tabular import TabularMDP
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+
+def _sparse() -> tuple[Any, Any]:
+    """``scipy.sparse`` and ``scipy.sparse.linalg``, imported where a sparse solve is asked for.
+
+    Together they take 0.25-0.65 s to import, and value iteration, the figures' solver, needs
+    neither.
+    """
+    import scipy.sparse
+    import scipy.sparse.linalg
+
+    return scipy.sparse, scipy.sparse.linalg
+
 
 Policy = np.ndarray
 """A deterministic policy (int array of shape (S,)) or a stochastic one (float (S, A))."""
@@ -175,6 +189,7 @@ def _policy_chain(mdp: TabularMDP, pi: FloatArray) -> tuple[sp.csr_matrix, Float
     w = pi.reshape(-1)[sa] * mdp.prob
     r_pi = np.bincount(sa // A, weights=w * mdp.reward, minlength=S)
     keep = ~mdp.terminated & (w > 0)
+    sp, _ = _sparse()
     P = sp.csr_matrix((w[keep], (sa[keep] // A, mdp.next_state[keep])), shape=(S, S))
     return P, np.asarray(r_pi, dtype=np.float64)
 
@@ -201,6 +216,7 @@ def policy_evaluation(mdp: TabularMDP, policy: Policy) -> FloatArray:
                 "with gamma = 1 the policy must terminate from every state; "
                 f"state {int(np.argmax(~np.isfinite(steps)))} never terminates"
             )
+    sp, spla = _sparse()
     A = sp.identity(mdp.n_states, format="csc") - mdp.gamma * P.tocsc()
     values = spla.spsolve(A, r_pi)
     return np.asarray(values, dtype=np.float64)
@@ -242,6 +258,7 @@ def expected_steps(
     ok = np.flatnonzero(~doomed)
     if ok.size:
         sub = P[ok][:, ok].tocsc()
+        sp, spla = _sparse()
         steps[ok] = spla.spsolve(sp.identity(ok.size, format="csc") - sub, np.ones(ok.size))
     return steps
 
