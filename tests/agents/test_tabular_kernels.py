@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
+from numba.core.errors import TypingError
 
 from abshape.agents.kernels import (
     DELAYED_FAIL,
@@ -21,10 +23,12 @@ from abshape.agents.kernels import (
     linear_value,
     q_update,
     rng_below,
+    rng_next,
     rng_uniform,
     sample_entry,
     seed_state,
     shaped_q_update,
+    stack_state,
 )
 from abshape.core import AbshapeError
 from abshape.shaping import KEPT, ZEROED, shaping_bonus
@@ -63,6 +67,27 @@ def test_rng_is_seeded_and_uniform() -> None:
     assert chi2 < 25.0  # 5 dof: P(chi2 > 25) < 1e-4
     with pytest.raises(AbshapeError, match="seed"):
         seed_state(-1)
+
+
+@njit
+def _draws_from_a_stack_copy(state, n):  # type: ignore[no-untyped-def]
+    local = stack_state(state)
+    out = np.empty(n, np.uint64)
+    for i in range(n):
+        out[i] = rng_next(local)
+    state[:] = local
+    return out
+
+
+def test_a_stack_copy_of_the_state_draws_the_same_stream() -> None:
+    """The engine's generator on its stack copy: the draws of the array itself, bit for bit,
+    and the state written back is the array's after as many draws."""
+    on_array, on_stack = seed_state(5), seed_state(5)
+    expected = [rng_next(on_array) for _ in range(40)]
+    assert _draws_from_a_stack_copy(on_stack, 40).tolist() == expected
+    assert on_stack.tolist() == on_array.tolist() != seed_state(5).tolist()
+    with pytest.raises(TypingError):  # 4 contiguous words only: a strided view is refused
+        _draws_from_a_stack_copy(np.zeros(8, np.uint64)[::2], 1)
 
 
 def test_greedy_ties_are_uniform_and_argmax_is_exact() -> None:

@@ -77,6 +77,7 @@ from abshape.agents.kernels import (
     sample_ranked_entry,
     sample_state,
     seed_state,
+    stack_state,
 )
 from abshape.agents.memory import check_training_memory, estimate_training_bytes
 from abshape.agents.registry import learner_spec
@@ -293,34 +294,43 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
 
     ei = log_evaluation(ev, 0, 0, 0, model, gamma, q_p, run, eval_rng, scratch)
 
+    # Indices are unsigned (states, actions, entries): numba then skips the negative-index
+    # wraparound on every read (a sign test, a mask and an add each); the generator runs on a
+    # copy on the stack, kept in registers (kernels.stack_state). Same numbers, fewer
+    # instructions: docs/design.md "The compiled engine".
+    st = stack_state(rng)
+    width = np.uint64(n_actions)
     t_ep = 0  # 0: the next step starts an episode
-    s = s0 = 0
+    s = s0 = np.uint64(0)
     potential_s = g_raw = g_shaped = 0.0
     disc = 1.0
     for block in range(0, total_steps, eval_every):  # the steps up to an evaluation
         stop = min(block + eval_every, total_steps)
         for t in range(block, stop):
             if t_ep == 0:  # an episode's start: its state, Φ and sums, in one place
-                s = sample_state(init_cum, rng)
+                s = np.uint64(sample_state(init_cum, st))
                 s0 = s
                 potential_s = potential[s]
                 g_raw = 0.0
                 g_shaped = 0.0
                 disc = 1.0
             eps = linear_value(eps_start, eps_slope, eps_end, t, eps_steps)
-            a = epsilon_greedy(q_b, s, eps, rng)
-            k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
-            s2 = nxt[k]
+            a = np.uint64(epsilon_greedy(q_b, s, eps, st))
+            k = np.uint64(sample_ranked_entry(ptr, rank, prob, s * width + a, st))
+            s2 = np.uint64(nxt[k])
             r = rew[k]
             done = term[k]
             t_ep += 1
             trunc = truncated_at(done, False, t_ep, time_limit)
             potential_s2 = potential[s2]
             alpha = linear_value(alpha_start, alpha_slope, alpha_end, t, alpha_steps)
-            if told_apart and done and fail[k]:  # a failure's end: its own mode
+            if not (done or trunc):  # mid-episode (most steps): the step, its end rules folded
+                f = q_step(q_b, q_p, two_tables, s, a, r, s2, potential_s, potential_s2, False,
+                           False, alpha, gamma, end_mode, boot_b, boot_p, trunc_mode)
+            elif told_apart and done and fail[k]:  # a failure's end: its own mode
                 f = q_step(q_b, q_p, two_tables, s, a, r, s2, potential_s, potential_s2, done,
                            trunc, alpha, gamma, fail_mode, boot_b, boot_p, trunc_mode)
-            else:  # without told_apart the only step: the flags compiled out
+            else:  # any other end (every end without told_apart: the flags compiled out)
                 f = q_step(q_b, q_p, two_tables, s, a, r, s2, potential_s, potential_s2, done,
                            trunc, alpha, gamma, end_mode, boot_b, boot_p, trunc_mode)
             g_raw += disc * r
@@ -334,6 +344,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
                 s = s2
                 potential_s = potential_s2
         ei = log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, run, eval_rng, scratch)
+    rng[:] = st  # the caller's stream advances as the run drew
     return q_p, q_b, ev, ep, n_ep
 
 

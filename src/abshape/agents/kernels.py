@@ -17,7 +17,11 @@ from __future__ import annotations
 from typing import NamedTuple, get_type_hints
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 from abshape.core import seed_words
 from abshape.shaping.bonus import shaping_bonus
@@ -49,6 +53,43 @@ def seed_state(seed: int, stream: int = 0) -> np.ndarray:
     if not state.any():  # xoshiro's one forbidden state; astronomically unlikely
         state[0] = np.uint64(0x9E3779B97F4A7C15)
     return state
+
+
+@intrinsic
+def stack_state(typingctx, state):  # type: ignore[no-untyped-def]
+    """A copy of the 4-word generator ``state`` in the stack frame of the compiled caller.
+
+    For a kernel's own loop: the copy lives in the frame of the function being compiled (an
+    ``alloca`` in its entry block) and is used only there, so LLVM keeps the four words in
+    registers across the loop instead of loading and storing them at every draw (it cannot
+    do that for ``state`` itself, which may alias the tables the loop writes). The same
+    numbers come out: the same generator on the same words. The copy is valid only inside
+    that compiled function: never return it or keep it; write it back into ``state`` before
+    returning (``state[:] = copy``) where the caller's stream must advance. Measured on
+    8-rooms active-passive: 20 instructions per step fewer (docs/design.md "The compiled
+    engine").
+    """
+    if not (isinstance(state, types.Array) and state.dtype == types.uint64
+            and state.ndim == 1 and state.layout == "C"):
+        return None  # numba refuses the call: the state is 4 contiguous words (seed_state)
+    copy_type = types.Array(types.uint64, 1, "C")
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        src = make_array(sig.args[0])(context, builder, args[0])
+        word = context.get_value_type(types.uint64)
+        data = builder.bitcast(cgutils.alloca_once(builder, ir.ArrayType(word, 4)),
+                               word.as_pointer())
+        for i in range(4):
+            offset = context.get_constant(types.intp, i)
+            builder.store(builder.load(builder.gep(src.data, [offset])),
+                          builder.gep(data, [offset]))
+        copy = make_array(copy_type)(context, builder)
+        populate_array(copy, data=data, shape=[context.get_constant(types.intp, 4)],
+                       strides=[context.get_constant(types.intp, 8)],
+                       itemsize=context.get_constant(types.intp, 8), meminfo=None)
+        return copy._getvalue()
+
+    return copy_type(state), codegen
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -592,16 +633,18 @@ def sample_ranked_entry(ptr, rank, prob, sa, state):  # type: ignore[no-untyped-
         ...     for _ in range(200))
         True
     """
+    # the entries' indices are read unsigned (they are >= 0 in every model): no negative-index
+    # wraparound per read; an unsigned ``sa`` (the engine's) reads ptr unsigned as well
     u = rng_uniform(state)
     lo = ptr[sa]
-    last = ptr[sa + 1] - 1
+    last = ptr[sa + np.uint64(1)] - 1
     j = lo
-    k = lo + rank[j]
-    acc = prob[k]  # = 0.0 + prob[k], the first running sum
+    k = lo + rank[np.uint64(j)]
+    acc = prob[np.uint64(k)]  # = 0.0 + prob[k], the first running sum
     while j < last and u >= acc:
         j += 1
-        k = lo + rank[j]
-        acc += prob[k]
+        k = lo + rank[np.uint64(j)]
+        acc += prob[np.uint64(k)]
     return k
 
 
