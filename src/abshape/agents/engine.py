@@ -344,7 +344,8 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
                 s = s2
                 potential_s = potential_s2
         ei = log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, run, eval_rng, scratch)
-    rng[:] = st  # the caller's stream advances as the run drew
+    for i in range(4):  # the caller's stream advances as the run drew (a loop: a slice copy
+        rng[i] = st[i]  # checks for overlap through memory, and st would leave its registers)
     return q_p, q_b, ev, ep, n_ep
 
 
