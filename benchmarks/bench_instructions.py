@@ -23,7 +23,12 @@ both where the machine exposes them; this container's virtual machine does not (
 ``<not supported>``), so ``perf_stat`` below says whether it could be used; the wall-clock
 rates of ``bench_tabular.py`` (best of rounds) stand beside the count.
 
-    python benchmarks/bench_instructions.py --json
+    python benchmarks/bench_instructions.py --json [--annotate kernel.txt]
+
+``--annotate FILE`` writes where the engine's instructions go: its kernel disassembled, each
+instruction with its executions per step (numba's code has no symbols for valgrind's own
+annotation, so the kernel's bytes are dumped from the process and joined with callgrind's count
+per address).
 """
 
 from __future__ import annotations
@@ -78,6 +83,18 @@ toggle()
 run = train_tabular(mdp, cfg, [0], potential=phi, workers=1)[0]
 toggle()
 np.save(sys.argv[2], np.stack([run.q_passive, run.q_active]))
+if len(sys.argv) > 4:  # the kernel's machine code and address, for --annotate
+    from abshape.agents import engine
+    kernel = engine._run_q_two_tables
+    compiled = kernel.overloads[kernel.signatures[0]]
+    addr = compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name)
+    size = 1 << 16
+    for line in open("/proc/self/maps"):  # up to the end of its mapping, at most 256 kB
+        lo, hi = (int(x, 16) for x in line.split()[0].split("-"))
+        if lo <= addr < hi:
+            size = min(hi - addr, 1 << 18)
+    with open(sys.argv[4], "wb") as f:
+        f.write(addr.to_bytes(8, "little") + ctypes.string_at(addr, size))
 """
 
 
@@ -112,6 +129,60 @@ def instructions(cmd: list[str], env: dict[str, str], at_start: bool) -> int:
     return int(match.group(1))
 
 
+def instruction_counts(path: str) -> dict[int, int]:
+    """Instructions executed per address (self cost), from a ``--dump-instr=yes
+    --dump-line=no`` callgrind file."""
+    counts: dict[int, int] = {}
+    pos, after_call = 0, False
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if line.startswith("calls="):
+                after_call = True  # the next cost line is the call's inclusive cost
+            if not line or line[0] not in "0123456789+-*":
+                continue
+            first, *cost = line.split()
+            if first.startswith("0x"):
+                pos = int(first, 16)
+            elif first[0] in "+-":
+                pos += int(first, 0) if first[1:].startswith("0x") else int(first)
+            elif first != "*":
+                pos = int(first)
+            if after_call:
+                after_call = False
+            elif cost:
+                counts[pos] = counts.get(pos, 0) + int(cost[0])
+    return counts
+
+
+def annotate(cmd: list[str], env: dict[str, str], code: str, steps: int) -> str:
+    """The engine's kernel disassembled, each instruction with how often it ran per step.
+
+    numba's code has no symbols valgrind can name, so the engine writes its kernel's bytes
+    and address (``code``) and this joins them with callgrind's count per address.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "callgrind.out")
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                        "--dump-instr=yes", "--dump-line=no", "--collect-atstart=no", *cmd],
+                       env=env, capture_output=True, check=True)
+        counts = instruction_counts(out)
+        blob = Path(code).read_bytes()
+        addr, body = int.from_bytes(blob[:8], "little"), os.path.join(tmp, "kernel.bin")
+        Path(body).write_bytes(blob[8:])
+        asm = subprocess.run(["objdump", "-D", "-b", "binary", "-mi386:x86-64",
+                              f"--adjust-vma={addr:#x}", body], capture_output=True, text=True,
+                             check=True).stdout
+    inside = sum(c for a, c in counts.items() if addr <= a < addr + len(blob) - 8)
+    lines = [f"# instructions per step over {steps} steps: {sum(counts.values()) / steps:.2f} "
+             f"in the train_tabular call, {inside / steps:.2f} in the kernel; each line: "
+             "executions per step, the instruction (those run at least 0.01 times per step)"]
+    for line in asm.splitlines():
+        match = re.match(r"\s*([0-9a-f]+):\s+(.*)", line)
+        if match and counts.get(int(match.group(1), 16), 0) >= 0.01 * steps:
+            lines.append(f"{counts[int(match.group(1), 16)] / steps:7.3f}  {match.group(2)}")
+    return "\n".join(lines) + "\n"
+
+
 def perf_available() -> bool:
     if shutil.which("perf") is None:
         return False
@@ -125,6 +196,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1_000_000, help="the larger budget")
     ap.add_argument("--base-steps", type=int, default=100_000, help="the smaller budget")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--annotate", metavar="FILE",
+                    help="also write the engine's kernel, each instruction with its executions "
+                         "per step at --steps (one more valgrind run; needs objdump)")
     args = ap.parse_args()
     if shutil.which("valgrind") is None:
         sys.exit("valgrind is not on PATH (apt-get install valgrind)")
@@ -168,6 +242,11 @@ def main() -> None:
             q_c = np.fromfile(tables).reshape(2, n_states, n_actions)
             out[f"tables_equal_at_{steps}"] = bool(np.array_equal(
                 q_c, np.load(os.path.join(tmp, "q_engine.npy"))))
+        if args.annotate:
+            code = os.path.join(tmp, "kernel.code")
+            Path(args.annotate).write_text(annotate(
+                [*e_cmd, code], env, code, args.steps), encoding="utf-8")
+            out["annotated"] = args.annotate
     steps = args.steps - args.base_steps
     for name in ("c", "engine"):
         out[f"{name}_instructions"] = {str(k): v for k, v in counts[name].items()}

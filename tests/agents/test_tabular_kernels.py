@@ -75,7 +75,8 @@ def _draws_from_a_stack_copy(state, n):  # type: ignore[no-untyped-def]
     out = np.empty(n, np.uint64)
     for i in range(n):
         out[i] = rng_next(local)
-    state[:] = local
+    for i in range(4):
+        state[i] = local[i]
     return out
 
 

@@ -21,7 +21,6 @@ from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
-from numba.np.arrayobj import make_array, populate_array
 
 from abshape.core import seed_words
 from abshape.shaping.bonus import shaping_bonus
@@ -64,11 +63,14 @@ def stack_state(typingctx, state):  # type: ignore[no-untyped-def]
     registers across the loop instead of loading and storing them at every draw (it cannot
     do that for ``state`` itself, which may alias the tables the loop writes). The same
     numbers come out: the same generator on the same words. The copy is valid only inside
-    that compiled function: never return it or keep it; write it back into ``state`` before
-    returning (``state[:] = copy``) where the caller's stream must advance. Measured on
-    8-rooms active-passive: 20 instructions per step fewer (docs/design.md "The compiled
-    engine").
+    that compiled function: never return it or keep it; where the caller's stream must
+    advance, write it back into ``state`` before returning, word by word (a slice copy,
+    ``state[:] = copy``, tests the two for overlap through memory, and the copy leaves its
+    registers). Measured on 8-rooms active-passive: 20 instructions per step fewer
+    (docs/design.md "The compiled engine").
     """
+    from numba.np.arrayobj import make_array, populate_array  # compile time only (0.1 s)
+
     if not (isinstance(state, types.Array) and state.dtype == types.uint64
             and state.ndim == 1 and state.layout == "C"):
         return None  # numba refuses the call: the state is 4 contiguous words (seed_state)
