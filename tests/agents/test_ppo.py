@@ -164,3 +164,118 @@ def test_defaults_are_sb3s() -> None:
     params = inspect.signature(SB3PPO.__init__).parameters
     for name, value in PPOConfig().sb3_kwargs().items():
         assert params[name].default == value, name
+
+
+def _twin_nets(seed: int = 0) -> tuple[Any, Any]:
+    from abshape.agents.ppo import ActorCritic
+
+    a, b = ActorCritic((7, 7, 3), 7, seed=seed), ActorCritic((7, 7, 3), 7, seed=seed)
+    return a, b
+
+
+def _equal_states(a: Any, b: Any) -> bool:
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_grad_step_is_clip_then_fused_adam_bit_for_bit() -> None:
+    """GradStep's direct kernel calls give torch's clip_grad_norm_ + Adam.step exactly."""
+    from abshape.agents.ppo.grad_step import GradStep
+
+    ref, fast = _twin_nets()
+    p_ref, p_fast = list(ref.parameters()), list(fast.parameters())
+    opt_ref = torch.optim.Adam(p_ref, lr=1e-3, eps=1e-5, fused=True)
+    opt_fast = torch.optim.Adam(p_fast, lr=1e-3, eps=1e-5, fused=True)
+    step = GradStep(p_fast, opt_fast, max_norm=0.5)
+    gen = torch.Generator().manual_seed(1)
+    for i in range(6):
+        x = torch.randint(0, 11, (16, 7, 7, 3), dtype=torch.uint8, generator=gen)
+        scale = 10.0 if i % 2 else 1e-3  # clipped and not clipped
+        for net in (ref, fast):
+            net.zero_grad(set_to_none=True)
+            logits, v = net(net.prepare(x))
+            (scale * (logits.square().sum() + v.sum())).backward()
+        torch.nn.utils.clip_grad_norm_(p_ref, 0.5, foreach=True)
+        opt_ref.step()
+        step()
+        assert _equal_states(ref, fast), i
+    assert step.fast  # the steps after the first were the direct kernel calls
+    s_ref, s_fast = opt_ref.state_dict()["state"], opt_fast.state_dict()["state"]
+    assert all(torch.equal(s_ref[k][m], s_fast[k][m]) for k in s_ref for m in s_ref[k])
+
+
+def test_grad_step_falls_back_to_the_optimizer() -> None:
+    """Unfused Adam, or a parameter without a gradient: every step is the optimizer's own."""
+    from abshape.agents.ppo.grad_step import GradStep
+
+    net = torch.nn.Linear(3, 2)
+    params = list(net.parameters())
+    step = GradStep(params, torch.optim.Adam(params, lr=0.1, foreach=True), max_norm=1.0)
+    for _ in range(2):
+        net.zero_grad(set_to_none=True)
+        net(torch.ones(1, 3)).sum().backward()
+        step()
+    assert not step.fast
+    w0 = net.weight.detach().clone()
+    net.zero_grad(set_to_none=True)
+    net.weight.sum().backward()  # the bias gets no gradient
+    GradStep(params, torch.optim.Adam(params, lr=0.1, fused=True), max_norm=1.0)()
+    assert not torch.equal(net.weight, w0) and net.bias.grad is None
+
+
+def _reference_update(agent: Any, adv_returns: np.ndarray) -> None:
+    """The PPO update as first written: index each minibatch, torch's clip and Adam.step."""
+    from torch.nn import functional as fn
+
+    c = agent.config
+    N = c.n_steps * agent.envs.n
+    x = agent._tensor(agent._obs.reshape(N, *agent.envs.obs_shape))
+    actions = torch.from_numpy(agent._actions.reshape(N, 1))
+    old_logp = torch.from_numpy(agent._logp.reshape(N))
+    adv_all = torch.from_numpy(adv_returns[0].reshape(N))
+    ret_all = torch.from_numpy(adv_returns[1].reshape(N))
+    lo, hi = 1.0 - c.clip_range, 1.0 + c.clip_range
+    for _ in range(c.n_epochs):
+        perm = torch.randperm(N, generator=agent.gen)
+        for start in range(0, N, c.batch_size):
+            idx = perm[start:start + c.batch_size]
+            logits, v = agent.net(x[idx])
+            logp_all = fn.log_softmax(logits, -1)
+            logp = logp_all.gather(1, actions[idx])[:, 0]
+            adv = adv_all[idx]
+            if c.normalize_advantage and len(idx) > 1:
+                adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            ratio = torch.exp(logp - old_logp[idx])
+            policy_loss = -torch.min(adv * ratio, adv * ratio.clamp(lo, hi)).mean()
+            loss = policy_loss + c.vf_coef * fn.mse_loss(ret_all[idx], v)
+            if c.ent_coef:
+                entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
+                loss = loss - c.ent_coef * entropy
+            agent.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(agent.params, c.max_grad_norm, foreach=True)
+            agent.optimizer.step()
+    agent.updates += 1
+
+
+@pytest.mark.parametrize("ent_coef", [0.0, 0.01])
+def test_update_is_the_plain_update_bit_for_bit(ent_coef: float) -> None:
+    """Per-epoch gathers and the direct Adam calls change no bit of the weights (image view;
+    a last minibatch shorter than the others)."""
+    pytest.importorskip("minigrid")
+    from minigrid.wrappers import ImgObsWrapper
+
+    from abshape.agents.ppo import PPO, VecEnvs
+
+    def agent() -> Any:
+        envs = VecEnvs([ImgObsWrapper(gym.make("MiniGrid-Empty-Random-5x5-v0"))
+                        for _ in range(3)], seed=4)
+        return PPO(envs, PPOConfig(n_steps=30, batch_size=16, n_epochs=3, ent_coef=ent_coef),
+                   seed=2)
+
+    ours, ref = agent(), agent()
+    for _ in range(3):
+        ours._update(ours._collect(None))
+        _reference_update(ref, ref._collect(None))
+        assert _equal_states(ours.net, ref.net)
+        np.testing.assert_array_equal(ours._obs, ref._obs)  # so the rollouts agree too

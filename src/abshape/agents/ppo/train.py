@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch.nn import functional as fn
 
+from abshape.agents.ppo.grad_step import GradStep
 from abshape.agents.ppo.network import ActorCritic
 from abshape.agents.ppo.ppo_config import PPOConfig, gae
 from abshape.agents.ppo.vec import VecEnvs
@@ -58,6 +59,7 @@ class PPO:
         self.net = ActorCritic(envs.obs_shape, envs.n_actions, c.hidden, c.features_dim, seed)
         self.params = list(self.net.parameters())
         self.optimizer = _adam(self.params, c.learning_rate)
+        self._step = GradStep(self.params, self.optimizer, c.max_grad_norm)
         self.gen = torch.Generator().manual_seed(int(seed))
         self.num_timesteps = 0
         self.updates = 0
@@ -122,32 +124,40 @@ class PPO:
         c = self.config
         N = c.n_steps * self.envs.n
         x = self._tensor(self._obs.reshape(N, *self.envs.obs_shape))
-        actions = torch.from_numpy(self._actions.reshape(N, 1))
-        old_logp = torch.from_numpy(self._logp.reshape(N))
-        adv_all = torch.from_numpy(adv_returns[0].reshape(N))
-        ret_all = torch.from_numpy(adv_returns[1].reshape(N))
-        lo, hi = 1.0 - c.clip_range, 1.0 + c.clip_range
+        rows = (torch.from_numpy(self._actions.reshape(N, 1)),
+                torch.from_numpy(self._logp.reshape(N)),
+                torch.from_numpy(adv_returns[0].reshape(N)),
+                torch.from_numpy(adv_returns[1].reshape(N)))
         for _ in range(c.n_epochs):
             perm = torch.randperm(N, generator=self.gen)
+            # one gather an epoch; each minibatch is a slice (a view) of it, the same rows in
+            # the same layout as indexing each minibatch apart
+            x_e = x[perm]
+            a_e, logp_e, adv_e, ret_e = (t[perm] for t in rows)
             for start in range(0, N, c.batch_size):
-                idx = perm[start:start + c.batch_size]
-                logits, v = self.net(x[idx])
-                logp_all = fn.log_softmax(logits, -1)
-                logp = logp_all.gather(1, actions[idx])[:, 0]
-                adv = adv_all[idx]
-                if c.normalize_advantage and len(idx) > 1:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                ratio = torch.exp(logp - old_logp[idx])
-                policy_loss = -torch.min(adv * ratio, adv * ratio.clamp(lo, hi)).mean()
-                loss = policy_loss + c.vf_coef * fn.mse_loss(ret_all[idx], v)
-                if c.ent_coef:
-                    entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
-                    loss = loss - c.ent_coef * entropy
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.params, c.max_grad_norm, foreach=True)
-                self.optimizer.step()
+                mb = slice(start, start + c.batch_size)
+                self._minibatch(x_e[mb], a_e[mb], logp_e[mb], adv_e[mb], ret_e[mb])
         self.updates += 1
+
+    def _minibatch(self, x: torch.Tensor, actions: torch.Tensor, old_logp: torch.Tensor,
+                   adv: torch.Tensor, returns: torch.Tensor) -> None:
+        """One gradient step on a minibatch: SB3's PPO loss, then the clipped Adam step."""
+        c = self.config
+        logits, v = self.net(x)
+        logp_all = fn.log_softmax(logits, -1)
+        logp = logp_all.gather(1, actions)[:, 0]
+        if c.normalize_advantage and len(adv) > 1:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        ratio = torch.exp(logp - old_logp)
+        policy_loss = -torch.min(adv * ratio,
+                                 adv * ratio.clamp(1.0 - c.clip_range, 1.0 + c.clip_range)).mean()
+        loss = policy_loss + c.vf_coef * fn.mse_loss(returns, v)
+        if c.ent_coef:
+            entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
+            loss = loss - c.ent_coef * entropy
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self._step()
 
     def learn(self, total_timesteps: int, callback: Callable[[int], None] | None = None
               ) -> PPO:
