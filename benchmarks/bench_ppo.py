@@ -42,8 +42,11 @@ def _make(i: int) -> Any:
     from minigrid.wrappers import ImgObsWrapper
 
     from abshape.envs.layouts import LayoutSplit, TrainingLayouts
+    from abshape.envs.minigrid.wrappers import fast_view
 
-    return ImgObsWrapper(TrainingLayouts(gym.make(ENV), LayoutSplit("random", seed=i)))
+    # the experiment's env (envs_layouts._make) for both learners
+    env = fast_view(gym.make(ENV))
+    return ImgObsWrapper(TrainingLayouts(env, LayoutSplit("random", seed=i)))
 
 
 def _timed(obj: Any, names: tuple[str, str], spent: dict[str, float]) -> None:

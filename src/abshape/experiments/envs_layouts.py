@@ -185,12 +185,14 @@ def _make(plan: LayoutsPlan) -> Any:
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the ids)
 
+    from abshape.envs.minigrid.wrappers import fast_view
     from abshape.envs.wall import env_wall
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # MultiRoom-N4-S5-v0's "out of date"
-        return env_wall("make", plan.env_id, plan.env_kwargs,
-                        lambda: gym.make(plan.env_id, **plan.env_kwargs))
+        env = env_wall("make", plan.env_id, plan.env_kwargs,
+                       lambda: gym.make(plan.env_id, **plan.env_kwargs))
+    return fast_view(env)  # MiniGrid's view, the same arrays, built in a third of the time
 
 
 def training_env(plan: LayoutsPlan, seed: int, index: int) -> Any:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import types
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from abshape.core import AbshapeError
@@ -170,3 +172,125 @@ class MiniGridIndexEnv(gym.Wrapper):
         index = self._index
         s = index.end_index(base, float(reward)) if terminated else index.index(base)
         return s, reward, bool(terminated), bool(truncated), info
+
+
+def _view_cells(direction: int, size: int) -> tuple[tuple[int, int], ...]:
+    """Where each cell of the agent's view comes from in the unrotated slice of the grid.
+
+    For each cell ``(a, b)`` of the view, row ``a`` major: its ``(i, j)`` in the slice
+    (MiniGrid's ``gen_obs_grid``: the slice, then ``direction + 1`` turns of
+    ``Grid.rotate_left``, which puts old ``(i, j)`` at new ``(j, size - 1 - i)``).
+
+    Example:
+        Facing right (0), the cell in front of the agent (3, 5) is (1, 3) of the slice.
+
+        >>> _view_cells(0, 7)[3 * 7 + 5]
+        (1, 3)
+    """
+    cells = [[(i, j) for j in range(size)] for i in range(size)]  # cells[a][b] = slice (i, j)
+    for _ in range(direction + 1):
+        turned = [[(0, 0)] * size for _ in range(size)]
+        for i in range(size):
+            for j in range(size):
+                turned[j][size - 1 - i] = cells[i][j]
+        cells = turned
+    return tuple(c for row in cells for c in row)
+
+
+_VIEW_CELLS: dict[tuple[int, int], tuple[tuple[int, int], ...]] = {}
+
+
+def _visible(cells: list[Any], size: int) -> list[bool]:
+    """MiniGrid's ``Grid.process_vis`` on a view's objects (``cells[a * size + b]``), unchanged.
+
+    Light spreads from the agent's cell ``(size // 2, size - 1)`` row by row, stopped by cells
+    that cannot be seen behind.
+    """
+    mask = [False] * (size * size)
+    mask[(size // 2) * size + size - 1] = True
+    for j in reversed(range(size)):
+        for i in range(size - 1):
+            cell = cells[i * size + j]
+            if not mask[i * size + j] or (cell and not cell.see_behind()):
+                continue
+            mask[(i + 1) * size + j] = True
+            if j > 0:
+                mask[(i + 1) * size + j - 1] = mask[i * size + j - 1] = True
+        for i in reversed(range(1, size)):
+            cell = cells[i * size + j]
+            if not mask[i * size + j] or (cell and not cell.see_behind()):
+                continue
+            mask[(i - 1) * size + j] = True
+            if j > 0:
+                mask[(i - 1) * size + j - 1] = mask[i * size + j - 1] = True
+    return mask
+
+
+def view_obs(base: Any) -> dict[str, Any]:
+    """MiniGrid's ``gen_obs()`` of ``base`` (a MiniGrid env), the same arrays, built directly.
+
+    MiniGrid builds the view as grids of objects: a slice of the grid (a fresh ``Wall`` for
+    every cell outside it), one to four rotated copies, a visibility pass, then the encoding.
+    This reads each of the view's cells once from the grid, runs the same visibility pass on
+    them and encodes the visible ones: the same image, about a third of the work (tested equal
+    to ``gen_obs`` along random walks of several env families).
+    """
+    from minigrid.core.constants import OBJECT_TO_IDX
+    from minigrid.core.world_object import Wall
+
+    size = base.agent_view_size
+    key = (base.agent_dir, size)
+    view = _VIEW_CELLS.get(key)
+    if view is None:
+        view = _VIEW_CELLS[key] = _view_cells(*key)
+    top_x, top_y, _, _ = base.get_view_exts()
+    grid = base.grid
+    width, height, objects = grid.width, grid.height, grid.grid
+    wall = Wall()
+    cells = [objects[(top_y + j) * width + top_x + i]
+             if 0 <= top_x + i < width and 0 <= top_y + j < height else wall for i, j in view]
+    mask = ([True] * (size * size) if base.see_through_walls else _visible(cells, size))
+    cells[(size // 2) * size + size - 1] = base.carrying if base.carrying else None
+    image = np.zeros((size, size, 3), dtype="uint8")
+    flat = image.reshape(size * size, 3)
+    empty = OBJECT_TO_IDX["empty"]
+    for k, cell in enumerate(cells):
+        if mask[k]:
+            if cell is None:
+                flat[k, 0] = empty
+            else:
+                flat[k] = cell.encode()
+    return {"image": image, "direction": base.agent_dir, "mission": base.mission}
+
+
+def fast_view(env: Any) -> Any:
+    """``env`` with its MiniGrid env rendering the view by :func:`view_obs`; ``env`` returned.
+
+    Only where the env renders MiniGrid's own view (its class overrides neither ``gen_obs`` nor
+    ``gen_obs_grid``); any other env is returned untouched. The observations are the same
+    arrays, so training on them is unchanged bit for bit.
+
+    Example:
+        >>> import pytest; _ = pytest.importorskip("minigrid")  # needs abshape[minigrid]
+        >>> env = fast_view(gym.make("MiniGrid-DoorKey-5x5-v0"))
+        >>> obs, _ = env.reset(seed=0)
+        >>> bool((obs["image"] == type(env.unwrapped).gen_obs(env.unwrapped)["image"]).all())
+        True
+    """
+    base = getattr(env, "unwrapped", env)
+    cls = type(base)
+    minigrid_cls = minigrid_env_class()
+    if (isinstance(base, minigrid_cls) and cls.gen_obs is minigrid_cls.gen_obs
+            and cls.gen_obs_grid is minigrid_cls.gen_obs_grid
+            and cls.get_view_exts is minigrid_cls.get_view_exts):
+        base.gen_obs = types.MethodType(gen_obs, base)
+    return env
+
+
+def gen_obs(self: Any) -> dict[str, Any]:
+    """:func:`view_obs` as the method :func:`fast_view` installs.
+
+    A copy or an unpickled env keeps a working view: ``copy.deepcopy`` rebinds it, ``pickle``
+    restores it by name.
+    """
+    return view_obs(self)
