@@ -223,6 +223,34 @@ def test_grad_step_falls_back_to_the_optimizer() -> None:
     assert not torch.equal(net.weight, w0) and net.bias.grad is None
 
 
+def test_grad_step_follows_a_loaded_optimizer_state() -> None:
+    """After ``load_state_dict`` (new moment tensors, new groups) the steps use the new ones."""
+    import copy
+
+    from abshape.agents.ppo.grad_step import GradStep
+
+    ref, fast = _twin_nets()
+    p_ref, p_fast = list(ref.parameters()), list(fast.parameters())
+    opt_ref = torch.optim.Adam(p_ref, lr=1e-3, eps=1e-5, fused=True)
+    opt_fast = torch.optim.Adam(p_fast, lr=1e-3, eps=1e-5, fused=True)
+    step = GradStep(p_fast, opt_fast, max_norm=0.5)
+    x = ref.prepare(torch.randint(0, 11, (8, 7, 7, 3), dtype=torch.uint8))
+    for i in range(4):
+        if i == 2:
+            for st in opt_ref.state.values():  # a state unlike the one the steps had
+                st["exp_avg"].mul_(0.5)
+            opt_fast.load_state_dict(copy.deepcopy(opt_ref.state_dict()))  # no shared tensors
+            opt_fast.param_groups[0]["lr"] = opt_ref.param_groups[0]["lr"] = 5e-3
+        for net in (ref, fast):
+            net.zero_grad(set_to_none=True)
+            logits, v = net(x)
+            (logits.sum() + v.sum()).backward()
+        torch.nn.utils.clip_grad_norm_(p_ref, 0.5, foreach=True)
+        opt_ref.step()
+        step()
+        assert step.fast and _equal_states(ref, fast), i
+
+
 def _reference_update(agent: Any, adv_returns: np.ndarray) -> None:
     """The PPO update as first written: index each minibatch, torch's clip and Adam.step."""
     from torch.nn import functional as fn
@@ -279,3 +307,4 @@ def test_update_is_the_plain_update_bit_for_bit(ent_coef: float) -> None:
         _reference_update(ref, ref._collect(None))
         assert _equal_states(ours.net, ref.net)
         np.testing.assert_array_equal(ours._obs, ref._obs)  # so the rollouts agree too
+    assert ours._step.fast  # the direct kernel calls were the ones compared

@@ -97,3 +97,21 @@ def test_fast_view_survives_copies() -> None:
         base = other.unwrapped
         np.testing.assert_array_equal(base.gen_obs()["image"], _minigrid_view(base)["image"])
     assert not np.array_equal(twin.unwrapped.gen_obs()["image"], env.unwrapped.gen_obs()["image"])
+
+
+def test_layouts_envs_render_the_view_directly() -> None:
+    """``abshape env --layouts`` and ``reproduce minigrid`` train and evaluate on the direct
+    view, whose observations are MiniGrid's own."""
+    pytest.importorskip("torch")
+    from abshape.experiments.envs_layouts import heldout_envs, plan_layouts_run, training_env
+
+    plan = plan_layouts_run("MiniGrid-DoorKey-5x5-v0", layouts="random", steps=10, seeds=[0],
+                            bonus="count")
+    env = training_env(plan, 0, 0)
+    held, _ = heldout_envs(plan)
+    for e in (env, held[0]):
+        assert "gen_obs" in vars(e.unwrapped)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        np.testing.assert_array_equal(obs, _minigrid_view(env.unwrapped)["image"])
+        obs = env.step(2)[0]

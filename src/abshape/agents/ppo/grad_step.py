@@ -9,8 +9,9 @@ MiniGrid views that work was a tenth of the step (docs/design.md, "MiniGrid as p
 
 The optimizer object stays the owner of the state (its ``state_dict`` is the usual one): the
 first step is the optimizer's own, which creates the moments; later steps call the fused kernel
-on them directly. Where the kernel is missing (a torch without ``_fused_adam_`` on the CPU), every
-step is the optimizer's own.
+on them directly (the next one is the optimizer's own again after its ``load_state_dict``,
+which replaces them). Where the kernel is missing (a torch without ``_fused_adam_`` on the
+CPU), or a parameter has no gradient, the step is the optimizer's own.
 """
 
 from __future__ import annotations
@@ -42,13 +43,13 @@ class GradStep:
         self.optimizer = optimizer
         self.max_norm = float(max_norm)
         (group,) = optimizer.param_groups
-        self._group = group
         self._kernel = (getattr(torch, "_fused_adam_", None)
                         if group.get("fused") and not group.get("amsgrad")
                         and not group.get("maximize") and not group.get("weight_decay")
                         and not group.get("differentiable") else None)
         self._moments: tuple[list[torch.Tensor], list[torch.Tensor], list[torch.Tensor]] | None
         self._moments = None
+        self._state: object = None  # the optimizer's state the moments are from
 
     @property
     def fast(self) -> bool:
@@ -69,12 +70,13 @@ class GradStep:
         """Clip, then step (module docstring)."""
         self.clip()
         grads = [p.grad for p in self.params]
-        if self._moments is None or any(g is None for g in grads):
+        if (self._moments is None or self.optimizer.state is not self._state
+                or any(g is None for g in grads)):
             self.optimizer.step()
             self._remember()
             return
         exp_avgs, exp_avg_sqs, steps = self._moments
-        group = self._group
+        group = self.optimizer.param_groups[0]
         beta1, beta2 = group["betas"]
         with torch.no_grad():
             torch._foreach_add_(steps, 1)
@@ -90,7 +92,8 @@ class GradStep:
         state = [self.optimizer.state[p] for p in self.params]
         if not all({"exp_avg", "exp_avg_sq", "step"} <= s.keys() for s in state):
             return  # pragma: no cover - a torch whose Adam names its state otherwise
-        if isinstance(self._group["lr"], torch.Tensor):
+        if isinstance(self.optimizer.param_groups[0]["lr"], torch.Tensor):
             return  # pragma: no cover - a tensor learning rate: the optimizer's own path
         self._moments = ([s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
                          [s["step"] for s in state])
+        self._state = self.optimizer.state
