@@ -166,11 +166,31 @@ def test_defaults_are_sb3s() -> None:
         assert params[name].default == value, name
 
 
-def _twin_nets(seed: int = 0) -> tuple[Any, Any]:
-    from abshape.agents.ppo import ActorCritic
+class _Twins:
+    """Two equal networks: ``ref`` stepped by torch (clip_grad_norm_, fused Adam.step),
+    ``fast`` by GradStep."""
 
-    a, b = ActorCritic((7, 7, 3), 7, seed=seed), ActorCritic((7, 7, 3), 7, seed=seed)
-    return a, b
+    def __init__(self) -> None:
+        from abshape.agents.ppo import ActorCritic
+        from abshape.agents.ppo.grad_step import GradStep
+
+        self.ref, self.fast = ActorCritic((7, 7, 3), 7, seed=0), ActorCritic((7, 7, 3), 7, seed=0)
+        self.p_ref = list(self.ref.parameters())
+        p_fast = list(self.fast.parameters())
+        self.opt_ref = torch.optim.Adam(self.p_ref, lr=1e-3, eps=1e-5, fused=True)
+        self.opt_fast = torch.optim.Adam(p_fast, lr=1e-3, eps=1e-5, fused=True)
+        self.step = GradStep(p_fast, self.opt_fast, max_norm=0.5)
+
+    def train(self, obs: Any, scale: float = 1.0) -> bool:
+        """One step of both on the same loss; whether their weights are equal."""
+        for net in (self.ref, self.fast):
+            net.zero_grad(set_to_none=True)
+            logits, v = net(net.prepare(obs))
+            (scale * (logits.square().sum() + v.sum())).backward()
+        torch.nn.utils.clip_grad_norm_(self.p_ref, 0.5, foreach=True)
+        self.opt_ref.step()
+        self.step()
+        return _equal_states(self.ref, self.fast)
 
 
 def _equal_states(a: Any, b: Any) -> bool:
@@ -180,27 +200,13 @@ def _equal_states(a: Any, b: Any) -> bool:
 
 def test_grad_step_is_clip_then_fused_adam_bit_for_bit() -> None:
     """GradStep's direct kernel calls give torch's clip_grad_norm_ + Adam.step exactly."""
-    from abshape.agents.ppo.grad_step import GradStep
-
-    ref, fast = _twin_nets()
-    p_ref, p_fast = list(ref.parameters()), list(fast.parameters())
-    opt_ref = torch.optim.Adam(p_ref, lr=1e-3, eps=1e-5, fused=True)
-    opt_fast = torch.optim.Adam(p_fast, lr=1e-3, eps=1e-5, fused=True)
-    step = GradStep(p_fast, opt_fast, max_norm=0.5)
+    twins = _Twins()
     gen = torch.Generator().manual_seed(1)
     for i in range(6):
         x = torch.randint(0, 11, (16, 7, 7, 3), dtype=torch.uint8, generator=gen)
-        scale = 10.0 if i % 2 else 1e-3  # clipped and not clipped
-        for net in (ref, fast):
-            net.zero_grad(set_to_none=True)
-            logits, v = net(net.prepare(x))
-            (scale * (logits.square().sum() + v.sum())).backward()
-        torch.nn.utils.clip_grad_norm_(p_ref, 0.5, foreach=True)
-        opt_ref.step()
-        step()
-        assert _equal_states(ref, fast), i
-    assert step.fast  # the steps after the first were the direct kernel calls
-    s_ref, s_fast = opt_ref.state_dict()["state"], opt_fast.state_dict()["state"]
+        assert twins.train(x, 10.0 if i % 2 else 1e-3), i  # clipped and not clipped
+    assert twins.step.fast  # the steps after the first were the direct kernel calls
+    s_ref, s_fast = twins.opt_ref.state_dict()["state"], twins.opt_fast.state_dict()["state"]
     assert all(torch.equal(s_ref[k][m], s_fast[k][m]) for k in s_ref for m in s_ref[k])
 
 
@@ -227,28 +233,16 @@ def test_grad_step_follows_a_loaded_optimizer_state() -> None:
     """After ``load_state_dict`` (new moment tensors, new groups) the steps use the new ones."""
     import copy
 
-    from abshape.agents.ppo.grad_step import GradStep
-
-    ref, fast = _twin_nets()
-    p_ref, p_fast = list(ref.parameters()), list(fast.parameters())
-    opt_ref = torch.optim.Adam(p_ref, lr=1e-3, eps=1e-5, fused=True)
-    opt_fast = torch.optim.Adam(p_fast, lr=1e-3, eps=1e-5, fused=True)
-    step = GradStep(p_fast, opt_fast, max_norm=0.5)
-    x = ref.prepare(torch.randint(0, 11, (8, 7, 7, 3), dtype=torch.uint8))
+    twins = _Twins()
+    x = torch.randint(0, 11, (8, 7, 7, 3), dtype=torch.uint8)
     for i in range(4):
         if i == 2:
-            for st in opt_ref.state.values():  # a state unlike the one the steps had
+            for st in twins.opt_ref.state.values():  # a state unlike the one the steps had
                 st["exp_avg"].mul_(0.5)
-            opt_fast.load_state_dict(copy.deepcopy(opt_ref.state_dict()))  # no shared tensors
-            opt_fast.param_groups[0]["lr"] = opt_ref.param_groups[0]["lr"] = 5e-3
-        for net in (ref, fast):
-            net.zero_grad(set_to_none=True)
-            logits, v = net(x)
-            (logits.sum() + v.sum()).backward()
-        torch.nn.utils.clip_grad_norm_(p_ref, 0.5, foreach=True)
-        opt_ref.step()
-        step()
-        assert step.fast and _equal_states(ref, fast), i
+            # a deep copy: no tensor shared with opt_ref
+            twins.opt_fast.load_state_dict(copy.deepcopy(twins.opt_ref.state_dict()))
+            twins.opt_fast.param_groups[0]["lr"] = twins.opt_ref.param_groups[0]["lr"] = 5e-3
+        assert twins.train(x) and twins.step.fast, i
 
 
 def _reference_update(agent: Any, adv_returns: np.ndarray) -> None:
