@@ -30,10 +30,10 @@ table's entry :mod:`abshape.experiments.minigrid_experiment`) through the protoc
 ``OUT/minigrid/ENV/VARIANT/seed-NNNN.npz``, written atomically; ``on_change`` as for every
 experiment).
 
-**Budget.** The default, :data:`FRAMES` frames per run x 5 envs x 4 curves x 5 seeds, is sized to
-about 90 minutes on two cores (two runs at once; measured in docs/design.md). That is far below
-the 10^6-10^8 frames of the published numbers: the default shows the start of learning, not its
-end, and the section says so.
+**Budget.** The default, :data:`FRAMES` frames per run x 5 envs x 4 curves x 5 seeds, fits in
+90 minutes on two cores (two runs at once: about 42 minutes of CPU a core, measured in
+docs/design.md). That is far below the 10^6-10^8 frames of the published numbers: the default
+shows the start of learning, not its end, and the section says so.
 """
 
 from __future__ import annotations
