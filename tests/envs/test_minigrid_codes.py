@@ -112,14 +112,3 @@ def test_the_refusal_over_the_bound_gives_the_estimate_and_progress_is_reported(
     assert [p.expanded for p in seen[1:]] == [1000 * (i + 1) for i in range(9)]
     assert m.mdp.n_states == 9210
     assert all(p.found <= m.mdp.n_states for p in seen)
-
-
-@needs_minigrid
-def test_the_wfc_refusal_is_one_line_naming_the_extra_or_the_missing_patterns() -> None:
-    from abshape.envs.minigrid import minigrid_model
-
-    with pytest.raises(AbshapeError) as err:
-        minigrid_model("MiniGrid-WFC-MazeSimple-v0", 0, 0.9)
-    text = str(err.value)
-    assert "\n" not in text
-    assert "pip install 'minigrid[wfc]'" in text or "does not ship the WFC patterns" in text

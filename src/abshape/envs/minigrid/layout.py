@@ -87,29 +87,71 @@ def check_minigrid(env: Any) -> Any:
 def reset_layout(env: Any, layout_seed: int) -> Any:
     """``env.reset(seed=layout_seed)``, with the WFC envs' missing pieces refused in one line.
 
-    MiniGrid's Wave Function Collapse envs (``MiniGrid-WFC-*``) need its optional extra
-    ``minigrid[wfc]`` (imageio, networkx), and read pattern images that the minigrid 3.2.0 wheel
-    on PyPI does not ship (``minigrid/envs/wfc/patterns/*.png``): both are refused here, naming
-    what is missing, before any work.
+    MiniGrid's Wave Function Collapse envs (``MiniGrid-WFC-*``) read a pattern image at every
+    reset (``minigrid/envs/wfc/patterns/*.png``), with imageio, from minigrid's optional extra
+    ``minigrid[wfc]``. The minigrid 3.2.0 wheel and sdist on PyPI do not ship those images, so
+    installing the extra does not make them work: :func:`wfc_missing` says what is missing (the
+    image, the extra, or both), before any work.
 
     Raises:
-        AbshapeError: naming the extra, or the missing pattern file.
+        AbshapeError: naming the missing pattern file, or the extra.
     """
     import gymnasium as gym
 
+    base = getattr(env, "unwrapped", env)
+    missing = wfc_missing(base)
+    if missing is not None:
+        raise AbshapeError(f"{env_name(base)} {missing}")
     try:
         return env.reset(seed=layout_seed)
-    except gym.error.DependencyNotInstalled:
-        raise AbshapeError(f"{env_name(getattr(env, 'unwrapped', env))} needs minigrid's "
-                           "optional extra: pip install 'minigrid[wfc]' (imageio, "
-                           "networkx)") from None
-    except FileNotFoundError as err:
-        if "wfc" not in str(err):
-            raise
-        raise AbshapeError(f"{env_name(getattr(env, 'unwrapped', env))}: its pattern image "
-                           f"{err.filename or err} is missing (the minigrid 3.2.0 wheel does "
-                           "not ship the WFC patterns); install minigrid from its source "
-                           "tree") from None
+    except gym.error.DependencyNotInstalled as err:
+        raise AbshapeError(f"{env_name(base)} needs an optional dependency: {err}") from None
+
+
+WFC_SOURCE = "https://github.com/Farama-Foundation/Minigrid"
+"""Where minigrid's WFC pattern images are (its source tree; not its PyPI packages)."""
+
+
+def wfc_missing(base: Any) -> str | None:
+    """What a WFC env (one with a ``config.pattern_path``) lacks to reset, in words; else None.
+
+    Its pattern image, if the file is not there (the installed minigrid does not ship it); else
+    imageio, minigrid's extra ``minigrid[wfc]``, if it cannot be imported.
+
+    Example:
+        >>> wfc_missing(object()) is None   # not a WFC env
+        True
+    """
+    import importlib.util
+    from pathlib import Path
+
+    pattern = getattr(getattr(base, "config", None), "pattern_path", None)
+    if pattern is None:
+        return None
+    try:
+        imageio = importlib.util.find_spec("imageio") is not None
+    except ValueError:  # (a module of that name without a spec: treated as missing)
+        imageio = False
+    extra = "imageio (minigrid's extra: pip install 'minigrid[wfc]')"
+    if not Path(pattern).is_file():
+        from importlib.metadata import PackageNotFoundError, version
+
+        import minigrid
+
+        try:
+            installed = f"minigrid {version('minigrid')}"
+        except PackageNotFoundError:  # pragma: no cover - minigrid from a source tree
+            installed = "minigrid"
+        shown = Path(pattern)
+        if shown.is_relative_to(Path(minigrid.__file__).parents[1]):  # (the package's own)
+            shown = shown.relative_to(Path(minigrid.__file__).parents[1])
+        return (f"reads the pattern image {shown.as_posix()}, which the installed {installed} "
+                f"lacks (its wheel and sdist on PyPI ship no WFC patterns, so the extra "
+                f"minigrid[wfc] alone does not help): install minigrid from its source tree "
+                f"({WFC_SOURCE}){'' if imageio else ' and ' + extra}")
+    if not imageio:
+        return f"needs {extra}"
+    return None
 
 
 @dataclass(frozen=True)
