@@ -50,9 +50,12 @@ def _reason(message: str, env_id: str) -> str:
     return message
 
 
-def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int
-        ) -> dict[str, Any]:
-    """The row of one id (in this process)."""
+def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int,
+        workers: int = 1) -> dict[str, Any]:
+    """The row of one id (in this process; the search over ``workers`` processes)."""
+    import functools
+
+    import abshape.envs.minigrid as package
     from abshape.core import AbshapeError
     from abshape.experiments import envs_minigrid
     from abshape.experiments.abstraction_choice import choose_abstraction
@@ -60,6 +63,9 @@ def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int
     from abshape.experiments.envs_minigrid import one_model_per_env
 
     envs_minigrid._progress_printer = _report_progress  # (this tool's progress: to its parent)
+    if workers > 1:  # (load_env_model's search, over processes: the same model)
+        package.minigrid_model = functools.partial(package.minigrid_model,
+                                                   workers=workers)
 
     row: dict[str, Any] = {"env": env_id}
     t0 = time.process_time()
@@ -99,7 +105,7 @@ def _child(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--one", env_id, "--steps", str(args.steps), "--seeds",
            str(args.seeds), "--max-states", str(args.max_states), "--memory-gib",
            str(args.memory_gib), "--train-max-states", str(args.train_max_states),
-           "--cpu", str(args.cpu)]
+           "--cpu", str(args.cpu), "--workers", str(args.workers)]
     t0 = time.perf_counter()
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
@@ -177,6 +183,9 @@ def main() -> None:
     p.add_argument("--timeout", type=int, default=1800, help="wall seconds per id, in all")
     p.add_argument("--memory-gib", type=float, default=4.0, help="address space per id")
     p.add_argument("--ids", nargs="*", default=None, help="only these ids")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes that step the search's states (minigrid_model's workers; "
+                        "--cpu then limits each process)")
     p.add_argument("--doc", default="docs/envs.md", help="the Markdown file to update")
     p.add_argument("--json", default=None, help="also write the rows here")
     p.add_argument("--update", metavar="NOTE", default=None,
@@ -196,7 +205,7 @@ def main() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
         resource.setrlimit(resource.RLIMIT_CPU, (args.cpu, args.cpu + 1200))
         print(json.dumps(one(args.one, args.steps, args.seeds, args.max_states,
-                             args.train_max_states)))
+                             args.train_max_states, args.workers)))
         return
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the ids)

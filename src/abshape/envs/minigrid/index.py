@@ -49,7 +49,8 @@ def _immutable_pair(p: Any) -> bool:
 
 
 
-def _objects_coder(base: Any, objects: Callable[[Any], tuple[list[Any], list[list[Any]]]],
+def _objects_coder(base: Any, entry: Callable[[Any], tuple[Any, Any, list[list[Any]],
+                                                             dict[int, Any]]],
                    cell_of: Callable[[Any, Any], int], w: int, n: int
                    ) -> Callable[[int, Any], int]:
     """The objects' part of :meth:`MiniGridIndex.coder`: ``(code so far, grid) -> code``.
@@ -57,24 +58,34 @@ def _objects_coder(base: Any, objects: Callable[[Any], tuple[list[Any], list[lis
     Appends each key's, ball's and box's cell (or carried, inside, gone: ``cell_of``), the
     cells of identical objects sorted, to the code of the agent and the doors. An object's
     ``cur_pos`` is converted only when it is a new object (its cell then checked on the grid);
-    the objects of a grid are found once per grid (``objects``), one object unrolled.
+    the objects of a grid are found once per grid (``entry``), one object unrolled. An object
+    off the grid whose box (coded before it) is not gone is inside it, as ``cell_of`` says
+    (without asking it); the rest not at their ``cur_pos`` are found by ``cell_of``.
     """
     radix = n + _OFFSET
     grid: Any = _UNSEEN
     groups: list[list[Any]] = []
     single: Any = None
-    # per object: the last cur_pos object seen, and its cell
+    # per object: the last cur_pos object seen, and its cell; its box's place in the key (or
+    # -1), and its code in the current call
     seen: list[Any] = []
     cell: list[int] = []
+    box_at: list[int] = []
+    got: list[int] = []
     seen0: Any = _UNSEEN
     cell0 = 0
 
     def code_objects(code: int, g: Any) -> int:
-        nonlocal grid, groups, single, seen, cell, seen0, cell0
+        nonlocal grid, groups, single, seen, cell, box_at, got, seen0, cell0
         if g is not grid:
-            groups, grid = [list(x) for x in objects(base)[1]], g
-            seen = [_UNSEEN] * sum(map(len, groups))
+            _, _, objs, container = entry(base)
+            groups, grid = [list(x) for x in objs], g
+            flat = [o for group in groups for o in group]
+            seen = [_UNSEEN] * len(flat)
             cell = [0] * len(seen)
+            at = {id(o): k for k, o in enumerate(flat)}
+            box_at = [at.get(id(container.get(id(o))), -1) for o in flat]
+            got = [0] * len(seen)
             single = groups[0][0] if len(seen) == 1 else None
             seen0 = _UNSEEN
         if single is not None:  # the loop below, unrolled
@@ -105,7 +116,10 @@ def _objects_coder(base: Any, objects: Callable[[Any], tuple[list[Any], list[lis
                         c = int(q[0]) + w * int(q[1]) if q is not None else -n - 1
                         seen[k], cell[k] = q, c
                     if not (0 <= c < len(cells) and cells[c] is o):
-                        c = cell_of(base, o)
+                        b = box_at[k]  # inside a box that is not gone: cell_of's answer
+                        c = (INSIDE if q is None and b >= 0 and got[b] != GONE
+                             else cell_of(base, o))
+                got[k] = c
                 k += 1
                 found.append(c)
             if len(found) > 1:
@@ -312,10 +326,20 @@ class MiniGridIndex:
         direction lies outside the grid (not a state). See :meth:`reader` for what it
         converts only when it changed.
         """
+        return self.coders(base)[0]
+
+    def coders(self, base: Any) -> tuple[Callable[[], int], Callable[[Any, int], None]]:
+        """:meth:`coder` and its ``seen(pos, cell * 4)``: the agent's position object, known.
+
+        ``seen`` tells the coder that the position object ``pos`` (a tuple of two Python
+        integers, which cannot change) is the cell whose code times 4 is given, so that it is
+        not converted when it is read next: the search sets the position it restores once a
+        state and tells the coder so.
+        """
         w = self.width
         n = w * self.height
         objects = self._objects
-        code_objects = _objects_coder(base, objects, self._cell_of, w, n)
+        code_objects = _objects_coder(base, self._entry, self._cell_of, w, n)
         # the last grid seen, its doors (one door: unrolled) and whether it has objects
         grid: Any = _UNSEEN
         doors: list[Any] = []
@@ -357,7 +381,11 @@ class MiniGridIndex:
                     code = code * 3 + (0 if o.is_open else (2 if o.is_locked else 1))
             return code_objects(code, g) if has_objects else code
 
-        return code_of
+        def seen(pos: Any, code4: int) -> None:
+            nonlocal pos_seen, pos_code
+            pos_seen, pos_code = pos, code4
+
+        return code_of, seen
 
     def bind_reader(self, obs_index: Any, env: Any, n_states: int) -> Callable[[], int] | None:
         """:meth:`reader` of ``env`` if ``obs_index`` is this index's :meth:`obs_index`, else None.
@@ -572,7 +600,13 @@ class MiniGridIndex:
         raise AbshapeError(f"{self.env_id}: a {obj.color} {obj.type} left the grid; the model "
                            "does not cover that")
 
-    def _restore(self, base: Any, key: tuple[int, ...]) -> None:
+    def _restore(self, base: Any, key: tuple[int, ...],
+                 now: tuple[int, ...] | None = None) -> None:
+        """Put the env into the state ``key`` (step count aside).
+
+        ``now``: the key of the env's state now, if known (its objects' cells are then lifted
+        off the grid without looking for them).
+        """
         doors, objs = self._objects(base)
         w = self.width
         base.agent_pos = (key[0] % w, key[0] // w)
@@ -584,7 +618,8 @@ class MiniGridIndex:
             d.is_locked = s == 2
             pos += 1
         cells = base.grid.grid
-        lift = [self._cell_of(base, o) for group in objs for o in group]
+        lift = (now[pos:] if now is not None else
+                [self._cell_of(base, o) for group in objs for o in group])
         for c in lift:  # every movable object off the grid
             if c >= 0:
                 cells[c] = None

@@ -7,8 +7,8 @@ a box that holds a key), so the model's dynamics are the env's. The state is eve
 each key's, ball's and box's cell (or: carried, inside its box, gone), and whether the episode
 ended there. The rest of the env (the mission, targets, the step count, which MiniGrid's
 ``step`` reads only for its time limit and time-dependent reward) is fixed for a layout seed;
-:class:`_Watch` checks that ``step`` leaves it alone and draws no random numbers, and refuses
-the env in one line naming the attribute otherwise.
+:class:`~abshape.envs.minigrid.stepper.Watch` checks that ``step`` leaves it alone and draws
+no random numbers, and refuses the env in one line naming the attribute otherwise.
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import gymnasium as gym
 import numpy as np
 
 from abshape.core import AbshapeError
+from abshape.envs.minigrid import frontier
 from abshape.envs.minigrid.codes import KeyCodec, StateKeys
 from abshape.envs.minigrid.index import MiniGridIndex, no_obs
 from abshape.envs.minigrid.layout import (
     ACTION_NAMES,
-    END_TYPES,
     N_ACTIONS,
     Layout,
     check_minigrid,
@@ -38,6 +38,7 @@ from abshape.envs.minigrid.layout import (
     scan,
     state_bound,
 )
+from abshape.envs.minigrid.stepper import Stepper
 from abshape.mdp import TabularMDP
 
 BYTES_PER_STATE = 600
@@ -77,13 +78,6 @@ def memory_estimate(states: int) -> str:
 PROGRESS_EVERY = 16_384
 """Expansions between two calls of ``progress``."""
 
-_TRACKED = frozenset({"agent_pos", "agent_dir", "carrying", "step_count", "gen_obs"})
-"""The env's attributes that are the state (or reset by the search): the rest must not change."""
-
-_WATCH_ALL = 512
-_WATCH_EVERY = 61
-
-
 class SearchProgress(NamedTuple):
     """Where the search stands, for a progress bar.
 
@@ -119,54 +113,6 @@ class MiniGridModel:
     estimate: int
 
 
-class _Watch:
-    """Refuses an env whose ``step`` changes what the state does not hold, or draws at random.
-
-    Every attribute of the env outside the state keeps its value (the same object) across a
-    step, and the env's random generator its state: checked on the first steps of the search and
-    on one step in :data:`_WATCH_EVERY` after them (a change shows at once: the same code runs
-    at every step).
-    """
-
-    def __init__(self, base: Any) -> None:
-        self.base = base
-        self.fixed = [(k, v) for k, v in vars(base).items() if k not in _TRACKED]
-        self.count = 0
-
-    def due(self) -> bool:
-        self.count += 1
-        return self.count <= _WATCH_ALL or self.count % _WATCH_EVERY == 0
-
-    def rng(self) -> Any:
-        rng = getattr(self.base, "_np_random", None)
-        return None if rng is None else rng.bit_generator.state
-
-    def step(self, action: int) -> Any:
-        """The env's ``step(action)``, checked (:meth:`check`)."""
-        before = self.rng()
-        result = self.base.step(action)
-        self.check(before)
-        return result
-
-    def check(self, before: Any) -> None:
-        names = vars(self.base)
-        for k, v in self.fixed:
-            if names.get(k, _MISSING) is not v:
-                self._refuse(f"changes its attribute {k!r}")
-        if len(names) - len(_TRACKED & names.keys()) != len(self.fixed):
-            new = sorted(set(names) - _TRACKED - {k for k, _ in self.fixed})
-            self._refuse(f"adds the attribute {new[0]!r}")
-        if self.rng() != before:
-            self._refuse("draws random numbers (np_random), so its dynamics are random")
-
-    def _refuse(self, what: str) -> None:
-        raise AbshapeError(f"{env_name(self.base)}: its step {what}, which this model's state "
-                           "does not hold; it cannot be modelled exactly")
-
-
-_MISSING: Any = object()
-
-
 def _check_number(name: str, value: Any, positive: bool = True) -> float:
     try:
         v = float(value)
@@ -200,6 +146,7 @@ def minigrid_model(
     max_states: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     progress: Callable[[SearchProgress], None] | None = None,
+    workers: int = 1,
 ) -> MiniGridModel:
     """Enumerate the reachable states of one MiniGrid layout into an exact model.
 
@@ -222,6 +169,10 @@ def minigrid_model(
         env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id.
         progress: called with a :class:`SearchProgress` before the search (its estimate) and
             every :data:`PROGRESS_EVERY` expansions.
+        workers: processes that step the states (:mod:`~abshape.envs.minigrid.frontier`:
+            forked after the first few thousand expansions, each with a copy of the env; the
+            same model). 1 (the default) searches in this process, as does a platform that
+            cannot fork.
 
     Returns:
         The model, its index adapter, the search time and the state bound.
@@ -244,6 +195,7 @@ def minigrid_model(
         True
     """
     layout_seed, max_states, goal_reward = _checked(layout_seed, max_states, goal_reward, gamma)
+    workers = _check_count("workers", workers, 1)
     base = check_minigrid(_made(env, env_kwargs))
     reset_layout(base, layout_seed)
     layout = scan(base)
@@ -253,7 +205,7 @@ def minigrid_model(
     base.gen_obs = no_obs  # the view is not needed while searching
     try:
         codes, ids, nxt, kind, end_of = _search(base, index, layout, max_states, bound,
-                                                progress)
+                                                progress, workers)
     finally:
         del base.gen_obs
         base.reset(seed=layout_seed)
@@ -333,92 +285,89 @@ def _deterministic_mdp(successors: np.ndarray, kinds: np.ndarray, from_end: np.n
                       action_names=ACTION_NAMES)
 
 
-def _search(base: Any, index: MiniGridIndex, layout: Layout, max_states: int, bound: int,
-            progress: Callable[[SearchProgress], None] | None
-            ) -> tuple[list[int], dict[int, int], array, array, bytearray]:
-    """Breadth first from the start: the states' codes and the model's entries.
+class Found:
+    """The states found, numbered in the order found, and the model's entries so far.
 
-    States are numbered in the order found, so the queue of the search is the states in index
-    order. Returns each state's code (:mod:`~abshape.envs.minigrid.codes`), the index of each
-    code, each entry's successor (int32) and end kind (int8; entries ``state * 7 + action``),
-    and each state's end kind.
+    Both searches (sequential: :func:`_search`; parallel: :mod:`~abshape.envs.minigrid.frontier`)
+    add each expanded state's successors here in breadth-first order, so the numbering is the
+    same. The queue of the search is the states in index order.
+
+    Attributes:
+        codes: each state's code (:mod:`~abshape.envs.minigrid.codes`), by index.
+        ids: the index of each code.
+        end_of: per state, 0, or the end kind of the steps into it.
+        nxt: each entry's successor (int32; entries ``state * 7 + action``).
+        kind: each entry's end kind (int8).
     """
-    name = f"{index.env_id} (layout seed {index.layout_seed})"
-    t0 = time.perf_counter()
-    codec = index.codec
-    code_of = index.coder(base)
-    rest_of = codec.rest
-    start = code_of()
-    codes: list[int] = [start]
-    ids: dict[int, int] = {start: 0}
-    end_of = bytearray(1)  # per state: 0, or the end kind of the steps into it
-    nxt = array("i")
-    kind = array("b")
-    end_tile = [s is not None and s[0] in END_TYPES for s in layout.static]
-    watch = _Watch(base)
-    w = index.width
-    cur_rest = start % rest_of  # the doors' and objects' part of the env's state now
-    if progress is not None:
-        progress(SearchProgress(1, 0, 0.0, bound, max_states))
-    i = 0
-    while i < len(codes):
-        if end_of[i]:
-            nxt.extend([i] * N_ACTIONS)
-            kind.extend([end_of[i]] * N_ACTIONS)
-            i += 1
-            continue
-        code = codes[i]
-        agent, rest = divmod(code, rest_of)
-        pos, d = (agent // 4 % w, agent // 4 // w), agent % 4
-        key: tuple[int, ...] | None = None
-        for a in range(N_ACTIONS):
-            if cur_rest == rest:  # only the agent differs (most steps turn or move): put it back
-                base.agent_pos = pos
-                base.agent_dir = d
-            else:
-                key = key or codec.decode(code)
-                index._restore(base, key)
-            base.step_count = 0
-            _, reward, terminated, _, _ = watch.step(a) if watch.due() else base.step(a)
-            c2 = code_of()
-            agent2, cur_rest = divmod(c2, rest_of)
-            k = 0
-            if terminated:
-                k = 1 if float(reward) > 0 else 2
-                if k == 2 and float(reward) < 0:
-                    _negative_end(name, index, codec.decode(code), a, float(reward))
-                if not end_tile[agent2 // 4]:
-                    c2 = ~(2 * c2 + (k == 2))
-            elif reward != 0 or end_tile[agent2 // 4]:
-                _unmodelled(name, index, codec.decode(code), a, float(reward))
+
+    def __init__(self, start: int, max_states: int, refusal: Callable[[], str]) -> None:
+        self.codes: list[int] = [start]
+        self.ids: dict[int, int] = {start: 0}
+        self.end_of = bytearray(1)
+        self.nxt = array("i")
+        self.kind = array("b")
+        self.max_states = max_states
+        self.refusal = refusal
+
+    def add(self, flat: list[int], at: int = 0) -> None:
+        """One state's successors: ``flat[at:at + 14]``, (code, kind) per action."""
+        ids, codes, nxt, kind = self.ids, self.codes, self.nxt, self.kind
+        for t in range(at, at + 2 * N_ACTIONS, 2):
+            c2 = flat[t]
+            k = flat[t + 1]
             j = ids.get(c2)
             if j is None:
                 j = len(codes)
-                if j >= max_states:
-                    raise AbshapeError(over_max_states(name, max_states,
-                                                       time.perf_counter() - t0, bound))
+                if j >= self.max_states:
+                    raise AbshapeError(self.refusal())
                 ids[c2] = j
                 codes.append(c2)
-                end_of.append(k)
+                self.end_of.append(k)
             nxt.append(j)
             kind.append(k)
-        i += 1
+
+    def add_end(self, i: int) -> None:
+        """State ``i``, an end: its actions are self-loops of its end kind."""
+        self.nxt.extend([i] * N_ACTIONS)
+        self.kind.extend([self.end_of[i]] * N_ACTIONS)
+
+
+def _search(base: Any, index: MiniGridIndex, layout: Layout, max_states: int, bound: int,
+            progress: Callable[[SearchProgress], None] | None, workers: int = 1
+            ) -> tuple[list[int], dict[int, int], array, array, bytearray]:
+    """Breadth first from the start: the states' codes and the model's entries.
+
+    States are numbered in the order found (:class:`Found`); each is expanded by a
+    :class:`~abshape.envs.minigrid.stepper.Stepper`, here or, after
+    :data:`~abshape.envs.minigrid.frontier.PARALLEL_AFTER` expansions, in ``workers`` processes
+    (:func:`~abshape.envs.minigrid.frontier.expand_parallel`). Returns each state's code, the
+    index of each code, each entry's successor (int32) and end kind (int8; entries
+    ``state * 7 + action``), and each state's end kind.
+    """
+    name = f"{index.env_id} (layout seed {index.layout_seed})"
+    t0 = time.perf_counter()
+    stepper = Stepper(base, index, layout, name)
+    found = Found(stepper.start, max_states, lambda: over_max_states(
+        name, max_states, time.perf_counter() - t0, bound))
+    codes, end_of = found.codes, found.end_of
+
+    def expanded(i: int) -> None:
         if progress is not None and i % PROGRESS_EVERY == 0:
             progress(SearchProgress(len(codes), i, time.perf_counter() - t0, bound,
                                     max_states))
-    return codes, ids, nxt, kind, end_of
 
-
-def _unmodelled(name: str, index: MiniGridIndex, key: tuple[int, ...], a: int,
-                reward: float) -> None:
-    raise AbshapeError(
-        f"{name}: action {ACTION_NAMES[a]} from {index._describe_key(key)} pays {reward:g} "
-        "without ending the episode or enters a goal or lava tile without ending it, which "
-        "this model does not cover"
-    )
-
-
-def _negative_end(name: str, index: MiniGridIndex, key: tuple[int, ...], a: int,
-                  reward: float) -> None:
-    raise AbshapeError(f"{name}: action {ACTION_NAMES[a]} from {index._describe_key(key)} pays "
-                       f"{reward:g}; this model covers ends with a positive reward or none")
+    if progress is not None:
+        progress(SearchProgress(1, 0, 0.0, bound, max_states))
+    parallel = workers > 1 and frontier.can_fork()
+    i = 0
+    while i < len(codes):
+        if parallel and i >= frontier.PARALLEL_AFTER:
+            frontier.expand_parallel(stepper, found, i, workers, expanded)
+            break
+        if end_of[i]:
+            found.add_end(i)
+        else:
+            found.add(stepper.expand(codes[i]))
+        i += 1
+        expanded(i)
+    return codes, found.ids, found.nxt, found.kind, end_of
