@@ -50,8 +50,14 @@ def _reason(message: str, env_id: str) -> str:
     return message
 
 
+def _cpu() -> float:
+    """CPU-seconds of this process and of its children that ended (the search's workers)."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
 def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int,
-        workers: int = 1) -> dict[str, Any]:
+        workers: int = 1, model_only: bool = False) -> dict[str, Any]:
     """The row of one id (in this process; the search over ``workers`` processes)."""
     import functools
 
@@ -68,20 +74,22 @@ def one(env_id: str, steps: int, seeds: int, max_states: int, train_max: int,
                                                    workers=workers)
 
     row: dict[str, Any] = {"env": env_id}
-    t0 = time.process_time()
+    t0 = _cpu()
     with one_model_per_env():
         try:
             model = load_env_model(env_id, max_states=max_states)
         except AbshapeError as err:
             row.update(model=False, reason=_reason(str(err), env_id),
-                       seconds=round(time.process_time() - t0, 2))
+                       seconds=round(_cpu() - t0, 2))
             return row
         except Exception as err:  # (the table records what any id does)
             row.update(model=False, reason=f"{type(err).__name__}: {err}",
-                       seconds=round(time.process_time() - t0, 2))
+                       seconds=round(_cpu() - t0, 2))
             return row
-        row.update(model=True, states=model.mdp.n_states,
-                   seconds=round(time.process_time() - t0, 2))
+        row.update(model=True, states=model.mdp.n_states, seconds=round(_cpu() - t0, 2))
+        print(json.dumps({"built": row}), file=sys.stderr, flush=True)  # (kept if stopped)
+        if model_only:
+            return row
         _, hard = resource.getrlimit(resource.RLIMIT_CPU)
         resource.setrlimit(resource.RLIMIT_CPU, (hard, hard))  # (the cap is the build's)
         try:
@@ -106,6 +114,8 @@ def _child(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
            str(args.seeds), "--max-states", str(args.max_states), "--memory-gib",
            str(args.memory_gib), "--train-max-states", str(args.train_max_states),
            "--cpu", str(args.cpu), "--workers", str(args.workers)]
+    if args.model_only:
+        cmd.append("--model-only")
     t0 = time.perf_counter()
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
@@ -118,6 +128,12 @@ def _child(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     lines = [] if done is None else [x for x in done.stdout.splitlines() if x.startswith("{")]
     if code == 0 and lines:
         return dict(json.loads(lines[-1]))
+    built = [x for x in err_text.splitlines() if x.startswith('{"built"')]
+    if built:  # the model was built; the step after it (the abstraction) was stopped
+        kept = dict(json.loads(built[-1])["built"])
+        kept["abstraction_error"] = (f"stopped after the model (exit {code}; limits "
+                                     f"{args.cpu} CPU-seconds, {args.memory_gib} GiB)")
+        return kept
     row: dict[str, Any] = {"env": env_id, "model": False,
                            "seconds": round(time.perf_counter() - t0, 1)}
     last = [x for x in err_text.splitlines() if x.startswith('{"progress"')]
@@ -183,6 +199,8 @@ def main() -> None:
     p.add_argument("--timeout", type=int, default=1800, help="wall seconds per id, in all")
     p.add_argument("--memory-gib", type=float, default=4.0, help="address space per id")
     p.add_argument("--ids", nargs="*", default=None, help="only these ids")
+    p.add_argument("--model-only", action="store_true",
+                   help="record the model (states, CPU-seconds) and skip the abstraction")
     p.add_argument("--workers", type=int, default=1,
                    help="processes that step the search's states (minigrid_model's workers; "
                         "--cpu then limits each process)")
@@ -205,7 +223,7 @@ def main() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
         resource.setrlimit(resource.RLIMIT_CPU, (args.cpu, args.cpu + 1200))
         print(json.dumps(one(args.one, args.steps, args.seeds, args.max_states,
-                             args.train_max_states, args.workers)))
+                             args.train_max_states, args.workers, args.model_only)))
         return
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the ids)

@@ -66,3 +66,39 @@ def test_rows_of_separate_runs_replace_only_their_ids(tmp_path: Path) -> None:
         "300 CPU-seconds | | 300 | | | |",
     ]
     assert text.endswith("<!-- minigrid-table:end -->\n\nafter\n")
+
+
+def test_a_child_stopped_after_its_model_keeps_the_models_row(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A child stopped after the model (a model-only run here, then the row read back from the
+    ``built`` line alone): the states are the model's (DoorKey-5x5, layout seed 0: 270)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("minigrid_table", TOOL)
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = tmp_path / "rows.json"
+    done = subprocess.run([sys.executable, str(TOOL), "--ids", "MiniGrid-DoorKey-5x5-v0",
+                           "--model-only", "--workers", "2", "--cpu", "60", "--json", str(out),
+                           "--doc", str(tmp_path / "none.md")],
+                          capture_output=True, text=True, check=False)
+    rows = json.loads(out.read_text(encoding="utf-8"))
+    assert [(r["env"], r["model"], r["states"]) for r in rows] == [
+        ("MiniGrid-DoorKey-5x5-v0", True, 270)]
+    assert "abstraction" not in rows[0], done.stderr
+
+    class Stopped:
+        stdout = ""
+        stderr = '{"progress": [1, 0, 0.0, 9, 9]}\n{"built": ' + json.dumps(rows[0]) + "}\n"
+        returncode = -9
+
+    import argparse
+
+    args = argparse.Namespace(steps=0, seeds=1, max_states=9, memory_gib=1.0,
+                              train_max_states=1, cpu=5, workers=1, model_only=False,
+                              timeout=60)
+    monkeypatch.setattr(tool.subprocess, "run", lambda *a, **k: Stopped())
+    row = tool._child("MiniGrid-DoorKey-5x5-v0", args)
+    assert row["model"] is True and row["states"] == 270
+    assert row["abstraction_error"].startswith("stopped after the model (exit -9")
