@@ -23,21 +23,44 @@ pytestmark = pytest.mark.skipif(
     find_spec("minigrid") is None,
     reason="minigrid is not installed (pip install 'abshape[minigrid]')")
 
-IDS = ("MiniGrid-DoorKey-5x5-v0", "MiniGrid-ObstructedMaze-1Dl-v0",
-       "MiniGrid-KeyCorridorS3R1-v0", "MiniGrid-Fetch-6x6-N2-v0", "MiniGrid-PutNear-6x6-N2-v0",
-       "MiniGrid-LavaGapS6-v0")
-SLOW_IDS = ("MiniGrid-ObstructedMaze-1Dlh-v0", "MiniGrid-KeyCorridorS3R2-v0",
-            "MiniGrid-DoorKey-8x8-v0", "MiniGrid-BlockedUnlockPickup-v0")
+IDS = ("MiniGrid-DoorKey-5x5-v0", "MiniGrid-KeyCorridorS3R1-v0", "MiniGrid-Fetch-6x6-N2-v0",
+       "MiniGrid-PutNear-6x6-N2-v0", "MiniGrid-LavaGapS6-v0", "box room")
+SLOW_IDS = ("MiniGrid-ObstructedMaze-1Dl-v0", "MiniGrid-ObstructedMaze-1Dlh-v0",
+            "MiniGrid-KeyCorridorS3R2-v0", "MiniGrid-DoorKey-8x8-v0")
+
+
+def _make(env_id: str) -> Any:
+    """The env of an id; "box room": a 3x2 room and a box that holds a key."""
+    import gymnasium as gym
+    import minigrid  # noqa: F401  (registers the ids)
+
+    if env_id != "box room":
+        return gym.make(env_id)
+    from minigrid.core.grid import Grid
+    from minigrid.core.mission import MissionSpace
+    from minigrid.core.world_object import Box, Key
+    from minigrid.minigrid_env import MiniGridEnv
+
+    class BoxRoom(MiniGridEnv):
+        def __init__(self) -> None:
+            super().__init__(MissionSpace(mission_func=lambda: "open the box"), width=5,
+                             height=4, max_steps=50)
+
+        def _gen_grid(self, width: int, height: int) -> None:
+            self.grid = Grid(width, height)
+            self.grid.wall_rect(0, 0, width, height)
+            self.put_obj(Box("red", Key("blue")), 3, 1)
+            self.agent_pos, self.agent_dir = (1, 1), 0
+
+    return BoxRoom()
 
 
 def plain_search(env_id: str, layout_seed: int, index: Any) -> tuple[list[tuple[int, ...]],
                                                                       list[int], list[int]]:
     """States (key tuples, in the order found), successors and end kinds, the plain way."""
-    import gymnasium as gym
-
     from abshape.envs.minigrid.layout import END_TYPES, ENDED_FAILURE, ENDED_GOAL
 
-    base = gym.make(env_id).unwrapped
+    base = _make(env_id).unwrapped
     base.reset(seed=layout_seed)
     keys = [index._key(base)]
     ids = {keys[0]: 0}
@@ -82,13 +105,13 @@ def parallel_soon(monkeypatch: pytest.MonkeyPatch) -> None:
 def _check_against_plain(env_id: str, layout_seed: int) -> None:
     from abshape.envs.minigrid import minigrid_model
 
-    one = minigrid_model(env_id, layout_seed, 0.9)
+    one = minigrid_model(_make(env_id), layout_seed, 0.9)
     keys, nxt, kinds = plain_search(env_id, layout_seed, one.index)
     assert one.mdp.n_states == len(keys) > 40
     assert list(one.index.keys) == keys
     assert one.mdp.next_state.tolist() == nxt
     assert one.index.entry_kind.tolist() == kinds
-    two = minigrid_model(env_id, layout_seed, 0.9, workers=2)
+    two = minigrid_model(_make(env_id), layout_seed, 0.9, workers=2)
     assert list(two.index.keys.codes) == list(one.index.keys.codes)
     for a, b in ((two.mdp.next_state, one.mdp.next_state), (two.mdp.reward, one.mdp.reward),
                  (two.mdp.terminated, one.mdp.terminated),
