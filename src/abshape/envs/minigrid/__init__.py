@@ -13,7 +13,10 @@ deterministic :class:`~abshape.mdp.TabularMDP` plus a :class:`MiniGridIndex` tha
 env to its state index and back. The compiled engine and the exact evaluation then apply to
 MiniGrid. Modules: :mod:`~abshape.envs.minigrid.layout` (what a layout is made of, refusals),
 :mod:`~abshape.envs.minigrid.index` (the adapter), :mod:`~abshape.envs.minigrid.search` (the
-model), :mod:`~abshape.envs.minigrid.wrappers` (pinned and index-observing envs).
+model), :mod:`~abshape.envs.minigrid.stepper` (one state's successors through the env's own
+``step``), :mod:`~abshape.envs.minigrid.frontier` (the search over forked processes:
+``minigrid_model(..., workers=n)``), :mod:`~abshape.envs.minigrid.wrappers` (pinned and
+index-observing envs).
 
 Restoring a state moves only what can change (agent, doors, keys, balls and boxes; walls, goals
 and lava never change): 1-2 µs, against 130 µs (DoorKey-8x8) to 1 ms (MultiRoom, 25x25) to

@@ -600,12 +600,11 @@ class MiniGridIndex:
         raise AbshapeError(f"{self.env_id}: a {obj.color} {obj.type} left the grid; the model "
                            "does not cover that")
 
-    def _restore(self, base: Any, key: tuple[int, ...],
-                 now: tuple[int, ...] | None = None) -> None:
+    def _restore(self, base: Any, key: tuple[int, ...], lift: list[int] | None = None) -> None:
         """Put the env into the state ``key`` (step count aside).
 
-        ``now``: the key of the env's state now, if known (its objects' cells are then lifted
-        off the grid without looking for them).
+        ``lift``: the codes of the objects in the env's state now, in any order, if known (their
+        cells are then cleared without looking for the objects on the grid).
         """
         doors, objs = self._objects(base)
         w = self.width
@@ -618,8 +617,8 @@ class MiniGridIndex:
             d.is_locked = s == 2
             pos += 1
         cells = base.grid.grid
-        lift = (now[pos:] if now is not None else
-                [self._cell_of(base, o) for group in objs for o in group])
+        if lift is None:
+            lift = [self._cell_of(base, o) for group in objs for o in group]
         for c in lift:  # every movable object off the grid
             if c >= 0:
                 cells[c] = None

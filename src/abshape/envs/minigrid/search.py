@@ -169,10 +169,8 @@ def minigrid_model(
         env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id.
         progress: called with a :class:`SearchProgress` before the search (its estimate) and
             every :data:`PROGRESS_EVERY` expansions.
-        workers: processes that step the states (:mod:`~abshape.envs.minigrid.frontier`:
-            forked after the first few thousand expansions, each with a copy of the env; the
-            same model). 1 (the default) searches in this process, as does a platform that
-            cannot fork.
+        workers: processes that step the states (:mod:`~abshape.envs.minigrid.frontier`,
+            the same model); 1 (the default) searches in this process.
 
     Returns:
         The model, its index adapter, the search time and the state bound.
@@ -194,8 +192,8 @@ def minigrid_model(
         >>> round(float(value_iteration(m.mdp).values[0]), 9) == round(0.9 ** 4, 9)
         True
     """
-    layout_seed, max_states, goal_reward = _checked(layout_seed, max_states, goal_reward, gamma)
-    workers = _check_count("workers", workers, 1)
+    layout_seed, max_states, goal_reward, workers = _checked(layout_seed, max_states,
+                                                             goal_reward, gamma, workers)
     base = check_minigrid(_made(env, env_kwargs))
     reset_layout(base, layout_seed)
     layout = scan(base)
@@ -221,16 +219,16 @@ def minigrid_model(
     return MiniGridModel(mdp, _with_states(index, codes, kinds, ids), enumerate_s, bound)
 
 
-def _checked(layout_seed: Any, max_states: Any, goal_reward: Any, gamma: Any
-             ) -> tuple[int, int, float]:
-    """:func:`minigrid_model`'s numbers checked: the layout seed, ``max_states``, the reward."""
+def _checked(layout_seed: Any, max_states: Any, goal_reward: Any, gamma: Any, workers: Any
+             ) -> tuple[int, int, float, int]:
+    """:func:`minigrid_model`'s numbers checked: seed, ``max_states``, reward, workers."""
     layout_seed = _check_count("layout_seed", layout_seed, 0)
     max_states = _check_count("max_states", default_max_states() if max_states is None
                               else max_states, 1)
     goal_reward = _check_number("goal_reward", goal_reward)
     if not 0.0 <= _check_number("gamma", gamma, positive=False) <= 1.0:
         raise AbshapeError(f"gamma is {gamma!r}; it must be in [0, 1]")
-    return layout_seed, max_states, goal_reward
+    return layout_seed, max_states, goal_reward, _check_count("workers", workers, 1)
 
 
 def _made(env: Any, env_kwargs: dict[str, Any] | None) -> Any:

@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 from abshape.core import AbshapeError
+from abshape.envs.minigrid.codes import OFFSET
 from abshape.envs.minigrid.index import MiniGridIndex
 from abshape.envs.minigrid.layout import ACTION_NAMES, END_TYPES, N_ACTIONS, Layout, env_name
 
@@ -94,6 +95,8 @@ class Stepper:
         self.index = index
         self.name = name
         self.codec = index.codec
+        self.rest_of = self.codec.rest
+        self.radix = self.codec.radix
         self.code_of, self.seen = index.coders(base)
         self.end_tile = [s is not None and s[0] in END_TYPES for s in layout.static]
         self.watch = Watch(base)
@@ -101,7 +104,7 @@ class Stepper:
         self.countdown = 1  # steps until the next watched one
         self.start = self.code_of()
         # the doors' and objects' part of the env's state now (None: not known)
-        self.cur_rest: int | None = self.start % self.codec.rest if self.start >= 0 else None
+        self.cur_rest: int | None = self.start % self.rest_of if self.start >= 0 else None
 
     def expand(self, code: int) -> list[int]:
         """Each action's successor code and end kind, flat: 14 integers, action 0 first.
@@ -117,7 +120,7 @@ class Stepper:
         """
         base = self.base
         code_of = self.code_of
-        rest_of = self.codec.rest
+        rest_of = self.rest_of
         end_tile = self.end_tile
         agent, rest = divmod(code, rest_of)
         cell4 = agent - agent % 4
@@ -126,23 +129,23 @@ class Stepper:
         pos = (agent // 4 % w, agent // 4 // w)
         cur_rest = self.cur_rest
         step = base.step
+        countdown = self.countdown
         out: list[int] = []
         for a in range(N_ACTIONS):
             if cur_rest != rest:  # a door or an object differs: restore them
-                self.index._restore(base, self.codec.decode(code),
-                                    None if cur_rest is None else self.codec.decode(cur_rest))
+                self._restore(code, cur_rest)
             if base.agent_pos is not pos:
                 base.agent_pos = pos
                 self.seen(pos, cell4)
             base.agent_dir = d
             base.step_count = 0
-            self.countdown -= 1
-            if self.countdown:
+            countdown -= 1
+            if countdown:
                 _, reward, terminated, _, _ = step(a)
             else:
                 _, reward, terminated, _, _ = self.watch.step(a)
                 self.watched += 1
-                self.countdown = 1 if self.watched < WATCH_ALL else WATCH_EVERY
+                countdown = 1 if self.watched < WATCH_ALL else WATCH_EVERY
             c2 = code_of()
             agent2, now = divmod(c2, rest_of)
             cur_rest = now if c2 >= 0 else None  # (-1: not a state; restored in full)
@@ -158,7 +161,22 @@ class Stepper:
             out.append(c2)
             out.append(k)
         self.cur_rest = cur_rest
+        self.countdown = countdown
         return out
+
+    def _restore(self, code: int, cur_rest: int | None) -> None:
+        """The state ``code`` into the env, whose doors' and objects' part is ``cur_rest`` now.
+
+        The objects are lifted off the grid from their codes in ``cur_rest`` (where known).
+        """
+        lift = None
+        if cur_rest is not None:
+            lift = []
+            radix = self.radix
+            for _ in range(self.codec.n_objects):
+                cur_rest, c = divmod(cur_rest, radix)
+                lift.append(c - OFFSET)
+        self.index._restore(self.base, self.codec.decode(code), lift)
 
     def _unmodelled(self, code: int, a: int, reward: float) -> None:
         raise AbshapeError(
