@@ -309,10 +309,10 @@ class Found:
 
     def add(self, flat: list[int], at: int = 0) -> None:
         """One state's successors: ``flat[at:at + 14]``, (code, kind) per action."""
-        ids, codes, nxt, kind = self.ids, self.codes, self.nxt, self.kind
-        for t in range(at, at + 2 * N_ACTIONS, 2):
-            c2 = flat[t]
-            k = flat[t + 1]
+        ids, codes, nxt = self.ids, self.codes, self.nxt
+        stop = at + 2 * N_ACTIONS
+        kinds = flat[at + 1:stop:2]
+        for c2, k in zip(flat[at:stop:2], kinds, strict=True):
             j = ids.get(c2)
             if j is None:
                 j = len(codes)
@@ -322,7 +322,7 @@ class Found:
                 codes.append(c2)
                 self.end_of.append(k)
             nxt.append(j)
-            kind.append(k)
+        self.kind.extend(kinds)
 
     def add_end(self, i: int) -> None:
         """State ``i``, an end: its actions are self-loops of its end kind."""

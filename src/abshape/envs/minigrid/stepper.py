@@ -96,6 +96,7 @@ class Stepper:
         self.name = name
         self.codec = index.codec
         self.rest_of = self.codec.rest
+        self.width = index.width
         self.radix = self.codec.radix
         self.code_of, self.seen = index.coders(base)
         self.end_tile = [s is not None and s[0] in END_TYPES for s in layout.static]
@@ -125,7 +126,7 @@ class Stepper:
         agent, rest = divmod(code, rest_of)
         cell4 = agent - agent % 4
         d = agent % 4
-        w = self.index.width
+        w = self.width
         pos = (agent // 4 % w, agent // 4 // w)
         cur_rest = self.cur_rest
         step = base.step
