@@ -174,7 +174,8 @@ def table(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
            "|---|---|---:|---:|---|---:|---:|"]
     for r in rows:
         if r["model"]:
-            a = f"{r.get('abstraction', '')} ({r.get('blocks', '-')})"
+            a = (f"{r['abstraction']} ({r.get('blocks', '-')})" if "abstraction" in r
+                 else "-")  # (--model-only, or stopped after the model)
             out.append(f"| {r['env']} | yes | {r['states']:,} | {r['seconds']} | {a} | "
                        f"{r.get('ours', '-')} | {r.get('q_learning', '-')} |")
         else:
