@@ -81,7 +81,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"abshape {args.command}: interrupted", file=sys.stderr)
         return 130
+    if argv is None:
+        _before_exit()
     return int(status or 0)
+
+
+def _before_exit() -> None:
+    """The command line's process ends next: spare it the last garbage collection.
+
+    At exit Python collects every object still alive, numba's typing tables and a sweep's
+    results among them: 0.4-0.5 s after ``abshape reproduce all``, a tenth of the command.
+    ``gc.freeze()`` moves them out of the collector's reach; everything abshape writes is
+    already closed, and ``atexit`` handlers and ``weakref.finalize`` callbacks still run. Only
+    :func:`main` called without ``argv`` (the ``abshape`` program, ``python -m abshape.cli``)
+    does this, not a caller that passes its own arguments.
+    """
+    import gc
+
+    gc.freeze()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -41,8 +41,9 @@ OFF = frozenset({"off", "0", "no", "false"})
 MAX_ENTRIES = 200
 """Figures the cache keeps (those used last); ``reproduce all`` draws 15."""
 
-VERSION = 1
-"""The layout of the cache's keys; a new one never reads an old entry."""
+VERSION = 2
+"""The layout of the cache's keys; a new one never reads an old entry (2: the summary by its
+digest, :func:`summary_digest`)."""
 
 
 def cache_dir(environ: Mapping[str, str] | None = None) -> Path | None:
@@ -84,8 +85,11 @@ def _rc_files() -> list[str]:
 
 
 def plot_key(kind: str, config: Mapping[str, Any], summary: Mapping[str, Any],
-             formats: Sequence[str]) -> str:
+             formats: Sequence[str], digest: str | None = None) -> str:
     """The cache key of one figure: SHA-256 (hex) of its inputs, code and versions.
+
+    ``digest``: :func:`summary_digest` of ``summary``, where the caller has it (the
+    figures of one experiment share their summary: it is serialised once for all of them).
 
     Example:
         >>> a = plot_key("steps", {"name": "f"}, {"c": {"runs": 2}}, ("png", "svg"))
@@ -94,12 +98,23 @@ def plot_key(kind: str, config: Mapping[str, Any], summary: Mapping[str, Any],
         (64, True)
         >>> a == b, a == plot_key("episodes", {"name": "f"}, {"c": {"runs": 2}}, ("png", "svg"))
         (False, False)
+        >>> a == plot_key("steps", {"name": "f"}, {}, ("png", "svg"),
+        ...               summary_digest(({"c": {"runs": 2}})))
+        True
     """
     from abshape import __version__
     from abshape.experiments.freshness import code_digest
 
-    text = json.dumps([VERSION, __version__, code_digest(), _rc_files(), kind, config, summary,
+    if digest is None:
+        digest = summary_digest(summary)
+    text = json.dumps([VERSION, __version__, code_digest(), _rc_files(), kind, config, digest,
                        list(formats)], sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def summary_digest(summary: Mapping[str, Any]) -> str:
+    """SHA-256 (hex) of a figure's summary, as :func:`plot_key` reads it."""
+    text = json.dumps(summary, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

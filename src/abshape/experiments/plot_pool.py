@@ -25,7 +25,7 @@ import sys
 import threading
 from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ class PlotJob:
     summary: Mapping[str, Any]
     kind: str
     stem: Path
+    summary_digest: str | None = field(default=None, compare=False)
 
 
 def figure_jobs(config: ExperimentConfig, summary: Mapping[str, Any], fig_dir: Path,
@@ -60,9 +61,11 @@ def figure_jobs(config: ExperimentConfig, summary: Mapping[str, Any], fig_dir: P
         >>> [(j.kind, j.stem.name) for j in figure_jobs(load_config("fig3a"), {}, Path("o"))]
         [('episodes', 'fig3a_episodes'), ('steps', 'fig3a_steps')]
     """
+    from abshape.experiments.plot_cache import summary_digest
     from abshape.experiments.plots import plot_stems
 
-    return [PlotJob(config, summary, kind, stem)
+    digest = summary_digest(summary)  # once for the experiment's figures (the cache's key)
+    return [PlotJob(config, summary, kind, stem, digest)
             for kind, stem in plot_stems(config, fig_dir).items()]
 
 
@@ -88,7 +91,7 @@ def job_key(job: PlotJob) -> str:
     from abshape.experiments.plot_cache import plot_key
     from abshape.experiments.plots import FORMATS
 
-    return plot_key(job.kind, job.config.to_dict(), job.summary, FORMATS)
+    return plot_key(job.kind, job.config.to_dict(), job.summary, FORMATS, job.summary_digest)
 
 
 def _cached(job: PlotJob, root: Path | None) -> tuple[tuple[Path, str] | None, list[Path] | None]:

@@ -46,7 +46,7 @@ def _summarize(config: ExperimentConfig, out: Path, runs: int | None, redone: di
         summary, analysis = (json.loads((fig_dir / f).read_text(encoding="utf-8"))
                              for f in SUMMARY_FILES)
     else:
-        summary, analysis = summarize_figure(config, out, runs)
+        summary, analysis = summarize_figure(config, out, runs, tasks=tasks)
         freshness.record(fig_dir, "summary", inputs, SUMMARY_FILES)
         redone["summaries"] += 1
     stems = plot_stems(config, fig_dir)

@@ -174,14 +174,18 @@ def _curve_summary(config: ExperimentConfig, c: Any, files: list[dict[str, np.nd
 
 
 def summarize_figure(config: ExperimentConfig, out: str | Path, runs: int | None = None,
-                     seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
+                     seed: int = 0, tasks: list[RunTask] | None = None,
+                     ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Compute and write ``summary.json`` and ``analysis.json`` of one figure.
+
+    ``tasks``: the figure's :func:`~abshape.experiments.tasks.make_tasks` with ``runs``, where
+    the caller has them already (made here otherwise).
 
     Returns:
         (summary, analysis).
     """
     fig_dir = Path(out) / config.name
-    tasks = make_tasks(config, runs)
+    tasks = make_tasks(config, runs) if tasks is None else tasks
     spec = TaskSpec.from_json(tasks[0].spec)
     optimal = metrics.optimal_expected_length(ground_model(spec), config.ground.time_limit)
     raw = load_figure_runs(config, fig_dir, tasks)
