@@ -260,8 +260,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         yield tmp
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        _discard(tmp)
         raise
     flusher = _FLUSHER
     if flusher is None:
@@ -279,12 +278,17 @@ def _finish(tmp: Path, final: Path) -> None:
         _fsync_path(tmp)
         os.replace(tmp, final)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        _discard(tmp)
         raise
     # The rename itself is durable only once the directory entry is on disk.
     with contextlib.suppress(OSError):
         _fsync_path(final.parent, directory=True)
+
+
+def _discard(tmp: Path) -> None:
+    """Delete an atomic write's temporary after a failure (it may already be gone)."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)
 
 
 class _Flusher:

@@ -99,7 +99,7 @@ def plot_key(kind: str, config: Mapping[str, Any], summary: Mapping[str, Any],
         >>> a == b, a == plot_key("episodes", {"name": "f"}, {"c": {"runs": 2}}, ("png", "svg"))
         (False, False)
         >>> a == plot_key("steps", {"name": "f"}, {}, ("png", "svg"),
-        ...               summary_digest(({"c": {"runs": 2}})))
+        ...               summary_digest({"c": {"runs": 2}}))
         True
     """
     from abshape import __version__

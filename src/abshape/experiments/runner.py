@@ -21,7 +21,7 @@ import contextlib
 import fcntl
 import json
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -210,11 +210,11 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
     try:
         with flushed_in_background():  # each file still lands only once on disk
             for task, output in run_tasks(unique, backend, workers, pool, address):
-                for each in (task, *copies.get(task, ())):
-                    save_run(run_path(out, each), output.arrays,
-                             meta={**each.file_meta(), **output.meta})
-                    stats.trained += 1
-                stats.shared += len(copies.get(task, ()))
+                same = copies.get(task, [])
+                for each in (task, *same):
+                    _save(out, each, output.arrays, output.meta)
+                stats.trained += 1 + len(same)
+                stats.shared += len(same)
                 saved_scratch.extend(task.scratch)
                 stats.steps += task.total_steps
                 if bar is not None:
@@ -228,6 +228,11 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
         if bar is not None:
             bar.close()
     return stats
+
+
+def _save(out: Path, task: RunTask, arrays: Any, worker_meta: Mapping[str, Any]) -> None:
+    """Write ``task``'s run file: the arrays, its metadata and the worker's (the one format)."""
+    save_run(run_path(out, task), arrays, meta={**task.file_meta(), **worker_meta})
 
 
 def _copy_finished(out: Path, pending: Sequence[RunTask], done: dict[tuple[str, str], RunTask],
@@ -246,8 +251,7 @@ def _copy_finished(out: Path, pending: Sequence[RunTask], done: dict[tuple[str, 
         arrays = load_arrays(run_path(out, source))
         old = json.loads(str(arrays.pop(META_KEY)))
         own = source.file_meta()
-        worker = {k: v for k, v in old.items() if k not in own}
-        save_run(run_path(out, t), arrays, meta={**t.file_meta(), **worker})
+        _save(out, t, arrays, {k: v for k, v in old.items() if k not in own})
         stats.trained += 1
         stats.shared += 1
     return left
