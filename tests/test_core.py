@@ -67,3 +67,36 @@ def test_background_flush_lands_every_write_in_order_and_raises_errors(tmp_path,
     # the failed write left nothing behind; the other one landed
     assert not (tmp_path / "bad.txt").exists() and (tmp_path / "good.txt").read_text() == "good.txt"
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_wait_written_waits_for_a_background_write_and_at_once_does_not_defer(tmp_path,
+                                                                             monkeypatch):
+    import threading
+
+    import abshape.core as core
+    from abshape.core import atomic_file, flushed_in_background, wait_written, written_at_once
+
+    release = threading.Event()
+    real = core._fsync_path
+
+    def slow(path, directory=False):
+        if not directory and "slow" in path.name:
+            assert release.wait(10)
+        real(path, directory)
+
+    monkeypatch.setattr(core, "_fsync_path", slow)
+    waited = threading.Event()
+    with flushed_in_background():
+        with atomic_file(tmp_path / "slow.txt") as handle:
+            handle.write("s")
+        waiter = threading.Thread(target=lambda: (wait_written([tmp_path / "slow.txt"]),
+                                                  waited.set()))
+        waiter.start()
+        assert not waited.wait(0.2) and not (tmp_path / "slow.txt").exists()
+        release.set()
+        waiter.join(10)
+        assert waited.is_set() and (tmp_path / "slow.txt").read_text() == "s"
+        with written_at_once(), atomic_file(tmp_path / "now.txt") as handle:
+            handle.write("n")
+        assert (tmp_path / "now.txt").read_text() == "n"  # before the block ends
+    wait_written([tmp_path / "never-written.txt"])  # outside a block: returns at once

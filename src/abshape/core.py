@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any, NamedTuple, TypeVar
 
@@ -262,7 +262,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         _discard(tmp)
         raise
-    flusher = _FLUSHER
+    flusher = None if getattr(_AT_ONCE, "on", False) else _FLUSHER
     if flusher is None:
         _finish(tmp, final)
     else:
@@ -307,10 +307,11 @@ class _Flusher:
         self.futures: list[Any] = []
 
     def submit(self, tmp: Path, final: Path) -> None:
+        key = final.absolute()
         with self.lock:
-            before = self.last.get(final)  # a second write of one file waits for the first
+            before = self.last.get(key)  # a second write of one file waits for the first
             fut = self.pool.submit(self._after, before, tmp, final)
-            self.last[final] = fut
+            self.last[key] = fut
             self.futures.append(fut)
 
     @staticmethod
@@ -320,6 +321,13 @@ class _Flusher:
                 before.result()
         _finish(tmp, final)
 
+    def wait(self, paths: Iterable[Path]) -> None:
+        """Wait for the writes submitted so far to ``paths``; raise the first one's error."""
+        with self.lock:
+            futures = [f for f in (self.last.get(p.absolute()) for p in paths) if f is not None]
+        for fut in futures:
+            fut.result()
+
     def close(self) -> None:
         """Wait for every write; raise the first error."""
         self.pool.shutdown(wait=True)
@@ -328,7 +336,33 @@ class _Flusher:
 
 
 _FLUSHER: _Flusher | None = None
+_CLOSING: list[_Flusher] = []  # blocks that ended, still waiting for their writes
 _FLUSHER_LOCK = threading.Lock()
+_AT_ONCE = threading.local()  # .on: this thread's writes finish before atomic_path returns
+
+
+@contextlib.contextmanager
+def written_at_once() -> Iterator[None]:
+    """Within the block, this thread's atomic writes have their final names on return.
+
+    For a thread that writes files and reads them back at once (a figure's summary, made
+    while a sweep's :func:`flushed_in_background` block trains on), whatever other threads do.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> with flushed_in_background(), written_at_once():
+        ...     with atomic_file(d / "a.txt") as handle:
+        ...         _ = handle.write("a")
+        ...     (d / "a.txt").read_text()
+        'a'
+    """
+    before = getattr(_AT_ONCE, "on", False)
+    _AT_ONCE.on = True
+    try:
+        yield
+    finally:
+        _AT_ONCE.on = before
 
 
 @contextlib.contextmanager
@@ -363,10 +397,42 @@ def flushed_in_background() -> Iterator[None]:
         yield
     finally:
         if outer:
-            with _FLUSHER_LOCK:
-                _FLUSHER = None
             assert flusher is not None
-            flusher.close()
+            with _FLUSHER_LOCK:
+                _FLUSHER = None  # writes from now on finish at once; these ones still land
+                _CLOSING.append(flusher)
+            try:
+                flusher.close()
+            finally:
+                with _FLUSHER_LOCK:
+                    _CLOSING.remove(flusher)
+
+
+def wait_written(paths: Iterable[str | os.PathLike[str]]) -> None:
+    """Wait until the atomic writes made so far to ``paths`` have their final names.
+
+    Inside :func:`flushed_in_background` a written file may still be on its way to its name;
+    another thread that reads it back (a figure summarised while the sweep trains on) calls
+    this first, even while the block ends. Outside the block writes are finished on return.
+
+    Raises:
+        OSError: the first of these writes' errors.
+
+    Example:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> with flushed_in_background():
+        ...     with atomic_file(d / "a.txt") as handle:
+        ...         _ = handle.write("a")
+        ...     wait_written([d / "a.txt"])
+        ...     (d / "a.txt").read_text()
+        'a'
+    """
+    with _FLUSHER_LOCK:
+        flushers = [f for f in (_FLUSHER, *_CLOSING) if f is not None]
+    files = [Path(p) for p in paths]
+    for flusher in flushers:
+        flusher.wait(files)
 
 
 @contextlib.contextmanager

@@ -246,3 +246,55 @@ def test_the_same_run_in_two_figures_is_trained_once_and_equals_its_own_sweep(tm
         meta, want = load_run_meta(f), load_run_meta(tmp_path / "both" / rel)
         assert {k: meta[k] for k in ("key", "figure", "curve", "index")} == {
             k: want[k] for k in ("key", "figure", "curve", "index")}
+
+
+def test_on_figure_names_each_figure_once_with_all_its_files(tmp_path):
+    from abshape.core import wait_written
+
+    a, b = tiny("fig4a"), tiny("fig3a", runs=1)
+    calls: list[tuple[str, list[Path], bool]] = []
+
+    def seen(name: str, files: list[Path]) -> None:
+        wait_written(files)
+        calls.append((name, files, all(f.exists() for f in files)))
+
+    stats = run_sweep([a, b], tmp_path, progress=False, on_figure=seen)
+    assert stats.trained == len(make_tasks(a)) + len(make_tasks(b, 1))
+    assert sorted(name for name, _, _ in calls) == ["fig3a", "fig4a"]
+    assert all(ready for _, _, ready in calls), "every file is in place once waited for"
+    for name, files, _ in calls:
+        assert sorted(files) == run_files(tmp_path / name)
+    # a figure with nothing to train is named before the others train
+    calls.clear()
+    run_sweep([a, b], tmp_path, progress=False, on_figure=seen)
+    assert sorted(name for name, _, _ in calls) == ["fig3a", "fig4a"]
+
+
+def test_figures_summarised_during_the_sweep_equal_those_summarised_after(tmp_path):
+    from abshape.experiments import reproduce as rep
+
+    configs = [tiny("fig4a"), tiny("fig3a", runs=1)]
+    early: list[str] = []
+    real = rep.EarlySummaries.close
+
+    def close(self, stop=False):
+        made = real(self, stop)
+        early.extend(made)
+        return made
+
+    import unittest.mock
+
+    with unittest.mock.patch.object(rep.EarlySummaries, "close", close):
+        rep.reproduce(configs, tmp_path / "early", progress=False, report=False)
+    assert sorted(early) == ["fig3a", "fig4a"], "both made on the summaries' thread"
+    rep.reproduce(configs, tmp_path / "late", progress=False, report=False)
+    for c in configs:  # made again after the sweep, with nothing made early
+        for f in (*rep.SUMMARY_FILES, ".inputs.json"):
+            (tmp_path / "late" / c.name / f).unlink()
+    redone = {"summaries": 0, "plots": 0}
+    rep.summarize_and_plot(configs, tmp_path / "late", None, redone, 1)
+    assert redone["summaries"] == 2
+    for c in configs:
+        for f in rep.SUMMARY_FILES:
+            assert ((tmp_path / "early" / c.name / f).read_bytes()
+                    == (tmp_path / "late" / c.name / f).read_bytes())

@@ -9,12 +9,14 @@ Example::
 from __future__ import annotations
 
 import json
+import queue
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from abshape.core import AbshapeError, available_cores
+from abshape.core import AbshapeError, available_cores, wait_written, written_at_once
 from abshape.experiments import freshness
 from abshape.experiments import provenance as prov
 from abshape.experiments.backends import DEFAULT_POOL
@@ -31,8 +33,12 @@ SUMMARY_FILES = ("summary.json", "analysis.json")
 """What :func:`abshape.experiments.summary.summarize_figure` writes in a figure's folder."""
 
 
+Summarized = tuple[dict[str, Any], dict[str, Any], list[PlotJob], dict[str, Path]]
+"""What :func:`_summarize` returns for one figure."""
+
+
 def _summarize(config: ExperimentConfig, out: Path, runs: int | None, redone: dict[str, int],
-               ) -> tuple[dict[str, Any], dict[str, Any], list[PlotJob], dict[str, Path]]:
+               ) -> Summarized:
     """A figure's summary, rebuilt only where its inputs changed, and its stale plots' jobs.
 
     :mod:`abshape.experiments.freshness` decides; ``redone`` counts the stages rebuilt. Returns
@@ -63,20 +69,74 @@ def _plot_inputs(config: ExperimentConfig, fig_dir: Path) -> str:
                             (fig_dir / SUMMARY_FILES[0]).read_text(encoding="utf-8"))
 
 
+class EarlySummaries:
+    """Figures summarised on a thread of their own as soon as their runs are written.
+
+    The sweep trains figure after figure in one pool, longest runs first, so most figures have
+    all their run files well before the last run ends (in ``reproduce all``, the hierarchy
+    figure a third of the way through). :meth:`submit` (the sweep's ``on_figure``) queues a
+    figure; the thread waits for its files to have their names
+    (:func:`abshape.core.wait_written`), then makes its summary exactly as
+    :func:`summarize_and_plot` would after the sweep, with its files written at once
+    (:func:`abshape.core.written_at_once`). :meth:`close` returns what was made; a figure
+    whose summary failed is left to be made again after the sweep, where its error surfaces.
+    """
+
+    def __init__(self, configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
+                 redone: dict[str, int]) -> None:
+        self.configs = {c.name: c for c in configs}
+        self.out, self.runs, self.redone = out, runs, redone
+        self.made: dict[str, Summarized] = {}
+        self.queue: queue.SimpleQueue[tuple[str, list[Path]] | None] = queue.SimpleQueue()
+        self.stopping = False
+        self.thread = threading.Thread(target=self._work, name="abshape-summaries",
+                                       daemon=True)
+        self.thread.start()
+
+    def submit(self, name: str, files: list[Path]) -> None:
+        """Summarise figure ``name`` once its run ``files`` are in place."""
+        if name in self.configs:
+            self.queue.put((name, files))
+
+    def _work(self) -> None:
+        with written_at_once():
+            while (item := self.queue.get()) is not None:
+                if self.stopping:
+                    continue
+                name, files = item
+                try:
+                    wait_written(files)
+                    self.made[name] = _summarize(self.configs[name], self.out, self.runs,
+                                                 self.redone)
+                except Exception:  # made again after the sweep, which raises it
+                    pass
+
+    def close(self, stop: bool = False) -> dict[str, Summarized]:
+        """Wait for the queued figures (``stop``: only the one being made); what was made."""
+        self.stopping = stop
+        self.queue.put(None)
+        self.thread.join()
+        return self.made
+
+
 def summarize_and_plot(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
                         redone: dict[str, int], workers: int,
+                        made: dict[str, Summarized] | None = None,
                         ) -> list[tuple[dict[str, Any], dict[str, Any], dict[str, Path]]]:
     """Every figure's summary (in this process) and stale plots (a pool of ``workers``).
 
     The plot jobs of a figure go to the pool as soon as its summary is made, so the summaries
     of the next figures overlap the drawing (:func:`abshape.experiments.plot_pool.draw_plots`).
+    ``made``: the figures already summarised during the sweep (:class:`EarlySummaries`).
     """
     done: list[tuple[dict[str, Any], dict[str, Any], dict[str, Path]]] = []
     stale: dict[str, ExperimentConfig] = {}
+    made = made or {}
 
     def jobs() -> Iterator[PlotJob]:
         for c in configs:
-            summary, analysis, todo, plots = _summarize(c, out, runs, redone)
+            summary, analysis, todo, plots = made.get(c.name) or _summarize(c, out, runs,
+                                                                            redone)
             done.append((summary, analysis, plots))
             if todo:
                 stale[c.name] = c
@@ -122,12 +182,19 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
                on_change: str, command: str, report: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
     provenance = prov.collect(command)
-    stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress, on_change)
+    redone = {"summaries": 0, "plots": 0}
+    early = EarlySummaries(configs, out, runs, redone)
+    try:
+        stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress,
+                          on_change, on_figure=early.submit)
+    except BaseException:
+        early.close(stop=True)
+        raise
     t_train = time.perf_counter()
+    made = early.close()
     summaries: dict[str, dict[str, Any]] = {}
     figures: dict[str, Any] = {}
-    redone = {"summaries": 0, "plots": 0}
-    done = summarize_and_plot(configs, out, runs, redone, plot_workers(workers))
+    done = summarize_and_plot(configs, out, runs, redone, plot_workers(workers), made)
     for c, (summary, analysis, plots) in zip(configs, done, strict=True):
         summaries[c.name] = summary
         figures[c.name] = {

@@ -120,7 +120,7 @@ def task_finished(out: Path, task: RunTask, on_change: str) -> bool:
 def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | None = None,
               backend: str = "local", workers: int | None = None, pool: str = DEFAULT_POOL,
               address: str | None = None, progress: bool = True, on_change: str = "error",
-              ) -> SweepStats:
+              on_figure: Callable[[str, list[Path]], None] | None = None) -> SweepStats:
     """Train every missing run of ``configs`` into ``out``, longest runs first.
 
     All figures share one pool, so both cores stay busy to the end of the whole sweep.
@@ -135,6 +135,8 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
         address: Ray cluster address (ray backend).
         progress: show a tqdm bar on stderr.
         on_change: ``"error"`` or ``"rerun"`` for run files made by another config.
+        on_figure: called with a figure's name and run files once they are all written
+            (:func:`run_pending`).
 
     Returns:
         The :class:`SweepStats`.
@@ -142,7 +144,8 @@ def run_sweep(configs: Sequence[ExperimentConfig], out: str | Path, runs: int | 
     check_choice("on_change", on_change, ON_CHANGE)
     out = Path(out)
     figures = [(config.name, prepare_figure(config, out, runs)) for config in configs]
-    return run_pending(figures, out, backend, workers, pool, address, progress, on_change)
+    return run_pending(figures, out, backend, workers, pool, address, progress, on_change,
+                       on_figure=on_figure)
 
 
 def prepare_figure(config: ExperimentConfig, out: Path, runs: int | None) -> list[RunTask]:
@@ -159,7 +162,8 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
                 backend: str = "local", workers: int | None = None, pool: str = DEFAULT_POOL,
                 address: str | None = None, progress: bool = True, on_change: str = "error",
                 desc: str = "reproduce", order: Callable[[RunTask], Any] | None = None,
-                unit: str = "step") -> SweepStats:
+                unit: str = "step", on_figure: Callable[[str, list[Path]], None] | None = None,
+                ) -> SweepStats:
     """Train the tasks whose run files are not finished (:func:`task_finished`), longest first.
 
     The one resume-and-train loop of every experiment (:mod:`abshape.experiments.protocol`):
@@ -182,6 +186,10 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
         order: the sort key of the pending tasks (default: the most env steps first).
         unit: what the progress bar counts: ``"step"`` (env steps) or ``"run"`` (runs, for
             experiments whose runs differ in speed more than in steps: ``envs``' SB3 curves).
+        on_figure: called ``(figure name, its run files)`` in this thread as soon as every
+            run file of a figure is written or was finished before, while the other figures
+            train on. Its files may still be on their way to their names: read them after
+            :func:`abshape.core.wait_written`.
 
     Returns:
         The :class:`SweepStats`.
@@ -204,6 +212,7 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
     pending = _copy_finished(out, pending, done, stats)
     pending.sort(key=order or (lambda t: -t.total_steps))
     unique, copies = shared_runs(pending)
+    complete = _Completion(figures, pending, out, on_figure)
     start = time.perf_counter()
     bar = _bar(unique, stats, desc, unit) if progress and unique else None
     saved_scratch: list[str] = []
@@ -213,6 +222,7 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
                 same = copies.get(task, [])
                 for each in (task, *same):
                     _save(out, each, output.arrays, output.meta)
+                    complete.saved(each)
                 stats.trained += 1 + len(same)
                 stats.shared += len(same)
                 saved_scratch.extend(task.scratch)
@@ -228,6 +238,40 @@ def run_pending(figures: Sequence[tuple[str, Sequence[RunTask]]], out: str | Pat
         if bar is not None:
             bar.close()
     return stats
+
+
+class _Completion:
+    """Which figures of a sweep have all their run files; tells ``on_figure`` when one does."""
+
+    def __init__(self, figures: Sequence[tuple[str, Sequence[RunTask]]],
+                 pending: Sequence[RunTask], out: Path,
+                 on_figure: Callable[[str, list[Path]], None] | None) -> None:
+        self.on_figure = on_figure
+        self.owner: dict[int, str] = {}
+        self.files: dict[str, list[Path]] = {}
+        self.left: dict[str, int] = {}
+        if on_figure is None:
+            return
+        waiting = {id(t) for t in pending}
+        for name, tasks in figures:
+            self.files.setdefault(name, []).extend(run_path(out, t) for t in tasks)
+            self.left.setdefault(name, 0)
+            for t in tasks:
+                if id(t) in waiting:
+                    self.owner[id(t)] = name
+                    self.left[name] += 1
+        for name, left in self.left.items():
+            if left == 0:
+                on_figure(name, self.files[name])
+
+    def saved(self, task: RunTask) -> None:
+        """``task``'s run file is written."""
+        name = self.owner.pop(id(task), None)
+        if name is None or self.on_figure is None:
+            return
+        self.left[name] -= 1
+        if self.left[name] == 0:
+            self.on_figure(name, self.files[name])
 
 
 def _save(out: Path, task: RunTask, arrays: Any, worker_meta: Mapping[str, Any]) -> None:
