@@ -233,3 +233,34 @@ def test_deep_summaries_are_read_as_typed_records(tmp_path):
     with pytest.raises(AbshapeError, match="steps_to_80pct_success"):
         deep_sections(tmp_path)
     assert load_deep_summary(tmp_path, "fig6-grid") is None
+
+
+def test_fig7s_analyses_made_ahead_are_the_ones_the_report_would_make(monkeypatch):
+    import abshape.analysis as analysis
+    from abshape.experiments import report
+    from abshape.experiments.experiment_config import load_config
+
+    fig7 = load_config("fig7")
+    made = []
+    real = analysis.analyze_map
+
+    def counted(*args, **kwargs):
+        made.append(args[0])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(analysis, "analyze_map", counted)
+    monkeypatch.setattr(report, "_ANALYSES", {})
+    report.warm_report([load_config("fig3a"), fig7])
+    n = len(made)
+    assert n == sum(c.abstraction is not None for c in fig7.curves) > 0
+    ahead = report.fig7_analyses(fig7)
+    assert len(made) == n, "the report reuses what was made ahead"
+    for c in fig7.curves:  # each equals its own analysis, made here from the config
+        if c.abstraction is None:
+            continue
+        edges = list(fig7.abstractions[c.abstraction])
+        assert ahead[c.name][1].to_dict() == real(
+            fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
+            fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
+            abstract_fail_prob=fig7.abstract.fail_prob, time_limit=fig7.ground.time_limit,
+            end_mode=fig7.curve_config(c.name).end_mode).to_dict()

@@ -25,7 +25,9 @@ The HTML is converted from the markdown by :func:`abshape.experiments.report_htm
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -312,6 +314,53 @@ def hierarchy_note(summary: Mapping[str, CurveSummary]) -> str:
             "learns unshaped. Measured: " + "; ".join(parts) + ".")
 
 
+_ANALYSES: dict[str, dict[str, tuple[str, Any]]] = {}
+_ANALYSES_LOCK = threading.Lock()
+
+
+def fig7_analyses(fig7: ExperimentConfig) -> dict[str, tuple[str, Any]]:
+    """Each abstraction curve of Fig. 7: its label and :func:`abshape.analysis.analyze_map`.
+
+    They depend on the config alone (its map, abstractions, discounts, failure probabilities,
+    time limit and end modes), not on any run, so they are kept per config in this process:
+    :func:`warm_report` makes them while a sweep trains, and the report reuses them.
+    """
+    from abshape.analysis import analyze_map
+
+    key = json.dumps(fig7.to_dict(), sort_keys=True, default=str)
+    with _ANALYSES_LOCK:  # one thread makes them; another waits for them
+        if key not in _ANALYSES:
+            made: dict[str, tuple[str, Any]] = {}
+            for c in fig7.curves:
+                if c.abstraction is None:
+                    continue
+                edges = list(fig7.abstractions[c.abstraction])
+                label = f"{c.abstraction}" + (f" (+{', '.join(edges)})" if edges else "")
+                made[c.name] = label, analyze_map(
+                    fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
+                    fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
+                    abstract_fail_prob=fig7.abstract.fail_prob,
+                    time_limit=fig7.ground.time_limit,
+                    end_mode=fig7.curve_config(c.name).end_mode)
+            _ANALYSES[key] = made
+        return _ANALYSES[key]
+
+
+def warm_report(configs: Sequence[ExperimentConfig]) -> None:
+    """Make now what the report needs that no run changes, for :func:`write_report` to reuse.
+
+    That is Fig. 7's analyses (:func:`fig7_analyses`) and the modules of the report's parts.
+    Called on :class:`abshape.experiments.reproduce.EarlySummaries`' thread while the sweep
+    trains; errors are left for the report to raise.
+    """
+    from abshape.experiments.catalog import experiments_beyond_all
+
+    experiments_beyond_all()
+    fig7 = next((c for c in configs if c.name == "fig7"), None)
+    if fig7 is not None:
+        fig7_analyses(fig7)
+
+
 def analysis_section(configs: Sequence[ExperimentConfig],
                      summaries: Mapping[str, Mapping[str, CurveSummary]]) -> str | None:
     """Theorem 1's quantities of Fig. 7's abstractions beside its measured slowdown.
@@ -320,7 +369,7 @@ def analysis_section(configs: Sequence[ExperimentConfig],
     when there is no Fig. 7 in the sweep or the analysis package lacks them.
     """
     try:
-        from abshape.analysis import analyze_map, report_section
+        from abshape.analysis import report_section
     except ImportError:
         return None
     fig7 = next((c for c in configs if c.name == "fig7"), None)
@@ -330,16 +379,12 @@ def analysis_section(configs: Sequence[ExperimentConfig],
     base = None
     reports: dict[str, Any] = {}
     measured: dict[str, dict[str, Any]] = {}
+    analyses = fig7_analyses(fig7)
     for c in fig7.curves:
         if c.abstraction is None:
             continue
-        edges = list(fig7.abstractions[c.abstraction])
-        label = f"{c.abstraction}" + (f" (+{', '.join(edges)})" if edges else "")
-        reports[label] = analyze_map(
-            fig7.map, extra_edges=edges, gamma=fig7.ground.gamma,
-            fail_prob=fig7.ground.fail_prob, abstract_gamma=fig7.abstract.gamma,
-            abstract_fail_prob=fig7.abstract.fail_prob, time_limit=fig7.ground.time_limit,
-            end_mode=fig7.curve_config(c.name).end_mode)
+        label, report = analyses[c.name]
+        reports[label] = report
         s = summary[c.name]
         iqm = Interval.of_iqm(s.episodes_to_optimum_iqm).value
         if base is None:

@@ -8,6 +8,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import threading
@@ -23,7 +24,7 @@ from abshape.experiments.backends import DEFAULT_POOL
 from abshape.experiments.experiment_config import ExperimentConfig
 from abshape.experiments.plot_pool import PlotJob, draw_plots, figure_jobs, plot_workers
 from abshape.experiments.plots import FORMATS, plot_stems
-from abshape.experiments.report import write_report
+from abshape.experiments.report import warm_report, write_report
 from abshape.experiments.results import atomic_write_json
 from abshape.experiments.runner import out_lock, run_sweep
 from abshape.experiments.summary import summarize_figure
@@ -80,12 +81,15 @@ class EarlySummaries:
     :func:`summarize_and_plot` would after the sweep, with its files written at once
     (:func:`abshape.core.written_at_once`). :meth:`close` returns what was made; a figure
     whose summary failed is left to be made again after the sweep, where its error surfaces.
+    With ``report``, the thread first makes what the report needs from the configs alone
+    (:func:`abshape.experiments.report.warm_report`).
     """
 
     def __init__(self, configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
-                 redone: dict[str, int]) -> None:
+                 redone: dict[str, int], report: bool = False) -> None:
         self.configs = {c.name: c for c in configs}
         self.out, self.runs, self.redone = out, runs, redone
+        self.report = report
         self.made: dict[str, Summarized] = {}
         self.queue: queue.SimpleQueue[tuple[str, list[Path]] | None] = queue.SimpleQueue()
         self.stopping = False
@@ -99,6 +103,9 @@ class EarlySummaries:
             self.queue.put((name, files))
 
     def _work(self) -> None:
+        if self.report:
+            with contextlib.suppress(Exception):  # the report raises it, after the sweep
+                warm_report(list(self.configs.values()))
         with written_at_once():
             while (item := self.queue.get()) is not None:
                 if self.stopping:
@@ -183,7 +190,7 @@ def _reproduce(configs: Sequence[ExperimentConfig], out: Path, runs: int | None,
     t0 = time.perf_counter()
     provenance = prov.collect(command)
     redone = {"summaries": 0, "plots": 0}
-    early = EarlySummaries(configs, out, runs, redone)
+    early = EarlySummaries(configs, out, runs, redone, report)
     try:
         stats = run_sweep(configs, out, runs, backend, workers, pool, address, progress,
                           on_change, on_figure=early.submit)
