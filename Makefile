@@ -27,8 +27,13 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
 
 # The docs step has just built site/ with --strict: tests/test_docs_site.py checks that build.
+# The suite runs on TEST_WORKERS pytest-xdist workers, a test file to a worker (a module's
+# fixtures are built once); TEST_WORKERS=0 runs it in this process. The project's bytecode is
+# cached (gitignored __pycache__) even where PYTHONDONTWRITEBYTECODE is set: each worker and
+# each CLI subprocess of the tests would compile abshape and rewrite the tests' asserts again.
+TEST_WORKERS ?= 2
 test: lint docs
-	ABSHAPE_DOCS_SITE=site $(BIN)/python -m pytest
+	ABSHAPE_DOCS_SITE=site PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow

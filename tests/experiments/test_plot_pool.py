@@ -67,15 +67,19 @@ def test_unknown_kind_and_workers():
     assert plot_workers(1) == 1 and plot_workers() >= 1
 
 
-def test_workers_fork_unless_other_threads_run():
+def test_workers_fork_unless_other_threads_run(monkeypatch):
     """Forked workers do not import the caller's main module; with a thread alive: forkserver."""
     import multiprocessing as mp
+    import sys
     import threading
 
-    from abshape.experiments.plot_pool import _context
+    from abshape.experiments.plot_pool import _context, _other_threads
 
-    if "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
+    # the pool's own rule for other threads: an idle tqdm monitor, which a test of a progress
+    # bar earlier in this process leaves alive, is none (test_an_idle_progress_bar_monitor...)
+    if "fork" not in mp.get_all_start_methods() or _other_threads():
         pytest.skip("needs fork and no other thread")
+    monkeypatch.delitem(sys.modules, "ray", raising=False)  # a Ray test earlier in the session
     assert _context().get_start_method() == "fork"
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)
