@@ -17,6 +17,14 @@ import pytest
 PLOT_CACHE = tempfile.mkdtemp(prefix="abshape-test-plot-cache-")
 os.environ["ABSHAPE_PLOT_CACHE"] = PLOT_CACHE
 
+# Under pytest-xdist (make test runs two workers) each worker's torch would start one intra-op
+# thread per core: two workers on two cores oversubscribe them, and OpenMP's spinning threads
+# cost the PPO tests 20x their CPU (measured: 59 CPU s against 2). A worker gets its share of
+# the cores; torch reads the variable at its import, after this file.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _WORKERS > 1:
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // _WORKERS)))
+
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     shutil.rmtree(PLOT_CACHE, ignore_errors=True)
