@@ -24,6 +24,13 @@ both where the machine exposes them; this container's virtual machine does not (
 rates of ``bench_tabular.py`` (best of rounds) stand beside the count.
 
     python benchmarks/bench_instructions.py --json [--annotate kernel.txt]
+    python benchmarks/bench_instructions.py --learner delayed-q --json
+
+``--learner delayed-q`` counts the Delayed Q kernel on the same model and budgets (m 30, ε1
+.005, ``bench_tabular.py``'s ``compiled_delayed_q_one_core_no_eval``), alone: the C copy is
+active-passive's, so its keys (``c_*``, ``tables_equal_at_*``, ``engine_over_c_instructions``)
+are left out, and ``tables_sha256_at_*`` digest the learnt table instead, so a change to the
+kernel can be seen to keep its results.
 
 ``--annotate FILE`` writes where the engine's instructions go: its kernel disassembled, each
 instruction with its executions per step (numba's code has no symbols for valgrind's own
@@ -34,6 +41,7 @@ per address).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -55,7 +63,14 @@ CPU_FEATURES = ("+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fsgsb
 """Haswell's features, written out: numba would otherwise ask the CPU, which answers
 differently under valgrind, and miss its cache (compiling under valgrind takes many minutes)."""
 SETTINGS = {"time_limit": 100, "gamma": 0.98, "alpha_start": 0.02, "alpha_end": 0.002,
-            "epsilon_start": 0.5, "epsilon_end": 0.0}
+            "epsilon_start": 0.5, "epsilon_end": 0.0, "delayed_m": 30, "delayed_epsilon1": 0.005}
+"""The run's settings; Delayed Q's m and ε1 are ``bench_tabular.py``'s (the others unused)."""
+LEARNERS = {"active-passive": {"algorithm": "active_passive", "shaped": True,
+                               "kernel": "_run_q_two_tables"},
+            "delayed-q": {"algorithm": "delayed_q", "shaped": False,
+                          "kernel": "_run_delayed_q"}}
+"""``--learner``: the config's algorithm, whether it takes Φ, the compiled kernel annotated.
+The C copy (``reference_loop.c``) is active-passive's: Delayed Q is counted alone."""
 
 TOGGLE = """
 #include <valgrind/callgrind.h>
@@ -74,18 +89,20 @@ steps = int(sys.argv[1])
 toggle = ctypes.CDLL(sys.argv[3]).toggle_collect if len(sys.argv) > 3 else lambda: None
 mdp = grid_mdp(load_map("rooms8"), 0.05, {gamma})
 phi = value_iteration(mdp).values
-cfg = TabularConfig("active_passive", total_steps=steps, time_limit={time_limit},
+cfg = TabularConfig({algorithm!r}, total_steps=steps, time_limit={time_limit},
                     alpha_start={alpha_start}, alpha_end={alpha_end},
                     epsilon_start={epsilon_start}, epsilon_end={epsilon_end},
+                    delayed_m={delayed_m}, delayed_epsilon1={delayed_epsilon1},
                     eval_every=steps, eval_episodes=0)
+phi = phi if {shaped} else None
 train_tabular(mdp, cfg.replace(total_steps=1000, eval_every=1000), [0], potential=phi, workers=1)
 toggle()
 run = train_tabular(mdp, cfg, [0], potential=phi, workers=1)[0]
 toggle()
-np.save(sys.argv[2], np.stack([run.q_passive, run.q_active]))
+np.save(sys.argv[2], np.stack([run.q_passive, run.q_active]) if {shaped} else run.q_passive)
 if len(sys.argv) > 4:  # the kernel's machine code and address, for --annotate
     from abshape.agents import engine
-    kernel = engine._run_q_two_tables
+    kernel = engine.{kernel}
     compiled = kernel.overloads[kernel.signatures[0]]
     addr = compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name)
     size = 1 << 16
@@ -196,6 +213,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1_000_000, help="the larger budget")
     ap.add_argument("--base-steps", type=int, default=100_000, help="the smaller budget")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--learner", choices=sorted(LEARNERS), default="active-passive",
+                    help="the engine's learner (default active-passive, against the C copy; "
+                         "delayed-q: the Delayed Q kernel alone, no C copy)")
     ap.add_argument("--annotate", metavar="FILE",
                     help="also write the engine's kernel, each instruction with its executions "
                          "per step at --steps (one more valgrind run; needs objdump)")
@@ -208,8 +228,10 @@ def main() -> None:
     cache = tempfile.mkdtemp(prefix="numba-haswell-")
     env = dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=CPU,
                NUMBA_CPU_FEATURES=CPU_FEATURES, NUMBA_CACHE_DIR=cache)
-    out: dict = {"cpu": CPU, "domain": "rooms8", "learner": "active_passive", "evaluation": False,
-                 "steps": args.steps, "base_steps": args.base_steps,
+    learner = LEARNERS[args.learner]
+    with_c = args.learner == "active-passive"
+    out: dict = {"cpu": CPU, "domain": "rooms8", "learner": learner["algorithm"],
+                 "evaluation": False, "steps": args.steps, "base_steps": args.base_steps,
                  "load_before": os.getloadavg()[0], "perf_stat": perf_available()}
     s = SETTINGS
     with tempfile.TemporaryDirectory() as tmp:
@@ -222,13 +244,14 @@ def main() -> None:
         subprocess.run([cc, "-O2", "-shared", "-fPIC", os.path.join(tmp, "toggle.c"), "-o",
                         toggle], check=True)
         script = os.path.join(tmp, "engine.py")
-        Path(script).write_text(ENGINE.format(**s), encoding="utf-8")
+        Path(script).write_text(ENGINE.format(**s, **learner), encoding="utf-8")
         t0 = time.perf_counter()  # compile the engine's kernels for CPU, outside valgrind
         subprocess.run([sys.executable, script, "1000", os.path.join(tmp, "q_engine.npy")],
                        env=env, check=True)
         out["engine_compile_s"] = round(time.perf_counter() - t0, 1)
-        counts: dict[str, dict[int, int]] = {"c": {}, "engine": {}}
-        walls: dict[str, dict[int, float]] = {"c": {}, "engine": {}}
+        names = ("c", "engine") if with_c else ("engine",)
+        counts: dict[str, dict[int, int]] = {name: {} for name in names}
+        walls: dict[str, dict[int, float]] = {name: {} for name in names}
         for steps in (args.base_steps, args.steps):
             c_cmd = [exe, model, tables, str(steps), str(s["time_limit"]), str(s["gamma"]),
                      str(s["alpha_start"]), str(s["alpha_end"]), str(s["epsilon_start"]),
@@ -236,25 +259,30 @@ def main() -> None:
             e_cmd = [sys.executable, script, str(steps), os.path.join(tmp, "q_engine.npy"),
                      toggle]
             for name, cmd in (("c", c_cmd), ("engine", e_cmd)):
-                t0 = time.perf_counter()
-                counts[name][steps] = instructions(cmd, env, at_start=name == "c")
-                walls[name][steps] = time.perf_counter() - t0
-            q_c = np.fromfile(tables).reshape(2, n_states, n_actions)
-            out[f"tables_equal_at_{steps}"] = bool(np.array_equal(
-                q_c, np.load(os.path.join(tmp, "q_engine.npy"))))
+                if name in counts:
+                    t0 = time.perf_counter()
+                    counts[name][steps] = instructions(cmd, env, at_start=name == "c")
+                    walls[name][steps] = time.perf_counter() - t0
+            q_engine = np.load(os.path.join(tmp, "q_engine.npy"))
+            if with_c:
+                q_c = np.fromfile(tables).reshape(2, n_states, n_actions)
+                out[f"tables_equal_at_{steps}"] = bool(np.array_equal(q_c, q_engine))
+            else:  # what the run learnt, to tell a changed kernel's results from the old ones
+                out[f"tables_sha256_at_{steps}"] = hashlib.sha256(q_engine.tobytes()).hexdigest()
         if args.annotate:
             code = os.path.join(tmp, "kernel.code")
             Path(args.annotate).write_text(annotate(
                 [*e_cmd, code], env, code, args.steps), encoding="utf-8")
             out["annotated"] = args.annotate
     steps = args.steps - args.base_steps
-    for name in ("c", "engine"):
+    for name in names:
         out[f"{name}_instructions"] = {str(k): v for k, v in counts[name].items()}
         out[f"{name}_instructions_per_step"] = round(
             (counts[name][args.steps] - counts[name][args.base_steps]) / steps, 2)
         out[f"{name}_valgrind_wall_s"] = {str(k): round(v, 1) for k, v in walls[name].items()}
-    out["engine_over_c_instructions"] = round(
-        out["engine_instructions_per_step"] / out["c_instructions_per_step"], 3)
+    if with_c:
+        out["engine_over_c_instructions"] = round(
+            out["engine_instructions_per_step"] / out["c_instructions_per_step"], 3)
     out["load_after"] = os.getloadavg()[0]
     shutil.rmtree(cache, ignore_errors=True)
     if args.json:

@@ -78,6 +78,7 @@ from abshape.agents.kernels import (
     sample_state,
     seed_state,
     stack_state,
+    write_state,
 )
 from abshape.agents.memory import check_training_memory, estimate_training_bytes
 from abshape.agents.registry import learner_spec
@@ -344,8 +345,7 @@ def _q_run(q_b, q_p, model, potential, two_tables, told_apart, rng, eval_rng, p,
                 s = s2
                 potential_s = potential_s2
         ei = log_evaluation(ev, ei, stop, n_ep, model, gamma, q_p, run, eval_rng, scratch)
-    for i in range(4):  # the caller's stream advances as the run drew (a loop: a slice copy
-        rng[i] = st[i]  # checks for overlap through memory, and st would leave its registers)
+    write_state(rng, st)  # the caller's stream advances as the run drew
     return q_p, q_b, ev, ep, n_ep
 
 
@@ -373,22 +373,45 @@ def run_delayed_q_kernel(model: EngineArrays | Model, n_states: int, rng: np.nda
 
 @njit(cache=True, nogil=True)
 def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
-    """The compiled body of :func:`run_delayed_q_kernel`."""
+    """The compiled body of :func:`run_delayed_q_kernel`: the tables, then :func:`_delayed_q_run`.
+
+    As :func:`_q_kernel`: with 4 actions (grids) the tables get a literal width, so the loops
+    over actions unroll, and the update's arrays lose their reference counts (a loop between
+    the count and its release kept them: 8 calls per step).
+    """
+    n_actions = (model.ptr.shape[0] - 1) // n_states
+    if n_actions == 4:  # two inlined copies of the body: one sees the literal width
+        return _delayed_q_run(_delayed_tables(n_states, 4, params.gamma), model, rng, eval_rng,
+                              params, run)
+    return _delayed_q_run(_delayed_tables(n_states, n_actions, params.gamma), model, rng,
+                          eval_rng, params, run)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _delayed_tables(n_states, n_actions, gamma):  # type: ignore[no-untyped-def]
+    """Delayed Q's fresh tables: (Q at 1/(1-γ), U, l, t, LEARN) (:func:`delayed_q_update`)."""
+    return (np.full((n_states, n_actions), 1.0 / (1.0 - gamma)),
+            np.zeros((n_states, n_actions)), np.zeros((n_states, n_actions), np.int64),
+            np.zeros((n_states, n_actions), np.int64), np.ones((n_states, n_actions), np.bool_))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _delayed_q_run(tables, model, rng, eval_rng, params, run):  # type: ignore[no-untyped-def]
+    """The body of :func:`run_delayed_q_kernel` on its fresh tables (:func:`_delayed_tables`)."""
+    q, u, count, last_attempt, learn = tables
+    n_states, n_actions = q.shape
     ptr, rank, prob, nxt, rew, term, init_cum = sampling_arrays(model)
-    n_actions = (ptr.shape[0] - 1) // n_states
     gamma = params.gamma
     mask_terminal = params.mask_terminal
     boot_truncated = params.bootstrap
-    m = params.m
+    # m >= 1 (TabularConfig checks it); max says so to the compiler, which then drops the
+    # update's zero-division check: its exception exit kept the update's four arrays
+    # reference-counted, 8 calls per step (U/m itself is the same division)
+    m = max(params.m, 1)
     epsilon1 = params.epsilon1
     total_steps = run.total_steps
     time_limit = run.time_limit
     eval_every = run.eval_every
-    q = np.full((n_states, n_actions), 1.0 / (1.0 - gamma))
-    u = np.zeros((n_states, n_actions))
-    count = np.zeros((n_states, n_actions), np.int64)
-    last_attempt = np.zeros((n_states, n_actions), np.int64)
-    learn = np.ones((n_states, n_actions), np.bool_)
     t_star = 0
     attempts = 0
     successes = 0
@@ -402,29 +425,34 @@ def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore
     ei = log_evaluation(ev, 0, 0, 0, model, gamma, q, run, eval_rng, scratch)
     next_eval = eval_every
 
-    # The episode start is written once, at the top of the step that starts an episode (an
-    # inlined helper returning the start's tuple, called here and at each episode end, made
-    # this kernel 25% slower: measured)
+    # Unsigned indices and the generator on a stack copy, as in _q_run (docs/design.md "The
+    # compiled engine"). The episode start is written once, at the top of the step that starts
+    # an episode (an inlined helper returning the start's tuple, called here and at each
+    # episode end, made this kernel 25% slower: measured)
+    st = stack_state(rng)
+    width = np.uint64(n_actions)
     t_ep = 0
-    s = s0 = 0
+    s = s0 = np.uint64(0)
     g_raw = 0.0
     disc = 1.0
     for t in range(total_steps):  # one flat loop: the per-evaluation blocks of run_q_kernel
         # made this kernel 2-3% slower (measured)
         if t_ep == 0:
-            s = sample_state(init_cum, rng)
+            s = np.uint64(sample_state(init_cum, st))
             s0 = s
             g_raw = 0.0
             disc = 1.0
-        a = greedy_action(q, s, rng)
-        k = sample_ranked_entry(ptr, rank, prob, s * n_actions + a, rng)
-        s2 = nxt[k]
+        a = np.uint64(greedy_action(q, s, st))
+        k = np.uint64(sample_ranked_entry(ptr, rank, prob, s * width + a, st))
+        s2 = np.uint64(nxt[k])
         r = rew[k]
         done = term[k]
         t_ep += 1
         trunc = truncated_at(done, False, t_ep, time_limit)
-        # one inlined copy of the update, not one per branch
-        discount = masked_step_discount(done, trunc, mask_terminal, boot_truncated, gamma)
+        # one inlined copy of the update, not one per branch; mid-episode (most steps) the
+        # discount is γ, the end rules folded
+        discount = (gamma if not (done or trunc) else
+                    masked_step_discount(done, trunc, mask_terminal, boot_truncated, gamma))
         outcome, t_star = delayed_q_update(q, u, count, last_attempt, learn, s, a, r, discount,
                                            s2, t + 1, t_star, m, epsilon1)
         if outcome >= 2 and outcome <= 4:
@@ -444,6 +472,7 @@ def _run_delayed_q(model, n_states, rng, eval_rng, params, run):  # type: ignore
             next_eval += eval_every
     if ei < n_eval:
         log_evaluation(ev, ei, total_steps, n_ep, model, gamma, q, run, eval_rng, scratch)
+    write_state(rng, st)  # the caller's stream advances as the run drew
     return q, q, ev, ep, n_ep, attempts, successes
 
 

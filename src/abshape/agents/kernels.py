@@ -64,10 +64,9 @@ def stack_state(typingctx, state):  # type: ignore[no-untyped-def]
     do that for ``state`` itself, which may alias the tables the loop writes). The same
     numbers come out: the same generator on the same words. The copy is valid only inside
     that compiled function: never return it or keep it; where the caller's stream must
-    advance, write it back into ``state`` before returning, word by word (a slice copy,
-    ``state[:] = copy``, tests the two for overlap through memory, and the copy leaves its
-    registers). Measured on 8-rooms active-passive: 20 instructions per step fewer
-    (docs/design.md "The compiled engine").
+    advance, write it back into ``state`` before returning (:func:`write_state`). Measured
+    on 8-rooms active-passive: 20 instructions per step fewer (docs/design.md "The compiled
+    engine").
     """
     from numba.np.arrayobj import make_array, populate_array  # compile time only (0.1 s)
 
@@ -92,6 +91,18 @@ def stack_state(typingctx, state):  # type: ignore[no-untyped-def]
         return copy._getvalue()
 
     return copy_type(state), codegen
+
+
+@njit(cache=True, nogil=True, inline="always")
+def write_state(state, copy):  # type: ignore[no-untyped-def]
+    """Write the generator's words ``copy`` (a :func:`stack_state`) back into ``state``.
+
+    Word by word: a slice copy (``state[:] = copy``) tests the two arrays for overlap through
+    memory, so the copy escapes its registers (measured: 199.5 instead of 183.7 instructions
+    per step).
+    """
+    for i in range(4):
+        state[i] = copy[i]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -559,29 +570,33 @@ def delayed_q_update(q, u, count, last_attempt, learn, s, a, reward, discount, n
         >>> float(q[0, 0])
         1.1
     """
+    # Each exit reads the tables, decides on scalars and then writes, all its table accesses
+    # in one block (a table written with its own value, unchanged, where the rule leaves it):
+    # inlined into the engine's kernel, each exit then releases the tables together and
+    # numba's reference-count pruning drops the counts on them (8 calls per step otherwise)
     if learn[s, a]:
         u[s, a] += reward + discounted_max_q(q, next_s, discount)
         count[s, a] += 1
         if count[s, a] < m:
             return DELAYED_SAMPLE, t_star
         mean = u[s, a] / m
-        if q[s, a] - mean >= 2.0 * epsilon1:
-            q[s, a] = mean + epsilon1
-            t_star = now
-            outcome = DELAYED_SUCCESS
-        elif last_attempt[s, a] >= t_star:
-            learn[s, a] = False
-            outcome = DELAYED_FAIL_STOP
-        else:
-            outcome = DELAYED_FAIL
+        q_sa = q[s, a]
+        success = q_sa - mean >= 2.0 * epsilon1
+        attempted_since = last_attempt[s, a] >= t_star  # no success since t(s, a)
+        keep = success or not attempted_since
+        outcome = (DELAYED_SUCCESS if success else
+                   DELAYED_FAIL if keep else DELAYED_FAIL_STOP)
+        new_q = mean + epsilon1 if success else q_sa
+        t_star = now if success else t_star
+        q[s, a] = new_q
+        learn[s, a] = keep
         last_attempt[s, a] = now
         u[s, a] = 0.0
         count[s, a] = 0
         return outcome, t_star
-    if last_attempt[s, a] < t_star:
-        learn[s, a] = True
-        return DELAYED_RESUME, t_star
-    return DELAYED_IDLE, t_star
+    resume = last_attempt[s, a] < t_star
+    learn[s, a] = resume
+    return (DELAYED_RESUME if resume else DELAYED_IDLE), t_star
 
 
 # --------------------------------------------------------------------------- model sampling
