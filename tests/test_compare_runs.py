@@ -35,3 +35,15 @@ def test_added_nested_keys_are_additions_and_changed_values_are_not(tmp_path):
     assert rc == 0 and line == "1 of 1 equal (only in the new files: metadata result.checks)"
     assert _compare(tmp_path / "a", tmp_path / "c") == (1, "0 of 1 equal")
     assert _compare(tmp_path / "a", tmp_path / "d") == (1, "0 of 1 equal")  # a key went missing
+
+
+def test_paths_under_the_compared_folder_compare_relative_to_it(tmp_path):
+    def spec(root: Path, name: str) -> str:  # a DQN run's spec names its checkpoint's path
+        return json.dumps({"run": {"checkpoint": str(root.resolve() / "r" / name)}})
+
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    _run_file(a / "r", {"spec": spec(a, "seed0_ckpt")}, [1.0])
+    _run_file(b / "r", {"spec": spec(b, "seed0_ckpt")}, [1.0])
+    _run_file(c / "r", {"spec": spec(c, "seed1_ckpt")}, [1.0])
+    assert _compare(a, b) == (0, "1 of 1 equal")
+    assert _compare(a, c) == (1, "0 of 1 equal")  # another file under the folder

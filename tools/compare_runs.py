@@ -17,7 +17,9 @@ arrays, a curve summary's lists), the scaling runs' ``level_wall_s``, ``run_wall
 ``setup_s``, the envs and minigrid runs' ``eval_s``, ``train_s`` and ``potential_s`` (also
 inside a run file's metadata, its ``result``), the scaling summary's ``run_wall_s_total``,
 ``train_wall_s`` and load averages, envs' ``total_wall_s``, a summary's ``timing``, and its
-``plot`` (``plots``) paths (they name the folder).
+``plot`` (``plots``) paths (they name the folder). Paths inside a run file's metadata that
+name its folder (a DQN run's checkpoint, ``BASE/fig6/runs/dqn_seed0_ckpt``) compare relative to
+it: ``BASE`` in the baseline's metadata reads as ``NEW``.
 Prints ``N of M equal`` and exits 1 unless all are.
 """
 
@@ -58,11 +60,18 @@ def _covers(base: Any, new: Any, where: str, added: set[str]) -> bool:
     return bool(base == new)
 
 
-def compare_run(a: dict[str, np.ndarray], b: dict[str, np.ndarray], added: set[str]
-                ) -> list[str]:
-    """What differs between run files ``a`` (baseline) and ``b``; additions go to ``added``."""
+def compare_run(a: dict[str, np.ndarray], b: dict[str, np.ndarray], added: set[str],
+                folders: tuple[str, str] = ("", "")) -> list[str]:
+    """What differs between run files ``a`` (baseline) and ``b``; additions go to ``added``.
+
+    ``folders``: the baseline's and the new results folder; the first, in ``a``'s metadata,
+    reads as the second (paths under the folder compare relative to it).
+    """
     problems = []
-    meta_a = json.loads(str(a.pop(META, "{}")))
+    text_a = str(a.pop(META, "{}"))
+    if folders[0]:
+        text_a = text_a.replace(folders[0], folders[1])
+    meta_a = json.loads(text_a)
     meta_b = json.loads(str(b.pop(META, "{}")))
     problems += [f"metadata {k}: {v!r} vs {meta_b.get(k)!r}" for k, v in meta_a.items()
                  if not _covers(_strip(v), _strip(meta_b.get(k)), f"metadata {k}", added)]
@@ -106,7 +115,8 @@ def main(base: str, new: str) -> int:
             print(f"MISSING {rel}")
             continue
         if rel.suffix == ".npz":
-            problems = compare_run(_load(root_a / rel), _load(root_b / rel), added)
+            problems = compare_run(_load(root_a / rel), _load(root_b / rel), added,
+                                   (str(root_a.resolve()), str(root_b.resolve())))
         else:
             problems = compare_summary(json.loads((root_a / rel).read_text()),
                                        json.loads((root_b / rel).read_text()))
