@@ -14,8 +14,8 @@ its keys added to the JSON (``ours_instructions_per_step``, ``sb3_instructions_p
 
     python benchmarks/bench_dqn.py [--json] [--steps N] [--env robot|corridor] [--threads T]
                                    [--repeats R] [--instructions]
-                                   [--instruction-budgets 500 800]
-                                   [--instruction-learning-starts 200]
+                                   [--instruction-budgets 150 250]
+                                   [--instruction-learning-starts 100]
 """
 
 from __future__ import annotations
@@ -133,9 +133,9 @@ def main() -> None:
     parser.add_argument("--instructions", action="store_true",
                         help="also count instructions per env step of both learners under "
                         "valgrind (bench_dqn_instructions.py: a few minutes; one thread, AVX2)")
-    parser.add_argument("--instruction-budgets", type=int, nargs=2, default=(500, 800),
+    parser.add_argument("--instruction-budgets", type=int, nargs=2, default=(150, 250),
                         metavar=("BASE", "STEPS"), help="the two step budgets of the count")
-    parser.add_argument("--instruction-learning-starts", type=int, default=200,
+    parser.add_argument("--instruction-learning-starts", type=int, default=100,
                         help="learning_starts of the counted runs (below BASE)")
     args = parser.parse_args()
     _, _, description = make_env(args.env)

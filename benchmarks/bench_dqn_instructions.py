@@ -27,8 +27,8 @@ Instructions are not time: SB3's Python-level work and our fewer, larger torch c
 different cycles per instruction, so the wall-clock ratio, best of alternating rounds, is
 printed beside the count (``--wall-repeats``, ``bench_dqn.py``'s measurement; 0 skips it).
 
-    python benchmarks/bench_dqn_instructions.py --json [--steps 800] [--base-steps 500]
-        [--learning-starts 200] [--wall-repeats 3] [--wall-steps 20000]
+    python benchmarks/bench_dqn_instructions.py --json [--steps 250] [--base-steps 150]
+        [--learning-starts 100] [--wall-repeats 3] [--wall-steps 20000]
         [--wall-learning-starts 1000]
 
 ``bench_dqn.py --instructions`` runs the same count after its wall-clock rounds and adds its
@@ -142,9 +142,9 @@ def count_learners(env_name: str, budgets: tuple[int, int], learning_starts: int
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=800, help="the larger budget")
-    ap.add_argument("--base-steps", type=int, default=500, help="the smaller budget")
-    ap.add_argument("--learning-starts", type=int, default=200,
+    ap.add_argument("--steps", type=int, default=250, help="the larger budget")
+    ap.add_argument("--base-steps", type=int, default=150, help="the smaller budget")
+    ap.add_argument("--learning-starts", type=int, default=100,
                     help="of the counted runs (small: the ε schedule, half of each budget, "
                          "then mixes random and greedy steps as in a long run)")
     ap.add_argument("--env", default="robot", choices=["robot", "corridor"])
