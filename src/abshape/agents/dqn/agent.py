@@ -55,11 +55,6 @@ def double_q_targets(q_next_online: torch.Tensor, q_next_target: torch.Tensor,
     return reward + discount * q_next_target.gather(-1, a_star), a_star
 
 
-def _addmm_relu(bias: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """relu(bias + x @ weight): ``torch._addmm_activation``'s two kernels, where it is missing."""
-    return torch.addmm(bias, x, weight).relu_()
-
-
 class ObsEncoder:
     """Observation -> (normalised float32 features, head index).
 
@@ -307,10 +302,6 @@ class DQNAgent:
                          * n_heads).view(2, cfg.batch_size)
         self._shift = cfg.batch_size * n_heads
         self._threshold_backward = torch.ops.aten.threshold_backward
-        self._addmm_relu = getattr(torch, "_addmm_activation", _addmm_relu)
-        guard = getattr(torch._C, "_InferenceMode", None)
-        self._inference_mode = (torch.inference_mode if guard is None
-                                else lambda: guard(True))
 
     # -- acting ------------------------------------------------------------------------------
     def q_values(self, feats: np.ndarray, head: int, network: int = 0) -> np.ndarray:
@@ -330,9 +321,8 @@ class DQNAgent:
         # inference_mode rather than no_grad: the manual backward needs no autograd state, and
         # skipping view and version-counter tracking saves ~12% of this dispatch-bound step.
         # In-place updates of the (normal) parameters and Adam moments are allowed in it; the
-        # tensors it creates (batch, gradients) never reach autograd. The C++ guard itself
-        # (what torch.inference_mode enters) skips that class's Python layers.
-        with self._inference_mode():
+        # tensors it creates (batch, gradients) never reach autograd.
+        with torch.inference_mode():
             self._train_step(compute_loss)
 
     def _forward(self, ws: list[torch.Tensor], bs: list[torch.Tensor], x: torch.Tensor,
@@ -344,10 +334,7 @@ class DQNAgent:
         lin = torch.addmm if self._flat else torch.baddbmm
         h = x
         for layer in range(len(ws) - 1):
-            # addmm then relu_ in one call where torch has it (the same two kernels, one
-            # dispatch less): torch._addmm_activation runs addmm's kernel, then relu_ in place
-            h = (self._addmm_relu(bs[layer], h, ws[layer]) if self._flat
-                 else lin(bs[layer], h, ws[layer]).relu_())
+            h = lin(bs[layer], h, ws[layer]).relu_()
             if keep is not None:
                 keep.append(h)
         out = lin(bs[-1], h, ws[-1])
