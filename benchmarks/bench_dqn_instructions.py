@@ -51,7 +51,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from bench_instructions import CPU, CPU_FEATURES, instructions  # noqa: E402
+from bench_instructions import CPU, counted_env, instructions, shared_library  # noqa: E402
 
 HELPER = """
 #include <valgrind/callgrind.h>
@@ -83,20 +83,6 @@ CAPABILITY = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_ENABLE_INSTRUCTIONS": "AVX2",
 """What both learners' processes run with: AVX2 kernels (valgrind has no AVX-512), one thread."""
 
 
-def counted_env(cache: str) -> dict[str, str]:
-    """The environment of every counted process (and of the warm-up that fills numba's cache)."""
-    return dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=CPU,
-                NUMBA_CPU_FEATURES=CPU_FEATURES, NUMBA_CACHE_DIR=cache, **CAPABILITY)
-
-
-def helper_library(cc: str, folder: str) -> str:
-    """Compile :data:`HELPER` into a shared library in ``folder``; returns its path."""
-    source, library = os.path.join(folder, "count.c"), os.path.join(folder, "count.so")
-    Path(source).write_text(HELPER, encoding="utf-8")
-    subprocess.run([cc, "-O2", "-shared", "-fPIC", source, "-o", library], check=True)
-    return library
-
-
 def count_learners(env_name: str, budgets: tuple[int, int], learning_starts: int,
                    learners: tuple[str, ...] = ("ours", "sb3")) -> dict[str, Any]:
     """Instructions of each learner's training call at both budgets, and per env step."""
@@ -104,13 +90,13 @@ def count_learners(env_name: str, budgets: tuple[int, int], learning_starts: int
     if shutil.which("valgrind") is None or cc is None:
         sys.exit("valgrind and a C compiler are needed (apt-get install valgrind gcc)")
     cache = tempfile.mkdtemp(prefix="numba-haswell-")
-    env = counted_env(cache)
+    env = counted_env(cache, **CAPABILITY)  # (also the warm-up that fills numba's cache)
     out: dict[str, Any] = {"instructions_cpu": CPU, "instructions_env": dict(CAPABILITY),
                            "instructions_budgets": list(budgets),
                            "instructions_learning_starts": learning_starts}
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            library = helper_library(cc, tmp)
+            library = shared_library(cc, tmp, HELPER, "count")
             script = os.path.join(tmp, "child.py")
             Path(script).write_text(CHILD.format(here=str(HERE)), encoding="utf-8")
             for learner in learners:  # natively once: compiles numba's kernels for CPU

@@ -200,6 +200,20 @@ def annotate(cmd: list[str], env: dict[str, str], code: str, steps: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def counted_env(cache: str, **extra: str) -> dict[str, str]:
+    """The environment of a counted process: haswell for numba, its cache in ``cache``."""
+    return dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=CPU,
+                NUMBA_CPU_FEATURES=CPU_FEATURES, NUMBA_CACHE_DIR=cache, **extra)
+
+
+def shared_library(cc: str, folder: str, source: str, name: str) -> str:
+    """Compile the C ``source`` into ``folder/name.so`` (a callgrind switch); its path."""
+    c_file, library = os.path.join(folder, f"{name}.c"), os.path.join(folder, f"{name}.so")
+    Path(c_file).write_text(source, encoding="utf-8")
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", c_file, "-o", library], check=True)
+    return library
+
+
 def perf_available() -> bool:
     if shutil.which("perf") is None:
         return False
@@ -226,8 +240,7 @@ def main() -> None:
     if cc is None:
         sys.exit("no C compiler (cc or gcc) on PATH")
     cache = tempfile.mkdtemp(prefix="numba-haswell-")
-    env = dict(os.environ, PYTHONHASHSEED="0", NUMBA_CPU_NAME=CPU,
-               NUMBA_CPU_FEATURES=CPU_FEATURES, NUMBA_CACHE_DIR=cache)
+    env = counted_env(cache)
     learner = LEARNERS[args.learner]
     with_c = args.learner == "active-passive"
     out: dict = {"cpu": CPU, "domain": "rooms8", "learner": learner["algorithm"],
@@ -239,10 +252,7 @@ def main() -> None:
         subprocess.run([cc, "-O3", f"-march={CPU}", "-ffp-contract=off",
                         str(HERE / "reference_loop.c"), "-o", exe], check=True)
         n_states, n_actions = model_file(Path(model))
-        toggle = os.path.join(tmp, "toggle.so")
-        Path(tmp, "toggle.c").write_text(TOGGLE, encoding="utf-8")
-        subprocess.run([cc, "-O2", "-shared", "-fPIC", os.path.join(tmp, "toggle.c"), "-o",
-                        toggle], check=True)
+        toggle = shared_library(cc, tmp, TOGGLE, "toggle")
         script = os.path.join(tmp, "engine.py")
         Path(script).write_text(ENGINE.format(**s, **learner), encoding="utf-8")
         t0 = time.perf_counter()  # compile the engine's kernels for CPU, outside valgrind
